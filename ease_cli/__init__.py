@@ -1,0 +1,3 @@
+"""ease: self-supervised event perception in video (EASE)."""
+
+__version__ = "0.1.0"

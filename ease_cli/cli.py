@@ -1,0 +1,415 @@
+"""`ease`: thin click commands that parse options, call the core and write outputs."""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+
+class InputError(Exception):
+    """Bad input or output path: one line on stderr, exit 2."""
+
+
+def fail(msg: str, code: int = 2):
+    click.echo(f"ease: error: {msg}", err=True)
+    sys.exit(code)
+
+
+def _known_errors():
+    from .core.encoder import EncoderError
+    from .core.predictor import CheckpointError
+    from .io.annotations import AnnotationError
+    from .io.outputs import OutputError
+    from .io.video import VideoError
+    from .metrics import ScoreError
+
+    return (InputError, VideoError, EncoderError, CheckpointError, OutputError, AnnotationError, ScoreError)
+
+
+def handle_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*a, **kw):
+        try:
+            return fn(*a, **kw)
+        except _known_errors() as e:
+            fail(str(e))
+        except KeyboardInterrupt:
+            click.echo("ease: interrupted; results so far are saved", err=True)
+            sys.exit(130)
+        except BrokenPipeError:
+            sys.exit(0)
+
+    return wrapper
+
+
+def interactive() -> bool:
+    return sys.stdout.isatty() and sys.stderr.isatty()
+
+
+@contextmanager
+def progress(description: str, total: int | None, enabled: bool):
+    """A rich progress bar on a terminal; nothing when output is piped."""
+    if not enabled:
+        yield lambda n=1: None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    cols = [TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn()]
+    with Progress(*cols, transient=False) as p:
+        task = p.add_task(description, total=total, rate="")
+        state = {"n": 0}
+
+        def advance(n=1, **fields):
+            state["n"] += n
+            p.update(task, advance=n, **fields)
+            if total is not None and state["n"] > total:  # container metadata lied
+                p.update(task, total=state["n"])
+
+        yield advance
+
+
+# ---------------------------------------------------------------- shared options
+
+def perception_options(fn):
+    opts = [
+        click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
+                     help="Boundary detector: entropy window (Eq. 4-5) or error gating."),
+        click.option("--window", type=click.IntRange(2, 1000), default=None, help="Window N in processed frames [mode default]."),
+        click.option("--threshold", type=float, default=None, help="Detector sensitivity: lower finds more boundaries [mode default]."),
+        click.option("--min-gap", type=click.FloatRange(0, None), default=0.3, show_default=True, help="Seconds between two boundaries."),
+        click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
+        click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True),
+        click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
+        click.option("--predictor", type=click.Path(dir_okay=False), default=None, help="Initial predictor from `ease train` [shipped one]."),
+        click.option("--no-adapt", is_flag=True, help="Do not learn online while watching."),
+        click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="auto", show_default=True,
+                     help="Encoder arithmetic; auto picks bf16 on CPUs with AMX/AVX512-BF16."),
+        click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
+        click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
+        click.option("--lr", type=click.FloatRange(0, None), default=1e-3, show_default=True, help="Online learning rate."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def make_config(kw):
+    from .core.pipeline import PerceptionConfig
+
+    return PerceptionConfig(
+        encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
+        adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
+        threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"],
+    )
+
+
+def open_video(path: str, fps):
+    from .io.video import VideoSource
+
+    return VideoSource(path, fps=fps)
+
+
+def run_video(perceiver, path: str, fps, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None):
+    """Run the core over one video; calls on_segment as each segment closes. Returns (source, segments)."""
+    src = open_video(path, fps)
+    rate = min(fps, src.fps) if fps else src.fps
+    segments = []
+    with progress(src.name, src.claimed_frames, show_progress) as advance:
+        def signal(sig):
+            advance(max(1, sig.index - signal.last))
+            signal.last = sig.index
+            if on_signal:
+                on_signal(sig)
+
+        signal.last = -1
+        try:
+            for seg in perceiver.run(src, src.name, rate, keep_keyframes=keep_keyframes, on_signal=signal):
+                segments.append(seg)
+                if on_segment:
+                    on_segment(seg)
+        finally:
+            src.close()
+    if not segments:
+        from .io.video import VideoError
+
+        raise VideoError(f"{path}: no decodable frames")
+    return src, segments
+
+
+# ---------------------------------------------------------------- commands
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="ease")
+def cli():
+    """EASE: self-supervised event perception in video.
+
+    A predictor learns the dynamics of what it sees; its prediction error tells where
+    events begin and end and which frame best sums each one up.
+    """
+
+
+@cli.command()
+@click.argument("videos", nargs=-1, required=True)
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write segments to OUT.csv or OUT.json.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object per video on stdout.")
+@click.option("--curve", type=click.Path(dir_okay=False), help="Write per-frame signals to FILE.csv.")
+@click.option("--plot", type=click.Path(dir_okay=False), help="Draw the signals and boundaries to FILE.png.")
+@perception_options
+@handle_errors
+def segment(videos, output, as_json, curve, plot, **kw):
+    """Find event boundaries; one row per segment."""
+    from .core.pipeline import Perceiver
+    from .io.outputs import CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve, video_record
+
+    writer = jsonw = curvew = None
+    if output:
+        if output.lower().endswith(".json"):
+            jsonw = JSONResults(output)
+        else:
+            writer = StreamingCSV(output, SEGMENT_COLUMNS)
+    if curve:
+        curvew = StreamingCSV(curve, CURVE_COLUMNS)
+    if plot:
+        check_writable_file(plot)
+    for v in videos:  # fail fast on a bad input before spending minutes on the good ones
+        open_video(v, kw["fps"]).close()
+    perceiver = Perceiver(make_config(kw))
+    table_rows = []
+    try:
+        for i, v in enumerate(videos):
+            signals = []
+
+            def on_signal(sig, name=Path(v).name):
+                signals.append(sig)
+                if curvew:
+                    curvew.write({"video": name, "frame": sig.index, "time": round(sig.time, 4), "error": sig.error,
+                                  "entropy": sig.entropy, "score": sig.score, "is_boundary": int(sig.is_boundary)})
+
+            def on_segment(seg):
+                if writer:
+                    writer.write(seg.row())
+
+            src, segs = run_video(perceiver, v, kw["fps"], interactive() and not as_json, on_signal=on_signal, on_segment=on_segment)
+            rows = [s.row() for s in segs]
+            rec = video_record(src.name, src.fps, src.total_frames, rows)
+            if jsonw:
+                jsonw.add(rec)
+            if as_json:
+                click.echo(json.dumps(rec))
+            table_rows.append(rec)
+            if plot:
+                target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(v).stem}{Path(plot).suffix}"))
+                plot_curve(signals, target, title=src.name)
+    finally:
+        for w in (writer, curvew):
+            if w:
+                w.close()
+    if not as_json:
+        _print_segments(table_rows, output)
+
+
+def _print_segments(records, output):
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    for rec in records:
+        t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps")
+        for c in ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error"):
+            t.add_column(c, justify="right")
+        shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
+        for s in shown:
+            t.add_row(*(str(s[c]) if s[c] is not None else "" for c in ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error")))
+        console.print(t)
+    if output:
+        console.print(f"segments written to [bold]{output}[/bold]")
+
+
+@cli.command()
+@click.argument("video")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for keyframes, summary.csv, contact sheet and index.html.")
+@click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
+@perception_options
+@handle_errors
+def summarize(video, out_dir, blur_faces, **kw):
+    """Keep one keyframe per event (Eq. 6) and nothing else."""
+    from .core.pipeline import Perceiver
+    from .io.outputs import SummaryWriter
+
+    open_video(video, kw["fps"]).close()
+    writer = SummaryWriter(out_dir, Path(video).name, blur_faces=blur_faces)
+    perceiver = Perceiver(make_config(kw))
+    try:
+        _, segs = run_video(perceiver, video, kw["fps"], interactive(), keep_keyframes=True, on_segment=writer.add)
+    finally:
+        writer.close()
+    msg = f"{len(segs)} keyframes in {out_dir}/ (open {out_dir}/index.html)"
+    if blur_faces:
+        msg += f"; {writer.faces} faces blurred"
+    click.echo(msg)
+
+
+@cli.command()
+@click.argument("video")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="feats.npy: (T, 320, 7, 7) float32.")
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
+@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True)
+@click.option("--weights", type=click.Path(dir_okay=False), default=None)
+@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True)
+@handle_errors
+def features(video, output, fps, encoder, weights, precision):
+    """Write encoder features f_t for research use (plus OUT.frames.csv: frame, time)."""
+    from .core.encoder import FEATURE_SHAPE, Encoder
+    from .core.pipeline import _batched
+    from .io.outputs import FeatureFile, StreamingCSV
+
+    src = open_video(video, fps)
+    enc = Encoder(encoder, weights, precision)
+    out = FeatureFile(output, FEATURE_SHAPE)
+    index = StreamingCSV(Path(output).with_suffix(".frames.csv"), ["row", "frame", "time"])
+    try:
+        with progress(src.name, src.claimed_frames, interactive()) as advance:
+            for batch in _batched(src, 8):
+                out.write(enc([f.image for f in batch]).numpy())
+                for f in batch:
+                    index.write({"row": out.count - len(batch) + batch.index(f), "frame": f.index, "time": round(f.time, 4)})
+                advance(len(batch))
+    finally:
+        out.close()
+        index.close()
+        src.close()
+    if out.count == 0:
+        raise InputError(f"{video}: no decodable frames")
+    click.echo(f"{out.count} x {FEATURE_SHAPE} features written to {output}")
+
+
+@cli.command()
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="predictor.pt")
+@click.option("--epochs", type=click.IntRange(1, None), default=20, show_default=True)
+@click.option("--seq-len", type=click.IntRange(2, None), default=16, show_default=True, help="Truncated BPTT length in frames.")
+@click.option("--batch", type=click.IntRange(1, None), default=8, show_default=True)
+@click.option("--lr", type=click.FloatRange(0, None, min_open=True), default=1e-3, show_default=True)
+@click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1.")
+@click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2.")
+@click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True)
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None)
+@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True)
+@click.option("--weights", type=click.Path(dir_okay=False), default=None)
+@click.option("--resume", is_flag=True, help="Continue from OUTPUT's checkpoint if it exists.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@handle_errors
+def train(inputs, output, **kw):
+    """Train the predictor with the free-energy loss (Eq. 1) on videos or feature .npy files."""
+    from .core.train import TrainConfig, train_predictor
+
+    cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
+                      tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
+    from .io.outputs import check_writable_file
+
+    check_writable_file(output)
+    feats = _load_training_features(inputs, kw)
+    with progress("training", cfg.epochs, interactive()) as advance:
+        try:
+            result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss: advance(1, rate=f"loss {loss:.4g}"),
+                                     log=lambda m: click.echo(m, err=True))
+        except ValueError as e:
+            raise InputError(str(e)) from None
+    from .io.outputs import write_loss_curve
+
+    curve = write_loss_curve(result["losses"], output)
+    click.echo(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
+               f"over {len(result['losses'])} epochs; curve in {curve}")
+
+
+def _load_training_features(inputs, kw):
+    import numpy as np
+
+    from .core.encoder import FEATURE_SHAPE, Encoder
+    from .core.pipeline import _batched
+
+    enc = None
+    out = []
+    for path in inputs:
+        if path.lower().endswith(".npy"):
+            if not Path(path).is_file():
+                raise InputError(f"{path}: no such file")
+            try:
+                arr = np.load(path, mmap_mode="r")
+            except Exception as e:
+                raise InputError(f"{path}: not a .npy feature file ({e})") from None
+            if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
+                raise InputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")
+            out.append(np.asarray(arr, dtype=np.float32))
+            continue
+        src = open_video(path, kw["fps"])
+        enc = enc or Encoder(kw["encoder"], kw["weights"], "auto")
+        chunks = []
+        with progress(f"encoding {src.name}", src.claimed_frames, interactive()) as advance:
+            for batch in _batched(src, 8):
+                chunks.append(enc([f.image for f in batch]).numpy().astype(np.float16))  # half the memory
+                advance(len(batch))
+        src.close()
+        out.append(np.concatenate(chunks).astype(np.float32))
+    return out
+
+
+@cli.command()
+@click.argument("pred", type=click.Path())
+@click.option("--gt", required=True, type=click.Path(), help="Annotations CSV.")
+@click.option("--tolerance", default=None, help="Extra window: frames (5f) or seconds (0.5s).")
+@click.option("--gebd", is_flag=True, help="Also report Kinetics-GEBD relative thresholds (0.05..0.5 of video length).")
+@click.option("--sweep", is_flag=True, help="Print F1 against tolerance.")
+@click.option("--sweep-plot", type=click.Path(dir_okay=False), help="Plot the sweep to FILE.png.")
+@click.option("--missing", type=click.Choice(["zero", "skip"]), default="zero", show_default=True,
+              help="Videos in only one of the files: score as nothing found (zero) or leave out (skip).")
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
+@handle_errors
+def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out):
+    """Boundary precision/recall/F1 (strict and relaxed) and segment MoF/IoU against annotations."""
+    from .scoring import run_score
+
+    run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out)
+
+
+@cli.command()
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="ease-demo", show_default=True)
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@handle_errors
+def demo(out_dir, encoder):
+    """Run segment, summarize and score on the bundled example."""
+    from .demo import run_demo
+
+    run_demo(out_dir, encoder)
+
+
+def main():
+    """Entry point: click usage errors become one line on stderr and exit 2."""
+    try:
+        cli.main(standalone_mode=False)
+    except click.exceptions.NoArgsIsHelpError as e:
+        click.echo(e.ctx.get_help() if e.ctx else str(e))
+        sys.exit(2)
+    except click.UsageError as e:
+        cmd = e.ctx.command_path if e.ctx else "ease"
+        fail(f"{e.format_message()} (see `{cmd} --help`)")
+    except click.exceptions.Abort:
+        click.echo("ease: interrupted", err=True)
+        sys.exit(130)
+    except click.ClickException as e:
+        fail(e.format_message())
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+
+
+if __name__ == "__main__":
+    main()

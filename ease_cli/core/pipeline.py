@@ -1,0 +1,208 @@
+"""The shared perception core: frames -> features -> online predictor -> L_E -> boundaries -> segments.
+
+Streaming throughout: frames are encoded as they are decoded, each segment is handed
+out as soon as it closes (at most ``detector.delay`` frames after its end), and nothing
+but a handful of pending frames is kept in memory.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Iterator
+
+import numpy as np
+import torch
+
+from .boundaries import make_detector
+from .encoder import Encoder
+from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
+from .summary import RunningKeyframe
+
+
+@dataclass
+class PerceptionConfig:
+    encoder: str = "lite0"
+    weights: str | None = None
+    precision: str = "auto"  # auto | fp32 | bf16
+    predictor: str | None = None  # checkpoint path; None: the one shipped in the package
+    adapt: bool = True  # learn online while watching
+    lr: float = 1e-3
+    lam: float = 1.0  # lambda of Eq. 1
+    tau: float = 0.1  # tau of Eq. 2
+    mode: str = "entropy"  # entropy | gate
+    window: int | None = None  # N of Eq. 4 (None: the mode's default)
+    threshold: float | None = None
+    min_gap: float = 0.3  # seconds between two boundaries
+    fps: float | None = None  # sampling rate; None processes every frame
+    batch: int = 4  # frames per encoder call
+    seed: int = 0
+
+
+@dataclass
+class FrameSignal:
+    index: int
+    time: float
+    error: float  # L_E of this frame (NaN for the first frame: nothing predicted it)
+    entropy: float  # H_t of the window ending here (Eq. 4)
+    score: float  # the detector's score
+    is_boundary: bool = False
+
+
+@dataclass
+class Segment:
+    video: str
+    segment: int
+    start_frame: int
+    end_frame: int
+    start_time: float
+    end_time: float
+    keyframe: int
+    keyframe_time: float
+    mean_error: float
+    keyframe_image: np.ndarray | None = field(default=None, repr=False)
+    partial: bool = False  # closed by an interruption, not by a boundary or the end
+
+    def row(self) -> dict:
+        return {
+            "video": self.video,
+            "segment": self.segment,
+            "start_frame": self.start_frame,
+            "end_frame": self.end_frame,
+            "start_time": round(self.start_time, 4),
+            "end_time": round(self.end_time, 4),
+            "keyframe": self.keyframe,
+            "mean_error": float(f"{self.mean_error:.6g}") if math.isfinite(self.mean_error) else None,
+        }
+
+
+class _OpenSegment:
+    def __init__(self, first: FrameSignal):
+        self.first = first
+        self.last = first
+        self.err_sum = 0.0
+        self.err_n = 0
+        self.key = RunningKeyframe()
+
+    def add(self, sig: FrameSignal, image):
+        self.last = sig
+        if math.isfinite(sig.error):
+            self.err_sum += sig.error
+            self.err_n += 1
+        self.key.offer(sig.index, sig.error, (sig.time, image))
+
+    def close(self, video: str, number: int, partial=False) -> Segment:
+        ktime, kimage = self.key.payload
+        return Segment(
+            video, number, self.first.index, self.last.index, self.first.time, self.last.time,
+            self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial,
+        )
+
+
+class Perceiver:
+    """Holds the encoder and the initial predictor; ``run`` processes one video."""
+
+    def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None):
+        self.cfg = cfg or PerceptionConfig()
+        torch.manual_seed(self.cfg.seed)
+        self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision)
+        if self.cfg.predictor:
+            self.initial_predictor = load_predictor(self.cfg.predictor)[0]
+        elif self.cfg.encoder == "tiny":
+            self.initial_predictor = EventPredictor()  # the shipped predictor was trained on Lite0 features
+        else:
+            self.initial_predictor = load_default_predictor()
+
+    def _detector(self, rate: float):
+        gap = max(1, int(round(self.cfg.min_gap * rate)))
+        return make_detector(self.cfg.mode, self.cfg.window, self.cfg.threshold, min_gap=gap)
+
+    def run(
+        self,
+        frames: Iterable,
+        video: str,
+        rate: float,
+        keep_keyframes: bool = False,
+        on_signal: Callable[[FrameSignal], None] | None = None,
+    ) -> Iterator[Segment]:
+        """Yield segments of one video as they close.
+
+        ``frames``: iterable of objects with ``index``, ``time``, ``image`` (see io.video).
+        ``rate``: processed frames per second (to turn ``min_gap`` into frames).
+        ``on_signal``: called with each frame's final signals, in order.
+        """
+        torch.manual_seed(self.cfg.seed)
+        online = OnlinePredictor(copy.deepcopy(self.initial_predictor), self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
+        detector = self._detector(rate)
+        pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
+        seg: _OpenSegment | None = None
+        number = 0
+        position = -1  # processed frames so far - 1
+
+        def finalize(sig: FrameSignal, image):
+            nonlocal seg, number
+            closed = None
+            if seg is None:
+                seg = _OpenSegment(sig)
+            elif sig.is_boundary:
+                closed = seg.close(video, number)
+                number += 1
+                seg = _OpenSegment(sig)
+            seg.add(sig, image if keep_keyframes else None)
+            if on_signal:
+                on_signal(sig)
+            return closed
+
+        def mark(boundaries):
+            for b in boundaries:
+                p = b + 1  # the detector never sees frame 0 (it has no error)
+                first_pos = position - len(pending) + 1
+                k = p - first_pos
+                if 0 <= k < len(pending):
+                    pending[k][0].is_boundary = True
+
+        try:
+            for batch in _batched(frames, self.cfg.batch):
+                feats = self.encoder([f.image for f in batch])
+                for f, feat in zip(batch, feats):
+                    position += 1
+                    res = online.observe(feat.unsqueeze(0))
+                    error = res[0] if res is not None else float("nan")
+                    bounds = detector.update(error) if res is not None else []
+                    ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
+                    sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"))
+                    pending.append((sig, f.image.copy() if keep_keyframes else None))
+                    mark(bounds)
+                    while len(pending) > detector.delay + 2:
+                        closed = finalize(*pending.popleft())
+                        if closed:
+                            yield closed
+            mark(detector.flush())
+            while pending:
+                closed = finalize(*pending.popleft())
+                if closed:
+                    yield closed
+            if seg is not None:
+                yield seg.close(video, number)
+        except KeyboardInterrupt:
+            # Keep what was computed: close the segments we know of, then stop.
+            while pending:
+                closed = finalize(*pending.popleft())
+                if closed:
+                    yield closed
+            if seg is not None:
+                yield seg.close(video, number, partial=True)
+            raise
+
+
+def _batched(it: Iterable, n: int):
+    batch = []
+    for x in it:
+        batch.append(x)
+        if len(batch) == n:
+            yield batch
+            batch = []
+    if batch:
+        yield batch

@@ -1,0 +1,134 @@
+"""LSTM-Event: a convolutional LSTM that predicts the next feature map f_hat_{t+1}.
+
+f_hat_{t+1} = f_t + delta(f_t, h_t): the network learns the change, so an untrained
+predictor already says "the next frame looks like this one", and training teaches it
+the dynamics on top of that.  Small on purpose (~0.4 M parameters): it runs and adapts
+online at every frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from .energy import free_energy_loss, frame_error, location_error
+
+
+@dataclass
+class PredictorConfig:
+    channels: int = 320
+    hidden: int = 64
+    kernel: int = 3
+
+
+class ConvLSTMCell(nn.Module):
+    def __init__(self, cin: int, hidden: int, kernel: int):
+        super().__init__()
+        self.hidden = hidden
+        self.gates = nn.Conv2d(cin + hidden, 4 * hidden, kernel, padding=kernel // 2)
+
+    def forward(self, x, state):
+        h, c = state
+        i, f, o, g = self.gates(torch.cat([x, h], dim=1)).chunk(4, dim=1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        return h, c
+
+
+class EventPredictor(nn.Module):
+    def __init__(self, cfg: PredictorConfig | None = None):
+        super().__init__()
+        self.cfg = cfg or PredictorConfig()
+        c, h = self.cfg.channels, self.cfg.hidden
+        self.inp = nn.Conv2d(c, h, 1)
+        self.cell = ConvLSTMCell(h, h, self.cfg.kernel)
+        self.out = nn.Conv2d(h, c, 1)
+        nn.init.zeros_(self.out.weight)  # start as the persistence predictor f_hat = f
+        nn.init.zeros_(self.out.bias)
+
+    def initial_state(self, batch: int, height: int, width: int, device=None):
+        z = torch.zeros(batch, self.cfg.hidden, height, width, device=device)
+        return z, z.clone()
+
+    def forward(self, f: torch.Tensor, state=None):
+        """f: (B, C, H, W) at time t -> (f_hat_{t+1}, new state)."""
+        if state is None:
+            state = self.initial_state(f.shape[0], f.shape[2], f.shape[3], f.device)
+        h, c = self.cell(torch.relu(self.inp(f)), state)
+        return f + self.out(h), (h, c)
+
+
+# ------------------------------------------------------------------ checkpoints
+
+def save_predictor(model: EventPredictor, path: str | Path, extra: dict | None = None) -> None:
+    payload = {"config": asdict(model.cfg), "state_dict": model.state_dict(), "extra": extra or {}}
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)  # atomic: a crash mid-save never leaves a half-written checkpoint
+
+
+class CheckpointError(RuntimeError):
+    pass
+
+
+def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"predictor checkpoint not found: {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+        model = EventPredictor(PredictorConfig(**payload["config"]))
+        model.load_state_dict(payload["state_dict"])
+    except Exception as e:
+        raise CheckpointError(f"cannot load predictor {path}: {e.__class__.__name__}: {e}") from e
+    return model, payload.get("extra", {})
+
+
+def default_predictor_path() -> Path:
+    return Path(__file__).resolve().parent.parent / "data" / "predictor.pt"
+
+
+def load_default_predictor() -> EventPredictor:
+    path = default_predictor_path()
+    if path.is_file():
+        return load_predictor(path)[0]
+    return EventPredictor()  # persistence start; still adapts online
+
+
+# ------------------------------------------------------------------ online learning
+
+class OnlinePredictor:
+    """Watches a stream of feature maps, predicts each next one, and learns as it goes.
+
+    One optimiser step per observed frame, truncated back-propagation of one step:
+    bounded work per frame whatever the video's length.
+    """
+
+    def __init__(self, model: EventPredictor, lr: float = 1e-3, lam: float = 1.0, tau: float = 0.1, adapt: bool = True):
+        self.model = model
+        self.lam, self.tau, self.adapt = lam, tau, adapt
+        self.opt = torch.optim.Adam(model.parameters(), lr=lr) if adapt else None
+        self.state = None
+        self.f_prev = None
+
+    def observe(self, f: torch.Tensor):
+        """f: (1, C, H, W). Returns (L_E, per-location error map) for this frame, or None for the first."""
+        result = None
+        if self.f_prev is not None:
+            with torch.set_grad_enabled(self.adapt):
+                f_hat, new_state = self.model(self.f_prev, self.state)
+                with torch.no_grad():
+                    loc = location_error(f, f_hat)
+                    result = (float(frame_error(f, f_hat)), loc[0].clone())
+                if self.adapt:
+                    loss = free_energy_loss(f, f_hat, self.lam, self.tau)
+                    self.opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    self.opt.step()
+            self.state = tuple(s.detach() for s in new_state)
+        self.f_prev = f.detach()
+        return result

@@ -1,0 +1,105 @@
+"""Offline training of the event predictor with the free-energy loss (Eq. 1).
+
+Read top to bottom: hyper-parameters in one dataclass, random windows of ``seq_len``
+frames from the feature sequences, truncated back-propagation through each window,
+a checkpoint (with optimiser state) after every epoch so that ``--resume`` continues
+where an interrupted run stopped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .energy import free_energy_loss
+from .predictor import EventPredictor, PredictorConfig, save_predictor
+
+
+@dataclass
+class TrainConfig:
+    epochs: int = 20
+    seq_len: int = 16
+    batch: int = 8
+    steps_per_epoch: int | None = None  # None: about one pass over the frames
+    lr: float = 1e-3
+    lam: float = 1.0
+    tau: float = 0.1
+    hidden: int = 64
+    seed: int = 0
+    grad_clip: float = 1.0
+
+
+def _state_path(output: Path) -> Path:
+    return output.with_suffix(output.suffix + ".state")
+
+
+def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resume=False, on_epoch=None, log=print) -> dict:
+    """sequences: list of (T, C, H, W) float arrays. Saves OUTPUT (predictor) and OUTPUT.state (resume)."""
+    output = Path(output)
+    seqs = [torch.from_numpy(np.ascontiguousarray(s, dtype=np.float32)) for s in sequences if len(s) > cfg.seq_len]
+    if not seqs:
+        raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames")
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    model = EventPredictor(PredictorConfig(channels=seqs[0].shape[1], hidden=cfg.hidden))
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    losses: list[float] = []
+    start = 0
+    state_file = _state_path(output)
+    if resume and state_file.is_file():
+        st = torch.load(state_file, map_location="cpu", weights_only=True)
+        if st["config"] != asdict(cfg) | {"epochs": st["config"]["epochs"]}:
+            log("warning: resuming with different hyper-parameters than the interrupted run")
+        model = EventPredictor(PredictorConfig(**st["predictor_config"]))
+        model.load_state_dict(st["model"])
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        opt.load_state_dict(st["optimizer"])
+        losses = list(st["losses"])
+        start = len(losses)
+        rng = np.random.default_rng([cfg.seed, start])
+        log(f"resuming after epoch {start}")
+    total_frames = sum(len(s) for s in seqs)
+    steps = cfg.steps_per_epoch or max(1, total_frames // (cfg.seq_len * cfg.batch))
+    weights = np.array([len(s) - cfg.seq_len for s in seqs], dtype=float)
+    weights /= weights.sum()
+    try:
+        for epoch in range(start, cfg.epochs):
+            model.train()
+            total = 0.0
+            for _ in range(steps):
+                batch = []
+                for k in rng.choice(len(seqs), size=cfg.batch, p=weights):
+                    t0 = rng.integers(0, len(seqs[k]) - cfg.seq_len)
+                    batch.append(seqs[k][t0:t0 + cfg.seq_len])
+                x = torch.stack(batch, dim=1)  # (L, B, C, H, W)
+                state = None
+                loss = 0.0
+                for t in range(cfg.seq_len - 1):
+                    f_hat, state = model(x[t], state)
+                    loss = loss + free_energy_loss(x[t + 1], f_hat, cfg.lam, cfg.tau)
+                loss = loss / (cfg.seq_len - 1)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+                opt.step()
+                total += float(loss)
+            losses.append(total / steps)
+            _checkpoint(model, opt, cfg, losses, output)
+            if on_epoch:
+                on_epoch(epoch + 1, losses[-1])
+    except KeyboardInterrupt:
+        log(f"interrupted; checkpoint after epoch {len(losses)} kept in {output} (continue with --resume)")
+        raise
+    return {"losses": losses, "model": model}
+
+
+def _checkpoint(model, opt, cfg, losses, output: Path):
+    save_predictor(model, output, extra={"losses": losses, "train_config": asdict(cfg)})
+    st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "config": asdict(cfg),
+          "predictor_config": asdict(model.cfg)}
+    tmp = _state_path(output).with_suffix(".tmp")
+    torch.save(st, tmp)
+    tmp.replace(_state_path(output))

@@ -1,0 +1,219 @@
+"""Reading boundary/segment annotations and predictions for `ease score`.
+
+Everything becomes a ``VideoEvents`` per (video, annotator): boundary frames and/or
+times, and labelled segments when the file has them.  Videos are matched by file name
+without folders.  Malformed input raises ``AnnotationError`` naming file, row and column.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class AnnotationError(ValueError):
+    pass
+
+
+@dataclass
+class SegmentLabel:
+    start: float
+    end: float  # inclusive
+    label: str
+
+
+@dataclass
+class VideoEvents:
+    video: str
+    annotator: str = ""
+    frames: list[float] = field(default_factory=list)  # boundary frames (or empty when only times are known)
+    times: list[float] = field(default_factory=list)  # boundary times in seconds (or empty)
+    segments: list[SegmentLabel] = field(default_factory=list)  # labelled segments (frames or seconds, see unit)
+    unit: str = "frame"  # unit of segments: "frame" | "time"
+    fps: float | None = None
+    length_frames: float | None = None
+    length_time: float | None = None
+
+
+def video_key(name: str) -> str:
+    return Path(str(name).strip()).name
+
+
+def _number(value: str, path, row: int, col: str, integer=False, nonneg=True) -> float:
+    v = (value or "").strip()
+    try:
+        x = float(v)
+    except ValueError:
+        raise AnnotationError(f"{path}: row {row}, column '{col}': {v!r} is not a number") from None
+    if not math.isfinite(x):
+        raise AnnotationError(f"{path}: row {row}, column '{col}': {v!r} is not a finite number")
+    if nonneg and x < 0:
+        raise AnnotationError(f"{path}: row {row}, column '{col}': {v} is negative")
+    if integer and x != int(x):
+        raise AnnotationError(f"{path}: row {row}, column '{col}': {v} is not a whole frame number")
+    return x
+
+
+def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    if not path.is_file():
+        raise AnnotationError(f"{path}: no such file")
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            cols = [c.strip() for c in (reader.fieldnames or [])]
+            rows = []
+            for r in reader:
+                rows.append({(k or "").strip(): v for k, v in r.items()})
+    except UnicodeDecodeError:
+        raise AnnotationError(f"{path}: not a text CSV file") from None
+    except csv.Error as e:
+        raise AnnotationError(f"{path}: malformed CSV: {e}") from None
+    if not cols:
+        raise AnnotationError(f"{path}: empty file (no header row)")
+    return cols, rows
+
+
+def _layout(cols: list[str], path) -> str:
+    c = set(cols)
+    if {"start_frame", "end_frame"} <= c:
+        return "segments_frame"
+    if {"start_time", "end_time"} <= c:
+        return "segments_time"
+    if "frame" in c:
+        return "frame"
+    if "time" in c:
+        return "time"
+    raise AnnotationError(
+        f"{path}: unknown column layout {cols}: expected video,frame | video,time | "
+        "video,start_frame,end_frame[,label] | video,start_time,end_time[,label]"
+    )
+
+
+def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str], VideoEvents]:
+    """Truth or plain prediction CSV -> {(video, annotator): VideoEvents}."""
+    path = Path(path)
+    cols, rows = _read_csv(path)
+    layout = _layout(cols, path)
+    has_video = "video" in cols
+    out: dict[tuple[str, str], VideoEvents] = {}
+    seg_rows: dict[tuple[str, str], list] = {}
+    for i, r in enumerate(rows, start=2):  # row 1 is the header
+        video = video_key(r.get("video") or "") if has_video else ""
+        if has_video and not video:
+            raise AnnotationError(f"{path}: row {i}, column 'video': empty")
+        ann = (r.get("annotator") or "").strip()
+        ev = out.setdefault((video, ann), VideoEvents(video, ann))
+        if layout == "frame":
+            ev.frames.append(_number(r["frame"], path, i, "frame", integer=True))
+        elif layout == "time":
+            ev.times.append(_number(r["time"], path, i, "time"))
+        else:
+            unit = "frame" if layout == "segments_frame" else "time"
+            a = _number(r[f"start_{unit}"], path, i, f"start_{unit}", integer=unit == "frame")
+            b = _number(r[f"end_{unit}"], path, i, f"end_{unit}", integer=unit == "frame")
+            if b < a:
+                raise AnnotationError(f"{path}: row {i}, column 'end_{unit}': end {b:g} is before start {a:g}")
+            seg_rows.setdefault((video, ann), []).append((a, b, (r.get("label") or "").strip(), i, unit))
+            ev.unit = unit
+    for key, segs in seg_rows.items():
+        ev = out[key]
+        segs.sort()
+        unit = segs[0][4]
+        for a, b, label, i, _u in segs:
+            ev.segments.append(SegmentLabel(a, b, label or f"segment{len(ev.segments)}"))
+        starts = [s[0] for s in segs[1:]]
+        if unit == "frame":
+            ev.frames = starts
+            ev.length_frames = segs[-1][1] + 1
+        else:
+            ev.times = starts
+            ev.length_time = segs[-1][1]
+    for ev in out.values():
+        ev.frames = sorted(f for f in ev.frames if f > 0)  # the first frame is never a boundary
+        ev.times = sorted(t for t in ev.times if t > 0)
+    return out
+
+
+def read_predictions(path: str | Path) -> dict[tuple[str, str], VideoEvents]:
+    """`ease segment` CSV or JSON, or a plain video,frame / video,time boundary list."""
+    path = Path(path)
+    if not path.is_file():
+        raise AnnotationError(f"{path}: no such file")
+    if path.suffix.lower() in (".json", ".jsonl", ".ndjson"):
+        return _read_prediction_json(path)
+    cols, _ = _read_csv(path)
+    if {"segment", "start_frame", "end_frame"} <= set(cols):
+        return _read_segment_csv(path)
+    return read_events_csv(path, prediction=True)
+
+
+def _read_segment_csv(path: Path) -> dict[tuple[str, str], VideoEvents]:
+    _, rows = _read_csv(path)
+    out: dict[tuple[str, str], VideoEvents] = {}
+    segs: dict[str, list] = {}
+    for i, r in enumerate(rows, start=2):
+        video = video_key(r.get("video") or "")
+        a = _number(r["start_frame"], path, i, "start_frame", integer=True)
+        b = _number(r["end_frame"], path, i, "end_frame", integer=True)
+        if b < a:
+            raise AnnotationError(f"{path}: row {i}, column 'end_frame': end {b:g} is before start {a:g}")
+        ta = _number(r["start_time"], path, i, "start_time") if r.get("start_time") not in (None, "") else None
+        tb = _number(r["end_time"], path, i, "end_time") if r.get("end_time") not in (None, "") else None
+        segs.setdefault(video, []).append((a, b, ta, tb))
+    for video, ss in segs.items():
+        ss.sort()
+        ev = VideoEvents(video)
+        ev.frames = [s[0] for s in ss[1:] if s[0] > 0]
+        if all(s[2] is not None for s in ss):
+            ev.times = [s[2] for s in ss[1:] if s[0] > 0]
+        ev.segments = [SegmentLabel(a, b, str(k)) for k, (a, b, _, _) in enumerate(ss)]
+        ev.length_frames = ss[-1][1] + 1
+        ev.fps = _fps_from(ss)
+        out[(video, "")] = ev
+    return out
+
+
+def _fps_from(ss) -> float | None:
+    """Frame rate implied by frame/time pairs of an `ease segment` table."""
+    pts = [(s[1], s[3]) for s in ss if s[3] is not None and s[3] > 0]
+    if not pts:
+        return None
+    f, t = pts[-1]
+    return f / t if t > 0 and f > 0 else None
+
+
+def _read_prediction_json(path: Path) -> dict[tuple[str, str], VideoEvents]:
+    text = path.read_text()
+    try:
+        if path.suffix.lower() in (".jsonl", ".ndjson"):
+            objs = [json.loads(line) for line in text.splitlines() if line.strip()]
+        else:
+            try:
+                data = json.loads(text)
+                objs = data if isinstance(data, list) else [data]
+            except json.JSONDecodeError:
+                objs = [json.loads(line) for line in text.splitlines() if line.strip()]  # `--json` stdout
+    except json.JSONDecodeError as e:
+        raise AnnotationError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    out = {}
+    for k, o in enumerate(objs):
+        if not isinstance(o, dict) or "video" not in o or "boundaries" not in o:
+            raise AnnotationError(f"{path}: object {k + 1} has no 'video' and 'boundaries' keys")
+        ev = VideoEvents(video_key(o["video"]))
+        for j, b in enumerate(o["boundaries"]):
+            if not isinstance(b, (int, float)) or b < 0 or b != int(b):
+                raise AnnotationError(f"{path}: object {k + 1}, boundaries[{j}]: {b!r} is not a frame number")
+        ev.frames = sorted(float(b) for b in o["boundaries"] if b > 0)
+        ev.fps = float(o["fps"]) if o.get("fps") else None
+        ev.length_frames = float(o["frames"]) if o.get("frames") else None
+        segs = o.get("segments") or []
+        if segs and all("start_time" in s for s in segs):
+            by_start = {s["start_frame"]: s["start_time"] for s in segs}
+            if all(f in by_start for f in ev.frames):
+                ev.times = [float(by_start[f]) for f in ev.frames]
+        ev.segments = [SegmentLabel(float(s["start_frame"]), float(s["end_frame"]), str(i)) for i, s in enumerate(segs)]
+        out[(ev.video, "")] = ev
+    return out

@@ -1,0 +1,297 @@
+"""Output writers, kept apart from detection: segment tables, per-frame curves, plots, summaries.
+
+Writers that stream (CSV) flush every row, so an interruption loses nothing already
+computed.
+"""
+
+from __future__ import annotations
+
+import csv
+import html
+import json
+import math
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+SEGMENT_COLUMNS = ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error"]
+CURVE_COLUMNS = ["video", "frame", "time", "error", "entropy", "score", "is_boundary"]
+
+
+class OutputError(RuntimeError):
+    """An output path cannot be written."""
+
+
+def check_writable_file(path: str | Path) -> Path:
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give a file name")
+    if not parent.is_dir():
+        raise OutputError(f"{path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise OutputError(f"{path}: not writable")
+    return path
+
+
+def prepare_folder(path: str | Path) -> Path:
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot create folder ({e.strerror})") from e
+    if not os.access(path, os.W_OK):
+        raise OutputError(f"{path}: folder is not writable")
+    return path
+
+
+def _num(x):
+    if isinstance(x, float):
+        return "" if not math.isfinite(x) else f"{x:.6g}"
+    return x
+
+
+class StreamingCSV:
+    """A CSV file written one row at a time, flushed after each row."""
+
+    def __init__(self, path: str | Path, columns: list[str]):
+        self.path = check_writable_file(path)
+        self.fh = open(self.path, "w", newline="")
+        self.columns = columns
+        self.writer = csv.DictWriter(self.fh, fieldnames=columns, extrasaction="ignore")
+        self.writer.writeheader()
+        self.fh.flush()
+
+    def write(self, row: dict):
+        self.writer.writerow({k: _num(v) if v is not None else "" for k, v in row.items()})
+        self.fh.flush()
+
+    def close(self):
+        if not self.fh.closed:
+            self.fh.close()
+
+
+class JSONResults:
+    """One JSON object per video, written out in full whenever a video is added."""
+
+    def __init__(self, path: str | Path):
+        self.path = check_writable_file(path)
+        self.videos: list[dict] = []
+        self.flush()
+
+    def add(self, obj: dict):
+        self.videos.append(obj)
+        self.flush()
+
+    def flush(self):
+        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
+        tmp.write_text(json.dumps(self.videos if len(self.videos) != 1 else self.videos[0], indent=2) + "\n")
+        tmp.replace(self.path)
+
+
+def video_record(video: str, fps: float, frames: int, segments: list[dict]) -> dict:
+    """The JSON object `ease segment --json` prints for one video."""
+    return {
+        "video": video,
+        "fps": round(fps, 6),
+        "frames": frames,
+        "boundaries": [s["start_frame"] for s in segments[1:]],
+        "segments": segments,
+    }
+
+
+def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int] | None = None) -> None:
+    """Per-frame L_E (log scale) and detector score, with detected (and true) boundaries."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    frames = np.array([s.index for s in signals])
+    err = np.array([s.error for s in signals], dtype=float)
+    score = np.array([s.score for s in signals], dtype=float)
+    bounds = [s.index for s in signals if s.is_boundary]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(11, 5), sharex=True, constrained_layout=True)
+    a1.plot(frames, err, lw=0.9, color="#1f77b4")
+    a1.set_yscale("log")
+    a1.set_ylabel("prediction error L_E")
+    a2.plot(frames, score, lw=0.9, color="#ff7f0e")
+    a2.set_ylabel("detector score")
+    a2.set_xlabel("frame")
+    for ax in (a1, a2):
+        for b in bounds:
+            ax.axvline(b, color="#d62728", lw=1.0, alpha=0.8)
+        for b in truth or []:
+            ax.axvline(b, color="#2ca02c", lw=1.0, ls="--", alpha=0.8)
+    handles = [plt.Line2D([], [], color="#d62728", label="detected boundary")]
+    if truth:
+        handles.append(plt.Line2D([], [], color="#2ca02c", ls="--", label="true boundary"))
+    a1.legend(handles=handles, loc="upper right", fontsize=8)
+    a1.set_title(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_loss_curve(losses: list[float], checkpoint: str | Path) -> Path:
+    """CHECKPOINT.loss.csv and CHECKPOINT.loss.png beside a trained predictor; returns the PNG path."""
+    checkpoint = Path(checkpoint)
+    with open(checkpoint.with_suffix(".loss.csv"), "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["epoch", "loss"])
+        for i, loss in enumerate(losses, 1):
+            w.writerow([i, f"{loss:.6g}"])
+    png = checkpoint.with_suffix(".loss.png")
+    plot_loss(losses, png)
+    return png
+
+
+def plot_loss(losses: list[float], path: str | Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+    ax.plot(np.arange(1, len(losses) + 1), losses, marker="o", ms=3)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("free-energy loss (Eq. 1)")
+    ax.set_yscale("log")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------- summaries
+
+class FaceBlur:
+    """Blurs frontal faces found by the Haar cascade that OpenCV ships."""
+
+    def __init__(self):
+        path = Path(cv2.data.haarcascades) / "haarcascade_frontalface_default.xml"
+        self.cascade = cv2.CascadeClassifier(str(path))
+        if self.cascade.empty():
+            raise OutputError(f"cannot load OpenCV's face cascade from {path}")
+
+    def __call__(self, image: np.ndarray) -> tuple[np.ndarray, int]:
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        faces = self.cascade.detectMultiScale(gray, scaleFactor=1.1, minNeighbors=5, minSize=(24, 24))
+        out = image.copy()
+        for x, y, w, h in faces:
+            # grow the box a little so hair and chin go too
+            x0, y0 = max(0, x - w // 6), max(0, y - h // 6)
+            x1, y1 = min(out.shape[1], x + w + w // 6), min(out.shape[0], y + h + h // 6)
+            roi = out[y0:y1, x0:x1]
+            k = max(3, (max(roi.shape[:2]) // 3) | 1)
+            out[y0:y1, x0:x1] = cv2.GaussianBlur(roi, (k, k), 0)
+        return out, len(faces)
+
+
+class SummaryWriter:
+    """Writes DIR/keyframes/*.jpg, DIR/summary.csv, DIR/contact_sheet.jpg and DIR/index.html."""
+
+    def __init__(self, folder: str | Path, video: str, blur_faces: bool = False):
+        self.folder = prepare_folder(folder)
+        (self.folder / "keyframes").mkdir(exist_ok=True)
+        self.video = video
+        self.blur = FaceBlur() if blur_faces else None
+        self.faces = 0
+        self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "file"])
+        self.entries: list[dict] = []
+        self.thumbs: list[np.ndarray] = []
+
+    def add(self, seg) -> None:
+        image = seg.keyframe_image
+        if self.blur is not None:
+            image, n = self.blur(image)
+            self.faces += n
+        name = f"keyframes/segment_{seg.segment:04d}_frame_{seg.keyframe:06d}.jpg"
+        if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
+            raise OutputError(f"cannot write {self.folder / name}")
+        row = {"segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
+               "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": seg.keyframe, "file": name}
+        self.csv.write(row)
+        self.entries.append(row)
+        h, w = image.shape[:2]
+        tw = 240
+        self.thumbs.append(cv2.resize(image, (tw, max(1, int(h * tw / w))), interpolation=cv2.INTER_AREA))
+        self._write_index()  # keep the browsable page current, so an interruption leaves a usable one
+
+    def _write_index(self) -> None:
+        cards = "\n".join(
+            f'<figure><a href="{html.escape(e["file"])}"><img src="{html.escape(e["file"])}" loading="lazy"></a>'
+            f'<figcaption>segment {e["segment"]}: frames {e["start_frame"]}&ndash;{e["end_frame"]} '
+            f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}</figcaption></figure>'
+            for e in self.entries
+        )
+        page = f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>ease summary: {html.escape(self.video)}</title>
+<style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}
+main{{display:grid;grid-template-columns:repeat(auto-fill,minmax(260px,1fr));gap:14px}}
+figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
+img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
+<body><h1>{html.escape(self.video)}</h1><p>{len(self.entries)} events, one keyframe each (the frame the predictor found easiest to predict).</p>
+<main>
+{cards}
+</main></body></html>
+"""
+        (self.folder / "index.html").write_text(page)
+
+    def close(self) -> None:
+        self.csv.close()
+        if self.thumbs:
+            cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
+
+
+def contact_sheet(thumbs: list[np.ndarray], columns: int = 5, pad: int = 4) -> np.ndarray:
+    h = max(t.shape[0] for t in thumbs)
+    w = max(t.shape[1] for t in thumbs)
+    rows = math.ceil(len(thumbs) / columns)
+    cols = min(columns, len(thumbs))
+    sheet = np.full((rows * (h + pad) + pad, cols * (w + pad) + pad, 3), 255, np.uint8)
+    for i, t in enumerate(thumbs):
+        r, c = divmod(i, columns)
+        y, x = pad + r * (h + pad), pad + c * (w + pad)
+        sheet[y:y + t.shape[0], x:x + t.shape[1]] = t
+        cv2.putText(sheet, str(i), (x + 4, y + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 2, cv2.LINE_AA)
+    return sheet
+
+
+class FeatureFile:
+    """Streams (T, C, H, W) float32 features into a .npy whose header is fixed up on close.
+
+    A header of fixed size is reserved up front and rewritten with the final frame count,
+    so an interrupted run still leaves a valid .npy of the frames done so far.
+    """
+
+    HEADER = 128
+
+    def __init__(self, path: str | Path, shape: tuple[int, ...]):
+        self.path = check_writable_file(path)
+        self.shape = tuple(shape)
+        self.count = 0
+        self.fh = open(self.path, "wb")
+        self._header()
+
+    def _header(self):
+        d = {"descr": "<f4", "fortran_order": False, "shape": (self.count, *self.shape)}
+        body = repr(d).encode("latin1")
+        pre = b"\x93NUMPY\x01\x00"
+        space = self.HEADER - len(pre) - 2 - len(body) - 1
+        hdr = pre + (self.HEADER - len(pre) - 2).to_bytes(2, "little") + body + b" " * space + b"\n"
+        self.fh.seek(0)
+        self.fh.write(hdr)
+        self.fh.seek(0, 2)
+
+    def write(self, feats: np.ndarray):
+        feats = np.ascontiguousarray(feats, dtype="<f4")
+        assert feats.shape[1:] == self.shape
+        self.fh.write(feats.tobytes())
+        self.count += feats.shape[0]
+
+    def close(self):
+        if not self.fh.closed:
+            self._header()
+            self.fh.close()

@@ -1,0 +1,139 @@
+"""Frame sources: stream frames from a video file or a camera, one at a time.
+
+Frame indices are 0-based in decode order and always refer to the original video,
+whatever the sampling; times come from the stream's own timestamps, so variable frame
+rate works.  Container metadata is only a hint: we decode until the stream ends,
+whatever frame count it claims, and skip over frames that fail to decode.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+# A few bad frames in a row are tolerated; this many in a row means the stream has ended.
+MAX_CONSECUTIVE_FAILURES = 30
+
+
+class VideoError(RuntimeError):
+    """The input cannot be opened or holds no decodable frame."""
+
+
+@dataclass
+class Frame:
+    index: int  # 0-based position in decode order of the original video
+    time: float  # seconds, from the stream timestamps
+    image: np.ndarray  # BGR uint8 (H, W, 3)
+
+
+def _warn(msg: str) -> None:
+    print(f"warning: {msg}", file=sys.stderr)
+
+
+class VideoSource:
+    """Iterate ``Frame`` objects from a file path or a camera index.
+
+    ``fps``: keep about this many frames per second of stream time (None keeps all).
+    Only kept frames are converted to images; skipped frames are just demuxed/decoded.
+    """
+
+    def __init__(self, path: str | int, fps: float | None = None):
+        self.path = path
+        self.is_camera = isinstance(path, int) or (isinstance(path, str) and path.isdigit())
+        if fps is not None and fps <= 0:
+            raise VideoError("--fps must be positive")
+        self.sample_fps = fps
+        if not self.is_camera:
+            p = Path(path)
+            if not p.exists():
+                raise VideoError(f"{path}: no such file")
+            if p.is_dir():
+                raise VideoError(f"{path}: is a folder, not a video")
+            if p.stat().st_size == 0:
+                raise VideoError(f"{path}: file is empty")
+            if not os.access(p, os.R_OK):
+                raise VideoError(f"{path}: not readable")
+        self.cap = cv2.VideoCapture(int(path) if self.is_camera else str(path))
+        if not self.cap.isOpened():
+            raise VideoError(f"{path}: cannot open as a video (not a video file, or an unsupported codec)")
+        fps_meta = self.cap.get(cv2.CAP_PROP_FPS)
+        self.fps = float(fps_meta) if fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000 else 25.0
+        n = self.cap.get(cv2.CAP_PROP_FRAME_COUNT)
+        self.claimed_frames = int(n) if n and n > 0 else None
+        self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        self.frames_decoded = 0
+        self.frames_failed = 0
+
+    @property
+    def name(self) -> str:
+        return f"camera{self.path}" if self.is_camera else Path(str(self.path)).name
+
+    def __iter__(self) -> Iterator[Frame]:
+        cap = self.cap
+        index = -1
+        failures = 0
+        last_time = -1.0
+        next_sample = 0.0
+        warned = False
+        try:
+            while True:
+                ok = cap.grab()
+                if not ok:
+                    failures += 1
+                    self.frames_failed += 1
+                    # Past the claimed length (or without one) a failed grab is the end.
+                    if self.claimed_frames is None or index + 1 >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
+                        break
+                    continue
+                if failures and not warned:  # frames failed, yet the stream goes on: say so once
+                    _warn(f"{self.name}: some frames failed to decode; skipping them")
+                    warned = True
+                failures = 0
+                index += 1
+                t = self._timestamp(index, last_time)
+                last_time = t
+                if self.sample_fps is not None and t + 1e-6 < next_sample:
+                    continue
+                ok, image = cap.retrieve()
+                if not ok or image is None:
+                    if not warned:
+                        _warn(f"{self.name}: some frames failed to decode; skipping them")
+                        warned = True
+                    self.frames_failed += 1
+                    continue
+                if self.sample_fps is not None:
+                    next_sample = max(next_sample + 1.0 / self.sample_fps, t - 0.5 / self.sample_fps)
+                self.frames_decoded += 1
+                yield Frame(index, t, image)
+        finally:
+            self.total_frames = index + 1
+        self.frames_failed -= failures  # trailing failures were just the end of the stream
+        if self.claimed_frames and not self.is_camera and abs(self.total_frames - self.claimed_frames) > max(2, 0.02 * self.claimed_frames):
+            _warn(f"{self.name}: container claims {self.claimed_frames} frames, {self.total_frames} decoded")
+        if self.total_frames <= 0:
+            raise VideoError(f"{self.path}: no decodable frames")
+
+    def _timestamp(self, index: int, last: float) -> float:
+        ms = self.cap.get(cv2.CAP_PROP_POS_MSEC)
+        t = ms / 1000.0 if ms is not None and np.isfinite(ms) else -1.0
+        if index > 0 and t <= last:  # missing or non-monotonic timestamps: fall back to the nominal rate
+            t = last + 1.0 / self.fps
+        if index == 0 and t < 0:
+            t = 0.0
+        return t
+
+    def close(self):
+        self.cap.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

@@ -1,0 +1,142 @@
+"""`ease score`: read predictions and truth, evaluate, and present the report."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+
+from .io.annotations import read_events_csv, read_predictions
+from .metrics import GEBD, RELAXED, STRICT, ScoreError, WindowSet, evaluate, parse_tolerance, sweep
+
+
+def _warn(msg):
+    print(f"warning: {msg}", file=sys.stderr)
+
+
+def load(pred_path, gt_path):
+    preds_raw = read_predictions(pred_path)
+    truth_raw = read_events_csv(gt_path)
+    preds = {v: ev for (v, _a), ev in preds_raw.items()}
+    truths: dict = {}
+    for (v, a), ev in truth_raw.items():
+        truths.setdefault(v, {})[a] = ev
+    # A truth file without a video column names no video: it belongs to the only predicted one.
+    if set(truths) == {""}:
+        if len(preds) != 1:
+            raise ScoreError(f"{gt_path}: has no 'video' column but predictions cover {len(preds)} videos")
+        only = next(iter(preds))
+        truths = {only: truths[""]}
+        for ev in truths[only].values():
+            ev.video = only
+    if set(preds) == {""} and len(truths) == 1:
+        only = next(iter(truths))
+        preds = {only: preds[""]}
+    return preds, truths
+
+
+def windows_for(tolerance, gebd):
+    ws = [WindowSet("strict", STRICT, "time"), WindowSet("relaxed", RELAXED, "time")]
+    if tolerance:
+        try:
+            value, unit = parse_tolerance(tolerance)
+        except ValueError as e:
+            raise ScoreError(str(e)) from None
+        ws.append(WindowSet("tolerance", [value], unit))
+    if gebd:
+        ws.append(WindowSet("gebd", GEBD, "relative"))
+    return ws
+
+
+def _fmt(x):
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3f}"
+
+
+def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out):
+    preds, truths = load(pred, gt)
+    windows = windows_for(tolerance, gebd)
+    report = evaluate(preds, truths, windows, missing=missing, fps=fps, warn=_warn)
+    sweep_rows = None
+    if do_sweep or sweep_plot:
+        tols = sorted(set(STRICT + RELAXED))
+        sweep_rows = sweep(preds, truths, tols, "time", fps=fps, missing=missing)
+        report["sweep"] = sweep_rows
+        if sweep_plot:
+            plot_sweep(sweep_rows, sweep_plot)
+    if csv_out:
+        rows = report["videos"]
+        cols = sorted({k for r in rows for k in r}, key=lambda k: (k != "video", k))
+        with open(csv_out, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            for r in rows:
+                w.writerow(r)
+    if as_json:
+        print(json.dumps(_clean(report), indent=2))
+        return report
+    print_report(report, windows, sweep_rows if do_sweep else None)
+    return report
+
+
+def _clean(x):
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_clean(v) for v in x]
+    return x
+
+
+def print_report(report, windows, sweep_rows):
+    from rich.console import Console
+    from rich.table import Table
+
+    c = Console()
+    t = Table(title="boundary detection")
+    for col in ("window", "tolerances", "aggregate", "precision", "recall", "F1"):
+        t.add_column(col, justify="right" if col not in ("window", "aggregate") else "left")
+    for w in windows:
+        b = report[w.name]
+        rng = f"{min(w.tolerances):.3g}-{max(w.tolerances):.3g} {b['unit']}" if len(w.tolerances) > 1 else f"{w.tolerances[0]:g} {b['unit']}"
+        for agg in ("micro", "macro"):
+            m = b[agg]
+            t.add_row(w.name if agg == "micro" else "", rng if agg == "micro" else "", agg, _fmt(m["precision"]), _fmt(m["recall"]), _fmt(m["f1"]))
+    c.print(t)
+    if "segments" in report:
+        s = report["segments"]
+        c.print(f"segments: MoF {_fmt(s['mof'])}, IoU {_fmt(s['iou'])} over {s['videos']} videos")
+    if len(report["videos"]) > 1:
+        v = Table(title="per video")
+        v.add_column("video")
+        for col in ("true", "predicted", "strict F1", "relaxed F1"):
+            v.add_column(col, justify="right")
+        for r in report["videos"]:
+            v.add_row(r["video"], str(r.get("true", "")), str(r["predicted"]), _fmt(r.get("strict_f1")), _fmt(r.get("relaxed_f1")))
+        c.print(v)
+    if sweep_rows:
+        s = Table(title="F1 against tolerance (micro)")
+        for col in ("tolerance (s)", "precision", "recall", "F1"):
+            s.add_column(col, justify="right")
+        for r in sweep_rows:
+            s.add_row(f"{r['tolerance']:.3f}", _fmt(r["precision"]), _fmt(r["recall"]), _fmt(r["f1"]))
+        c.print(s)
+
+
+def plot_sweep(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+    x = [r["tolerance"] for r in rows]
+    for k in ("precision", "recall", "f1"):
+        ax.plot(x, [r[k] for r in rows], label=k)
+    ax.axvspan(min(STRICT), max(STRICT), color="#eee", zorder=0, label="strict windows")
+    ax.set_xlabel("tolerance (s)")
+    ax.set_ylim(0, 1.02)
+    ax.legend()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

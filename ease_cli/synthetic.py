@@ -1,0 +1,100 @@
+"""Small synthetic videos with known event boundaries, for tests and the bundled demo.
+
+Each scene is a smooth random texture with a few shapes moving on it, seen by a
+slowly panning camera.  Scenes are joined by hard cuts; optionally the picture freezes
+for a while and then resumes.  The truth lists the first frame of every new event.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class Truth:
+    boundaries: list[int]  # first frame of each event after the first
+    kinds: list[str]  # "cut" | "freeze" | "resume"
+    frames: int
+    fps: float
+
+
+def _texture(rng, h, w):
+    small = rng.integers(0, 255, size=(max(2, h // 24), max(2, w // 24), 3), dtype=np.uint8)
+    tex = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+    return cv2.GaussianBlur(tex, (0, 0), 3)
+
+
+def _scene_frames(rng, n, h, w):
+    bg = _texture(rng, h * 2, w * 2)
+    shapes = []
+    for _ in range(rng.integers(2, 5)):
+        shapes.append(dict(
+            pos=rng.uniform([0.2 * w, 0.2 * h], [0.8 * w, 0.8 * h]),
+            vel=rng.uniform(-3, 3, size=2) * (w / 320),
+            r=int(rng.uniform(0.06, 0.14) * min(h, w)),
+            color=tuple(int(c) for c in rng.integers(0, 255, 3)),
+            square=bool(rng.integers(0, 2)),
+        ))
+    pan = rng.uniform(-1.5, 1.5, size=2) * (w / 320)
+    ox, oy = rng.uniform(0, w / 2), rng.uniform(0, h / 2)
+    for t in range(n):
+        x0 = int(np.clip(ox + pan[0] * t, 0, w - 1))
+        y0 = int(np.clip(oy + pan[1] * t, 0, h - 1))
+        img = bg[y0:y0 + h, x0:x0 + w].copy()
+        for s in shapes:
+            s["pos"] = s["pos"] + s["vel"]
+            for k, lim in ((0, w), (1, h)):
+                if not 0 < s["pos"][k] < lim:
+                    s["vel"][k] *= -1
+            cx, cy = int(s["pos"][0]), int(s["pos"][1])
+            if s["square"]:
+                cv2.rectangle(img, (cx - s["r"], cy - s["r"]), (cx + s["r"], cy + s["r"]), s["color"], -1)
+            else:
+                cv2.circle(img, (cx, cy), s["r"], s["color"], -1)
+        yield img
+
+
+def make_video(path: str | Path, scenes=(40, 40, 40), freeze: tuple[int, int] | None = None, size=(320, 240),
+               fps: float = 25.0, seed: int = 0) -> Truth:
+    """Write an mp4 (mp4v) and return its truth.
+
+    ``scenes``: frame counts of consecutive shots joined by cuts.
+    ``freeze``: (start, length): from frame ``start`` the previous frame is repeated ``length`` times.
+    """
+    rng = np.random.default_rng(seed)
+    w, h = size
+    frames = []
+    boundaries, kinds = [], []
+    for i, n in enumerate(scenes):
+        if i:
+            boundaries.append(len(frames))
+            kinds.append("cut")
+        frames.extend(_scene_frames(rng, n, h, w))
+    if freeze:
+        start, length = freeze
+        held = frames[start - 1]
+        frames = frames[:start] + [held] * length + frames[start:]
+        boundaries = [b if b < start else b + length for b in boundaries]
+        boundaries += [start, start + length]
+        kinds += ["freeze", "resume"]
+        order = np.argsort(boundaries)
+        boundaries = [boundaries[i] for i in order]
+        kinds = [kinds[i] for i in order]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not writer.isOpened():
+        raise RuntimeError(f"cannot write {path}")
+    for f in frames:
+        writer.write(f)
+    writer.release()
+    return Truth([int(b) for b in boundaries], kinds, len(frames), fps)
+
+
+def write_truth_csv(truth: Truth, path: str | Path, video: str) -> None:
+    with open(path, "w") as fh:
+        fh.write("video,frame,kind\n")
+        for b, k in zip(truth.boundaries, truth.kinds):
+            fh.write(f"{video},{b},{k}\n")
