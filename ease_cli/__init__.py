@@ -1,3 +1,10 @@
 """ease: self-supervised event perception in video (EASE)."""
 
+import os
+
+# FFmpeg's own decoder chatter ("moov atom not found", "non-intra slice") would reach
+# the user's terminal raw; ease reports decode problems itself, once, in plain words.
+# Set before OpenCV is first imported; a user's own setting wins.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 __version__ = "0.1.0"

@@ -57,7 +57,7 @@ def interactive() -> bool:
 def progress(description: str, total: int | None, enabled: bool):
     """A rich progress bar on a terminal; nothing when output is piped."""
     if not enabled:
-        yield lambda n=1: None
+        yield lambda n=1, **fields: None
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 

@@ -195,7 +195,14 @@ def evaluate(preds: dict, truths: dict, windows: list[WindowSet], missing: str =
                     unit = "frame"
                 else:
                     tols, unit = w.tolerances, w.unit
-                p, t = positions(pred, unit, vfps), positions(truth, unit, vfps)
+                try:
+                    p, t = positions(pred, unit, vfps), positions(truth, unit, vfps)
+                except ScoreError:
+                    # Frames only and no frame rate anywhere: the paper's windows were
+                    # frame counts at 30 fps, so that is the honest fallback.
+                    warn(f"{v}: no frame rate known; using the paper's 30 fps windows (pass --fps to set it)")
+                    vfps = 30.0
+                    p, t = positions(pred, unit, vfps), positions(truth, unit, vfps)
                 counts = [boundary_counts(p, t, tol) for tol in tols]
                 f1 = _mean(c.f1 for c in counts)
                 ann_f1s.append(f1)

@@ -39,7 +39,7 @@ def _state_path(output: Path) -> Path:
 def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resume=False, on_epoch=None, log=print) -> dict:
     """sequences: list of (T, C, H, W) float arrays. Saves OUTPUT (predictor) and OUTPUT.state (resume)."""
     output = Path(output)
-    seqs = [torch.from_numpy(np.ascontiguousarray(s, dtype=np.float32)) for s in sequences if len(s) > cfg.seq_len]
+    seqs = [torch.from_numpy(np.array(s, dtype=np.float32)) for s in sequences if len(s) > cfg.seq_len]
     if not seqs:
         raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames")
     torch.manual_seed(cfg.seed)
@@ -85,7 +85,7 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
                 opt.step()
-                total += float(loss)
+                total += float(loss.detach())
             losses.append(total / steps)
             _checkpoint(model, opt, cfg, losses, output)
             if on_epoch:

@@ -1,0 +1,21 @@
+import pytest
+
+from ease_cli.synthetic import make_video, write_truth_csv
+
+
+@pytest.fixture(scope="session")
+def clip(tmp_path_factory):
+    """A 3-shot clip with a freeze: (path, truth)."""
+    d = tmp_path_factory.mktemp("clip")
+    path = d / "clip.mp4"
+    truth = make_video(path, scenes=(30, 30, 30), freeze=(45, 15), size=(160, 120), seed=3)
+    write_truth_csv(truth, d / "clip.gt.csv", "clip.mp4")
+    return path, truth
+
+
+@pytest.fixture(scope="session")
+def long_clip(tmp_path_factory):
+    d = tmp_path_factory.mktemp("long")
+    path = d / "long.mp4"
+    truth = make_video(path, scenes=(60,) * 10, size=(160, 120), seed=5)
+    return path, truth

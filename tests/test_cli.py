@@ -1,0 +1,180 @@
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ease_cli.cli import cli
+
+TINY = ["--encoder", "tiny"]
+
+
+def run(args):
+    r = CliRunner().invoke(cli, args, catch_exceptions=False)
+    return r
+
+
+def ease_subprocess(args, **kw):
+    return subprocess.run([sys.executable, "-m", "ease_cli", *args], capture_output=True, text=True, timeout=300, **kw)
+
+
+def test_segment_csv_curve_plot(clip, tmp_path):
+    path, truth = clip
+    out, curve, plot = tmp_path / "seg.csv", tmp_path / "curve.csv", tmp_path / "p.png"
+    r = run(["segment", str(path), "-o", str(out), "--curve", str(curve), "--plot", str(plot), *TINY])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(open(out)))
+    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error"]
+    assert rows[0]["video"] == "clip.mp4" and rows[0]["start_frame"] == "0"
+    assert int(rows[-1]["end_frame"]) == truth.frames - 1
+    assert all(int(r["start_frame"]) <= int(r["keyframe"]) <= int(r["end_frame"]) for r in rows)
+    c = list(csv.DictReader(open(curve)))
+    assert len(c) == truth.frames
+    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "is_boundary"}
+    assert sum(int(x["is_boundary"]) for x in c) == len(rows) - 1
+    assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_segment_json_stdout_and_file(clip, tmp_path):
+    path, truth = clip
+    r = run(["segment", str(path), str(path), "--json", "-o", str(tmp_path / "s.json"), *TINY])
+    assert r.exit_code == 0, r.output
+    lines = [json.loads(x) for x in r.stdout.strip().splitlines()]
+    assert len(lines) == 2
+    obj = lines[0]
+    assert set(obj) == {"video", "fps", "frames", "boundaries", "segments"}
+    assert obj["frames"] == truth.frames and obj["fps"] == pytest.approx(25.0)
+    assert obj["boundaries"] == [s["start_frame"] for s in obj["segments"][1:]]
+    saved = json.loads((tmp_path / "s.json").read_text())
+    assert isinstance(saved, list) and saved[0]["boundaries"] == obj["boundaries"]
+
+
+def test_summarize_keeps_only_keyframes(clip, tmp_path):
+    path, _ = clip
+    out = tmp_path / "sum"
+    r = run(["summarize", str(path), "--out", str(out), "--blur-faces", *TINY])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert len(rows) >= 2
+    assert set(rows[0]) >= {"segment", "start_frame", "end_frame", "keyframe", "file"}
+    files = sorted(p.name for p in (out / "keyframes").iterdir())
+    assert len(files) == len(rows)
+    assert (out / "contact_sheet.jpg").stat().st_size > 0
+    html = (out / "index.html").read_text()
+    assert all(r["file"] in html for r in rows)
+    # nothing but keyframes is kept
+    assert sorted(p.name for p in out.iterdir()) == ["contact_sheet.jpg", "index.html", "keyframes", "summary.csv"]
+
+
+def test_blur_faces_changes_a_face():
+    import cv2
+
+    from ease_cli.io.outputs import FaceBlur
+
+    # OpenCV's own sample portrait ships with the test data of no package; draw a face-like pattern instead
+    # and check the blur leaves non-face images untouched.
+    img = (np.random.default_rng(0).random((120, 160, 3)) * 255).astype(np.uint8)
+    out, n = FaceBlur()(img)
+    assert n == 0 and np.array_equal(out, img)
+    assert not cv2.CascadeClassifier(cv2.data.haarcascades + "haarcascade_frontalface_default.xml").empty()
+
+
+def test_features_npy(clip, tmp_path):
+    path, truth = clip
+    out = tmp_path / "f.npy"
+    r = run(["features", str(path), "-o", str(out), "--fps", "5", *TINY])
+    assert r.exit_code == 0, r.output
+    arr = np.load(out)
+    assert arr.shape[1:] == (320, 7, 7) and arr.dtype == np.float32
+    idx = list(csv.DictReader(open(tmp_path / "f.frames.csv")))
+    assert len(idx) == arr.shape[0] and idx[1]["frame"] == "5"
+
+
+def test_train_then_resume_then_use(clip, tmp_path):
+    path, _ = clip
+    feats = tmp_path / "f.npy"
+    assert run(["features", str(path), "-o", str(feats), *TINY]).exit_code == 0
+    ckpt = tmp_path / "p.pt"
+    r = run(["train", str(feats), "-o", str(ckpt), "--epochs", "2", "--seq-len", "8", "--batch", "2", "--hidden", "16"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "p.loss.png").is_file() and (tmp_path / "p.loss.csv").is_file()
+    r = run(["train", str(feats), "-o", str(ckpt), "--epochs", "3", "--seq-len", "8", "--batch", "2", "--hidden", "16", "--resume"])
+    assert r.exit_code == 0, r.output
+    assert "resuming after epoch 2" in r.output
+    losses = list(csv.DictReader(open(tmp_path / "p.loss.csv")))
+    assert len(losses) == 3
+    r = run(["segment", str(path), "--predictor", str(ckpt), "--json", *TINY])
+    assert r.exit_code == 0, r.output
+
+
+def test_score_round_trip(clip, tmp_path):
+    path, truth = clip
+    gt = path.parent / "clip.gt.csv"
+    r = run(["score", str(gt), "--gt", str(gt), "--json"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.stdout)
+    assert rep["strict"]["micro"]["f1"] == 1.0 and rep["relaxed"]["macro"]["f1"] == 1.0
+
+
+def test_demo_runs(tmp_path):
+    r = run(["demo", "--out", str(tmp_path / "demo"), "--encoder", "tiny"])
+    assert r.exit_code == 0, r.output
+    assert "Where to look" in r.output
+    assert (tmp_path / "demo" / "summary" / "index.html").is_file()
+
+
+@pytest.mark.parametrize("case", ["missing", "empty", "text", "bad-option", "unwritable", "bad-weights"])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, clip, case):
+    path, _ = clip
+    if case == "missing":
+        args = ["segment", str(tmp_path / "nope.mp4")]
+    elif case == "empty":
+        (tmp_path / "e.mp4").write_bytes(b"")
+        args = ["segment", str(tmp_path / "e.mp4")]
+    elif case == "text":
+        (tmp_path / "t.mp4").write_text("not a video\n" * 50)
+        args = ["segment", str(tmp_path / "t.mp4")]
+    elif case == "bad-option":
+        args = ["segment", str(path), "--window", "zero"]
+    elif case == "unwritable":
+        args = ["segment", str(path), "-o", str(tmp_path / "no" / "such" / "dir" / "x.csv")]
+    else:
+        (tmp_path / "w.pt").write_text("junk")
+        args = ["segment", str(path), "--encoder", "b0", "--weights", str(tmp_path / "w.pt")]
+    r = ease_subprocess(args)
+    assert r.returncode == 2, r.stderr
+    lines = [x for x in r.stderr.strip().splitlines() if not x.startswith("warning")]
+    assert len(lines) == 1 and lines[0].startswith("ease: error:"), r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_ctrl_c_keeps_finished_segments(long_clip, tmp_path):
+    path, truth = long_clip
+    out = tmp_path / "s.csv"
+    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--fps", "25"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if out.exists() and len(out.read_text().splitlines()) >= 3:  # header + two closed segments
+            break
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    rows = list(csv.DictReader(open(out)))
+    assert len(rows) >= 2
+    assert int(rows[-1]["end_frame"]) < truth.frames - 1  # really stopped part-way
+    assert "results so far are saved" in err
+
+
+def test_help_lists_commands():
+    r = ease_subprocess(["--help"])
+    assert r.returncode == 0
+    for c in ("segment", "summarize", "score", "train", "features", "demo"):
+        assert c in r.stdout

@@ -1,0 +1,54 @@
+import cv2
+import numpy as np
+import pytest
+
+from ease_cli.io.video import VideoError, VideoSource
+
+
+def test_streams_all_frames_with_indices_and_times(clip):
+    path, truth = clip
+    src = VideoSource(str(path))
+    frames = list(src)
+    assert [f.index for f in frames] == list(range(truth.frames))
+    times = [f.time for f in frames]
+    assert times[0] == 0.0 and all(b > a for a, b in zip(times, times[1:]))
+    assert abs(times[-1] - (truth.frames - 1) / truth.fps) < 0.05
+    assert frames[0].image.shape == (120, 160, 3)
+
+
+def test_fps_sampling_keeps_original_indices(clip):
+    path, truth = clip
+    frames = list(VideoSource(str(path), fps=5))  # 25 fps source: every 5th frame
+    idx = [f.index for f in frames]
+    assert idx[:4] == [0, 5, 10, 15]
+    assert abs(len(idx) - truth.frames / 5) <= 1
+
+
+def test_lying_metadata_decodes_what_is_there(tmp_path, capsys):
+    # An AVI with a truncated tail: the header still claims every frame.
+    path = tmp_path / "cut.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48))
+    for i in range(40):
+        w.write(np.full((48, 64, 3), i * 6, np.uint8))
+    w.release()
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    src = VideoSource(str(path))
+    n = len(list(src))
+    assert 5 < n < 40
+    assert src.total_frames == n
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty", "text", "folder"])
+def test_bad_inputs_raise_clear_errors(tmp_path, kind):
+    p = tmp_path / "x.mp4"
+    if kind == "empty":
+        p.write_bytes(b"")
+    elif kind == "text":
+        p.write_text("hello, I am not a video\n" * 100)
+    elif kind == "folder":
+        p.mkdir()
+    with pytest.raises(VideoError) as e:
+        src = VideoSource(str(p))
+        list(src)
+    assert str(p) in str(e.value)
