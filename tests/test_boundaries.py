@@ -77,7 +77,7 @@ def test_reported_within_declared_delay_and_in_order(errors, mode, window):
     seen = []
     for t, e in enumerate(errors):
         for b in det.update(e):
-            assert 0 < b <= t and t - b <= det.delay
+            assert 0 <= b <= t and t - b <= det.delay
             seen.append(b)
     seen += det.flush()
     assert seen == sorted(seen) and len(set(seen)) == len(seen)

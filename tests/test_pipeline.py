@@ -43,8 +43,39 @@ def test_seeded_runs_are_reproducible(clip):
 
 def test_gate_mode_and_sampling(clip):
     path, truth = clip
-    segs, _ = _run(path, mode="gate")
+    segs, _ = _run(path, mode="gate", window=8, threshold=4.0)  # a short clip: a short window
     assert boundary_counts([s.start_frame for s in segs[1:]], truth.boundaries, 2).recall >= 0.75
     segs, sigs = _run(path, fps=12.5)
     assert all(s.index % 2 == 0 for s in sigs)  # indices stay those of the original video
     assert boundary_counts([s.start_frame for s in segs[1:]], truth.boundaries, 3).recall >= 0.75
+
+
+def test_replay_matches_the_streaming_pipeline(clip):
+    from ease_cli.core.boundaries import TransientFilter, make_detector, replay
+
+    path, _ = clip
+    p = Perceiver(PerceptionConfig(encoder="tiny"))
+    src = VideoSource(str(path))
+    pairs = list(p.encode(src))
+    sigs = []
+    segs = list(p.run_encoded(pairs, "clip.mp4", src.fps, on_signal=sigs.append))
+    pooled = np.stack([f.mean(dim=(1, 2)).numpy() for _, f in pairs])
+    det = p._detector(src.fps)
+    pos = replay([s.error for s in sigs], pooled, det, TransientFilter(p.cfg.transient))
+    assert [sigs[q].index for q in pos] == [s.start_frame for s in segs[1:]]
+
+
+def test_transient_filter_drops_a_flash_keeps_a_cut():
+    from ease_cli.core.boundaries import TransientFilter
+
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=32), rng.normal(size=32)
+    seq = [a + 0.01 * rng.normal(size=32) for _ in range(20)]
+    seq[10] = b  # one-frame flash
+    seq += [b + 0.01 * rng.normal(size=32) for _ in range(20)]  # a cut at 20
+    f = TransientFilter(lookahead=3)
+    kept = []
+    for t, v in enumerate(seq):
+        kept += f.update(v, [t] if t in (10, 20) else [])
+    kept += f.flush()
+    assert kept == [20] and f.dropped == [10]

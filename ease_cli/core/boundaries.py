@@ -48,22 +48,39 @@ def entropy_score(errors) -> float:
     return max(0.0, 1.0 - window_entropy(errors) / math.log(n))
 
 
-def change_position(errors, start: int, share: float = 0.8) -> int:
-    """Index (>= start) of the first frame of the new event inside a window of errors.
+def change_position(values, start: int, floor: float = 0.0, rise_share: float = 0.8, drop_share: float = 0.3,
+                    skip=()) -> int:
+    """Index (>= start) of the first frame of the new event inside a window.
 
-    Each frame from ``start`` on is scored by how far its log error lies from the median
-    of the frames before it; the boundary is the first frame scoring at least ``share``
-    of the best.  A cut (one huge error), a freeze (errors collapse, often in steps as
-    the predictor catches up) and a resume (errors return) all land on their first frame.
+    ``values`` is a per-frame change signal (L_E, or how far the features moved).  In
+    log units, each frame is compared with the median of the frames before it:
+
+    * a rise counts at once: a cut is one huge value, a resume the first of many;
+    * a drop counts only if the next frame stays down: an isolated low value (a
+      duplicated frame) is not an event, a freeze is.  Compressed video settles into a
+      freeze over a few frames, so a drop is placed at its first frame that has fallen
+      ``drop_share`` of the way, a rise at the first that reaches ``rise_share`` of its peak.
+
+    ``floor`` is added first, so that values near zero count as "nothing moves";
+    indices in ``skip`` (known glitches) are never chosen and never serve as reference.
     """
-    x = np.log(np.asarray(errors, dtype=np.float64) + EPS)
-    z = np.zeros(len(x))
-    for k in range(max(start, 1), len(x)):
-        z[k] = abs(x[k] - np.median(x[:k]))
-    best = z.max()
-    if best <= 0:
-        return len(x) - 1
-    return int(np.argmax(z >= share * best))
+    x = np.log(np.asarray(values, dtype=np.float64) + floor + EPS)
+    n = len(x)
+    ok = np.array([k not in skip for k in range(n)])
+    rise, drop = np.zeros(n), np.zeros(n)
+    for k in range(start, n):
+        if not ok[k]:
+            continue
+        before = x[:k][ok[:k]]
+        ref = np.median(before) if len(before) else (np.median(x[k + 1:][ok[k + 1:]]) if ok[k + 1:].any() else x[k])
+        rise[k] = max(0.0, x[k] - ref)
+        nxt = x[k + 1] if k + 1 < n else x[k]
+        drop[k] = max(0.0, ref - max(x[k], nxt))
+    if rise.max() <= 0 and drop.max() <= 0:
+        return n - 1
+    if rise.max() >= drop.max():
+        return int(np.argmax(rise >= rise_share * rise.max()))
+    return int(np.argmax(drop >= drop_share * drop.max()))
 
 
 class BoundaryDetector:
@@ -71,7 +88,9 @@ class BoundaryDetector:
 
     delay: int = 0
 
-    def update(self, error: float) -> list[int]:
+    def update(self, error: float, step: float | None = None) -> list[int]:
+        """Feed L_E of the next frame; ``step`` (optional) is how far its features moved
+        from the previous frame's, which places boundaries more sharply than L_E alone."""
         raise NotImplementedError
 
     def flush(self) -> list[int]:
@@ -80,6 +99,9 @@ class BoundaryDetector:
     def signal(self) -> float:
         """The detector's score at the frame just fed (for curves and plots)."""
         return float("nan")
+
+    def retract(self, b: int) -> None:
+        """A later stage rejected boundary ``b`` (a glitch): forget it, and listen again."""
 
 
 @dataclass
@@ -100,41 +122,65 @@ class EntropyDetector(BoundaryDetector):
     rearm: float = 0.5
     floor: float = 0.05  # noise floor, as a share of the typical error
     context: int = 250  # frames over which the typical error is measured
+    localize: str = "error"  # place boundaries on L_E ("error") or on the feature step ("step")
 
     def __post_init__(self):
         if self.window < 2:
             raise ValueError("window must be at least 2")
         self.delay = self.window - 1
         self.errors: deque = deque(maxlen=2 * self.window)  # the window plus as much context before it
+        self.steps: deque = deque(maxlen=2 * self.window)
         self.history: deque = deque(maxlen=self.context)
+        self.step_history: deque = deque(maxlen=self.context)
         self.t = -1  # position of the last frame fed
         self.last = -(10**9)
+        self.fired: list[int] = []
+        self.masked: set[int] = set()
         self.armed = True
         self._score = 0.0
         self.entropy = float("nan")
 
-    def update(self, error: float) -> list[int]:
+    def retract(self, b: int) -> None:
+        if b in self.fired:
+            self.fired.remove(b)
+        self.last = self.fired[-1] if self.fired else -(10**9)
+        self.masked.update((b, b + 1))  # the bad frame and the way back from it
+        self.armed = True
+
+    def update(self, error: float, step: float | None = None) -> list[int]:
         self.t += 1
+        self.masked = {m for m in self.masked if m > self.t - 2 * self.window}
+        self.steps.append(step if step is not None and np.isfinite(step) else None)
+        if self.steps[-1] is not None:
+            self.step_history.append(step)
         e = float(error) if np.isfinite(error) else 0.0
         self.history.append(e)
         # Errors far below the typical level are noise (compression flicker in a frozen
         # picture): lifting them to a floor keeps that noise from looking like events.
         self.errors.append(e + self.floor * float(np.median(self.history)))
-        win = list(self.errors)[-self.window:]
+        first = self.t - len(self.errors) + 1
+        # frames a later stage called glitches take no part (nor does the way back from them)
+        win = [e for i, e in enumerate(self.errors) if first + i not in self.masked][-self.window:]
         self.entropy = window_entropy(win) if len(win) >= 2 else float("nan")
-        self._score = entropy_score(win) if len(win) == self.window else 0.0
+        # Until N frames have been seen the window is what there is (at least 4 frames),
+        # so an event in the first second of a video is not lost.
+        self._score = entropy_score(win) if len(win) >= min(self.window, 4) else 0.0
         if self._score < self.rearm * self.threshold:
             self.armed = True
         if not (self.armed and self._score >= self.threshold):
             return []
         self.armed = False
-        errs = list(self.errors)
-        first = self.t - len(errs) + 1  # position of errs[0]
-        lo = max(len(errs) - self.window, self.last + self.min_gap - first, 1 - first, 0)
-        if lo >= len(errs):
+        values, floor = list(self.errors), 0.0  # already lifted by the floor
+        steps = list(self.steps)
+        if self.localize == "step" and all(x is not None for x in steps):
+            values, floor = steps, self.floor * float(np.median(self.step_history))
+        first = self.t - len(values) + 1  # position of values[0]
+        lo = max(len(values) - self.window, self.last + self.min_gap - first, 0)
+        if lo >= len(values):
             return []
-        b = first + change_position(errs, lo)
+        b = first + change_position(values, lo, floor, skip={m - first for m in self.masked})
         self.last = b
+        self.fired.append(b)
         return [b]
 
     def signal(self) -> float:
@@ -153,10 +199,17 @@ class ErrorGateDetector(BoundaryDetector):
         self.history: deque = deque(maxlen=self.window)
         self.t = -1
         self.last = -(10**9)
+        self.fired: list[int] = []
         self.armed = True
         self._z = 0.0
 
-    def update(self, error: float) -> list[int]:
+    def retract(self, b: int) -> None:
+        if b in self.fired:
+            self.fired.remove(b)
+        self.last = self.fired[-1] if self.fired else -(10**9)
+        self.armed = True
+
+    def update(self, error: float, step: float | None = None) -> list[int]:
         self.t += 1
         if not np.isfinite(error):
             return []
@@ -168,9 +221,10 @@ class ErrorGateDetector(BoundaryDetector):
             mad = float(np.median(np.abs(h - med))) * 1.4826
             self._z = (x - med) / max(mad, self.floor)
             if abs(self._z) >= self.threshold:
-                if self.armed and self.t - self.last >= self.min_gap and self.t > 0:
+                if self.armed and self.t - self.last >= self.min_gap:
                     out.append(self.t)
                     self.last = self.t
+                    self.fired.append(self.t)
                 self.armed = False
             elif abs(self._z) < self.threshold / 2:
                 self.armed = True
@@ -181,8 +235,87 @@ class ErrorGateDetector(BoundaryDetector):
         return self._z
 
 
+class TransientFilter:
+    """Drops boundaries where the picture jumps away and comes back: a glitch, a flash.
+
+    An event boundary is a lasting change.  A corrupt or flashed frame also makes a
+    large prediction error, but within ``lookahead`` frames the picture is back where it
+    was.  Fed one pooled feature vector per processed frame and the detector's
+    candidate positions; confirms each candidate ``lookahead`` frames after it.
+    A candidate is a transient when either
+
+    * its jump away from the previous frame is large (over ``large`` times the median
+      frame-to-frame step) and some frame within the lookahead is back within
+      ``ratio`` of that jump from the previous frame, or
+    * its error is a spike (over ``large`` times the median error) and the next frame's
+      error is as high (the way out of a bad frame surprises as much as the way in),
+      after which the error falls back below ``ratio / 2`` of the spike.  After a cut
+      the predictor is right again from the second frame of the new shot.
+    """
+
+    def __init__(self, lookahead: int = 3, ratio: float = 0.5, large: float = 3.0, history: int = 64, on_drop=None):
+        self.lookahead, self.ratio, self.large = lookahead, ratio, large
+        self.on_drop = on_drop
+        self.keep = history
+        self.vecs: dict[int, np.ndarray] = {}
+        self.errs: dict[int, float] = {}
+        self.steps: deque = deque(maxlen=history)
+        self.levels: deque = deque(maxlen=history)
+        self.candidates: list[int] = []
+        self.t = -1
+        self.dropped: list[int] = []
+
+    def update(self, vec: np.ndarray, candidates=(), error: float = float("nan")) -> list[int]:
+        self.t += 1
+        vec = np.asarray(vec, dtype=np.float64)
+        if self.t - 1 in self.vecs:
+            self.steps.append(float(np.linalg.norm(vec - self.vecs[self.t - 1])))
+        self.vecs[self.t] = vec
+        self.vecs.pop(self.t - self.keep, None)
+        if np.isfinite(error):
+            self.errs[self.t] = float(error)
+            self.levels.append(float(error))
+        self.errs.pop(self.t - self.keep, None)
+        self.candidates += list(candidates)
+        return self._decide(final=False)
+
+    def _decide(self, final: bool) -> list[int]:
+        out, wait = [], []
+        for b in self.candidates:
+            if not final and self.t < b + self.lookahead:
+                wait.append(b)
+            elif self._transient(b):
+                self.dropped.append(b)
+                if self.on_drop:
+                    self.on_drop(b)
+            else:
+                out.append(b)
+        self.candidates = wait
+        return out
+
+    def _transient(self, b: int) -> bool:
+        prev = self.vecs.get(b - 1)
+        cur = self.vecs.get(b)
+        if prev is None or cur is None or not self.steps:
+            return False
+        jump = float(np.linalg.norm(cur - prev))
+        if jump > self.large * float(np.median(self.steps)):
+            later = [self.vecs[k] for k in range(b + 1, b + self.lookahead + 1) if k in self.vecs]
+            if any(float(np.linalg.norm(v - prev)) < self.ratio * jump for v in later):
+                return True
+        e = self.errs.get(b)
+        if e is None or not self.levels or e <= self.large * float(np.median(self.levels)):
+            return False
+        after = [self.errs[k] for k in range(b + 1, b + self.lookahead + 1) if k in self.errs]
+        return len(after) >= 2 and after[0] >= self.ratio * e and min(after[1:]) < self.ratio / 2 * e
+
+    def flush(self) -> list[int]:
+        return self._decide(final=True)
+
+
 MODES = ("entropy", "gate")
-DEFAULTS = {"entropy": {"window": 8, "threshold": 0.2}, "gate": {"window": 8, "threshold": 4.0}}
+# Chosen by measured boundary F1 on the real-footage benchmark (docs/benchmarks.md).
+DEFAULTS = {"entropy": {"window": 6, "threshold": 0.3}, "gate": {"window": 32, "threshold": 5.0}}
 
 
 def make_detector(mode: str = "entropy", window: int | None = None, threshold: float | None = None, min_gap: int = 4) -> BoundaryDetector:
@@ -202,3 +335,26 @@ def detect_offline(errors, detector: BoundaryDetector) -> list[int]:
         out += detector.update(e)
     out += detector.flush()
     return sorted(out)
+
+
+def replay(errors, pooled, detector: BoundaryDetector, glitches: TransientFilter | None = None) -> list[int]:
+    """Boundaries (processed positions) the pipeline finds, from per-frame errors and pooled features.
+
+    ``errors[0]`` belongs to the first frame and is ignored (nothing predicted it); the
+    pipeline does exactly this as it streams, so sweeps over detector settings can reuse
+    one pass of the encoder and predictor.
+    """
+    out = []
+    if glitches is not None:
+        glitches.on_drop = lambda b: detector.retract(b - 1)
+    for p in range(len(errors)):
+        step = float(np.linalg.norm(np.asarray(pooled[p]) - np.asarray(pooled[p - 1]))) if p > 0 else None
+        bounds = [b + 1 for b in detector.update(errors[p], step)] if p > 0 else []
+        if glitches is not None:
+            bounds = glitches.update(pooled[p], bounds, errors[p])
+        out += bounds
+    tail = [b + 1 for b in detector.flush()]
+    if glitches is not None:
+        glitches.candidates += tail
+        tail = glitches.flush()
+    return sorted(out + tail)

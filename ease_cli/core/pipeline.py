@@ -16,7 +16,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 import torch
 
-from .boundaries import make_detector
+from .boundaries import TransientFilter, make_detector
 from .encoder import Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframe
@@ -36,6 +36,7 @@ class PerceptionConfig:
     window: int | None = None  # N of Eq. 4 (None: the mode's default)
     threshold: float | None = None
     min_gap: float = 0.3  # seconds between two boundaries
+    transient: int = 3  # drop boundaries the picture returns from within this many frames (0: keep all)
     fps: float | None = None  # sampling rate; None processes every frame
     batch: int = 4  # frames per encoder call
     seed: int = 0
@@ -119,27 +120,36 @@ class Perceiver:
         gap = max(1, int(round(self.cfg.min_gap * rate)))
         return make_detector(self.cfg.mode, self.cfg.window, self.cfg.threshold, min_gap=gap)
 
-    def run(
-        self,
-        frames: Iterable,
-        video: str,
-        rate: float,
-        keep_keyframes: bool = False,
-        on_signal: Callable[[FrameSignal], None] | None = None,
-    ) -> Iterator[Segment]:
+    def encode(self, frames: Iterable) -> Iterator[tuple]:
+        """(frame, feature map) pairs, encoding ``batch`` frames per call."""
+        for batch in _batched(frames, self.cfg.batch):
+            for f, feat in zip(batch, self.encoder([f.image for f in batch])):
+                yield f, feat
+
+    def run(self, frames: Iterable, video: str, rate: float, keep_keyframes: bool = False,
+            on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
         """Yield segments of one video as they close.
 
         ``frames``: iterable of objects with ``index``, ``time``, ``image`` (see io.video).
         ``rate``: processed frames per second (to turn ``min_gap`` into frames).
         ``on_signal``: called with each frame's final signals, in order.
         """
+        return self.run_encoded(self.encode(frames), video, rate, keep_keyframes, on_signal)
+
+    def run_encoded(self, pairs: Iterable[tuple], video: str, rate: float, keep_keyframes: bool = False,
+                    on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
+        """As ``run``, from (frame, feature map) pairs: lets features be computed once and reused."""
         torch.manual_seed(self.cfg.seed)
         online = OnlinePredictor(copy.deepcopy(self.initial_predictor), self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
         detector = self._detector(rate)
+        # a rejected glitch is forgotten by the detector (positions there are ours - 1)
+        glitches = TransientFilter(lookahead=self.cfg.transient, on_drop=lambda b: detector.retract(b - 1)) if self.cfg.transient > 0 else None
+        delay = detector.delay + (glitches.lookahead if glitches else 0)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         seg: _OpenSegment | None = None
         number = 0
         position = -1  # processed frames so far - 1
+        prev_pooled = None
 
         def finalize(sig: FrameSignal, image):
             nonlocal seg, number
@@ -155,31 +165,38 @@ class Perceiver:
                 on_signal(sig)
             return closed
 
-        def mark(boundaries):
-            for b in boundaries:
-                p = b + 1  # the detector never sees frame 0 (it has no error)
+        def mark(positions):
+            for p in positions:
                 first_pos = position - len(pending) + 1
                 k = p - first_pos
                 if 0 <= k < len(pending):
                     pending[k][0].is_boundary = True
 
         try:
-            for batch in _batched(frames, self.cfg.batch):
-                feats = self.encoder([f.image for f in batch])
-                for f, feat in zip(batch, feats):
-                    position += 1
-                    res = online.observe(feat.unsqueeze(0))
-                    error = res[0] if res is not None else float("nan")
-                    bounds = detector.update(error) if res is not None else []
-                    ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
-                    sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"))
-                    pending.append((sig, f.image.copy() if keep_keyframes else None))
-                    mark(bounds)
-                    while len(pending) > detector.delay + 2:
-                        closed = finalize(*pending.popleft())
-                        if closed:
-                            yield closed
-            mark(detector.flush())
+            for f, feat in pairs:
+                position += 1
+                res = online.observe(feat.unsqueeze(0))
+                error = res[0] if res is not None else float("nan")
+                pooled = feat.float().mean(dim=(1, 2)).numpy()
+                step = float(np.linalg.norm(pooled - prev_pooled)) if prev_pooled is not None else None
+                prev_pooled = pooled
+                # the detector never sees frame 0 (nothing predicted it): its positions are ours - 1
+                bounds = [b + 1 for b in detector.update(error, step)] if res is not None else []
+                ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
+                sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"))
+                pending.append((sig, f.image.copy() if keep_keyframes else None))
+                if glitches is not None:
+                    bounds = glitches.update(pooled, bounds, error)
+                mark(bounds)
+                while len(pending) > delay + 2:
+                    closed = finalize(*pending.popleft())
+                    if closed:
+                        yield closed
+            tail = [b + 1 for b in detector.flush()]
+            if glitches is not None:
+                glitches.candidates += tail
+                tail = glitches.flush()
+            mark(tail)
             while pending:
                 closed = finalize(*pending.popleft())
                 if closed:

@@ -1,0 +1,195 @@
+"""Boundary F1 of `ease segment` on real footage, beside PySceneDetect's detect-content.
+
+    python benchmarks/fetch.py && python benchmarks/dataset.py
+    python benchmarks/quality.py [--quick]
+
+1. Encode every benchmark video once with the default encoder (features cached in memory).
+2. Run the online predictor over them (shipped predictor + online adaptation, and the
+   ablations: no adaptation; an untrained persistence start) to get L_E per frame.
+3. Sweep the detector (mode, N, threshold) over the same errors and score each setting
+   with ease's own metrics (strict and relaxed F1, micro over videos) on the two sets:
+   real and joined cuts, and within-shot freeze/resume events.
+4. Run the chosen defaults end to end through the pipeline and PySceneDetect on the
+   same files.  Results are printed and written to benchmarks/out/quality.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import dataset  # noqa: E402
+
+from ease_cli.core.boundaries import DEFAULTS, TransientFilter, make_detector, replay  # noqa: E402
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
+from ease_cli.io.annotations import read_events_csv, read_predictions  # noqa: E402
+from ease_cli.io.video import VideoSource  # noqa: E402
+from ease_cli.metrics import RELAXED, STRICT, WindowSet, evaluate  # noqa: E402
+
+WINDOWS = [WindowSet("strict", STRICT, "time"), WindowSet("relaxed", RELAXED, "time")]
+
+
+class Lite:
+    """A decoded frame without its pixels (the features are cached instead)."""
+
+    def __init__(self, index, time):
+        self.index, self.time, self.image = index, time, None
+
+
+def cpu_info() -> str:
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+        model = next(l.split(":", 1)[1].strip() for l in lines if l.startswith("model name"))
+        flags = next(l.split(":", 1)[1].split() for l in lines if l.startswith("flags"))
+        keep = [f for f in flags if f.startswith(("avx512f", "avx512_bf16", "amx", "avx2"))]
+        return f"{model}; flags: {' '.join(sorted(keep))}"
+    except Exception:
+        return platform.processor() or "unknown CPU"
+
+
+def encode_all(perceiver: Perceiver, paths):
+    cache = {}
+    for p in paths:
+        src = VideoSource(str(p))
+        pairs = [(Lite(f.index, f.time), feat) for f, feat in perceiver.encode(src)]
+        cache[p.name] = (pairs, src.fps, src.total_frames)
+        print(f"  encoded {p.name}: {len(pairs)} frames", file=sys.stderr)
+    return cache
+
+
+def errors_for(cfg: PerceptionConfig, encoder, cache):
+    per = Perceiver(cfg, encoder=encoder)
+    out = {}
+    for name, (pairs, fps, frames) in cache.items():
+        sigs = []
+        for _ in per.run_encoded(pairs, name, fps, on_signal=sigs.append):
+            pass
+        pooled = np.stack([feat.float().mean(dim=(1, 2)).numpy() for _, feat in pairs])
+        out[name] = (np.array([s.index for s in sigs]), np.array([s.error for s in sigs]), fps, frames, pooled)
+    return out
+
+
+def boundaries_from(errors, mode, window, threshold, min_gap_s=0.3, transient=3):
+    """Exactly what the pipeline does with a detector, replayed on cached errors."""
+    preds = {}
+    for name, (idx, err, fps, frames, pooled) in errors.items():
+        det = make_detector(mode, window, threshold, min_gap=max(1, int(round(min_gap_s * fps))))
+        pos = replay(err, pooled, det, TransientFilter(transient) if transient else None)
+        preds[name] = [int(idx[p]) for p in pos]
+    return preds
+
+
+def score(preds: dict, truth_csv: Path, fps_of: dict):
+    from ease_cli.io.annotations import VideoEvents
+
+    truth = {}
+    for (v, a), ev in read_events_csv(truth_csv).items():
+        truth.setdefault(v, {})[a] = ev
+    p = {}
+    for v, frames in preds.items():
+        ev = VideoEvents(v, frames=[float(f) for f in frames if f > 0], fps=fps_of[v])
+        p[v] = ev
+    for v in truth:
+        for ev in truth[v].values():
+            ev.fps = fps_of.get(v)
+    rep = evaluate(p, truth, WINDOWS, missing="zero", fps=None)
+    return {w: rep[w]["micro"] for w in ("strict", "relaxed")} | {"videos": rep["videos"]}
+
+
+def pyscenedetect(paths):
+    from scenedetect import ContentDetector, detect
+
+    out = {}
+    for p in paths:
+        scenes = detect(str(p), ContentDetector(), show_progress=False)
+        out[p.name] = [s[0].frame_num for s in scenes[1:]]
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="smaller sweep")
+    args = ap.parse_args()
+    sets = {"cuts": dataset.videos("cuts"), "within": dataset.videos("within")}
+    gts = {"cuts": dataset.EDITED / "cuts.gt.csv", "within": dataset.EDITED / "within.gt.csv"}
+    missing = [p for ps in sets.values() for p in ps if not p.is_file()]
+    if missing or not all(g.is_file() for g in gts.values()):
+        raise SystemExit("benchmark videos missing: run benchmarks/fetch.py and benchmarks/dataset.py first")
+    t0 = time.time()
+    print("CPU:", cpu_info())
+    base = Perceiver(PerceptionConfig())
+    all_paths = sets["cuts"] + sets["within"]
+    cache = encode_all(base, all_paths)
+    fps_of = {n: c[1] for n, c in cache.items()}
+    variants = {
+        "shipped predictor, online adaptation (default)": PerceptionConfig(),
+        "shipped predictor, no adaptation": PerceptionConfig(adapt=False),
+        "untrained (persistence) start, online adaptation": PerceptionConfig(predictor=str(HERE / "out" / "_persistence.pt")),
+    }
+    (HERE / "out").mkdir(exist_ok=True)
+    from ease_cli.core.predictor import EventPredictor, save_predictor
+
+    save_predictor(EventPredictor(), HERE / "out" / "_persistence.pt")
+    errors = {name: errors_for(cfg, base.encoder, cache) for name, cfg in variants.items()}
+    default_errors = errors["shipped predictor, online adaptation (default)"]
+
+    grid = {
+        "entropy": {"window": [4, 6, 8, 12, 16], "threshold": [0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5]},
+        "gate": {"window": [4, 8, 16, 32], "threshold": [2.0, 3.0, 4.0, 5.0, 6.0, 8.0]},
+    }
+    if args.quick:
+        grid = {"entropy": {"window": [8], "threshold": [0.2, 0.3]}, "gate": {"window": [8], "threshold": [4.0]}}
+    sweep_rows = []
+    for mode, g in grid.items():
+        for w in g["window"]:
+            for th in g["threshold"]:
+                preds = boundaries_from(default_errors, mode, w, th)
+                row = {"mode": mode, "window": w, "threshold": th}
+                for s in sets:
+                    sc = score({p.name: preds[p.name] for p in sets[s]}, gts[s], fps_of)
+                    row[f"{s}_strict_f1"] = sc["strict"]["f1"]
+                    row[f"{s}_relaxed_f1"] = sc["relaxed"]["f1"]
+                row["objective"] = (row["cuts_strict_f1"] + row["within_strict_f1"]) / 2
+                sweep_rows.append(row)
+    sweep_rows.sort(key=lambda r: -r["objective"])
+    best = {m: next(r for r in sweep_rows if r["mode"] == m) for m in grid}
+
+    def full(errs, mode, w, th):
+        preds = boundaries_from(errs, mode, w, th)
+        return {s: score({p.name: preds[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
+
+    cur = {m: DEFAULTS[m] for m in DEFAULTS}
+    results = {"cpu": cpu_info(), "sweep": sweep_rows, "best": best, "current_defaults": cur}
+    results["ease_default"] = {m: full(default_errors, m, cur[m]["window"], cur[m]["threshold"]) for m in cur}
+    results["ablation"] = {name: full(errs, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"]) for name, errs in errors.items()}
+    try:
+        psd = pyscenedetect(all_paths)
+        results["pyscenedetect"] = {s: score({p.name: psd[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
+    except ImportError:
+        print("PySceneDetect not installed: pip install --no-deps scenedetect && pip install platformdirs tqdm", file=sys.stderr)
+    results["seconds"] = round(time.time() - t0, 1)
+    (HERE / "out" / "quality.json").write_text(json.dumps(results, indent=1, default=float))
+    print(f"\nTop settings (objective = mean strict F1 of the two sets), {len(sweep_rows)} tried:")
+    for r in sweep_rows[:10]:
+        print(f"  {r['mode']:7s} N={r['window']:2d} thr={r['threshold']:<5} cuts strict {r['cuts_strict_f1']:.3f} relaxed {r['cuts_relaxed_f1']:.3f}"
+              f" | within strict {r['within_strict_f1']:.3f} relaxed {r['within_relaxed_f1']:.3f}")
+    for name, block in [("ease defaults " + m, results["ease_default"][m]) for m in cur] + [("PySceneDetect detect-content", results.get("pyscenedetect"))]:
+        if block:
+            print(f"{name:34s} cuts strict F1 {block['cuts']['strict']['f1']:.3f} relaxed {block['cuts']['relaxed']['f1']:.3f}"
+                  f" | within strict {block['within']['strict']['f1']:.3f} relaxed {block['within']['relaxed']['f1']:.3f}")
+    for name, block in results["ablation"].items():
+        print(f"ablation {name:50s} cuts strict {block['cuts']['strict']['f1']:.3f} | within strict {block['within']['strict']['f1']:.3f}")
+    print(f"({results['seconds']} s)")
+
+
+if __name__ == "__main__":
+    main()
