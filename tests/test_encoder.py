@@ -85,3 +85,14 @@ def test_bf16_close_to_fp32():
     b = Encoder("lite0", precision="bf16")(frames).flatten()
     cos = torch.nn.functional.cosine_similarity(a, b, dim=0)
     assert cos > 0.99
+
+
+def test_inference_wrapper_matches_the_plain_module():
+    from ease_cli.core.encoder import build_encoder
+
+    frames = [(np.random.default_rng(1).random((90, 160, 3)) * 255).astype(np.uint8)]
+    plain = build_encoder("lite0")
+    with torch.no_grad():
+        ref = plain(preprocess(frames))
+    fused = Encoder("lite0", precision="fp32")(frames)  # BN folded into convs, channels-last
+    assert torch.allclose(fused, ref, atol=1e-4, rtol=1e-4), (fused - ref).abs().max()

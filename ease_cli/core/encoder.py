@@ -63,8 +63,9 @@ class Conv(nn.Conv2d):
     """Conv2d with either TF 'SAME' padding (Lite0, ported from TensorFlow) or symmetric padding."""
 
     def __init__(self, cin, cout, k, stride=1, groups=1, tf_same=False):
-        super().__init__(cin, cout, k, stride, padding=0 if tf_same else (k - 1) // 2, groups=groups, bias=False)
-        self.tf_same = tf_same
+        # With stride 1 and an odd kernel, TF 'SAME' is symmetric: let the conv pad itself.
+        self.tf_same = tf_same and stride != 1
+        super().__init__(cin, cout, k, stride, padding=0 if self.tf_same else (k - 1) // 2, groups=groups, bias=False)
 
     def forward(self, x):
         if self.tf_same:
@@ -286,6 +287,17 @@ def preprocess(frames_bgr: list[np.ndarray]) -> torch.Tensor:
     return t.float().div_(255.0)
 
 
+def fuse_for_inference(model: nn.Module) -> nn.Module:
+    """Fold every BatchNorm into the convolution before it (eval mode only): same outputs, fewer passes."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    for m in model.modules():
+        if isinstance(m, ConvBNAct) and isinstance(m[1], nn.BatchNorm2d):
+            m[0] = fuse_conv_bn_eval(m[0], m[1])
+            m[1] = nn.Identity()
+    return model
+
+
 class Encoder:
     """Callable wrapper: frames -> features, in inference mode, with optional bf16 autocast."""
 
@@ -297,14 +309,16 @@ class Encoder:
         if precision not in ("fp32", "bf16"):
             raise EncoderError(f"unknown precision {precision!r}: choose auto, fp32 or bf16")
         self.precision = precision
+        # oneDNN's depthwise and 1x1 convolutions are faster on NHWC (measured ~1.35x in bf16)
+        self.model = fuse_for_inference(self.model).to(memory_format=torch.channels_last)
 
     @torch.no_grad()  # not inference_mode: the online predictor back-propagates into these tensors' consumers
     def __call__(self, frames_bgr: list[np.ndarray]) -> torch.Tensor:
-        x = preprocess(frames_bgr)
+        x = preprocess(frames_bgr).contiguous(memory_format=torch.channels_last)
         if self.precision == "bf16":
             with torch.autocast("cpu", dtype=torch.bfloat16):
-                return self.model(x).float()
-        return self.model(x)
+                return self.model(x).float().contiguous()
+        return self.model(x).contiguous()
 
 
 def bf16_is_fast() -> bool:

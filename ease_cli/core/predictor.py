@@ -109,6 +109,9 @@ class OnlinePredictor:
     """
 
     def __init__(self, model: EventPredictor, lr: float = 1e-3, lam: float = 1.0, tau: float = 0.1, adapt: bool = True):
+        # Adam's second moments decay towards denormal floats over thousands of steps,
+        # and CPUs crawl on denormals (measured: 234 -> 33 steps/s over 12k frames).
+        torch.set_flush_denormal(True)
         self.model = model
         self.lam, self.tau, self.adapt = lam, tau, adapt
         self.opt = torch.optim.Adam(model.parameters(), lr=lr) if adapt else None

@@ -43,6 +43,7 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
     if not seqs:
         raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames")
     torch.manual_seed(cfg.seed)
+    torch.set_flush_denormal(True)  # see OnlinePredictor: denormals slow CPUs badly
     rng = np.random.default_rng(cfg.seed)
     model = EventPredictor(PredictorConfig(channels=seqs[0].shape[1], hidden=cfg.hidden))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)

@@ -1,0 +1,122 @@
+"""Speed and memory of default `ease segment` on 640x360, 25 fps footage.
+
+    python benchmarks/fetch.py && python benchmarks/dataset.py
+    python benchmarks/speed.py [--long-minutes 10]
+
+Builds 1-minute and 10-minute videos by looping the benchmark's real clips, then in
+one run times (a) a plain OpenCV decode of each file and (b) `ease segment` on it as a
+separate process, sampling that process's resident memory.  Reports frames/s, the
+real-time factor, the ratio to plain decoding, and peak memory (1 min vs 10 min).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import cv2
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import dataset  # noqa: E402
+from quality import cpu_info  # noqa: E402
+
+OUT = HERE / "out"
+
+
+def make_long(minutes: float, path: Path) -> Path:
+    if path.is_file():
+        return path
+    clips = [dataset.read_frames(p) for p in dataset.videos("within") + sorted(dataset.EDITED.glob("joined_*.mp4"))]
+    need = int(minutes * 60 * dataset.FPS)
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), dataset.FPS, dataset.SIZE)
+    n = 0
+    while n < need:
+        for c in clips:
+            for f in c[: need - n]:
+                w.write(f)
+                n += 1
+    w.release()
+    return path
+
+
+def decode_time(path: Path) -> tuple[float, int]:
+    t = time.perf_counter()
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    return time.perf_counter() - t, n
+
+
+def run_ease(path: Path, extra: list[str]) -> dict:
+    import psutil
+
+    out = OUT / f"speed_{path.stem}.csv"
+    cmd = [sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), *extra]
+    t = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = psutil.Process(p.pid)
+    peak = 0
+    samples = []
+    stop = threading.Event()
+
+    def sample():
+        nonlocal peak
+        while not stop.is_set():
+            try:
+                rss = proc.memory_info().rss
+            except psutil.Error:
+                break
+            peak = max(peak, rss)
+            samples.append(rss)
+            time.sleep(0.2)
+
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    _, err = p.communicate()
+    stop.set()
+    th.join()
+    wall = time.perf_counter() - t
+    if p.returncode:
+        raise SystemExit(f"ease failed: {err.decode()[-500:]}")
+    return {"wall_s": wall, "peak_rss_mb": peak / 2**20, "cmd": " ".join(["ease", "segment", path.name, *extra])}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--long-minutes", type=float, default=10.0)
+    ap.add_argument("--variants", action="store_true", help="also time fp32, and half-rate sampling, on the 1-minute file")
+    args = ap.parse_args()
+    OUT.mkdir(exist_ok=True)
+    short = make_long(1.0, OUT / "speed_1min.mp4")
+    long = make_long(args.long_minutes, OUT / f"speed_{args.long_minutes:g}min.mp4")
+    res = {"cpu": cpu_info(), "runs": []}
+    print("CPU:", res["cpu"])
+    runs = [(short, []), (long, [])]
+    if args.variants:
+        runs += [(short, ["--precision", "fp32"]), (short, ["--fps", "12.5"])]
+    for path, extra in runs:
+        dt, n = decode_time(path)
+        r = run_ease(path, extra)
+        duration = n / dataset.FPS
+        row = {
+            "video": path.name, "frames": n, "duration_s": duration, "decode_s": dt, "decode_fps": n / dt,
+            **r, "ease_fps": n / r["wall_s"], "realtime_factor": duration / r["wall_s"], "ease_over_decode": r["wall_s"] / dt,
+        }
+        res["runs"].append(row)
+        print(f"{row['cmd']:48s} {n:6d} frames  decode {row['decode_fps']:7.0f} fps | ease {row['ease_fps']:6.1f} fps "
+              f"= {row['realtime_factor']:.2f}x real time, {row['ease_over_decode']:.1f}x decode time | peak {row['peak_rss_mb']:.0f} MB")
+    a, b = res["runs"][0], res["runs"][1]
+    res["memory_growth"] = b["peak_rss_mb"] / a["peak_rss_mb"] - 1
+    print(f"peak memory {a['peak_rss_mb']:.0f} MB (1 min) vs {b['peak_rss_mb']:.0f} MB ({args.long_minutes:g} min): {100 * res['memory_growth']:+.1f}%")
+    (OUT / "speed.json").write_text(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()
