@@ -1,0 +1,129 @@
+"""`ease score` end to end: inputs of every kind, aggregation, annotators, malformed files."""
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from ease_cli.cli import cli
+
+
+def score(tmp_path, pred_text, gt_text, *args, pred_name="pred.csv"):
+    (tmp_path / pred_name).write_text(pred_text)
+    (tmp_path / "gt.csv").write_text(gt_text)
+    r = CliRunner().invoke(cli, ["score", str(tmp_path / pred_name), "--gt", str(tmp_path / "gt.csv"), "--json", *args])
+    return r
+
+
+def report(r):
+    assert r.exit_code == 0, r.output
+    return json.loads(r.stdout)
+
+
+SEGMENT_CSV = """video,segment,start_frame,end_frame,start_time,end_time,keyframe,mean_error
+/data/a.mp4,0,0,29,0.0,1.16,10,0.1
+/data/a.mp4,1,30,59,1.2,2.36,40,0.1
+/data/a.mp4,2,60,99,2.4,3.96,70,0.1
+"""
+
+
+def test_ease_segment_csv_against_frame_truth(tmp_path):
+    rep = report(score(tmp_path, SEGMENT_CSV, "video,frame\na.mp4,30\na.mp4,61\n"))
+    for block in ("strict", "relaxed"):
+        assert rep[block]["micro"]["f1"] == 1.0 and rep[block]["macro"]["f1"] == 1.0
+        assert set(rep[block]["micro"]) == {"precision", "recall", "f1"}
+    assert rep["videos"][0]["video"] == "a.mp4"
+
+
+def test_time_truth_and_tolerance_block(tmp_path):
+    # fps implied by the segment table is 25: truth at 1.2 s and 3.0 s (frame 75, 15 frames from 60)
+    rep = report(score(tmp_path, SEGMENT_CSV, "video,time\na.mp4,1.2\na.mp4,3.0\n", "--tolerance", "5f"))
+    assert rep["tolerance"]["micro"]["precision"] == 0.5 and rep["tolerance"]["micro"]["recall"] == 0.5
+    rep = report(score(tmp_path, SEGMENT_CSV, "video,time\na.mp4,1.2\na.mp4,3.0\n", "--tolerance", "0.6s"))
+    assert rep["tolerance"]["micro"]["f1"] == 1.0
+
+
+def test_json_predictions_and_no_video_column(tmp_path):
+    obj = {"video": "clip.mp4", "fps": 30.0, "frames": 300, "boundaries": [100, 200], "segments": []}
+    rep = report(score(tmp_path, json.dumps(obj), "frame\n100\n203\n", "--tolerance", "2f", pred_name="p.json"))
+    assert rep["tolerance"]["micro"]["f1"] == 0.5
+    assert rep["strict"]["micro"]["f1"] > 0.5  # 3 frames = 0.1 s: inside most strict windows
+
+
+def test_micro_and_macro_differ(tmp_path):
+    pred = "video,frame\na.mp4,10\na.mp4,20\na.mp4,30\na.mp4,40\nb.mp4,10\n"
+    gt = "video,frame\na.mp4,10\na.mp4,20\na.mp4,30\na.mp4,40\nb.mp4,50\n"
+    rep = report(score(tmp_path, pred, gt, "--tolerance", "1f", "--fps", "25"))
+    t = rep["tolerance"]
+    assert t["micro"]["f1"] == pytest.approx(0.8)  # 4 of 5 both ways
+    assert t["macro"]["f1"] == pytest.approx(0.5)  # a: 1.0, b: 0.0
+
+
+def test_annotators_best_and_mean(tmp_path):
+    pred = "video,frame\na.mp4,10\na.mp4,50\n"
+    gt = "video,frame,annotator\na.mp4,10,ann1\na.mp4,50,ann1\na.mp4,30,ann2\n"
+    rep = report(score(tmp_path, pred, gt, "--tolerance", "0f", "--fps", "25"))
+    assert rep["tolerance"]["micro"]["f1"] == 1.0  # best annotator kept
+    assert rep["tolerance"]["annotator_mean_f1"] == pytest.approx(0.5)  # (1.0 + 0.0) / 2
+    assert rep["videos"][0]["tolerance_annotator"] == "ann1"
+
+
+def test_missing_videos_zero_or_skip(tmp_path):
+    pred = "video,frame\na.mp4,10\nextra.mp4,5\n"
+    gt = "video,frame\na.mp4,10\nonly_truth.mp4,7\n"
+    r = score(tmp_path, pred, gt, "--tolerance", "0f", "--fps", "25")
+    rep = report(r)
+    assert "extra.mp4" in r.stderr and "only_truth.mp4" in r.stderr
+    assert rep["tolerance"]["micro"]["precision"] == 0.5 and rep["tolerance"]["micro"]["recall"] == 0.5
+    rep = report(score(tmp_path, pred, gt, "--tolerance", "0f", "--fps", "25", "--missing", "skip"))
+    assert rep["tolerance"]["micro"]["f1"] == 1.0
+
+
+def test_segments_mof_iou(tmp_path):
+    gt = "video,start_frame,end_frame,label\na.mp4,0,29,walk\na.mp4,30,59,sit\na.mp4,60,99,wave\n"
+    rep = report(score(tmp_path, SEGMENT_CSV, gt))
+    assert rep["segments"]["mof"] == 1.0 and rep["segments"]["iou"] == 1.0
+
+
+def test_gebd_and_sweep(tmp_path):
+    r = score(tmp_path, SEGMENT_CSV, "video,frame\na.mp4,30\na.mp4,61\n", "--gebd", "--sweep", "--sweep-plot", str(tmp_path / "s.png"))
+    rep = report(r)
+    assert rep["gebd"]["micro"]["f1"] == 1.0 and len(rep["gebd"]["tolerances"]) == 10
+    assert len(rep["sweep"]) > 10 and all(0 <= row["f1"] <= 1 for row in rep["sweep"])
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_table_output_and_csv(tmp_path):
+    (tmp_path / "p.csv").write_text(SEGMENT_CSV)
+    (tmp_path / "g.csv").write_text("video,frame\na.mp4,30\n")
+    r = CliRunner().invoke(cli, ["score", str(tmp_path / "p.csv"), "--gt", str(tmp_path / "g.csv"), "--csv", str(tmp_path / "out.csv")])
+    assert r.exit_code == 0, r.output
+    assert "strict" in r.stdout and "relaxed" in r.stdout
+    assert (tmp_path / "out.csv").read_text().startswith("video,")
+
+
+@pytest.mark.parametrize("gt,needle", [
+    ("video,frame\na.mp4,ten\n", "row 2, column 'frame': 'ten' is not a number"),
+    ("video,frame\na.mp4,-3\n", "row 2, column 'frame': -3 is negative"),
+    ("video,frame\na.mp4,2.5\n", "row 2, column 'frame': 2.5 is not a whole frame number"),
+    ("video,start_frame,end_frame\na.mp4,10,5\n", "row 2, column 'end_frame': end 5 is before start 10"),
+    ("video,when\na.mp4,3\n", "unknown column layout"),
+    ("", "empty file"),
+])
+def test_malformed_truth_is_one_clear_line(tmp_path, gt, needle):
+    r = score(tmp_path, SEGMENT_CSV, gt)
+    assert r.exit_code == 2
+    assert needle in r.stderr and "gt.csv" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_malformed_prediction_json(tmp_path):
+    r = score(tmp_path, "{not json", "video,frame\na.mp4,3\n", pred_name="p.json")
+    assert r.exit_code == 2 and "not valid JSON" in r.stderr
+    r = score(tmp_path, json.dumps({"video": "a.mp4", "boundaries": ["x"]}), "video,frame\na.mp4,3\n", pred_name="p.json")
+    assert r.exit_code == 2 and "boundaries[0]" in r.stderr
+
+
+def test_bad_tolerance(tmp_path):
+    r = score(tmp_path, SEGMENT_CSV, "video,frame\na.mp4,30\n", "--tolerance", "soon")
+    assert r.exit_code == 2 and "bad tolerance" in r.stderr
