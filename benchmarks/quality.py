@@ -27,13 +27,13 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import dataset  # noqa: E402
+import dataset
 
-from ease_cli.core.boundaries import DEFAULTS, TransientFilter, make_detector, replay  # noqa: E402
-from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
-from ease_cli.io.annotations import read_events_csv, read_predictions  # noqa: E402
-from ease_cli.io.video import VideoSource  # noqa: E402
-from ease_cli.metrics import RELAXED, STRICT, WindowSet, evaluate  # noqa: E402
+from ease_cli.core.boundaries import DEFAULTS, TransientFilter, make_detector, replay
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig
+from ease_cli.io.annotations import read_events_csv
+from ease_cli.io.video import VideoSource
+from ease_cli.metrics import RELAXED, STRICT, WindowSet, evaluate
 
 WINDOWS = [WindowSet("strict", STRICT, "time"), WindowSet("relaxed", RELAXED, "time")]
 
@@ -48,8 +48,8 @@ class Lite:
 def cpu_info() -> str:
     try:
         lines = Path("/proc/cpuinfo").read_text().splitlines()
-        model = next(l.split(":", 1)[1].strip() for l in lines if l.startswith("model name"))
-        flags = next(l.split(":", 1)[1].split() for l in lines if l.startswith("flags"))
+        model = next(x.split(":", 1)[1].strip() for x in lines if x.startswith("model name"))
+        flags = next(x.split(":", 1)[1].split() for x in lines if x.startswith("flags"))
         keep = [f for f in flags if f.startswith(("avx512f", "avx512_bf16", "amx", "avx2"))]
         return f"{model}; flags: {' '.join(sorted(keep))}"
     except Exception:
@@ -163,19 +163,27 @@ def main():
     sweep_rows.sort(key=lambda r: -r["objective"])
     best = {m: next(r for r in sweep_rows if r["mode"] == m) for m in grid}
 
-    def full(errs, mode, w, th):
-        preds = boundaries_from(errs, mode, w, th)
+    def full(errs, mode, w, th, transient=3):
+        preds = boundaries_from(errs, mode, w, th, transient=transient)
         return {s: score({p.name: preds[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
 
     cur = {m: DEFAULTS[m] for m in DEFAULTS}
     results = {"cpu": cpu_info(), "sweep": sweep_rows, "best": best, "current_defaults": cur}
     results["ease_default"] = {m: full(default_errors, m, cur[m]["window"], cur[m]["threshold"]) for m in cur}
     results["ablation"] = {name: full(errs, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"]) for name, errs in errors.items()}
+    results["ablation"]["default, without the glitch filter"] = full(default_errors, "entropy", cur["entropy"]["window"],
+                                                                     cur["entropy"]["threshold"], transient=0)
     try:
         psd = pyscenedetect(all_paths)
         results["pyscenedetect"] = {s: score({p.name: psd[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
     except ImportError:
         print("PySceneDetect not installed: pip install --no-deps scenedetect && pip install platformdirs tqdm", file=sys.stderr)
+    preds = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"])
+    truth_rows = {}
+    for s in sets:
+        for (v, _a), ev in read_events_csv(gts[s]).items():
+            truth_rows[v] = [int(f) for f in ev.frames]
+    results["default_boundaries"] = {v: {"predicted": preds[v], "true": truth_rows.get(v, [])} for v in preds}
     results["seconds"] = round(time.time() - t0, 1)
     (HERE / "out" / "quality.json").write_text(json.dumps(results, indent=1, default=float))
     print(f"\nTop settings (objective = mean strict F1 of the two sets), {len(sweep_rows)} tried:")
@@ -188,6 +196,10 @@ def main():
                   f" | within strict {block['within']['strict']['f1']:.3f} relaxed {block['within']['relaxed']['f1']:.3f}")
     for name, block in results["ablation"].items():
         print(f"ablation {name:50s} cuts strict {block['cuts']['strict']['f1']:.3f} | within strict {block['within']['strict']['f1']:.3f}")
+    print("default setting, videos where prediction and truth differ:")
+    for v, d in results["default_boundaries"].items():
+        if d["predicted"] != d["true"]:
+            print(f"  {v:20s} predicted {d['predicted']}  true {d['true']}")
     print(f"({results['seconds']} s)")
 
 

@@ -23,8 +23,8 @@ import cv2
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-import dataset  # noqa: E402
-from quality import cpu_info  # noqa: E402
+import dataset
+from quality import cpu_info
 
 OUT = HERE / "out"
 

@@ -186,7 +186,7 @@ def segment(videos, output, as_json, curve, plot, **kw):
         for i, v in enumerate(videos):
             signals = []
 
-            def on_signal(sig, name=Path(v).name):
+            def on_signal(sig, name=Path(v).name, signals=signals):
                 signals.append(sig)
                 if curvew:
                     curvew.write({"video": name, "frame": sig.index, "time": round(sig.time, 4), "error": sig.error,

@@ -90,7 +90,7 @@ def segment_scores(pred_segments, true_segments) -> dict:
     labels = sorted({s.label for s in true_segments})
     if not labels:
         return {"mof": float("nan"), "iou": float("nan")}
-    lab_index = {l: i for i, l in enumerate(labels)}
+    lab_index = {name: i for i, name in enumerate(labels)}
     n_frames = int(max(max(s.end for s in true_segments), max((s.end for s in pred_segments), default=0))) + 1
     truth = np.full(n_frames, -1)
     for s in true_segments:

@@ -4,8 +4,16 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ease_cli.core.boundaries import (EntropyDetector, ErrorGateDetector, change_position, detect_offline, entropy_score,
-                                      make_detector, normalized_errors, window_entropy)
+from ease_cli.core.boundaries import (
+    EntropyDetector,
+    ErrorGateDetector,
+    change_position,
+    detect_offline,
+    entropy_score,
+    make_detector,
+    normalized_errors,
+    window_entropy,
+)
 
 
 def test_eq5_normalisation():

@@ -2,8 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from ease_cli.core.encoder import (B0, FEATURE_SHAPE, EfficientNetFeatures, Encoder, EncoderError, _b0_key_map,
-                                   build_encoder, preprocess)
+from ease_cli.core.encoder import B0, FEATURE_SHAPE, EfficientNetFeatures, Encoder, EncoderError, _b0_key_map, build_encoder, preprocess
 
 
 def test_lite0_matches_reference_implementation():

@@ -51,7 +51,7 @@ def test_gate_mode_and_sampling(clip):
 
 
 def test_replay_matches_the_streaming_pipeline(clip):
-    from ease_cli.core.boundaries import TransientFilter, make_detector, replay
+    from ease_cli.core.boundaries import TransientFilter, replay
 
     path, _ = clip
     p = Perceiver(PerceptionConfig(encoder="tiny"))

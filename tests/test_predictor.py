@@ -1,7 +1,6 @@
 import torch
 
-from ease_cli.core.predictor import (EventPredictor, OnlinePredictor, load_default_predictor, load_predictor,
-                                     save_predictor)
+from ease_cli.core.predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor, save_predictor
 
 
 def test_untrained_predictor_is_persistence():

@@ -10,8 +10,8 @@ from __future__ import annotations
 import copy
 import math
 from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import torch
@@ -123,8 +123,7 @@ class Perceiver:
     def encode(self, frames: Iterable) -> Iterator[tuple]:
         """(frame, feature map) pairs, encoding ``batch`` frames per call."""
         for batch in _batched(frames, self.cfg.batch):
-            for f, feat in zip(batch, self.encoder([f.image for f in batch])):
-                yield f, feat
+            yield from zip(batch, self.encoder([f.image for f in batch]))
 
     def run(self, frames: Iterable, video: str, rate: float, keep_keyframes: bool = False,
             on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:

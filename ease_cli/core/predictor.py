@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from .energy import free_energy_loss, frame_error, location_error
+from .energy import frame_error, free_energy_loss, location_error
 
 
 @dataclass
