@@ -161,9 +161,10 @@ def cli():
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object per video on stdout.")
 @click.option("--curve", type=click.Path(dir_okay=False), help="Write per-frame signals to FILE.csv.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Draw the signals and boundaries to FILE.png.")
+@click.option("--gt", "truth", type=click.Path(dir_okay=False), help="Annotations CSV whose boundaries --plot draws beside ours.")
 @perception_options
 @handle_errors
-def segment(videos, output, as_json, curve, plot, **kw):
+def segment(videos, output, as_json, curve, plot, truth, **kw):
     """Find event boundaries; one row per segment."""
     from .core.pipeline import Perceiver
     from .io.outputs import CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve, video_record
@@ -178,6 +179,12 @@ def segment(videos, output, as_json, curve, plot, **kw):
         curvew = StreamingCSV(curve, CURVE_COLUMNS)
     if plot:
         check_writable_file(plot)
+    true_frames = {}
+    if truth:
+        from .io.annotations import read_events_csv
+
+        for (name, _ann), ev in read_events_csv(truth).items():
+            true_frames.setdefault(name, set()).update(int(f) for f in ev.frames)
     for v in videos:  # fail fast on a bad input before spending minutes on the good ones
         open_video(v, kw["fps"]).close()
     perceiver = Perceiver(make_config(kw))
@@ -206,7 +213,8 @@ def segment(videos, output, as_json, curve, plot, **kw):
             table_rows.append(rec)
             if plot:
                 target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(v).stem}{Path(plot).suffix}"))
-                plot_curve(signals, target, title=src.name)
+                marks = true_frames.get(src.name, true_frames.get("", set()))
+                plot_curve(signals, target, title=src.name, truth=sorted(marks))
     finally:
         for w in (writer, curvew):
             if w:
@@ -390,6 +398,77 @@ def demo(out_dir, encoder):
     from .demo import run_demo
 
     run_demo(out_dir, encoder)
+
+
+@cli.group()
+def sim():
+    """The built-in PanCrop simulator: a pan/tilt/zoom camera over a larger 2-D scene."""
+
+
+@sim.command("list")
+def sim_list():
+    """Name the environments and their levels."""
+    from .track import ENV_IDS
+    from .track.world import LAYOUTS, LEVELS
+
+    for name, lay in LAYOUTS.items():
+        click.echo(f"{name:10s} {'outdoor' if lay.outdoor else 'indoor '}  props {lay.props:2d}, distractors {lay.distractors}"
+                   f" ({lay.lookalikes} dressed like the target)")
+    for i, lev in enumerate(LEVELS):
+        click.echo(f"L{i}: appearance {'random' if lev.appearance else 'fixed '}, lighting {'drifts' if lev.lighting else 'fixed '}, "
+                   f"textures {'random' if lev.textures else 'layout'}, target speed x{lev.motion:g}, noise {lev.noise:g}")
+    click.echo("ids: " + ", ".join(ENV_IDS))
+
+
+def _env_id(name: str) -> str:
+    from .track import ENV_IDS
+
+    if name in ENV_IDS:
+        return name
+    for candidate in (f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
+        if candidate in ENV_IDS:
+            return candidate
+    raise InputError(f"unknown environment {name!r}: see `ease sim list`")
+
+
+@sim.command("render")
+@click.argument("env")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--steps", type=click.IntRange(2, None), default=500, show_default=True)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="clip.mp4 (truth goes to clip.gt.csv)")
+@click.option("--camera", type=click.Choice(["fixed", "scripted", "follow"]), default="follow", show_default=True)
+@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True)
+@click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
+@handle_errors
+def sim_render(env, seed, steps, output, camera, size, scene):
+    """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`."""
+    from .io.outputs import check_writable_file
+    from .track.recording import render_clip
+
+    check_writable_file(output)
+    with progress("rendering", steps - 1, interactive()) as advance:
+        truth = render_clip(_env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
+    click.echo(f"{output}: {steps} frames; true boundaries in {truth}")
+
+
+@sim.command("play")
+@click.argument("env")
+@click.option("--policy", type=click.Choice(["random", "scripted"]), default="scripted", show_default=True)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False))
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True)
+@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True)
+@handle_errors
+def sim_play(env, policy, output, seed, steps, size):
+    """Record what the agent sees beside an overview of the scene (view, target, reward)."""
+    from .io.outputs import check_writable_file
+    from .track.recording import play
+
+    check_writable_file(output)
+    with progress("playing", steps, interactive()) as advance:
+        stats = play(_env_id(env), policy, output, seed, steps, size, on_step=lambda t: advance(1))
+    end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
+    click.echo(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 
 
 def main():

@@ -19,7 +19,8 @@ def run_demo(out_dir: str, encoder: str = "lite0") -> None:
     seg_csv, plot, curve = out / "segments.csv", out / "signals.png", out / "signals.csv"
     click.echo(f"1/3 ease segment {EXAMPLE.name} -> {seg_csv}")
     common = ["--encoder", encoder]
-    _invoke(cli, ["segment", str(EXAMPLE), "-o", str(seg_csv), "--plot", str(plot), "--curve", str(curve), *common])
+    _invoke(cli, ["segment", str(EXAMPLE), "-o", str(seg_csv), "--plot", str(plot), "--gt", str(EXAMPLE_TRUTH),
+                  "--curve", str(curve), *common])
     click.echo(f"2/3 ease summarize {EXAMPLE.name} -> {out / 'summary'}/")
     _invoke(cli, ["summarize", str(EXAMPLE), "--out", str(out / "summary"), *common])
     click.echo(f"3/3 ease score {seg_csv.name} --gt {EXAMPLE_TRUTH.name}")

@@ -1,0 +1,116 @@
+"""Recording the simulator: clips with exact event truth, and agent runs for people to watch."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import cv2
+import gymnasium as gym
+import numpy as np
+
+from . import ENV_IDS
+from .env import ACTION_NAMES, PanCropEnv
+
+
+def make_env(env_id: str, size: int, scene: str | None = None) -> PanCropEnv:
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown environment {env_id!r}: see `ease sim list`")
+    return gym.make(env_id, size=size, scene=scene, disable_env_checker=True).unwrapped
+
+
+def follow_action(info: dict, size: int) -> int:
+    """A simple oracle controller on the truth: pan/tilt towards the target, zoom to its expected size."""
+    if not info["target_in_view"]:
+        return 0
+    cx, cy = info["target_center"]
+    dx, dy = (cx - size / 2) / (size / 2), (cy - size / 2) / (size / 2)
+    if abs(dx) >= abs(dy) and abs(dx) > 0.12:
+        return ACTION_NAMES.index(("pan_right" if dx > 0 else "pan_left") + ("_fast" if abs(dx) > 0.45 else "_slow"))
+    if abs(dy) > 0.15:
+        return ACTION_NAMES.index(("tilt_down" if dy > 0 else "tilt_up") + ("_fast" if abs(dy) > 0.45 else "_slow"))
+    h = (info["target_box"][3] - info["target_box"][1]) / size
+    if h < 0.35:
+        return ACTION_NAMES.index("zoom_in")
+    if h > 0.7:
+        return ACTION_NAMES.index("zoom_out")
+    return 0
+
+
+def camera_action(mode: str, t: int, info: dict, size: int) -> int:
+    if mode == "fixed":
+        return 0
+    if mode == "scripted":  # slow sweeps left and right, four seconds each
+        return ACTION_NAMES.index("pan_right_slow" if (t // 100) % 2 == 0 else "pan_left_slow")
+    if mode == "follow":
+        return follow_action(info, size)
+    raise ValueError(f"unknown camera mode {mode!r}: choose fixed, scripted or follow")
+
+
+def _writer(path: Path, size: tuple[int, int], fps: float):
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+    if not w.isOpened():
+        raise OSError(f"cannot write video {path}")
+    return w
+
+
+def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str = "follow", size: int = 224,
+                scene: str | None = None, on_step=None) -> Path:
+    """Write OUT (mp4) and OUT.gt.csv with the target's true action boundaries (video,frame,kind)."""
+    out = Path(out)
+    env = make_env(env_id, size, scene)
+    obs, info = env.reset(seed=seed)
+    writer = _writer(out, (size, size), env.metadata["render_fps"])
+    truth = out.with_suffix(".gt.csv")
+    try:
+        writer.write(obs[..., ::-1])
+        for t in range(1, steps):
+            env.max_steps = max(env.max_steps, steps)  # a clip is as long as asked, not an episode
+            obs, _r, _term, _trunc, info = env.step(camera_action(camera, t, info, size))
+            writer.write(obs[..., ::-1])
+            if on_step:
+                on_step(t)
+    finally:
+        writer.release()
+        with open(truth, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["video", "frame", "kind"])
+            for frame, action in env.target_boundaries(steps):
+                w.writerow([out.name, frame, action])
+    return truth
+
+
+def play(env_id: str, policy: str, out: str | Path, seed: int = 0, steps: int = 500, size: int = 224, on_step=None) -> dict:
+    """Record what the agent sees beside an overview of the scene; returns episode statistics."""
+    out = Path(out)
+    env = make_env(env_id, size)
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    over = env.overview()
+    scale = size / over.shape[0]
+    ow = int(over.shape[1] * scale)
+    writer = _writer(out, (size + ow, size), env.metadata["render_fps"])
+    total, n = 0.0, 0
+    try:
+        for t in range(steps):
+            if policy == "random":
+                action = int(rng.integers(0, env.action_space.n))
+            elif policy == "scripted":
+                action = follow_action(info, size)
+            else:
+                raise ValueError(f"unknown policy {policy!r}: choose random or scripted")
+            obs, r, term, trunc, info = env.step(action)
+            total += r
+            n += 1
+            panel = cv2.resize(env.overview(), (ow, size), interpolation=cv2.INTER_AREA)
+            frame = np.concatenate([obs, panel], axis=1)[..., ::-1].copy()
+            cv2.putText(frame, f"t={env.t} r={r:+.2f} sum={total:+.1f} {ACTION_NAMES[action]}", (4, 14),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+            writer.write(frame)
+            if on_step:
+                on_step(t)
+            if term or trunc:
+                break
+    finally:
+        writer.release()
+    return {"steps": n, "return": total, "terminated": bool(term), "truncated": bool(trunc)}

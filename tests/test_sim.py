@@ -1,0 +1,156 @@
+import json
+import math
+
+import cv2
+import gymnasium as gym
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from gymnasium.utils.env_checker import check_env
+
+import ease_cli.track  # noqa: F401  (registers the environments)
+from ease_cli.cli import cli
+from ease_cli.track import ENV_IDS
+from ease_cli.track.env import ACTION_NAMES, LOST_LIMIT, MAX_STEPS, PanCropEnv, tracking_reward
+
+
+def make(env_id="ease/City-L2-v0", **kw):
+    return gym.make(env_id, disable_env_checker=True, **kw).unwrapped
+
+
+def test_all_ids_registered_and_make():
+    assert len(ENV_IDS) == 15
+    for env_id in ("ease/Room-L0-v0", "ease/City-L3-v0", "ease/UrbanCity-L4-v0"):
+        obs, info = make(env_id).reset(seed=0)
+        assert obs.shape == (84, 84, 3) and obs.dtype == np.uint8
+        assert {"target_box", "target_center", "target_in_view", "actions", "target_action"} <= set(info)
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+def test_passes_gymnasium_env_checker(continuous):
+    check_env(PanCropEnv("UrbanCity", 4, size=64, continuous=continuous), skip_render_check=False)
+
+
+def test_seeded_runs_are_bit_for_bit_reproducible():
+    def run(seed):
+        env = make(size=96)
+        obs, _ = env.reset(seed=seed)
+        frames, infos = [obs], []
+        rng = np.random.default_rng(7)
+        for _ in range(60):
+            obs, r, term, trunc, info = env.step(int(rng.integers(0, 11)))
+            frames.append(obs)
+            infos.append((r, info["target_box"], info["actions"]))
+        return np.stack(frames), infos
+
+    a, ia = run(3)
+    b, ib = run(3)
+    c, _ = run(4)
+    assert np.array_equal(a, b) and ia == ib
+    assert not np.array_equal(a, c)
+
+
+@pytest.mark.parametrize("env_id", ["ease/Room-L0-v0", "ease/UrbanCity-L1-v0"])
+def test_truth_box_holds_the_target_pixels(env_id):
+    env = make(env_id, size=128)
+    _, info = env.reset(seed=11)
+    checked = 0
+    for t in range(120):
+        _, _, term, trunc, info = env.step(ACTION_NAMES.index("stay") if t % 3 else 3)
+        mask = env.target_mask()
+        ys, xs = np.nonzero(mask)
+        if len(xs) == 0:
+            continue
+        x0, y0, x1, y1 = info["target_box"]
+        assert xs.min() >= math.floor(x0) - 1 and xs.max() <= math.ceil(x1) + 1
+        assert ys.min() >= math.floor(y0) - 1 and ys.max() <= math.ceil(y1) + 1
+        checked += 1
+        if term or trunc:
+            break
+    assert checked > 50
+
+
+def test_actions_are_labelled_and_scripted():
+    env = make("ease/City-L0-v0")
+    env.reset(seed=5)
+    seen = set()
+    for _ in range(400):
+        *_, info = env.step(0)
+        assert len(info["actions"]) == 1 + env.layout.distractors
+        seen.add(info["target_action"])
+    assert len(seen) >= 3
+    bounds = env.target_boundaries(400)
+    assert all(0 < f < 400 for f, _ in bounds) and len(bounds) >= 2
+
+
+def test_reward_formula_hand_points():
+    v = 100
+    assert tracking_reward((50, 50), 50, v, True) == pytest.approx(1.0)  # centred, expected size
+    assert tracking_reward((75, 50), 50, v, True) == pytest.approx(0.5)  # half-way to the edge: 22.5 degrees
+    assert tracking_reward((50, 50), 100, v, True) == pytest.approx(0.0)  # twice the expected size
+    assert tracking_reward((50, 50), 25, v, True) == pytest.approx(0.5)  # half the size
+    assert tracking_reward((99, 99), 5, v, True) == -1.0  # clamped
+    assert tracking_reward((50, 50), 50, v, False) == -1.0  # not in view
+
+
+def test_terminates_after_lost_limit_and_truncates_at_500():
+    env = make("ease/Room-L0-v0")
+    env.reset(seed=0)
+    env.actors[0].x = -10_000.0  # the target leaves the scene
+    env.actors[0].speed = 0.0
+    for k in range(1, LOST_LIMIT + 2):
+        _, r, term, trunc, info = env.step(0)
+        assert r == -1.0 and not info["target_in_view"]
+        assert term == (k > LOST_LIMIT)
+    env = make("ease/Room-L0-v0")
+    env.reset(seed=0)
+    env.lost = -(10**9)  # never lost: only the step limit can end it
+    for t in range(1, MAX_STEPS + 1):
+        _, _, term, trunc, _ = env.step(0)
+        env.lost = -(10**9)
+        assert not term
+        assert trunc == (t == MAX_STEPS)
+
+
+def test_user_scene_is_the_backdrop(tmp_path):
+    img = np.zeros((300, 500, 3), np.uint8)
+    img[:] = (0, 0, 255)  # pure red (BGR)
+    cv2.imwrite(str(tmp_path / "red.png"), img)
+    env = PanCropEnv("Room", 0, size=64, scene=str(tmp_path / "red.png"))
+    obs, _ = env.reset(seed=0)
+    red = (obs[..., 0] > 200) & (obs[..., 1] < 60) & (obs[..., 2] < 60)
+    assert red.mean() > 0.3
+
+
+def test_sim_render_round_trips_through_score(tmp_path):
+    clip = tmp_path / "clip.mp4"
+    r = CliRunner().invoke(cli, ["sim", "render", "City-L1", "--seed", "2", "--steps", "200", "-o", str(clip), "--size", "96"])
+    assert r.exit_code == 0, r.output
+    cap = cv2.VideoCapture(str(clip))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 200
+    gt = tmp_path / "clip.gt.csv"
+    rows = gt.read_text().splitlines()
+    assert rows[0] == "video,frame,kind" and len(rows) >= 3
+    r = CliRunner().invoke(cli, ["score", str(gt), "--gt", str(gt), "--json"])
+    rep = json.loads(r.stdout)
+    assert rep["strict"]["micro"]["f1"] == 1.0 and rep["relaxed"]["micro"]["f1"] == 1.0
+    r = CliRunner().invoke(cli, ["segment", str(clip), "-o", str(tmp_path / "s.csv"), "--encoder", "tiny"])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["score", str(tmp_path / "s.csv"), "--gt", str(gt), "--json"])
+    assert r.exit_code == 0 and 0.0 <= json.loads(r.stdout)["relaxed"]["micro"]["f1"] <= 1.0
+
+
+def test_sim_play_and_list(tmp_path):
+    out = tmp_path / "run.mp4"
+    r = CliRunner().invoke(cli, ["sim", "play", "UrbanCity-L2", "--policy", "scripted", "-o", str(out), "--steps", "40", "--size", "96"])
+    assert r.exit_code == 0, r.output
+    cap = cv2.VideoCapture(str(out))
+    ok, frame = cap.read()
+    assert ok and frame.shape[0] == 96 and frame.shape[1] > 96  # the view beside the overview
+    r = CliRunner().invoke(cli, ["sim", "list"])
+    assert "UrbanCity" in r.stdout and "L4" in r.stdout
+    r = CliRunner().invoke(cli, ["sim", "render", "Nowhere", "-o", str(tmp_path / "x.mp4")])
+    assert r.exit_code == 2
