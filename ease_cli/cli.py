@@ -458,15 +458,16 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True)
 @click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True)
+@click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
 @handle_errors
-def sim_play(env, policy, output, seed, steps, size):
+def sim_play(env, policy, output, seed, steps, size, scene):
     """Record what the agent sees beside an overview of the scene (view, target, reward)."""
     from .io.outputs import check_writable_file
     from .track.recording import play
 
     check_writable_file(output)
     with progress("playing", steps, interactive()) as advance:
-        stats = play(_env_id(env), policy, output, seed, steps, size, on_step=lambda t: advance(1))
+        stats = play(_env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
     click.echo(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 

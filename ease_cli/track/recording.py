@@ -80,10 +80,11 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
     return truth
 
 
-def play(env_id: str, policy: str, out: str | Path, seed: int = 0, steps: int = 500, size: int = 224, on_step=None) -> dict:
+def play(env_id: str, policy: str, out: str | Path, seed: int = 0, steps: int = 500, size: int = 224,
+         scene: str | None = None, on_step=None) -> dict:
     """Record what the agent sees beside an overview of the scene; returns episode statistics."""
     out = Path(out)
-    env = make_env(env_id, size)
+    env = make_env(env_id, size, scene)
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     over = env.overview()
