@@ -285,9 +285,10 @@ def features(video, output, fps, encoder, weights, precision):
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
             for batch in _batched(src, 8):
+                first_row = out.count
                 out.write(enc([f.image for f in batch]).numpy())
-                for f in batch:
-                    index.write({"row": out.count - len(batch) + batch.index(f), "frame": f.index, "time": round(f.time, 4)})
+                for k, f in enumerate(batch):
+                    index.write({"row": first_row + k, "frame": f.index, "time": round(f.time, 4)})
                 advance(len(batch))
     finally:
         out.close()

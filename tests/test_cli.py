@@ -177,3 +177,20 @@ def test_help_lists_commands():
     assert r.returncode == 0
     for c in ("segment", "summarize", "score", "train", "features", "demo"):
         assert c in r.stdout
+
+
+def test_feature_file_is_valid_after_every_write(tmp_path):
+    from ease_cli.io.outputs import FeatureFile
+
+    ff = FeatureFile(tmp_path / "f.npy", (320, 7, 7))
+    ff.write(np.ones((3, 320, 7, 7), np.float32))
+    ff.close()  # what an interrupted run's `finally` does
+    arr = np.load(tmp_path / "f.npy")
+    assert arr.shape == (3, 320, 7, 7) and float(arr.sum()) == 3 * 320 * 49
+
+
+def test_segment_plot_with_truth_overlay(clip, tmp_path):
+    path, _ = clip
+    r = run(["segment", str(path), "--plot", str(tmp_path / "p.png"), "--gt", str(path.parent / "clip.gt.csv"), *TINY])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"

@@ -52,3 +52,29 @@ def test_bad_inputs_raise_clear_errors(tmp_path, kind):
         src = VideoSource(str(p))
         list(src)
     assert str(p) in str(e.value)
+
+
+def test_timestamps_fall_back_to_the_nominal_rate_when_missing_or_backwards(clip, monkeypatch):
+    path, _ = clip
+    src = VideoSource(str(path))
+    stamps = iter([0.0, 40.0, 40.0, 30.0, 200.0] + [None] * 1000)  # ms: a repeat, a step back, a jump (VFR)
+
+    def fake_get(prop, real=src.cap.get):
+        if prop == cv2.CAP_PROP_POS_MSEC:
+            v = next(stamps)
+            return float("nan") if v is None else v
+        return real(prop)
+
+    monkeypatch.setattr(src, "cap", _Proxy(src.cap, fake_get))
+    times = [f.time for f, _ in zip(src, range(6))]
+    dt = 1 / src.fps
+    assert times[:5] == pytest.approx([0.0, 0.04, 0.04 + dt, 0.04 + 2 * dt, 0.2])  # the jump is kept: variable frame rate
+    assert times[5] == pytest.approx(0.2 + dt)
+
+
+class _Proxy:
+    def __init__(self, cap, get):
+        self._cap, self.get = cap, get
+
+    def __getattr__(self, name):
+        return getattr(self._cap, name)
