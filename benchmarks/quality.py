@@ -171,6 +171,9 @@ def main():
     results = {"cpu": cpu_info(), "sweep": sweep_rows, "best": best, "current_defaults": cur}
     results["ease_default"] = {m: full(default_errors, m, cur[m]["window"], cur[m]["threshold"]) for m in cur}
     results["ablation"] = {name: full(errs, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"]) for name, errs in errors.items()}
+    half = {n: (pairs[::2], fps / 2, frames) for n, (pairs, fps, frames) in cache.items()}  # what --fps 12.5 feeds the core
+    results["ablation"]["default at half the frame rate (--fps of half the video's)"] = full(
+        errors_for(PerceptionConfig(), base.encoder, half), "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"])
     results["ablation"]["default, without the glitch filter"] = full(default_errors, "entropy", cur["entropy"]["window"],
                                                                      cur["entropy"]["threshold"], transient=0)
     try:
