@@ -337,24 +337,49 @@ def detect_offline(errors, detector: BoundaryDetector) -> list[int]:
     return sorted(out)
 
 
+class BoundaryStream:
+    """A detector and the glitch filter as one stream over processed frames.
+
+    Positions count processed frames from 0.  The first frame has no error (nothing
+    predicted it), so the detector starts at the second: its positions are ours - 1.
+    ``update`` takes each frame's L_E and its pooled features; ``delay`` bounds how late a
+    boundary is reported.
+    """
+
+    def __init__(self, detector: BoundaryDetector, glitches: TransientFilter | None = None):
+        self.detector, self.glitches = detector, glitches
+        if glitches is not None:
+            glitches.on_drop = lambda b: detector.retract(b - 1)  # a rejected glitch is forgotten
+        self.delay = detector.delay + (glitches.lookahead if glitches is not None else 0)
+        self.prev = None
+
+    def update(self, error: float, pooled) -> list[int]:
+        pooled = np.asarray(pooled, dtype=np.float64)
+        bounds = []
+        if self.prev is not None:
+            step = float(np.linalg.norm(pooled - self.prev))
+            bounds = [b + 1 for b in self.detector.update(error, step)]
+        self.prev = pooled
+        if self.glitches is not None:
+            bounds = self.glitches.update(pooled, bounds, error)
+        return bounds
+
+    def flush(self) -> list[int]:
+        tail = [b + 1 for b in self.detector.flush()]
+        if self.glitches is not None:
+            self.glitches.candidates += tail
+            tail = self.glitches.flush()
+        return tail
+
+
 def replay(errors, pooled, detector: BoundaryDetector, glitches: TransientFilter | None = None) -> list[int]:
     """Boundaries (processed positions) the pipeline finds, from per-frame errors and pooled features.
 
-    ``errors[0]`` belongs to the first frame and is ignored (nothing predicted it); the
-    pipeline does exactly this as it streams, so sweeps over detector settings can reuse
-    one pass of the encoder and predictor.
+    The pipeline streams exactly this, so sweeps over detector settings can reuse one
+    pass of the encoder and predictor.
     """
+    stream = BoundaryStream(detector, glitches)
     out = []
-    if glitches is not None:
-        glitches.on_drop = lambda b: detector.retract(b - 1)
-    for p in range(len(errors)):
-        step = float(np.linalg.norm(np.asarray(pooled[p]) - np.asarray(pooled[p - 1]))) if p > 0 else None
-        bounds = [b + 1 for b in detector.update(errors[p], step)] if p > 0 else []
-        if glitches is not None:
-            bounds = glitches.update(pooled[p], bounds, errors[p])
-        out += bounds
-    tail = [b + 1 for b in detector.flush()]
-    if glitches is not None:
-        glitches.candidates += tail
-        tail = glitches.flush()
-    return sorted(out + tail)
+    for e, v in zip(errors, pooled):
+        out += stream.update(e, v)
+    return sorted(out + stream.flush())

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .boundaries import TransientFilter, make_detector
+from .boundaries import BoundaryStream, TransientFilter, make_detector
 from .encoder import Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframe
@@ -141,14 +141,11 @@ class Perceiver:
         torch.manual_seed(self.cfg.seed)
         online = OnlinePredictor(copy.deepcopy(self.initial_predictor), self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
         detector = self._detector(rate)
-        # a rejected glitch is forgotten by the detector (positions there are ours - 1)
-        glitches = TransientFilter(lookahead=self.cfg.transient, on_drop=lambda b: detector.retract(b - 1)) if self.cfg.transient > 0 else None
-        delay = detector.delay + (glitches.lookahead if glitches else 0)
+        stream = BoundaryStream(detector, TransientFilter(lookahead=self.cfg.transient) if self.cfg.transient > 0 else None)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         seg: _OpenSegment | None = None
         number = 0
         position = -1  # processed frames so far - 1
-        prev_pooled = None
 
         def finalize(sig: FrameSignal, image):
             nonlocal seg, number
@@ -176,26 +173,16 @@ class Perceiver:
                 position += 1
                 res = online.observe(feat.unsqueeze(0))
                 error = res[0] if res is not None else float("nan")
-                pooled = feat.float().mean(dim=(1, 2)).numpy()
-                step = float(np.linalg.norm(pooled - prev_pooled)) if prev_pooled is not None else None
-                prev_pooled = pooled
-                # the detector never sees frame 0 (nothing predicted it): its positions are ours - 1
-                bounds = [b + 1 for b in detector.update(error, step)] if res is not None else []
+                bounds = stream.update(error, feat.float().mean(dim=(1, 2)).numpy())
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
                 sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
-                if glitches is not None:
-                    bounds = glitches.update(pooled, bounds, error)
                 mark(bounds)
-                while len(pending) > delay + 2:
+                while len(pending) > stream.delay + 2:
                     closed = finalize(*pending.popleft())
                     if closed:
                         yield closed
-            tail = [b + 1 for b in detector.flush()]
-            if glitches is not None:
-                glitches.candidates += tail
-                tail = glitches.flush()
-            mark(tail)
+            mark(stream.flush())
             while pending:
                 closed = finalize(*pending.popleft())
                 if closed:
