@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -122,13 +123,18 @@ def run_video(perceiver, path: str, fps, show_progress: bool, keep_keyframes=Fal
     rate = min(fps, src.fps) if fps else src.fps
     segments = []
     with progress(src.name, src.claimed_frames, show_progress) as advance:
+        started = time.perf_counter()
+
         def signal(sig):
-            advance(max(1, sig.index - signal.last))
+            signal.count += 1
+            fps_now = signal.count / max(1e-9, time.perf_counter() - started)
+            advance(max(1, sig.index - signal.last), rate=f"{fps_now:.0f} frames/s")
             signal.last = sig.index
             if on_signal:
                 on_signal(sig)
 
         signal.last = -1
+        signal.count = 0
         try:
             for seg in perceiver.run(src, src.name, rate, keep_keyframes=keep_keyframes, on_signal=signal):
                 segments.append(seg)
