@@ -79,3 +79,26 @@ def test_transient_filter_drops_a_flash_keeps_a_cut():
         kept += f.update(v, [t] if t in (10, 20) else [])
     kept += f.flush()
     assert kept == [20] and f.dropped == [10]
+
+
+def test_segments_are_handed_out_within_the_declared_delay(clip):
+    path, _ = clip
+    p = Perceiver(PerceptionConfig(encoder="tiny"))
+    src = VideoSource(str(path))
+    seen = []
+
+    def frames():
+        for f in src:
+            seen.append(f.index)
+            yield f
+
+    p.cfg.batch = 1  # no encoder batching, so "frames seen" is "frames processed"
+    lags = []
+    for seg in p.run(frames(), "clip.mp4", src.fps):
+        if not seg.partial and seg.end_frame < seen[-1]:
+            lags.append(seen[-1] - seg.end_frame)
+    from ease_cli.core.boundaries import DEFAULTS
+
+    window = DEFAULTS["entropy"]["window"]
+    # detector delay (N - 1) + glitch lookahead, then the boundary frame itself and one more to leave the queue
+    assert lags and max(lags) <= (window - 1) + p.cfg.transient + 2

@@ -178,7 +178,7 @@ class Perceiver:
                 sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 mark(bounds)
-                while len(pending) > stream.delay + 2:
+                while len(pending) > stream.delay + 1:  # a boundary can still be marked up to `delay` frames back
                     closed = finalize(*pending.popleft())
                     if closed:
                         yield closed
