@@ -278,7 +278,21 @@ def draw_actor(img, actor: Actor, t: int, to_view, zoom: float, mask=None) -> tu
         seg(hip, knee, o.pants, thick)
         seg(knee, foot, o.pants, thick)
     shoulder = neck + 0.1 * torso * np.array([math.sin(bend), math.cos(bend)])
-    seg(hip, neck, o.shirt, int(thick * 2.2 * P["squash"]) + 1)  # torso
+    # torso: a filled trapezoid, shoulders wider than hips, narrower when turning side-on
+    axis = (neck - hip) / max(1e-6, float(np.linalg.norm(neck - hip)))
+    across = np.array([-axis[1], axis[0]]) * P["squash"]
+    quad = np.array([hip - across * 1.1 * thick, hip + across * 1.1 * thick,
+                     neck + across * 1.6 * thick, neck - across * 1.6 * thick])
+    q = np.round(quad).astype(np.int32)
+    cv2.fillConvexPoly(img, q, o.shirt, cv2.LINE_AA)
+    if mask is not None:
+        cv2.fillConvexPoly(mask, q, 255)
+    pts.extend(list(quad))
+    if action == "bend" and phase < 0.6:  # the thing about to be picked up, on the floor
+        obj = np.array([fx + actor.facing * 0.25 * h, fy])
+        o0 = (int(obj[0] - 0.09 * h), int(obj[1] - 0.12 * h))
+        o1 = (int(obj[0] + 0.09 * h), int(obj[1]))
+        cv2.rectangle(img, o0, o1, (40, 110, 170), -1)
     if o.stripes:
         for k in (0.3, 0.55, 0.8):
             a = hip + k * (neck - hip)
