@@ -117,9 +117,8 @@ def open_video(path: str, fps):
     return VideoSource(path, fps=fps)
 
 
-def run_video(perceiver, path: str, fps, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None):
-    """Run the core over one video; calls on_segment as each segment closes. Returns (source, segments)."""
-    src = open_video(path, fps)
+def run_video(perceiver, src, fps, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None):
+    """Run the core over one opened video; calls on_segment as each segment closes. Returns the segments."""
     rate = min(fps, src.fps) if fps else src.fps
     segments = []
     with progress(src.name, src.claimed_frames, show_progress) as advance:
@@ -145,8 +144,8 @@ def run_video(perceiver, path: str, fps, show_progress: bool, keep_keyframes=Fal
     if not segments:
         from .io.video import VideoError
 
-        raise VideoError(f"{path}: no decodable frames")
-    return src, segments
+        raise VideoError(f"{src.path}: no decodable frames")
+    return segments
 
 
 # ---------------------------------------------------------------- commands
@@ -196,8 +195,9 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
     perceiver = Perceiver(make_config(kw))
     table_rows = []
     try:
-        for i, v in enumerate(videos):
+        for v in videos:
             signals = []
+            done = []  # rows of the segments closed so far, kept for -o OUT.json if interrupted
 
             def on_signal(sig, name=Path(v).name, signals=signals):
                 signals.append(sig)
@@ -205,13 +205,19 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                     curvew.write({"video": name, "frame": sig.index, "time": round(sig.time, 4), "error": sig.error,
                                   "entropy": sig.entropy, "score": sig.score, "is_boundary": int(sig.is_boundary)})
 
-            def on_segment(seg):
+            def on_segment(seg, done=done):
+                done.append(seg.row())
                 if writer:
-                    writer.write(seg.row())
+                    writer.write(done[-1])
 
-            src, segs = run_video(perceiver, v, kw["fps"], interactive() and not as_json, on_signal=on_signal, on_segment=on_segment)
-            rows = [s.row() for s in segs]
-            rec = video_record(src.name, src.fps, src.total_frames, rows)
+            src = open_video(v, kw["fps"])
+            try:
+                run_video(perceiver, src, kw["fps"], interactive() and not as_json, on_signal=on_signal, on_segment=on_segment)
+            except KeyboardInterrupt:
+                if jsonw and done:
+                    jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done) | {"partial": True})
+                raise
+            rec = video_record(src.name, src.fps, src.total_frames, done)
             if jsonw:
                 jsonw.add(rec)
             if as_json:
@@ -261,7 +267,7 @@ def summarize(video, out_dir, blur_faces, **kw):
     writer = SummaryWriter(out_dir, Path(video).name, blur_faces=blur_faces)
     perceiver = Perceiver(make_config(kw))
     try:
-        _, segs = run_video(perceiver, video, kw["fps"], interactive(), keep_keyframes=True, on_segment=writer.add)
+        segs = run_video(perceiver, open_video(video, kw["fps"]), kw["fps"], interactive(), keep_keyframes=True, on_segment=writer.add)
     finally:
         writer.close()
     msg = f"{len(segs)} keyframes in {out_dir}/ (open {out_dir}/index.html)"

@@ -194,3 +194,22 @@ def test_segment_plot_with_truth_overlay(clip, tmp_path):
     r = run(["segment", str(path), "--plot", str(tmp_path / "p.png"), "--gt", str(path.parent / "clip.gt.csv"), *TINY])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_ctrl_c_keeps_closed_segments_in_json_output(long_clip, tmp_path):
+    path, truth = long_clip
+    out, curve = tmp_path / "s.json", tmp_path / "c.csv"
+    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--curve", str(curve)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if curve.exists() and len(curve.read_text().splitlines()) > 200:  # past two cuts (every 60 frames)
+            break
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    rec = json.loads(out.read_text())
+    assert rec["partial"] is True and len(rec["segments"]) >= 2
+    assert rec["boundaries"] == [s["start_frame"] for s in rec["segments"][1:]]
+    assert rec["segments"][-1]["end_frame"] < truth.frames - 1
