@@ -213,3 +213,19 @@ def test_ctrl_c_keeps_closed_segments_in_json_output(long_clip, tmp_path):
     assert rec["partial"] is True and len(rec["segments"]) >= 2
     assert rec["boundaries"] == [s["start_frame"] for s in rec["segments"][1:]]
     assert rec["segments"][-1]["end_frame"] < truth.frames - 1
+
+
+def test_train_from_video_and_b0_weights_from_cli(clip, tmp_path):
+    import torch
+
+    from ease_cli.core.encoder import B0, EfficientNetFeatures, _b0_key_map
+
+    path, _ = clip
+    r = run(["train", str(path), "-o", str(tmp_path / "p.pt"), "--encoder", "tiny", "--epochs", "1", "--seq-len", "8", "--batch", "2"])
+    assert r.exit_code == 0, r.output
+    assert "predictor saved" in r.stdout
+    src = EfficientNetFeatures(B0)
+    torch.save({theirs: src.state_dict()[mine] for mine, theirs in _b0_key_map(src).items()}, tmp_path / "b0.pth")
+    r = run(["features", str(path), "-o", str(tmp_path / "f.npy"), "--fps", "5", "--encoder", "b0", "--weights", str(tmp_path / "b0.pth")])
+    assert r.exit_code == 0, r.output
+    assert np.load(tmp_path / "f.npy").shape[1:] == (320, 7, 7)
