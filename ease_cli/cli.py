@@ -267,7 +267,8 @@ def summarize(video, out_dir, blur_faces, **kw):
     writer = SummaryWriter(out_dir, Path(video).name, blur_faces=blur_faces)
     perceiver = Perceiver(make_config(kw))
     try:
-        segs = run_video(perceiver, open_video(video, kw["fps"]), kw["fps"], interactive(), keep_keyframes=True, on_segment=writer.add)
+        segs = run_video(perceiver, open_video(video, kw["fps"]), kw["fps"], interactive(), keep_keyframes=True,
+                         on_signal=writer.add_signal, on_segment=writer.add)
     finally:
         writer.close()
     msg = f"{len(segs)} keyframes in {out_dir}/ (open {out_dir}/index.html)"

@@ -68,7 +68,8 @@ def test_summarize_keeps_only_keyframes(clip, tmp_path):
     html = (out / "index.html").read_text()
     assert all(r["file"] in html for r in rows)
     # nothing but keyframes is kept
-    assert sorted(p.name for p in out.iterdir()) == ["contact_sheet.jpg", "index.html", "keyframes", "summary.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["contact_sheet.jpg", "index.html", "keyframes", "summary.csv", "timeline.png"]
+    assert 'src="timeline.png"' in html
 
 
 def test_blur_faces_changes_a_face():

@@ -104,8 +104,9 @@ def video_record(video: str, fps: float, frames: int, segments: list[dict]) -> d
     }
 
 
-def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int] | None = None) -> None:
-    """Per-frame L_E (log scale) and detector score, with detected (and true) boundaries."""
+def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int] | None = None,
+               keyframes: list[int] | None = None) -> None:
+    """Per-frame L_E (log scale) and detector score, with detected (and true) boundaries and keyframes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -127,7 +128,12 @@ def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int
             ax.axvline(b, color="#d62728", lw=1.0, alpha=0.8)
         for b in truth or []:
             ax.axvline(b, color="#2ca02c", lw=1.0, ls="--", alpha=0.8)
+    if keyframes:
+        by_index = {s.index: s.error for s in signals}
+        a1.plot(keyframes, [by_index.get(k, np.nan) for k in keyframes], "v", color="#9467bd", ms=7)
     handles = [plt.Line2D([], [], color="#d62728", label="detected boundary")]
+    if keyframes:
+        handles.append(plt.Line2D([], [], color="#9467bd", marker="v", ls="", label="keyframe (Eq. 6)"))
     if truth:
         handles.append(plt.Line2D([], [], color="#2ca02c", ls="--", label="true boundary"))
     a1.legend(handles=handles, loc="upper right", fontsize=8)
@@ -201,6 +207,10 @@ class SummaryWriter:
         self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "file"])
         self.entries: list[dict] = []
         self.thumbs: list[np.ndarray] = []
+        self.signals: list = []  # per-frame L_E, for the timeline picture
+
+    def add_signal(self, sig) -> None:
+        self.signals.append(sig)
 
     def add(self, seg) -> None:
         image = seg.keyframe_image
@@ -233,6 +243,7 @@ main{{display:grid;grid-template-columns:repeat(auto-fill,minmax(260px,1fr));gap
 figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
 img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
 <body><h1>{html.escape(self.video)}</h1><p>{len(self.entries)} events, one keyframe each (the frame the predictor found easiest to predict).</p>
+{'<p><img src="timeline.png" style="max-width:100%"></p>' if (self.folder / "timeline.png").exists() else ''}
 <main>
 {cards}
 </main></body></html>
@@ -241,6 +252,9 @@ img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;colo
 
     def close(self) -> None:
         self.csv.close()
+        if self.signals:
+            plot_curve(self.signals, self.folder / "timeline.png", title=self.video, keyframes=[e["keyframe"] for e in self.entries])
+            self._write_index()
         if self.thumbs:
             cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
 
