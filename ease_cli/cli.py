@@ -369,7 +369,7 @@ def _load_training_features(inputs, kw):
                 raise InputError(f"{path}: not a .npy feature file ({e})") from None
             if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
                 raise InputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")
-            out.append(np.asarray(arr, dtype=np.float32))
+            out.append(np.asarray(arr, dtype=np.float16))  # training keeps features in half precision
             continue
         src = open_video(path, kw["fps"])
         enc = enc or Encoder(kw["encoder"], kw["weights"], "auto")
@@ -379,7 +379,7 @@ def _load_training_features(inputs, kw):
                 chunks.append(enc([f.image for f in batch]).numpy().astype(np.float16))  # half the memory
                 advance(len(batch))
         src.close()
-        out.append(np.concatenate(chunks).astype(np.float32))
+        out.append(np.concatenate(chunks))
     return out
 
 

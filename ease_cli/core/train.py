@@ -37,9 +37,13 @@ def _state_path(output: Path) -> Path:
 
 
 def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resume=False, on_epoch=None, log=print) -> dict:
-    """sequences: list of (T, C, H, W) float arrays. Saves OUTPUT (predictor) and OUTPUT.state (resume)."""
+    """sequences: list of (T, C, H, W) float arrays. Saves OUTPUT (predictor) and OUTPUT.state (resume).
+
+    Sequences are held in half precision (a 10-minute video at 25 fps is 0.5 GB of
+    features, not 1 GB) and each batch is turned back into float32.
+    """
     output = Path(output)
-    seqs = [torch.from_numpy(np.array(s, dtype=np.float32)) for s in sequences if len(s) > cfg.seq_len]
+    seqs = [torch.from_numpy(np.array(s, dtype=np.float16)) for s in sequences if len(s) > cfg.seq_len]
     if not seqs:
         raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames")
     torch.manual_seed(cfg.seed)
@@ -75,7 +79,7 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 for k in rng.choice(len(seqs), size=cfg.batch, p=weights):
                     t0 = rng.integers(0, len(seqs[k]) - cfg.seq_len)
                     batch.append(seqs[k][t0:t0 + cfg.seq_len])
-                x = torch.stack(batch, dim=1)  # (L, B, C, H, W)
+                x = torch.stack(batch, dim=1).float()  # (L, B, C, H, W)
                 state = None
                 loss = 0.0
                 for t in range(cfg.seq_len - 1):
