@@ -66,13 +66,17 @@ def encode_all(perceiver: Perceiver, paths):
     return cache
 
 
-def errors_for(cfg: PerceptionConfig, encoder, cache):
+KINDS = {}  # video -> {start_frame: kind} of the last default run (see errors_for)
+
+
+def errors_for(cfg: PerceptionConfig, encoder, cache, keep_kinds=False):
     per = Perceiver(cfg, encoder=encoder)
     out = {}
     for name, (pairs, fps, frames) in cache.items():
         sigs = []
-        for _ in per.run_encoded(pairs, name, fps, on_signal=sigs.append):
-            pass
+        segs = list(per.run_encoded(pairs, name, fps, on_signal=sigs.append))
+        if keep_kinds:
+            KINDS[name] = {s.start_frame: s.kind for s in segs[1:]}
         pooled = np.stack([feat.float().mean(dim=(1, 2)).numpy() for _, feat in pairs])
         out[name] = (np.array([s.index for s in sigs]), np.array([s.error for s in sigs]), fps, frames, pooled)
     return out
@@ -139,7 +143,7 @@ def main():
     from ease_cli.core.predictor import EventPredictor, save_predictor
 
     save_predictor(EventPredictor(), HERE / "out" / "_persistence.pt")
-    errors = {name: errors_for(cfg, base.encoder, cache) for name, cfg in variants.items()}
+    errors = {name: errors_for(cfg, base.encoder, cache, keep_kinds=name.endswith("(default)")) for name, cfg in variants.items()}
     default_errors = errors["shipped predictor, online adaptation (default)"]
 
     grid = {
@@ -181,6 +185,12 @@ def main():
         results["pyscenedetect"] = {s: score({p.name: psd[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
     except ImportError:
         print("PySceneDetect not installed: pip install --no-deps scenedetect && pip install platformdirs tqdm", file=sys.stderr)
+    # Boundary kinds (cut | drop | rise) of the default run: how the cut-labelled ones alone score on cuts.
+    cut_only = {v: sorted(b for b, k in KINDS[v].items() if k == "cut") for v in KINDS}
+    results["kinds"] = {
+        "cut-labelled boundaries only": {s: score({p.name: cut_only[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets},
+        "per video": {v: sorted(KINDS[v].items()) for v in KINDS},
+    }
     preds = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"])
     truth_rows = {}
     for s in sets:
@@ -199,6 +209,15 @@ def main():
                   f" | within strict {block['within']['strict']['f1']:.3f} relaxed {block['within']['relaxed']['f1']:.3f}")
     for name, block in results["ablation"].items():
         print(f"ablation {name:50s} cuts strict {block['cuts']['strict']['f1']:.3f} | within strict {block['within']['strict']['f1']:.3f}")
+    k = results["kinds"]["cut-labelled boundaries only"]
+    print(f"default, boundaries labelled 'cut' only: cuts strict F1 {k['cuts']['strict']['f1']:.3f} "
+          f"(P {k['cuts']['strict']['precision']:.3f} R {k['cuts']['strict']['recall']:.3f}) | within strict F1 {k['within']['strict']['f1']:.3f}")
+    within_kinds = {}
+    for v, d in results["kinds"]["per video"].items():
+        if v.startswith("freeze_"):
+            for _b, kind in d:
+                within_kinds[kind] = within_kinds.get(kind, 0) + 1
+    print(f"kinds given to within-shot boundaries: {within_kinds}")
     print("default setting, videos where prediction and truth differ:")
     for v, d in results["default_boundaries"].items():
         if d["predicted"] != d["true"]:

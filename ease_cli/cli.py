@@ -78,6 +78,16 @@ def progress(description: str, total: int | None, enabled: bool):
 
 # ---------------------------------------------------------------- shared options
 
+def _parse_kinds(ctx, param, value):
+    from .core.boundaries import BOUNDARY_KINDS
+
+    kinds = tuple(k.strip() for k in value.split(",") if k.strip())
+    bad = [k for k in kinds if k not in BOUNDARY_KINDS]
+    if bad or not kinds:
+        raise click.BadParameter(f"{value!r}: choose from {', '.join(BOUNDARY_KINDS)}, comma-separated")
+    return kinds
+
+
 def perception_options(fn):
     opts = [
         click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
@@ -85,6 +95,9 @@ def perception_options(fn):
         click.option("--window", type=click.IntRange(2, 1000), default=None, help="Window N in processed frames [mode default]."),
         click.option("--threshold", type=float, default=None, help="Detector sensitivity: lower finds more boundaries [mode default]."),
         click.option("--min-gap", type=click.FloatRange(0, None), default=0.3, show_default=True, help="Seconds between two boundaries."),
+        click.option("--kinds", default="cut,drop,rise", show_default=True, callback=_parse_kinds,
+                     help="Which boundaries split segments: cut (a new view), drop (motion stops, a freeze), "
+                          "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
         click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
         click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True),
         click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
@@ -107,7 +120,7 @@ def make_config(kw):
     return PerceptionConfig(
         encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
         adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
-        threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"],
+        threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"],
     )
 
 
@@ -203,7 +216,7 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                 signals.append(sig)
                 if curvew:
                     curvew.write({"video": name, "frame": sig.index, "time": round(sig.time, 4), "error": sig.error,
-                                  "entropy": sig.entropy, "score": sig.score, "is_boundary": int(sig.is_boundary)})
+                                  "entropy": sig.entropy, "score": sig.score, "spread": sig.spread, "is_boundary": int(sig.is_boundary)})
 
             def on_segment(seg, done=done):
                 done.append(seg.row())
@@ -242,11 +255,12 @@ def _print_segments(records, output):
     console = Console()
     for rec in records:
         t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps")
-        for c in ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error"):
+        cols = ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind")
+        for c in cols:
             t.add_column(c, justify="right")
         shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
         for s in shown:
-            t.add_row(*(str(s[c]) if s[c] is not None else "" for c in ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error")))
+            t.add_row(*(str(s[c]) if s[c] is not None else "" for c in cols))
         console.print(t)
     if output:
         console.print(f"segments written to [bold]{output}[/bold]")

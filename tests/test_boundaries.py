@@ -89,3 +89,24 @@ def test_reported_within_declared_delay_and_in_order(errors, mode, window):
             seen.append(b)
     seen += det.flush()
     assert seen == sorted(seen) and len(set(seen)) == len(seen)
+
+
+def test_spatial_spread_hand_values():
+    from ease_cli.core.boundaries import spatial_spread
+
+    assert math.isclose(spatial_spread(np.ones((7, 7))), 1.0, rel_tol=1e-9)
+    one = np.zeros((7, 7))
+    one[3, 3] = 1.0
+    assert spatial_spread(one) < 1e-5  # EPS keeps log finite
+    half = np.zeros(4)
+    half[:2] = 1.0  # two of four locations: entropy log 2 of log 4
+    assert math.isclose(spatial_spread(half), 0.5, rel_tol=1e-6)
+
+
+def test_boundary_kinds():
+    from ease_cli.core.boundaries import boundary_kind
+
+    assert boundary_kind(before=0.1, at=5.0, after=0.1, spread=0.97) == "cut"
+    assert boundary_kind(before=0.1, at=5.0, after=0.1, spread=0.7) == "rise"  # a local one-frame surprise is no new view
+    assert boundary_kind(before=0.1, at=2.0, after=1.9, spread=0.97) == "rise"  # it stays surprising: motion began
+    assert boundary_kind(before=0.1, at=0.001, after=0.001, spread=0.9) == "drop"  # freeze

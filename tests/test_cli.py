@@ -29,13 +29,14 @@ def test_segment_csv_curve_plot(clip, tmp_path):
     r = run(["segment", str(path), "-o", str(out), "--curve", str(curve), "--plot", str(plot), *TINY])
     assert r.exit_code == 0, r.output
     rows = list(csv.DictReader(open(out)))
-    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error"]
+    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind"]
+    assert rows[0]["kind"] == "start" and all(r["kind"] in ("cut", "drop", "rise") for r in rows[1:])
     assert rows[0]["video"] == "clip.mp4" and rows[0]["start_frame"] == "0"
     assert int(rows[-1]["end_frame"]) == truth.frames - 1
     assert all(int(r["start_frame"]) <= int(r["keyframe"]) <= int(r["end_frame"]) for r in rows)
     c = list(csv.DictReader(open(curve)))
     assert len(c) == truth.frames
-    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "is_boundary"}
+    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary"}
     assert sum(int(x["is_boundary"]) for x in c) == len(rows) - 1
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
@@ -230,3 +231,14 @@ def test_train_from_video_and_b0_weights_from_cli(clip, tmp_path):
     r = run(["features", str(path), "-o", str(tmp_path / "f.npy"), "--fps", "5", "--encoder", "b0", "--weights", str(tmp_path / "b0.pth")])
     assert r.exit_code == 0, r.output
     assert np.load(tmp_path / "f.npy").shape[1:] == (320, 7, 7)
+
+
+def test_kinds_cut_makes_a_shot_detector(clip, tmp_path):
+    path, truth = clip
+    r = run(["segment", str(path), "--json", "--kinds", "cut", *TINY])
+    assert r.exit_code == 0, r.output
+    obj = json.loads(r.stdout)
+    cuts = [b for b, k in zip(truth.boundaries, truth.kinds) if k == "cut"]
+    assert obj["boundaries"] == cuts and {s["kind"] for s in obj["segments"][1:]} == {"cut"}
+    r = run(["segment", str(path), "--kinds", "scene", *TINY])
+    assert r.exit_code == 2 and "choose from cut, drop, rise" in r.output

@@ -102,3 +102,13 @@ def test_segments_are_handed_out_within_the_declared_delay(clip):
     window = DEFAULTS["entropy"]["window"]
     # detector delay (N - 1) + glitch lookahead, then the boundary frame itself and one more to leave the queue
     assert lags and max(lags) <= (window - 1) + p.cfg.transient + 2
+
+
+def test_boundary_kinds_on_the_clip(clip):
+    path, truth = clip
+    segs, _ = _run(path)
+    assert segs[0].kind == "start"
+    expected = {"cut": "cut", "freeze": "drop", "resume": "rise"}
+    for b, k in zip(truth.boundaries, truth.kinds):
+        near = [s for s in segs[1:] if abs(s.start_frame - b) <= 2]
+        assert len(near) == 1 and near[0].kind == expected[k], (b, k, [(s.start_frame, s.kind) for s in segs])

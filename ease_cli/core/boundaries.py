@@ -337,6 +337,35 @@ def detect_offline(errors, detector: BoundaryDetector) -> list[int]:
     return sorted(out)
 
 
+def spatial_spread(loc_err) -> float:
+    """How evenly a frame's error is spread over the feature map (the α of Eq. 2 at τ → ∞).
+
+    Normalised entropy of the per-location errors: 1 when every location is as surprised
+    as every other (a new view), towards 0 when the surprise sits in one place.
+    """
+    e = np.asarray(loc_err, dtype=np.float64).ravel() + EPS
+    if e.size < 2:
+        return 1.0
+    p = e / e.sum()
+    return float(-(p * np.log(p)).sum() / math.log(e.size))
+
+
+BOUNDARY_KINDS = ("cut", "drop", "rise")
+
+
+def boundary_kind(before: float, at: float, after: float, spread: float) -> str:
+    """What kind of change a boundary is, from L_E around it.
+
+    * ``cut``: a one-frame surprise over the whole picture — at least 3x the level
+      before, back below half of it on the next frame, spread >= 0.9: a new view.
+    * ``drop``: the picture became easier to predict (motion stopped, a freeze).
+    * ``rise``: it became harder to predict (motion started, an action began, a resume).
+    """
+    if at >= 3 * before and after <= 0.5 * at and spread >= 0.9:
+        return "cut"
+    return "drop" if at < before else "rise"
+
+
 class BoundaryStream:
     """A detector and the glitch filter as one stream over processed frames.
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .boundaries import BoundaryStream, TransientFilter, make_detector
+from .boundaries import BoundaryStream, TransientFilter, boundary_kind, make_detector, spatial_spread
 from .encoder import Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframe
@@ -37,6 +37,7 @@ class PerceptionConfig:
     threshold: float | None = None
     min_gap: float = 0.3  # seconds between two boundaries
     transient: int = 3  # drop boundaries the picture returns from within this many frames (0: keep all)
+    kinds: tuple = ("cut", "drop", "rise")  # which kinds of boundary split segments (boundaries.boundary_kind)
     fps: float | None = None  # sampling rate; None processes every frame
     batch: int = 4  # frames per encoder call
     seed: int = 0
@@ -49,6 +50,7 @@ class FrameSignal:
     error: float  # L_E of this frame (NaN for the first frame: nothing predicted it)
     entropy: float  # H_t of the window ending here (Eq. 4)
     score: float  # the detector's score
+    spread: float = float("nan")  # how evenly the error covers the picture (boundaries.spatial_spread)
     is_boundary: bool = False
 
 
@@ -65,6 +67,7 @@ class Segment:
     mean_error: float
     keyframe_image: np.ndarray | None = field(default=None, repr=False)
     partial: bool = False  # closed by an interruption, not by a boundary or the end
+    kind: str = "start"  # the boundary that opened it: start (of the video) | cut | drop | rise
 
     def row(self) -> dict:
         return {
@@ -76,12 +79,14 @@ class Segment:
             "end_time": round(self.end_time, 4),
             "keyframe": self.keyframe,
             "mean_error": float(f"{self.mean_error:.6g}") if math.isfinite(self.mean_error) else None,
+            "kind": self.kind,
         }
 
 
 class _OpenSegment:
-    def __init__(self, first: FrameSignal):
+    def __init__(self, first: FrameSignal, kind: str = "start"):
         self.first = first
+        self.kind = kind
         self.last = first
         self.err_sum = 0.0
         self.err_n = 0
@@ -98,7 +103,7 @@ class _OpenSegment:
         ktime, kimage = self.key.payload
         return Segment(
             video, number, self.first.index, self.last.index, self.first.time, self.last.time,
-            self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial,
+            self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial, self.kind,
         )
 
 
@@ -146,6 +151,7 @@ class Perceiver:
         seg: _OpenSegment | None = None
         number = 0
         position = -1  # processed frames so far - 1
+        recent: deque = deque(maxlen=8)  # errors of the last finalized frames: the level before a boundary
 
         def finalize(sig: FrameSignal, image):
             nonlocal seg, number
@@ -153,9 +159,19 @@ class Perceiver:
             if seg is None:
                 seg = _OpenSegment(sig)
             elif sig.is_boundary:
-                closed = seg.close(video, number)
-                number += 1
-                seg = _OpenSegment(sig)
+                later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
+                # the level before the boundary; right at a video's start, the level after it
+                before = float(np.median(recent)) if recent else (float(np.median(later)) if later else sig.error)
+                after = later[0] if later else sig.error
+                kind = boundary_kind(before, sig.error, after, sig.spread)
+                if kind in self.cfg.kinds:
+                    closed = seg.close(video, number)
+                    number += 1
+                    seg = _OpenSegment(sig, kind)
+                else:
+                    sig.is_boundary = False  # a kind the user did not ask for: the segment goes on
+            if math.isfinite(sig.error):
+                recent.append(sig.error)
             seg.add(sig, image if keep_keyframes else None)
             if on_signal:
                 on_signal(sig)
@@ -175,7 +191,8 @@ class Perceiver:
                 error = res[0] if res is not None else float("nan")
                 bounds = stream.update(error, feat.float().mean(dim=(1, 2)).numpy())
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
-                sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"))
+                sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"),
+                                  spatial_spread(res[1].numpy()) if res is not None else float("nan"))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 mark(bounds)
                 while len(pending) > stream.delay + 1:  # a boundary can still be marked up to `delay` frames back
