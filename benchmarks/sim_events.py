@@ -38,15 +38,21 @@ def main():
             r = subprocess.run([sys.executable, "-m", "ease_cli", "score", str(seg), "--gt", str(clip.with_suffix(".gt.csv")), "--json"],
                                check=True, capture_output=True, text=True)
             rep = json.loads(r.stdout)
+            r2 = subprocess.run([sys.executable, "-m", "ease_cli", "score", str(seg), "--gt", str(clip.with_suffix(".segments.csv")), "--json"],
+                                check=True, capture_output=True, text=True)
+            seg_rep = json.loads(r2.stdout)["segments"]
             v = rep["videos"][0]
             rows.append({"env": env, "seed": seed, "true": v["true"], "predicted": v["predicted"],
                          "strict_f1": rep["strict"]["micro"]["f1"], "relaxed_f1": rep["relaxed"]["micro"]["f1"],
-                         "relaxed_precision": rep["relaxed"]["micro"]["precision"], "relaxed_recall": rep["relaxed"]["micro"]["recall"]})
+                         "relaxed_precision": rep["relaxed"]["micro"]["precision"], "relaxed_recall": rep["relaxed"]["micro"]["recall"],
+                         "mof": seg_rep["mof"], "iou": seg_rep["iou"]})
             print(f"{env:13s} seed {seed}: {v['true']:2d} true, {v['predicted']:2d} predicted, strict F1 {rows[-1]['strict_f1']:.3f}, "
-                  f"relaxed F1 {rows[-1]['relaxed_f1']:.3f} (P {rows[-1]['relaxed_precision']:.3f} R {rows[-1]['relaxed_recall']:.3f})")
+                  f"relaxed F1 {rows[-1]['relaxed_f1']:.3f} (P {rows[-1]['relaxed_precision']:.3f} R {rows[-1]['relaxed_recall']:.3f}), "
+                  f"MoF {rows[-1]['mof']:.2f} IoU {rows[-1]['iou']:.2f}")
     n_true = sum(r["true"] for r in rows)
     print(f"mean over {len(rows)} clips: strict F1 {sum(r['strict_f1'] for r in rows) / len(rows):.3f}, "
-          f"relaxed F1 {sum(r['relaxed_f1'] for r in rows) / len(rows):.3f}; {n_true} true boundaries, "
+          f"relaxed F1 {sum(r['relaxed_f1'] for r in rows) / len(rows):.3f}, MoF {sum(r['mof'] for r in rows) / len(rows):.3f}, "
+          f"IoU {sum(r['iou'] for r in rows) / len(rows):.3f}; {n_true} true boundaries, "
           f"{sum(r['predicted'] for r in rows)} predicted")
     (OUT / "results.json").write_text(json.dumps(rows, indent=1))
 

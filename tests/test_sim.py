@@ -137,8 +137,14 @@ def test_sim_render_round_trips_through_score(tmp_path):
     r = CliRunner().invoke(cli, ["score", str(gt), "--gt", str(gt), "--json"])
     rep = json.loads(r.stdout)
     assert rep["strict"]["micro"]["f1"] == 1.0 and rep["relaxed"]["micro"]["f1"] == 1.0
+    segs = tmp_path / "clip.segments.csv"
+    r = CliRunner().invoke(cli, ["score", str(gt), "--gt", str(segs), "--json"])
+    assert json.loads(r.stdout)["strict"]["micro"]["f1"] == 1.0  # both truth files tell the same story
     r = CliRunner().invoke(cli, ["segment", str(clip), "-o", str(tmp_path / "s.csv"), "--encoder", "tiny"])
     assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["score", str(tmp_path / "s.csv"), "--gt", str(segs), "--json"])
+    seg_scores = json.loads(r.stdout)["segments"]
+    assert 0.0 < seg_scores["mof"] <= 1.0 and 0.0 < seg_scores["iou"] <= 1.0
     r = CliRunner().invoke(cli, ["score", str(tmp_path / "s.csv"), "--gt", str(gt), "--json"])
     assert r.exit_code == 0 and 0.0 <= json.loads(r.stdout)["relaxed"]["micro"]["f1"] <= 1.0
 

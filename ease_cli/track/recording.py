@@ -56,7 +56,8 @@ def _writer(path: Path, size: tuple[int, int], fps: float):
 
 def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str = "follow", size: int = 224,
                 scene: str | None = None, on_step=None) -> Path:
-    """Write OUT (mp4) and OUT.gt.csv with the target's true action boundaries (video,frame,kind)."""
+    """Write OUT (mp4), OUT.gt.csv (the target's true action boundaries: video,frame,kind) and
+    OUT.segments.csv (its actions as labelled segments: video,start_frame,end_frame,label)."""
     out = Path(out)
     env = make_env(env_id, size, scene)
     obs, info = env.reset(seed=seed)
@@ -77,6 +78,12 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
             w.writerow(["video", "frame", "kind"])
             for frame, action in env.target_boundaries(steps):
                 w.writerow([out.name, frame, action])
+        with open(out.with_suffix(".segments.csv"), "w", newline="") as fh:  # labelled, for MoF / IoU
+            w = csv.writer(fh)
+            w.writerow(["video", "start_frame", "end_frame", "label"])
+            for s in env.actors[0].script:
+                if s.start < steps:
+                    w.writerow([out.name, s.start, min(s.end, steps) - 1, s.action])
     return truth
 
 
