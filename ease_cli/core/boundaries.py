@@ -88,9 +88,8 @@ class BoundaryDetector:
 
     delay: int = 0
 
-    def update(self, error: float, step: float | None = None) -> list[int]:
-        """Feed L_E of the next frame; ``step`` (optional) is how far its features moved
-        from the previous frame's, which places boundaries more sharply than L_E alone."""
+    def update(self, error: float) -> list[int]:
+        """Feed L_E of the next frame; returns the boundaries now certain."""
         raise NotImplementedError
 
     def flush(self) -> list[int]:
@@ -122,16 +121,13 @@ class EntropyDetector(BoundaryDetector):
     rearm: float = 0.5
     floor: float = 0.05  # noise floor, as a share of the typical error
     context: int = 250  # frames over which the typical error is measured
-    localize: str = "error"  # place boundaries on L_E ("error") or on the feature step ("step")
 
     def __post_init__(self):
         if self.window < 2:
             raise ValueError("window must be at least 2")
         self.delay = self.window - 1
         self.errors: deque = deque(maxlen=2 * self.window)  # the window plus as much context before it
-        self.steps: deque = deque(maxlen=2 * self.window)
         self.history: deque = deque(maxlen=self.context)
-        self.step_history: deque = deque(maxlen=self.context)
         self.t = -1  # position of the last frame fed
         self.last = -(10**9)
         self.fired: list[int] = []
@@ -147,12 +143,9 @@ class EntropyDetector(BoundaryDetector):
         self.masked.update((b, b + 1))  # the bad frame and the way back from it
         self.armed = True
 
-    def update(self, error: float, step: float | None = None) -> list[int]:
+    def update(self, error: float) -> list[int]:
         self.t += 1
         self.masked = {m for m in self.masked if m > self.t - 2 * self.window}
-        self.steps.append(step if step is not None and np.isfinite(step) else None)
-        if self.steps[-1] is not None:
-            self.step_history.append(step)
         e = float(error) if np.isfinite(error) else 0.0
         self.history.append(e)
         # Errors far below the typical level are noise (compression flicker in a frozen
@@ -170,15 +163,12 @@ class EntropyDetector(BoundaryDetector):
         if not (self.armed and self._score >= self.threshold):
             return []
         self.armed = False
-        values, floor = list(self.errors), 0.0  # already lifted by the floor
-        steps = list(self.steps)
-        if self.localize == "step" and all(x is not None for x in steps):
-            values, floor = steps, self.floor * float(np.median(self.step_history))
+        values = list(self.errors)  # already lifted by the floor
         first = self.t - len(values) + 1  # position of values[0]
         lo = max(len(values) - self.window, self.last + self.min_gap - first, 0)
         if lo >= len(values):
             return []
-        b = first + change_position(values, lo, floor, skip={m - first for m in self.masked})
+        b = first + change_position(values, lo, skip={m - first for m in self.masked})
         self.last = b
         self.fired.append(b)
         return [b]
@@ -209,7 +199,7 @@ class ErrorGateDetector(BoundaryDetector):
         self.last = self.fired[-1] if self.fired else -(10**9)
         self.armed = True
 
-    def update(self, error: float, step: float | None = None) -> list[int]:
+    def update(self, error: float) -> list[int]:
         self.t += 1
         if not np.isfinite(error):
             return []
@@ -380,15 +370,11 @@ class BoundaryStream:
         if glitches is not None:
             glitches.on_drop = lambda b: detector.retract(b - 1)  # a rejected glitch is forgotten
         self.delay = detector.delay + (glitches.lookahead if glitches is not None else 0)
-        self.prev = None
+        self.started = False
 
     def update(self, error: float, pooled) -> list[int]:
-        pooled = np.asarray(pooled, dtype=np.float64)
-        bounds = []
-        if self.prev is not None:
-            step = float(np.linalg.norm(pooled - self.prev))
-            bounds = [b + 1 for b in self.detector.update(error, step)]
-        self.prev = pooled
+        bounds = [b + 1 for b in self.detector.update(error)] if self.started else []
+        self.started = True
         if self.glitches is not None:
             bounds = self.glitches.update(pooled, bounds, error)
         return bounds
