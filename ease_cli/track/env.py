@@ -177,6 +177,11 @@ class PanCropEnv(gym.Env):
                 W.draw_prop(img, obj, to_view, s)
                 if mask is not None:  # a prop in front hides what it covers
                     _erase_prop(mask, obj, to_view, s)
+            elif mask is not None and obj != mask_for and mask.any():
+                # an actor in front of the target hides it too: paint it, then take its pixels out of the mask
+                occluder = np.zeros_like(mask)
+                boxes[obj] = W.draw_actor(img, self.actors[obj], self.t, to_view, s, occluder)
+                mask[occluder > 0] = 0
             else:
                 boxes[obj] = W.draw_actor(img, self.actors[obj], self.t, to_view, s, mask if obj == mask_for else None)
         return img, boxes, mask
@@ -211,7 +216,8 @@ class PanCropEnv(gym.Env):
         return obs, info
 
     def target_mask(self) -> np.ndarray:
-        """255 where the target's own pixels are visible in the current view (for checking the truth)."""
+        """255 where the target's own pixels are visible in the current view, after props and
+        actors in front of it have hidden their share (for checking the truth)."""
         return self._render(mask_for=0)[2]
 
     def target_boundaries(self, steps: int) -> list[tuple[int, str]]:
