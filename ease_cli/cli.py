@@ -273,7 +273,10 @@ def _print_segments(records, output):
 @perception_options
 @handle_errors
 def summarize(video, out_dir, blur_faces, **kw):
-    """Keep one keyframe per event (Eq. 6) and nothing else."""
+    """Keep one keyframe per event, its best-predicted frame, and nothing else.
+
+    The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
+    """
     from .core.pipeline import Perceiver
     from .io.outputs import SummaryWriter
 
@@ -300,7 +303,10 @@ def summarize(video, out_dir, blur_faces, **kw):
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True)
 @handle_errors
 def features(video, output, fps, encoder, weights, precision):
-    """Write encoder features f_t for research use (plus OUT.frames.csv: frame, time)."""
+    """Write encoder features f_t, (T, 320, 7, 7), for research use.
+
+    Also writes OUT.frames.csv: row, frame, time.
+    """
     from .core.encoder import FEATURE_SHAPE, Encoder
     from .core.pipeline import _batched
     from .io.outputs import FeatureFile, StreamingCSV
@@ -343,7 +349,11 @@ def features(video, output, fps, encoder, weights, precision):
 @click.option("--seed", type=int, default=0, show_default=True)
 @handle_errors
 def train(inputs, output, **kw):
-    """Train the predictor with the free-energy loss (Eq. 1) on videos or feature .npy files."""
+    """Train the predictor with the free-energy loss on videos or feature .npy files.
+
+    The loss is Eq. 1 of the paper: global prediction error plus lambda times the
+    uncertainty-weighted error.
+    """
     from .core.train import TrainConfig, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
@@ -411,7 +421,10 @@ def _load_training_features(inputs, kw):
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
 @handle_errors
 def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out):
-    """Boundary precision/recall/F1 (strict and relaxed) and segment MoF/IoU against annotations."""
+    """Score boundaries and segments against annotations: precision, recall, F1, MoF, IoU.
+
+    Strict and relaxed tolerance windows by default, micro and macro over videos.
+    """
     from .scoring import run_score
 
     run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out)
@@ -430,7 +443,7 @@ def demo(out_dir, encoder):
 
 @cli.group()
 def sim():
-    """The built-in PanCrop simulator: a pan/tilt/zoom camera over a larger 2-D scene."""
+    """The built-in PanCrop simulator: a pan/tilt/zoom camera over a 2-D scene."""
 
 
 @sim.command("list")
