@@ -184,6 +184,13 @@ class Perceiver:
                 if 0 <= k < len(pending):
                     pending[k][0].is_boundary = True
 
+        def release(keep: int):
+            """Finalize pending frames until ``keep`` remain; yield the segments that close."""
+            while len(pending) > keep:
+                closed = finalize(*pending.popleft())
+                if closed:
+                    yield closed
+
         try:
             for f, feat in pairs:
                 position += 1
@@ -195,23 +202,14 @@ class Perceiver:
                                   spatial_spread(res[1].numpy()) if res is not None else float("nan"))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 mark(bounds)
-                while len(pending) > stream.delay + 1:  # a boundary can still be marked up to `delay` frames back
-                    closed = finalize(*pending.popleft())
-                    if closed:
-                        yield closed
+                yield from release(stream.delay + 1)  # a boundary can still be marked up to `delay` frames back
             mark(stream.flush())
-            while pending:
-                closed = finalize(*pending.popleft())
-                if closed:
-                    yield closed
+            yield from release(0)
             if seg is not None:
                 yield seg.close(video, number)
         except KeyboardInterrupt:
             # Keep what was computed: close the segments we know of, then stop.
-            while pending:
-                closed = finalize(*pending.popleft())
-                if closed:
-                    yield closed
+            yield from release(0)
             if seg is not None:
                 yield seg.close(video, number, partial=True)
             raise
