@@ -308,7 +308,7 @@ def features(video, output, fps, encoder, weights, precision):
     Also writes OUT.frames.csv: row, frame, time.
     """
     from .core.encoder import FEATURE_SHAPE, Encoder
-    from .core.pipeline import _batched
+    from .core.pipeline import encode_batches
     from .io.outputs import FeatureFile, StreamingCSV
 
     src = open_video(video, fps)
@@ -317,9 +317,9 @@ def features(video, output, fps, encoder, weights, precision):
     index = StreamingCSV(Path(output).with_suffix(".frames.csv"), ["row", "frame", "time"])
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
-            for batch in _batched(src, 8):
+            for batch, feats in encode_batches(enc, src, 8):
                 first_row = out.count
-                out.write(enc([f.image for f in batch]).numpy())
+                out.write(feats.numpy())
                 for k, f in enumerate(batch):
                     index.write({"row": first_row + k, "frame": f.index, "time": round(f.time, 4)})
                 advance(len(batch))
@@ -379,7 +379,7 @@ def _load_training_features(inputs, kw):
     import numpy as np
 
     from .core.encoder import FEATURE_SHAPE, Encoder
-    from .core.pipeline import _batched
+    from .core.pipeline import encode_batches
 
     enc = None
     out = []
@@ -399,8 +399,8 @@ def _load_training_features(inputs, kw):
         enc = enc or Encoder(kw["encoder"], kw["weights"], "auto")
         chunks = []
         with progress(f"encoding {src.name}", src.claimed_frames, interactive()) as advance:
-            for batch in _batched(src, 8):
-                chunks.append(enc([f.image for f in batch]).numpy().astype(np.float16))  # half the memory
+            for batch, feats in encode_batches(enc, src, 8):
+                chunks.append(feats.numpy().astype(np.float16))  # half the memory
                 advance(len(batch))
         src.close()
         out.append(np.concatenate(chunks))

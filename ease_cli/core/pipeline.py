@@ -127,8 +127,8 @@ class Perceiver:
 
     def encode(self, frames: Iterable) -> Iterator[tuple]:
         """(frame, feature map) pairs, encoding ``batch`` frames per call."""
-        for batch in _batched(frames, self.cfg.batch):
-            yield from zip(batch, self.encoder([f.image for f in batch]))
+        for batch, feats in encode_batches(self.encoder, frames, self.cfg.batch):
+            yield from zip(batch, feats)
 
     def run(self, frames: Iterable, video: str, rate: float, keep_keyframes: bool = False,
             on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
@@ -213,6 +213,12 @@ class Perceiver:
             if seg is not None:
                 yield seg.close(video, number, partial=True)
             raise
+
+
+def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
+    """(frames, features) for every ``n`` frames: one encoder call per batch."""
+    for batch in _batched(frames, n):
+        yield batch, encoder([f.image for f in batch])
 
 
 def _batched(it: Iterable, n: int):
