@@ -48,8 +48,7 @@ def entropy_score(errors) -> float:
     return max(0.0, 1.0 - window_entropy(errors) / math.log(n))
 
 
-def change_position(values, start: int, floor: float = 0.0, rise_share: float = 0.8, drop_share: float = 0.3,
-                    skip=()) -> int:
+def change_position(values, start: int, rise_share: float = 0.8, drop_share: float = 0.3, skip=()) -> int:
     """Index (>= start) of the first frame of the new event inside a window.
 
     ``values`` is a per-frame change signal (L_E, or how far the features moved).  In
@@ -61,10 +60,9 @@ def change_position(values, start: int, floor: float = 0.0, rise_share: float = 
       freeze over a few frames, so a drop is placed at its first frame that has fallen
       ``drop_share`` of the way, a rise at the first that reaches ``rise_share`` of its peak.
 
-    ``floor`` is added first, so that values near zero count as "nothing moves";
-    indices in ``skip`` (known glitches) are never chosen and never serve as reference.
+    Indices in ``skip`` (known glitches) are never chosen and never serve as reference.
     """
-    x = np.log(np.asarray(values, dtype=np.float64) + floor + EPS)
+    x = np.log(np.asarray(values, dtype=np.float64) + EPS)
     n = len(x)
     ok = np.array([k not in skip for k in range(n)])
     rise, drop = np.zeros(n), np.zeros(n)
@@ -100,7 +98,14 @@ class BoundaryDetector:
         return float("nan")
 
     def retract(self, b: int) -> None:
-        """A later stage rejected boundary ``b`` (a glitch): forget it, and listen again."""
+        """A later stage rejected boundary ``b`` (a glitch): forget it, and listen again.
+
+        Detectors keep ``fired`` (boundaries reported), ``last`` (the latest one) and ``armed``.
+        """
+        if b in self.fired:
+            self.fired.remove(b)
+        self.last = self.fired[-1] if self.fired else -(10**9)
+        self.armed = True
 
 
 @dataclass
@@ -137,11 +142,8 @@ class EntropyDetector(BoundaryDetector):
         self.entropy = float("nan")
 
     def retract(self, b: int) -> None:
-        if b in self.fired:
-            self.fired.remove(b)
-        self.last = self.fired[-1] if self.fired else -(10**9)
+        super().retract(b)
         self.masked.update((b, b + 1))  # the bad frame and the way back from it
-        self.armed = True
 
     def update(self, error: float) -> list[int]:
         self.t += 1
@@ -192,12 +194,6 @@ class ErrorGateDetector(BoundaryDetector):
         self.fired: list[int] = []
         self.armed = True
         self._z = 0.0
-
-    def retract(self, b: int) -> None:
-        if b in self.fired:
-            self.fired.remove(b)
-        self.last = self.fired[-1] if self.fired else -(10**9)
-        self.armed = True
 
     def update(self, error: float) -> list[int]:
         self.t += 1
@@ -333,11 +329,8 @@ def spatial_spread(loc_err) -> float:
     Normalised entropy of the per-location errors: 1 when every location is as surprised
     as every other (a new view), towards 0 when the surprise sits in one place.
     """
-    e = np.asarray(loc_err, dtype=np.float64).ravel() + EPS
-    if e.size < 2:
-        return 1.0
-    p = e / e.sum()
-    return float(-(p * np.log(p)).sum() / math.log(e.size))
+    e = np.asarray(loc_err, dtype=np.float64).ravel()
+    return window_entropy(e) / math.log(e.size) if e.size > 1 else 1.0
 
 
 BOUNDARY_KINDS = ("cut", "drop", "rise")
