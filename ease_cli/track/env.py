@@ -106,8 +106,7 @@ class PanCropEnv(gym.Env):
             motion = float(rng.uniform(1.0, lev.motion)) if i == 0 else 1.0
             a = W.Actor(float(rng.uniform(200, lay.width - 200)), y, outfit, int(rng.choice([-1, 1])),
                         float(rng.uniform(2.0, 4.0)), W.make_script(rng, self.max_steps + 1, motion),
-                        horizon=self.horizon, scene_h=lay.height)
-            a.motion = motion
+                        horizon=self.horizon, scene_h=lay.height, motion=motion)
             self.actors.append(a)
         tgt = self.actors[0]
         self.view_side = 0.5 * lay.height  # scene px seen at zoom 1
@@ -141,7 +140,7 @@ class PanCropEnv(gym.Env):
         self.cam[1] = np.clip(self.cam[1], half, lay.height - half)
         self.t += 1
         for a in self.actors:
-            W.advance(a, self.t, lay.width, getattr(a, "motion", 1.0))
+            W.advance(a, self.t, lay.width)
         if self.scene_source is not None:
             self.background = self.scene_source.frame(self.t)
             self._pyramid = _pyramid(self.background)
@@ -171,7 +170,7 @@ class PanCropEnv(gym.Env):
         side = self.view_side / self.zoom
         x0, x1 = self.cam[0] - side, self.cam[0] + side  # generous: a body's height beyond the view's edge
         for _, kind, obj in sorted(items, key=lambda it: it[0]):  # painter's algorithm: far to near
-            if (self.actors[obj].x if kind == "actor" else obj.x) < x0 or (self.actors[obj].x if kind == "actor" else obj.x) > x1:
+            if not x0 <= (self.actors[obj].x if kind == "actor" else obj.x) <= x1:
                 continue
             if kind == "prop":
                 W.draw_prop(img, obj, to_view, s)

@@ -171,6 +171,7 @@ class Actor:
     speed: float  # scene px per step while walking, before perspective
     script: list[Segment] = field(default_factory=list)
     carrying: bool = False
+    motion: float = 1.0  # speed multiplier (the target's, from the level)
     horizon: float = 0.4  # of the scene the actor stands in (for perspective)
     scene_h: int = 900
     turned: bool = False
@@ -198,11 +199,11 @@ def make_script(rng, steps: int, motion: float) -> list[Segment]:
     return seq
 
 
-def advance(actor: Actor, t: int, W: int, motion: float):
+def advance(actor: Actor, t: int, W: int):
     """Move an actor by one step of its script."""
     action, phase = actor.action_at(t)
     if action in ("walk", "carry"):
-        actor.x += actor.facing * actor.speed * motion
+        actor.x += actor.facing * actor.speed * actor.motion
         if actor.x < 40 or actor.x > W - 40:  # the script's walls: turn around at the scene's edge
             actor.facing *= -1
             actor.x = float(np.clip(actor.x, 40, W - 40))
