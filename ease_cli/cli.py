@@ -280,11 +280,11 @@ def summarize(video, out_dir, blur_faces, **kw):
     from .core.pipeline import Perceiver
     from .io.outputs import SummaryWriter
 
-    open_video(video, kw["fps"]).close()
-    writer = SummaryWriter(out_dir, Path(video).name, blur_faces=blur_faces)
+    src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
+    writer = SummaryWriter(out_dir, src.name, blur_faces=blur_faces)
     perceiver = Perceiver(make_config(kw))
     try:
-        segs = run_video(perceiver, open_video(video, kw["fps"]), kw["fps"], interactive(), keep_keyframes=True,
+        segs = run_video(perceiver, src, kw["fps"], interactive(), keep_keyframes=True,
                          on_signal=writer.add_signal, on_segment=writer.add)
     finally:
         writer.close()
