@@ -143,8 +143,24 @@ class Perceiver:
     def run_encoded(self, pairs: Iterable[tuple], video: str, rate: float, keep_keyframes: bool = False,
                     on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
         """As ``run``, from (frame, feature map) pairs: lets features be computed once and reused."""
+        online = self.online_predictor()
+
+        def observed():
+            for f, feat in pairs:
+                yield f, feat, online.observe(feat.unsqueeze(0))
+
+        return self.run_observed(observed(), video, rate, keep_keyframes, on_signal)
+
+    def online_predictor(self, initial: EventPredictor | None = None) -> OnlinePredictor:
+        """A fresh online predictor for one stream, from ``initial`` or the configured one (seeded: runs repeat)."""
         torch.manual_seed(self.cfg.seed)
-        online = OnlinePredictor(copy.deepcopy(self.initial_predictor), self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
+        model = copy.deepcopy(initial if initial is not None else self.initial_predictor)
+        return OnlinePredictor(model, self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
+
+    def run_observed(self, triples: Iterable[tuple], video: str, rate: float, keep_keyframes: bool = False,
+                     on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
+        """As ``run``, from (frame, feature map, OnlinePredictor.observe result) triples: the
+        closed tracking loop predicts once per frame, for its policy and for the events alike."""
         detector = self._detector(rate)
         stream = BoundaryStream(detector, TransientFilter(lookahead=self.cfg.transient) if self.cfg.transient > 0 else None)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
@@ -192,9 +208,8 @@ class Perceiver:
                     yield closed
 
         try:
-            for f, feat in pairs:
+            for f, feat, res in triples:
                 position += 1
-                res = online.observe(feat.unsqueeze(0))
                 error = res[0] if res is not None else float("nan")
                 bounds = stream.update(error, feat.float().mean(dim=(1, 2)).numpy())
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")

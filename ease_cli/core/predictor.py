@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from .energy import frame_error, free_energy_loss, location_error
+from .energy import free_energy_loss, location_error
 
 
 @dataclass
@@ -120,15 +120,35 @@ class OnlinePredictor:
 
     def observe(self, f: torch.Tensor):
         """f: (1, C, H, W). Returns (L_E, per-location error map) for this frame, or None for the first."""
+        res = self.observe_batch(f)
+        return None if res is None else (float(res[0][0]), res[1][0])
+
+    def observe_batch(self, f: torch.Tensor, fresh: torch.Tensor | None = None):
+        """f: (B, C, H, W), B parallel streams sharing the weights (each keeps its own hidden state).
+
+        ``fresh`` (B,) bool marks streams that start anew with this frame (a new episode):
+        their past is forgotten, nothing predicted this frame, so their error is NaN and
+        they add nothing to the loss.  Returns (L_E per stream (B,), per-location errors
+        (B, H, W)), or None on the very first call.  One optimiser step on the mean loss.
+        """
         result = None
         if self.f_prev is not None:
+            prev, state = self.f_prev, self.state
+            if fresh is not None and bool(fresh.any()):
+                keep = (~fresh).float().view(-1, 1, 1, 1)
+                prev = torch.where(fresh.view(-1, 1, 1, 1), f.detach(), prev)
+                state = tuple(s * keep for s in state) if state is not None else None
             with torch.set_grad_enabled(self.adapt):
-                f_hat, new_state = self.model(self.f_prev, self.state)
+                f_hat, new_state = self.model(prev, state)
                 with torch.no_grad():
                     loc = location_error(f, f_hat)
-                    result = (float(frame_error(f, f_hat)), loc[0].clone())
-                if self.adapt:
-                    loss = free_energy_loss(f, f_hat, self.lam, self.tau)
+                    result = (loc.flatten(1).mean(dim=1).clone(), loc.clone())
+                    if fresh is not None:
+                        result[0][fresh] = float("nan")
+                        result[1][fresh] = float("nan")
+                if self.adapt and (fresh is None or not bool(fresh.all())):
+                    live = slice(None) if fresh is None else ~fresh
+                    loss = free_energy_loss(f[live], f_hat[live], self.lam, self.tau)
                     self.opt.zero_grad(set_to_none=True)
                     loss.backward()
                     self.opt.step()

@@ -1,0 +1,437 @@
+"""A recurrent DQN for the motor half of EASE, readable top to bottom (after CleanRL's dqn.py).
+
+What it learns: Q(s_t, a) for the 11 discrete camera actions, with the state
+s_t = {f_t, alpha_t} (Sec. II.A.2): the encoder's 320x7x7 features and the uncertainty
+map of Eq. 2 from the online LSTM-Event predictor, both of the same stream the policy
+steers.  The Q-network follows the paper's shape, shrunk for a CPU: a 1x1 convolution
+(321 -> 32 channels) before the LSTM-QVal (256 units instead of 1024), then FC 256 ->
+FC 64 -> one Q per action.
+
+Reward (the ``reward`` field):
+* ``intrinsic`` -- EASE: r_t = -||c_t - u_t|| (Eq. 3's reward; track/intrinsic.py).  It never
+  reads the environment's reward or truth; an episode that the simulator ends (target
+  lost) is a cut in the stream, not a terminal state, because the target is a thing it
+  does not know of.
+* ``hybrid`` -- int_coef * r_int + ext_coef * r_ext (the simulator's tracking reward).
+* ``extrinsic`` -- EASE-Supervised: the simulator's reward only.
+
+Training has the paper's two stages: for ``align_steps`` steps the predictor alone adapts
+to the stream (random actions fill the replay buffer); then TD learning (Eq. 3's loss, a
+Huber loss on r + gamma * max_a' Q_target(s', a')) with epsilon-greedy exploration while
+the predictor goes on adapting.  ``num_envs`` simulators run in lock step so that the
+encoder and predictor see a batch per call.
+
+The LSTM-QVal is trained from stored states (R2D2's "stored state", no burn-in): each
+transition keeps the recurrent state the acting network had before and after it, and a
+TD update unrolls one step from it.
+
+Checkpoint (``torch.save``, loaded with ``weights_only=True``): the config, the Q-network,
+the target network, the optimiser, the adapted predictor and its optimiser, the step, the
+RNG states and the episode counter; the replay buffer goes beside it (``.replay.pt``).
+``resume=True`` restores all of it and goes on from the saved step; episodes that were
+running start afresh (the next seeds in order).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..core.energy import uncertainty
+from ..core.pipeline import Perceiver, PerceptionConfig
+from ..core.predictor import EventPredictor, PredictorConfig
+from ..errors import PolicyError
+from .intrinsic import intrinsic_reward
+from .recording import make_env
+
+REWARDS = ("intrinsic", "hybrid", "extrinsic")
+FORMAT = "ease-dqn-1"
+RESUMABLE = ("total_steps", "checkpoint_every")  # settings a resumed run may change (a longer run)
+
+
+@dataclass
+class DQNConfig:
+    env: str = "ease/Room-L4-v0"  # where it trains (the paper: Random Room at the hardest augmentation)
+    reward: str = "intrinsic"  # intrinsic (EASE) | hybrid | extrinsic (EASE-Supervised)
+    total_steps: int = 60_000  # environment steps, summed over the parallel simulators
+    num_envs: int = 8  # simulators in lock step (one encoder batch per step)
+    align_steps: int = 4_000  # stage 1: only the predictor learns; random actions fill the buffer
+    buffer_size: int = 30_000  # transitions kept (features in fp16: ~62 KB each)
+    batch: int = 32  # transitions per TD update
+    gamma: float = 0.9  # discount per step (25 steps = 1 s; 0.9 looks ~0.4 s ahead)
+    lr: float = 2.5e-4  # Adam, Q-network
+    train_every: int = 4  # environment steps per TD update (SB3's default train_freq)
+    target_every: int = 2_000  # environment steps between target-network syncs
+    eps_start: float = 1.0  # exploration at the start of stage 2
+    eps_end: float = 0.02  # final epsilon (the paper's)
+    eps_fraction: float = 0.4  # share of stage 2 over which epsilon decays linearly
+    ext_coef: float = 1.0  # weight of the simulator's reward (hybrid, extrinsic)
+    int_coef: float = 1.0  # weight of the intrinsic reward (intrinsic, hybrid)
+    location: str = "peak"  # how u_t is read off alpha (track/intrinsic.py)
+    encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
+    size: int = 84  # view side in px
+    hidden: int = 256  # LSTM-QVal units (the paper: 1024)
+    reduce: int = 32  # channels of the 1x1 convolution before the LSTM
+    checkpoint_every: int = 10_000  # environment steps
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.reward not in REWARDS:
+            raise PolicyError(f"unknown reward {self.reward!r}: choose {', '.join(REWARDS)}")
+
+
+# ------------------------------------------------------------------ network
+
+class QNetwork(nn.Module):
+    """s_t = {f_t (320x7x7), alpha_t (7x7)} and the LSTM state -> (Q for each action, new state)."""
+
+    def __init__(self, n_actions: int, channels: int = 320, hidden: int = 256, reduce: int = 32, cells: int = 49):
+        super().__init__()
+        self.hidden = hidden
+        self.reduce = nn.Conv2d(channels + 1, reduce, 1)
+        self.lstm = nn.LSTMCell(reduce * cells, hidden)  # LSTM-QVal
+        self.head = nn.Sequential(nn.Linear(hidden, 256), nn.ReLU(), nn.Linear(256, 64), nn.ReLU(), nn.Linear(64, n_actions))
+
+    def initial_state(self, batch: int):
+        z = torch.zeros(batch, self.hidden)
+        return z, z.clone()
+
+    def forward(self, feats, alpha, state):
+        # alpha sums to 1 over 49 cells: scaled by 49 it is ~1 where the error is average
+        x = torch.cat([feats, alpha.unsqueeze(1) * alpha[0].numel()], dim=1)
+        x = F.relu(self.reduce(x)).flatten(1)
+        h, c = self.lstm(x, state)
+        return self.head(h), (h, c)
+
+
+def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
+    return end if duration <= 0 else start + (end - start) * min(1.0, max(0.0, t / duration))
+
+
+# ------------------------------------------------------------------ replay
+
+class ReplayBuffer:
+    """Preallocated: features in fp16, alpha in fp32, recurrent states before and after."""
+
+    def __init__(self, size: int, feat_shape=(320, 7, 7), hidden: int = 256):
+        self.size, self.n, self.pos = size, 0, 0
+        c, h, w = feat_shape
+        self.feats = torch.zeros(size, c, h, w, dtype=torch.float16)
+        self.next_feats = torch.zeros_like(self.feats)
+        self.alpha = torch.zeros(size, h, w)
+        self.next_alpha = torch.zeros_like(self.alpha)
+        self.state = torch.zeros(size, 2, hidden)
+        self.next_state = torch.zeros_like(self.state)
+        self.action = torch.zeros(size, dtype=torch.long)
+        self.reward = torch.zeros(size)
+        self.done = torch.zeros(size)
+
+    def add(self, feats, alpha, state, action, reward, next_feats, next_alpha, next_state, done):
+        """Each argument is a batch (one row per simulator)."""
+        for k in range(len(action)):
+            i = self.pos
+            self.feats[i], self.alpha[i], self.state[i] = feats[k], alpha[k], state[k]
+            self.next_feats[i], self.next_alpha[i], self.next_state[i] = next_feats[k], next_alpha[k], next_state[k]
+            self.action[i], self.reward[i], self.done[i] = int(action[k]), float(reward[k]), float(done[k])
+            self.pos = (self.pos + 1) % self.size
+            self.n = min(self.n + 1, self.size)
+
+    def sample(self, n: int, rng: np.random.Generator) -> dict:
+        idx = torch.from_numpy(rng.integers(0, self.n, size=n))
+        return {k: getattr(self, k)[idx] for k in ("feats", "alpha", "state", "action", "reward", "next_feats", "next_alpha",
+                                                     "next_state", "done")}
+
+    def state_dict(self) -> dict:
+        keep = slice(0, self.n)
+        d = {k: getattr(self, k)[keep].clone() for k in ("feats", "next_feats", "alpha", "next_alpha", "state", "next_state",
+                                                          "action", "reward", "done")}
+        d["pos"] = torch.tensor(self.pos)
+        return d
+
+    def load_state_dict(self, d: dict) -> None:
+        n = len(d["action"])
+        for k in ("feats", "next_feats", "alpha", "next_alpha", "state", "next_state", "action", "reward", "done"):
+            getattr(self, k)[:n] = d[k]
+        self.n, self.pos = n, int(d["pos"])
+
+
+def td_loss(q_net: QNetwork, target_net: QNetwork, b: dict, gamma: float) -> torch.Tensor:
+    """Eq. 3: (Q(s_t, a_t) - (r_t + gamma * max_a' Q_target(s_{t+1}, a')))^2, as a Huber loss."""
+    with torch.no_grad():
+        ns = (b["next_state"][:, 0], b["next_state"][:, 1])
+        q_next, _ = target_net(b["next_feats"].float(), b["next_alpha"], ns)
+        target = b["reward"] + gamma * (1 - b["done"]) * q_next.max(dim=1).values
+    s = (b["state"][:, 0], b["state"][:, 1])
+    q, _ = q_net(b["feats"].float(), b["alpha"], s)
+    q_taken = q.gather(1, b["action"].unsqueeze(1)).squeeze(1)
+    return F.smooth_l1_loss(q_taken, target)
+
+
+# ------------------------------------------------------------------ perception on N streams
+
+class BatchPerception:
+    """phi and one online predictor over N parallel simulators (shared weights, own hidden states)."""
+
+    def __init__(self, perceiver: Perceiver):
+        self.perceiver = perceiver
+        self.online = perceiver.online_predictor()
+        self.tau = perceiver.cfg.tau
+
+    def __call__(self, images_rgb: list[np.ndarray], fresh: torch.Tensor):
+        feats = self.perceiver.encoder([im[..., ::-1] for im in images_rgb])
+        res = self.online.observe_batch(feats, fresh)
+        if res is None:  # the very first frames: nothing predicted them yet
+            alpha = torch.full((len(images_rgb), 7, 7), 1 / 49)
+            return feats, alpha, torch.full((len(images_rgb),), float("nan"))
+        loc = torch.nan_to_num(res[1], nan=0.0)
+        alpha = uncertainty(loc, self.tau)
+        return feats, alpha, res[0]
+
+
+# ------------------------------------------------------------------ training
+
+def _reward(cfg: DQNConfig, alpha: np.ndarray, r_ext: float) -> tuple[float, float]:
+    r_int = intrinsic_reward(alpha, cfg.location)
+    mix = {"intrinsic": cfg.int_coef * r_int, "hybrid": cfg.int_coef * r_int + cfg.ext_coef * r_ext,
+           "extrinsic": cfg.ext_coef * r_ext}[cfg.reward]
+    return mix, r_int
+
+
+def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perceiver: Perceiver | None = None,
+              on_step=None, log=print) -> dict:
+    """Train and save the policy to ``output``; returns a summary.  ``on_step(step, stats)`` after each lock step."""
+    output = Path(output)
+    # -- seed
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    # -- build
+    perceiver = perceiver or Perceiver(PerceptionConfig(encoder=cfg.encoder))
+    perception = BatchPerception(perceiver)
+    envs = [make_env(cfg.env, cfg.size) for _ in range(cfg.num_envs)]
+    n_actions = int(envs[0].action_space.n)
+    q_net = QNetwork(n_actions, hidden=cfg.hidden, reduce=cfg.reduce)
+    target_net = copy.deepcopy(q_net)
+    opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
+    buffer = ReplayBuffer(cfg.buffer_size, hidden=cfg.hidden)
+    step, episodes, updates = 0, 0, 0
+    log_rows: list[dict] = []
+    # -- resume
+    if resume:
+        ck = _load_checkpoint(output)
+        diff = [k for k, v in ck["config"].items() if k not in RESUMABLE and getattr(cfg, k, None) != v]
+        if diff:
+            raise PolicyError(f"{output}: saved with other settings ({', '.join(diff)}); resume with the same options")
+        q_net.load_state_dict(ck["q_net"])
+        target_net.load_state_dict(ck["target_net"])
+        opt.load_state_dict(ck["optimizer"])
+        perception.online.model.load_state_dict(ck["predictor"])
+        perception.online.opt.load_state_dict(ck["predictor_optimizer"])
+        step, episodes, updates = int(ck["step"]), int(ck["episodes"]), int(ck["updates"])
+        torch.set_rng_state(ck["torch_rng"])
+        rng.bit_generator.state = _np_state(ck["numpy_rng"])
+        log_rows = _read_log(output)
+        replay = output.with_suffix(output.suffix + ".replay.pt")
+        if replay.is_file():
+            buffer.load_state_dict(torch.load(replay, weights_only=True))
+        log(f"resumed {output} at step {step:,} ({buffer.n:,} transitions in the replay buffer)")
+
+    def new_episode(k):
+        nonlocal episodes
+        obs, _ = envs[k].reset(seed=cfg.seed * 1_000_003 + episodes)
+        episodes += 1
+        return obs
+
+    obs = [new_episode(k) for k in range(cfg.num_envs)]
+    fresh = torch.ones(cfg.num_envs, dtype=torch.bool)
+    feats, alpha, _ = perception(obs, fresh)
+    fresh[:] = False
+    q_state = q_net.initial_state(cfg.num_envs)
+    returns = np.zeros((cfg.num_envs, 2))  # running (mixed, intrinsic) ... per simulator
+    ext_returns = np.zeros(cfg.num_envs)
+    lengths = np.zeros(cfg.num_envs, int)
+    finished: list[tuple] = []  # (mixed return, intrinsic return, extrinsic return, length)
+    losses: list[float] = []
+    started, step0 = time.perf_counter(), step
+    stage2 = max(1, cfg.total_steps - cfg.align_steps)
+    last_checkpoint = step
+    try:
+        while step < cfg.total_steps:
+            # -- act (epsilon-greedy; random during stage 1)
+            eps = 1.0 if step < cfg.align_steps else linear_schedule(cfg.eps_start, cfg.eps_end, int(cfg.eps_fraction * stage2),
+                                                                        step - cfg.align_steps)
+            with torch.no_grad():
+                q, new_q_state = q_net(feats, alpha, q_state)
+            greedy = q.argmax(dim=1).numpy()
+            explore = rng.random(cfg.num_envs) < eps
+            actions = np.where(explore, rng.integers(0, n_actions, cfg.num_envs), greedy)
+            # -- step
+            next_obs, r_ext, cut = [], np.zeros(cfg.num_envs), np.zeros(cfg.num_envs, bool)
+            terminal = np.zeros(cfg.num_envs, bool)
+            for k, env in enumerate(envs):
+                o, r, term, trunc, _ = env.step(int(actions[k]))
+                next_obs.append(o)
+                r_ext[k], cut[k] = r, term or trunc
+                terminal[k] = term and cfg.reward != "intrinsic"  # EASE knows no "target lost"
+            next_feats, next_alpha, _ = perception(next_obs, torch.zeros(cfg.num_envs, dtype=torch.bool))
+            # -- store (rewards from alpha of the frame the action led to)
+            rewards = np.zeros(cfg.num_envs)
+            for k in range(cfg.num_envs):
+                rewards[k], r_int = _reward(cfg, next_alpha[k].numpy(), r_ext[k])
+                returns[k] += (rewards[k], r_int)
+                ext_returns[k] += r_ext[k]
+                lengths[k] += 1
+            buffer.add(feats.half(), alpha, torch.stack(q_state, 1), actions, rewards, next_feats.half(), next_alpha,
+                       torch.stack(new_q_state, 1), terminal)
+            step += cfg.num_envs
+            # -- episodes that ended start anew (the predictor forgets their past)
+            q_state = tuple(s.clone() for s in new_q_state)
+            if cut.any():
+                for k in np.flatnonzero(cut):
+                    finished.append((returns[k, 0], returns[k, 1], ext_returns[k], lengths[k]))
+                    returns[k], ext_returns[k], lengths[k] = 0, 0, 0
+                    next_obs[k] = new_episode(k)
+                    q_state[0][k], q_state[1][k] = 0, 0
+                fresh = torch.from_numpy(cut)
+                next_feats, next_alpha, _ = perception(next_obs, fresh)  # re-encode: new first frames
+            feats, alpha = next_feats, next_alpha
+            # -- learn
+            n_updates = step // cfg.train_every - (step - cfg.num_envs) // cfg.train_every
+            for _ in range(n_updates if step >= cfg.align_steps and buffer.n >= cfg.batch else 0):
+                loss = td_loss(q_net, target_net, buffer.sample(cfg.batch, rng), cfg.gamma)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(q_net.parameters(), 10.0)
+                opt.step()
+                losses.append(float(loss))
+                updates += 1
+            # -- sync target
+            if step // cfg.target_every != (step - cfg.num_envs) // cfg.target_every:
+                target_net.load_state_dict(q_net.state_dict())
+            # -- report
+            if finished and (len(finished) >= cfg.num_envs or step >= cfg.total_steps):
+                f = np.array(finished)
+                row = {"step": step, "episodes": episodes, "epsilon": round(eps, 4), "return": float(f[:, 0].mean()),
+                       "intrinsic_return": float(f[:, 1].mean()), "extrinsic_return": float(f[:, 2].mean()),
+                       "length": float(f[:, 3].mean()), "td_loss": float(np.mean(losses)) if losses else float("nan"),
+                       "steps_per_s": (step - step0) / max(1e-9, time.perf_counter() - started)}
+                log_rows.append(row)
+                finished, losses = [], []
+            if on_step:
+                on_step(step, log_rows[-1] if log_rows else {"epsilon": eps})
+            # -- checkpoint
+            if step - last_checkpoint >= cfg.checkpoint_every:
+                _save(output, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows)
+                last_checkpoint = step
+    except KeyboardInterrupt:
+        _save(output, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows)
+        log(f"interrupted at step {step:,}: checkpoint saved to {output}; continue with --resume")
+        raise
+    _save(output, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows)
+    for env in envs:
+        env.close()
+    return {"output": str(output), "steps": step, "episodes": episodes, "updates": updates, "log": log_rows,
+            "seconds": time.perf_counter() - started}
+
+
+# ------------------------------------------------------------------ files
+
+def _np_state(d):
+    """numpy's generator state back from its saved form (128-bit integers travel as strings)."""
+    return {k: (_np_state(v) if isinstance(v, dict) else (int(v[4:]) if isinstance(v, str) and v.startswith("int:") else v))
+            for k, v in d.items()}
+
+
+def _saved_np_state(d):
+    return {k: (_saved_np_state(v) if isinstance(v, dict) else (f"int:{v}" if isinstance(v, int) else v)) for k, v in d.items()}
+
+
+def _save(output: Path, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows):
+    payload = {
+        "format": FORMAT, "config": asdict(cfg), "n_actions": int(q_net.head[-1].out_features),
+        "q_net": q_net.state_dict(), "target_net": target_net.state_dict(), "optimizer": opt.state_dict(),
+        "predictor": perception.online.model.state_dict(), "predictor_config": asdict(perception.online.model.cfg),
+        "predictor_optimizer": perception.online.opt.state_dict(),
+        "step": step, "episodes": episodes, "updates": updates,
+        "torch_rng": torch.get_rng_state(), "numpy_rng": _saved_np_state(rng.bit_generator.state),
+    }
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.with_suffix(output.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(output)  # atomic: a crash mid-save never leaves a half-written policy
+    replay = output.with_suffix(output.suffix + ".replay.pt")
+    tmp = replay.with_suffix(".tmp")
+    torch.save(buffer.state_dict(), tmp)
+    tmp.replace(replay)
+    _write_log(output, log_rows)
+
+
+def _log_path(output: Path) -> Path:
+    return output.with_suffix(".log.csv")
+
+
+def _write_log(output: Path, rows: list[dict]) -> None:
+    import csv
+
+    if not rows:
+        return
+    path = _log_path(output)
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    tmp.replace(path)
+
+
+def _read_log(output: Path) -> list[dict]:
+    import csv
+
+    path = _log_path(output)
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def _load_checkpoint(path: Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyError(f"policy file not found: {path}")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise PolicyError(f"{path}: not a policy file ({e.__class__.__name__})") from None
+    if not isinstance(ck, dict) or ck.get("format") != FORMAT:
+        raise PolicyError(f"{path}: not an ease policy file (made by `ease track train`)")
+    return ck
+
+
+def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None = None):
+    """-> (QNetwork, DQNConfig, EventPredictor the policy was trained with)."""
+    ck = _load_checkpoint(Path(path))
+    names = {f.name for f in fields(DQNConfig)}
+    try:
+        cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
+        q_net = QNetwork(int(ck["n_actions"]), hidden=cfg.hidden, reduce=cfg.reduce)
+        q_net.load_state_dict(ck["q_net"])
+        predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
+        predictor.load_state_dict(ck["predictor"])
+    except PolicyError:
+        raise
+    except Exception as e:
+        raise PolicyError(f"{path}: damaged policy file ({e.__class__.__name__}: {e})") from None
+    if n_actions is not None and int(ck["n_actions"]) != n_actions:
+        raise PolicyError(f"{path}: made for {ck['n_actions']} actions, this camera has {n_actions}")
+    if encoder is not None and cfg.encoder != encoder:
+        raise PolicyError(f"{path}: trained on the {cfg.encoder} encoder, not {encoder}")
+    q_net.eval()
+    return q_net, cfg, predictor
+

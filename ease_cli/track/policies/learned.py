@@ -1,0 +1,47 @@
+"""A trained DQN policy file (``ease track train``) acting greedily, with its LSTM-QVal memory.
+
+``report["hidden_change"]`` is ||h_t - h_{t-1}|| of the controller's LSTM: the perception
+signal of the paper's Seg. Mode 2 ("Predictability Assessment"), read by the evaluation.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..dqn import load_dqn
+from .base import State
+
+# the policies that ship in the package, trained by the command in docs/tracking.md
+SHIPPED = {"ease": "policy_ease.pt", "hybrid": "policy_hybrid.pt", "supervised": "policy_supervised.pt"}
+
+
+def shipped_path(name: str) -> Path:
+    return Path(__file__).resolve().parents[2] / "data" / SHIPPED[name]
+
+
+class DQNPolicy:
+    needs_truth = False
+    needs_perception = True
+
+    def __init__(self, path: str | Path, name: str | None = None, n_actions: int = 11, encoder: str | None = None):
+        self.path = Path(path)
+        self.q_net, self.cfg, self.predictor = load_dqn(self.path, n_actions=n_actions, encoder=encoder)
+        self.name = name or self.path.stem
+        self.report: dict = {}
+        self.state = None
+
+    def reset(self, state: State, seed: int | None = None) -> None:
+        self.state = self.q_net.initial_state(1)
+        self.report = {}
+
+    @torch.no_grad()
+    def act(self, state: State) -> int:
+        alpha = state.alpha if state.alpha is not None else np.full((7, 7), 1 / 49, np.float32)
+        feats = state.features.unsqueeze(0).float()
+        q, new = self.q_net(feats, torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0), self.state)
+        self.report = {"hidden_change": float((new[0] - self.state[0]).norm()), "q_max": float(q.max())}
+        self.state = new
+        return int(q.argmax(dim=1))
