@@ -170,6 +170,27 @@ def plot_loss(losses: list[float], path: str | Path) -> None:
     plt.close(fig)
 
 
+def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> None:
+    """A DQN training log (``ease track train``): returns and episode length against steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r["step"] for r in rows]
+    fig, (a0, a1) = plt.subplots(2, 1, figsize=(8, 5), sharex=True, constrained_layout=True)
+    a0.plot(steps, [r["intrinsic_return"] for r in rows], label="intrinsic return (Eq. 3 reward)")
+    a0.plot(steps, [r["extrinsic_return"] for r in rows], label="simulator return (AR)")
+    a0.set_ylabel("return per episode")
+    a0.legend(loc="lower right", fontsize=8)
+    a1.plot(steps, [r["length"] for r in rows], color="tab:green")
+    a1.set_ylabel("episode length")
+    a1.set_xlabel("environment steps")
+    a0.set_title(title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 # ---------------------------------------------------------------- summaries
 
 class FaceBlur:

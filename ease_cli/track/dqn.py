@@ -53,7 +53,7 @@ from .recording import make_env
 
 REWARDS = ("intrinsic", "hybrid", "extrinsic")
 FORMAT = "ease-dqn-1"
-RESUMABLE = ("total_steps", "checkpoint_every")  # settings a resumed run may change (a longer run)
+RESUMABLE = ("total_steps", "checkpoint_every", "log_every")  # settings a resumed run may change (a longer run)
 
 
 @dataclass
@@ -80,6 +80,7 @@ class DQNConfig:
     hidden: int = 256  # LSTM-QVal units (the paper: 1024)
     reduce: int = 32  # channels of the 1x1 convolution before the LSTM
     checkpoint_every: int = 10_000  # environment steps
+    log_every: int = 1_000  # environment steps per row of the training log
     seed: int = 0
 
     def __post_init__(self):
@@ -309,17 +310,18 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                 loss.backward()
                 nn.utils.clip_grad_norm_(q_net.parameters(), 10.0)
                 opt.step()
-                losses.append(float(loss))
+                losses.append(float(loss.detach()))
                 updates += 1
             # -- sync target
             if step // cfg.target_every != (step - cfg.num_envs) // cfg.target_every:
                 target_net.load_state_dict(q_net.state_dict())
-            # -- report
-            if finished and (len(finished) >= cfg.num_envs or step >= cfg.total_steps):
-                f = np.array(finished)
-                row = {"step": step, "episodes": episodes, "epsilon": round(eps, 4), "return": float(f[:, 0].mean()),
-                       "intrinsic_return": float(f[:, 1].mean()), "extrinsic_return": float(f[:, 2].mean()),
-                       "length": float(f[:, 3].mean()), "td_loss": float(np.mean(losses)) if losses else float("nan"),
+            # -- report (every log_every steps: the episodes that ended since the last row)
+            if step // cfg.log_every != (step - cfg.num_envs) // cfg.log_every or step >= cfg.total_steps:
+                f = np.array(finished) if finished else np.full((1, 4), np.nan)
+                row = {"step": step, "episodes": episodes, "ended": len(finished), "epsilon": round(eps, 4),
+                       "return": float(f[:, 0].mean()), "intrinsic_return": float(f[:, 1].mean()),
+                       "extrinsic_return": float(f[:, 2].mean()), "length": float(f[:, 3].mean()),
+                       "td_loss": float(np.mean(losses)) if losses else float("nan"),
                        "steps_per_s": (step - step0) / max(1e-9, time.perf_counter() - started)}
                 log_rows.append(row)
                 finished, losses = [], []
@@ -389,6 +391,18 @@ def _write_log(output: Path, rows: list[dict]) -> None:
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
     tmp.replace(path)
+
+
+def write_learning_curve(output: str | Path) -> Path | None:
+    """OUTPUT.curve.png from OUTPUT.log.csv; None when nothing was logged yet."""
+    from ..io.outputs import plot_learning_curve
+
+    rows = _read_log(Path(output))
+    if not rows:
+        return None
+    png = Path(output).with_suffix(".curve.png")
+    plot_learning_curve(rows, png, title=Path(output).name)
+    return png
 
 
 def _read_log(output: Path) -> list[dict]:

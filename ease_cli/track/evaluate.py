@@ -81,7 +81,7 @@ def tiles(bounds: list[int], length: int) -> list[SegmentLabel]:
 
 def run_episode(env_id: str, policy: Policy, perceiver: Perceiver | None, seed: int, *, size: int = 84,
                 max_steps: int = MAX_STEPS, events: bool = True, keep_keyframes: bool = False,
-                on_step: Callable[[Step], None] | None = None, on_segment: Callable[[Segment], None] | None = None,
+                on_step: Callable[[Step, object], None] | None = None, on_segment: Callable[[Segment], None] | None = None,
                 predictor=None) -> Episode:
     """One closed-loop episode; ``events=False`` skips the event pipeline (and the encoder when the policy needs none)."""
     env = make_env(env_id, size)
@@ -99,7 +99,7 @@ def run_episode(env_id: str, policy: Policy, perceiver: Perceiver | None, seed: 
             last = step
             hidden.append(step.extra.get("hidden_change", float("nan")))
             if on_step:
-                on_step(step)
+                on_step(step, env)
             yield step
 
     segments: list[Segment] = []

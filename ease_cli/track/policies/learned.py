@@ -45,3 +45,15 @@ class DQNPolicy:
         self.report = {"hidden_change": float((new[0] - self.state[0]).norm()), "q_max": float(q.max())}
         self.state = new
         return int(q.argmax(dim=1))
+
+
+def load_learned(spec: str, **kw) -> DQNPolicy:
+    """``ease`` / ``hybrid`` / ``supervised`` (the shipped files) or a path to a policy file."""
+    from ...errors import PolicyError
+
+    if spec in SHIPPED:
+        path = shipped_path(spec)
+        if not path.is_file():
+            raise PolicyError(f"no shipped {spec} policy in this install ({path.name}); train one with `ease track train`")
+        return DQNPolicy(path, name=spec, **kw)
+    return DQNPolicy(spec, **kw)

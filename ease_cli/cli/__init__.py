@@ -2,84 +2,20 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import click
 
-from . import __version__
-
-
-class InputError(Exception):
-    """Bad input or output path: one line on stderr, exit 2."""
-
-
-def fail(msg: str, code: int = 2):
-    click.echo(f"ease: error: {msg}", err=True)
-    sys.exit(code)
-
-
-def _known_errors():
-    from .core.encoder import EncoderError
-    from .core.predictor import CheckpointError
-    from .io.annotations import AnnotationError
-    from .io.outputs import OutputError
-    from .io.video import VideoError
-    from .metrics import ScoreError
-
-    return (InputError, VideoError, EncoderError, CheckpointError, OutputError, AnnotationError, ScoreError)
-
-
-def handle_errors(fn):
-    @functools.wraps(fn)
-    def wrapper(*a, **kw):
-        try:
-            return fn(*a, **kw)
-        except _known_errors() as e:
-            fail(str(e))
-        except KeyboardInterrupt:
-            click.echo("ease: interrupted; results so far are saved", err=True)
-            sys.exit(130)
-        except BrokenPipeError:
-            sys.exit(0)
-
-    return wrapper
-
-
-def interactive() -> bool:
-    return sys.stdout.isatty() and sys.stderr.isatty()
-
-
-@contextmanager
-def progress(description: str, total: int | None, enabled: bool):
-    """A rich progress bar on a terminal; nothing when output is piped."""
-    if not enabled:
-        yield lambda n=1, **fields: None
-        return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-    cols = [TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn()]
-    with Progress(*cols, transient=False) as p:
-        task = p.add_task(description, total=total, rate="")
-        state = {"n": 0}
-
-        def advance(n=1, **fields):
-            state["n"] += n
-            p.update(task, advance=n, **fields)
-            if total is not None and state["n"] > total:  # container metadata lied
-                p.update(task, total=state["n"])
-
-        yield advance
-
+from .. import __version__
+from .common import InputError, fail, handle_errors, interactive, progress  # noqa: F401  (tests import them from here)
 
 # ---------------------------------------------------------------- shared options
 
 def _parse_kinds(ctx, param, value):
-    from .core.boundaries import BOUNDARY_KINDS
+    from ..core.boundaries import BOUNDARY_KINDS
 
     kinds = tuple(k.strip() for k in value.split(",") if k.strip())
     bad = [k for k in kinds if k not in BOUNDARY_KINDS]
@@ -115,7 +51,7 @@ def perception_options(fn):
 
 
 def make_config(kw):
-    from .core.pipeline import PerceptionConfig
+    from ..core.pipeline import PerceptionConfig
 
     return PerceptionConfig(
         encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
@@ -125,7 +61,7 @@ def make_config(kw):
 
 
 def open_video(path: str, fps):
-    from .io.video import VideoSource
+    from ..io.video import VideoSource
 
     return VideoSource(path, fps=fps)
 
@@ -155,7 +91,7 @@ def run_video(perceiver, src, fps, show_progress: bool, keep_keyframes=False, on
         finally:
             src.close()
     if not segments:
-        from .io.video import VideoError
+        from ..io.video import VideoError
 
         raise VideoError(f"{src.path}: no decodable frames")
     return segments
@@ -184,8 +120,8 @@ def cli():
 @handle_errors
 def segment(videos, output, as_json, curve, plot, truth, **kw):
     """Find event boundaries; one row per segment."""
-    from .core.pipeline import Perceiver
-    from .io.outputs import CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve, video_record
+    from ..core.pipeline import Perceiver
+    from ..io.outputs import CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve, video_record
 
     writer = jsonw = curvew = None
     if output:
@@ -199,7 +135,7 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
         check_writable_file(plot)
     true_frames = {}
     if truth:
-        from .io.annotations import read_events_csv
+        from ..io.annotations import read_events_csv
 
         for (name, _ann), ev in read_events_csv(truth).items():
             true_frames.setdefault(name, set()).update(int(f) for f in ev.frames)
@@ -277,8 +213,8 @@ def summarize(video, out_dir, blur_faces, **kw):
 
     The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
     """
-    from .core.pipeline import Perceiver
-    from .io.outputs import SummaryWriter
+    from ..core.pipeline import Perceiver
+    from ..io.outputs import SummaryWriter
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
     writer = SummaryWriter(out_dir, src.name, blur_faces=blur_faces)
@@ -307,9 +243,9 @@ def features(video, output, fps, encoder, weights, precision):
 
     Also writes OUT.frames.csv: row, frame, time.
     """
-    from .core.encoder import FEATURE_SHAPE, Encoder
-    from .core.pipeline import encode_batches
-    from .io.outputs import FeatureFile, StreamingCSV
+    from ..core.encoder import FEATURE_SHAPE, Encoder
+    from ..core.pipeline import encode_batches
+    from ..io.outputs import FeatureFile, StreamingCSV
 
     src = open_video(video, fps)
     enc = Encoder(encoder, weights, precision)
@@ -354,11 +290,11 @@ def train(inputs, output, **kw):
     The loss is Eq. 1 of the paper: global prediction error plus lambda times the
     uncertainty-weighted error.
     """
-    from .core.train import TrainConfig, train_predictor
+    from ..core.train import TrainConfig, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
                       tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
-    from .io.outputs import check_writable_file
+    from ..io.outputs import check_writable_file
 
     check_writable_file(output)
     feats = _load_training_features(inputs, kw)
@@ -368,7 +304,7 @@ def train(inputs, output, **kw):
                                      log=lambda m: click.echo(m, err=True))
         except ValueError as e:
             raise InputError(str(e)) from None
-    from .io.outputs import write_loss_curve
+    from ..io.outputs import write_loss_curve
 
     curve = write_loss_curve(result["losses"], output)
     click.echo(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
@@ -378,8 +314,8 @@ def train(inputs, output, **kw):
 def _load_training_features(inputs, kw):
     import numpy as np
 
-    from .core.encoder import FEATURE_SHAPE, Encoder
-    from .core.pipeline import encode_batches
+    from ..core.encoder import FEATURE_SHAPE, Encoder
+    from ..core.pipeline import encode_batches
 
     enc = None
     out = []
@@ -425,7 +361,7 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
 
     Strict and relaxed tolerance windows by default, micro and macro over videos.
     """
-    from .scoring import run_score
+    from ..scoring import run_score
 
     run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out)
 
@@ -436,7 +372,7 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
 @handle_errors
 def demo(out_dir, encoder):
     """Run segment, summarize and score on the bundled example."""
-    from .demo import run_demo
+    from ..demo import run_demo
 
     run_demo(out_dir, encoder)
 
@@ -449,8 +385,8 @@ def sim():
 @sim.command("list")
 def sim_list():
     """Name the environments and their levels."""
-    from .track import ENV_IDS
-    from .track.world import LAYOUTS, LEVELS
+    from ..track import ENV_IDS
+    from ..track.world import LAYOUTS, LEVELS
 
     for name, lay in LAYOUTS.items():
         click.echo(f"{name:10s} {'outdoor' if lay.outdoor else 'indoor '}  props {lay.props:2d}, distractors {lay.distractors}"
@@ -462,7 +398,7 @@ def sim_list():
 
 
 def _env_id(name: str) -> str:
-    from .track import ENV_IDS
+    from ..track import ENV_IDS
 
     if name in ENV_IDS:
         return name
@@ -483,8 +419,8 @@ def _env_id(name: str) -> str:
 @handle_errors
 def sim_render(env, seed, steps, output, camera, size, scene):
     """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`."""
-    from .io.outputs import check_writable_file
-    from .track.recording import render_clip
+    from ..io.outputs import check_writable_file
+    from ..track.recording import render_clip
 
     check_writable_file(output)
     with progress("rendering", steps - 1, interactive()) as advance:
@@ -503,14 +439,19 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 @handle_errors
 def sim_play(env, policy, output, seed, steps, size, scene):
     """Record what the agent sees beside an overview of the scene (view, target, reward)."""
-    from .io.outputs import check_writable_file
-    from .track.recording import play
+    from ..io.outputs import check_writable_file
+    from ..track.recording import play
 
     check_writable_file(output)
     with progress("playing", steps, interactive()) as advance:
         stats = play(_env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
     click.echo(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
+
+
+from .track import track  # noqa: E402  (the group lives in its own module)
+
+cli.add_command(track)
 
 
 def main():

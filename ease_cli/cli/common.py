@@ -1,0 +1,73 @@
+"""What every command shares: one place for errors, progress bars and exit codes."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from contextlib import contextmanager
+
+import click
+
+from ..errors import EaseError
+
+
+class InputError(EaseError):
+    """Bad input or output path: one line on stderr, exit 2."""
+
+
+def fail(msg: str, code: int = 2):
+    click.echo(f"ease: error: {msg}", err=True)
+    sys.exit(code)
+
+
+def _known_errors():
+    from ..core.encoder import EncoderError
+    from ..core.predictor import CheckpointError
+    from ..io.annotations import AnnotationError
+    from ..io.outputs import OutputError
+    from ..io.video import VideoError
+    from ..metrics import ScoreError
+
+    return (EaseError, VideoError, EncoderError, CheckpointError, OutputError, AnnotationError, ScoreError)
+
+
+def handle_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*a, **kw):
+        try:
+            return fn(*a, **kw)
+        except _known_errors() as e:
+            fail(str(e))
+        except KeyboardInterrupt:
+            click.echo("ease: interrupted; results so far are saved", err=True)
+            sys.exit(130)
+        except BrokenPipeError:
+            sys.exit(0)
+
+    return wrapper
+
+
+def interactive() -> bool:
+    return sys.stdout.isatty() and sys.stderr.isatty()
+
+
+@contextmanager
+def progress(description: str, total: int | None, enabled: bool):
+    """A rich progress bar on a terminal; nothing when output is piped."""
+    if not enabled:
+        yield lambda n=1, **fields: None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    cols = [TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn()]
+    with Progress(*cols, transient=False) as p:
+        task = p.add_task(description, total=total, rate="")
+        state = {"n": 0}
+
+        def advance(n=1, **fields):
+            state["n"] += n
+            p.update(task, advance=n, **fields)
+            if total is not None and state["n"] > total:  # container metadata lied
+                p.update(task, total=state["n"])
+
+        yield advance

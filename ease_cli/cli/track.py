@@ -1,0 +1,305 @@
+"""`ease track`: closed-loop active tracking -- run episodes, train a policy, evaluate policies."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from .common import InputError, handle_errors, interactive, progress
+
+LEARNED = ("ease", "hybrid", "supervised")
+POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, camshift, kcf, csrt, mosse, tld, "
+               "random, still, oracle, or a policy file from `ease track train`")
+
+
+def env_id(name: str) -> str:
+    """Room, Room-L2, ease/Room-L2-v0 ... -> the registered id."""
+    from ..track import ENV_IDS
+
+    for candidate in (name, f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
+        if candidate in ENV_IDS:
+            return candidate
+    raise InputError(f"unknown environment {name!r}: see `ease sim list`")
+
+
+def build_policy(spec: str, encoder: str):
+    from pathlib import Path
+
+    from ..track.policies import POLICIES, make_policy
+    from ..track.policies.learned import load_learned
+
+    if spec in POLICIES:
+        return make_policy(spec)
+    if spec in LEARNED or Path(spec).is_file():
+        return load_learned(spec, encoder=encoder)
+    return make_policy(spec)  # raises, naming the choices
+
+
+def build_perceiver(encoder: str, predictor, policy):
+    from ..core.pipeline import Perceiver, PerceptionConfig
+
+    return Perceiver(PerceptionConfig(encoder=encoder, predictor=predictor))
+
+
+@click.group(invoke_without_command=True)
+@click.option("--sim", "sim_env", metavar="ENV", help="Simulator environment: Room, City, UrbanCity, optionally -L0..-L4 [Room-L0].")
+@click.option("--policy", default="ease", show_default=True, help=POLICY_HELP)
+@click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True)
+@click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first episode (test seeds start at 10000).")
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True, help="Step cap of an episode.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), help="Per episode: segments.csv and keyframes (as `ease summarize`).")
+@click.option("--record", type=click.Path(dir_okay=False), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per episode on stdout.")
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@click.option("--predictor", type=click.Path(dir_okay=False, exists=True), help="Initial event predictor [the policy's own, else the shipped one].")
+@click.option("--no-events", is_flag=True, help="Track only: skip the event segmentation (faster for the baselines).")
+@click.pass_context
+@handle_errors
+def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json, encoder, predictor, no_events):
+    """Closed-loop active tracking: the camera follows what it finds surprising, and segments what it sees.
+
+    \b
+    ease track --sim Room --policy ease --episodes 5
+    ease track --sim City --policy mil --record run.mp4
+    ease track train --sim Room-L4 --policy ease -o my_policy.pt
+    ease track eval --policy ease,greedy,mil --envs Room,City,UrbanCity --episodes 20
+    """
+    if ctx.invoked_subcommand is not None:
+        return
+    from pathlib import Path
+
+    from ..io.outputs import SummaryWriter, check_writable_file, prepare_folder
+    from ..track.evaluate import run_episode, summarize
+    from ..track.overlay import RunRecorder
+
+    if not sim_env:
+        raise InputError("say where to track: --sim ENV (see `ease sim list`)")
+    eid = env_id(sim_env)
+    pol = build_policy(policy, encoder)
+    if record:
+        check_writable_file(record)
+    if out_dir:
+        prepare_folder(out_dir)
+    events = not no_events
+    perceiver = build_perceiver(encoder, predictor, pol) if (events or pol.needs_perception) else None
+    initial = getattr(pol, "predictor", None) if predictor is None else None
+    recorder = RunRecorder(record) if record else None
+    results = []
+    try:
+        with progress(f"{policy} on {eid}", episodes * steps, interactive() and not as_json) as advance:
+            for k in range(episodes):
+                s = seed + k
+                writer = SummaryWriter(Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}", f"{eid} seed {s}") if out_dir else None
+
+                def on_step(step, env, s=s):
+                    advance(1)
+                    if recorder:
+                        recorder.add(step, env, f"seed {s}")
+
+                try:
+                    ep = run_episode(eid, pol, perceiver, s, max_steps=steps, events=events, keep_keyframes=bool(out_dir),
+                                     on_step=on_step, on_segment=writer.add if writer else None, predictor=initial)
+                finally:
+                    if writer:
+                        writer.close()
+                results.append(ep)
+                if as_json:
+                    click.echo(json.dumps(ep.record()))
+                if out_dir:
+                    _write_segments(Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}" / "segments.csv", ep)
+    finally:
+        if recorder:
+            recorder.close()
+        if out_dir and results:
+            with open(Path(out_dir) / "episodes.jsonl", "w") as fh:
+                for ep in results:
+                    fh.write(json.dumps(ep.record()) + "\n")
+    if not as_json:
+        _print_episodes(results, summarize(results))
+        for path, what in ((record, "run video"), (out_dir, "segments and keyframes")):
+            if path:
+                click.echo(f"{what}: {path}", err=True)
+
+
+def _write_segments(path, ep):
+    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV
+
+    w = StreamingCSV(path, SEGMENT_COLUMNS)
+    for seg in ep.segments:
+        w.write(seg.row())
+    w.close()
+
+
+def _fmt(x, digits=3):
+    return "" if x is None or x != x else f"{x:.{digits}f}"
+
+
+def _print_episodes(results, summary):
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{len(results)} episode(s)")
+    for c in ("env", "policy", "seed", "AR", "AL", "500", "boundaries", "strict F1", "relaxed F1", "MoF", "IoU"):
+        t.add_column(c, justify="right")
+    for e in results:
+        m = e.scores.get("mode1", {})
+        t.add_row(e.env.split("/")[-1], e.policy, str(e.seed), f"{e.reward:.1f}", str(e.length), "yes" if e.success else "no",
+                  str(len(e.boundaries)), _fmt(m.get("strict_f1")), _fmt(m.get("relaxed_f1")), _fmt(m.get("mof")), _fmt(m.get("iou")))
+    Console().print(t)
+    if len(results) > 1:
+        click.echo(f"AR {summary['reward_mean']:.1f} ± {summary['reward_std']:.1f}, AL {summary['length_mean']:.0f} ± "
+                   f"{summary['length_std']:.0f}, success {summary['success_rate']:.0%}")
+
+
+@track.command("train")
+@click.option("--sim", "sim_env", default="Room-L4", show_default=True, metavar="ENV", help="Where to train.")
+@click.option("--policy", "kind", type=click.Choice(LEARNED), default="ease", show_default=True,
+              help="ease: intrinsic reward only; hybrid: intrinsic + the simulator's; supervised: the simulator's only.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="policy.pt (log CSV and curve PNG beside it).")
+@click.option("--steps", type=click.IntRange(1, None), default=None, help="Environment steps [DQNConfig.total_steps].")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--resume", is_flag=True, help="Go on from OUTPUT's checkpoint.")
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE", help="Any DQNConfig field, e.g. --set lr=1e-4 (repeatable).")
+@handle_errors
+def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
+    """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning)."""
+    from pathlib import Path
+
+    from ..io.outputs import check_writable_file
+    from ..track.dqn import DQNConfig, train_dqn, write_learning_curve
+
+    check_writable_file(output)
+    if resume and not Path(output).is_file():
+        raise InputError(f"nothing to resume: {output} does not exist")
+    reward = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[kind]
+    fields = {"env": env_id(sim_env), "reward": reward, "seed": seed, "encoder": encoder, **_parse_overrides(overrides)}
+    if steps is not None:
+        fields["total_steps"] = steps
+    cfg = DQNConfig(**fields)
+    shown = interactive()
+    with progress(f"training {kind}", cfg.total_steps, shown) as advance:
+        state = {"last": 0, "row": None}
+
+        def on_step(step, row):
+            advance(step - state["last"], rate=_train_status(row))
+            state["last"] = step
+            if not shown and "return" in row and row is not state["row"]:  # no bar: one line per log row
+                click.echo(f"step {row['step']:,.0f}: {_train_status(row)}", err=True)
+            state["row"] = row
+
+        try:
+            result = train_dqn(cfg, output, resume=resume, on_step=on_step, log=lambda m: click.echo(m, err=True))
+        finally:
+            curve = write_learning_curve(output)
+    click.echo(f"{output}: {result['steps']:,} steps, {result['episodes']} episodes, {result['updates']:,} TD updates in "
+               f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
+
+
+def _train_status(row) -> str:
+    if "return" not in row:
+        return f"eps {row.get('epsilon', 1):.2f}"
+    return (f"{row['steps_per_s']:.0f} steps/s, eps {row['epsilon']:.2f}, per episode: r_int {row['intrinsic_return']:.1f}, "
+            f"r_ext {row['extrinsic_return']:.1f}, AL {row['length']:.0f}")
+
+
+def _parse_overrides(items) -> dict:
+    from dataclasses import fields
+
+    from ..track.dqn import DQNConfig
+
+    types = {f.name: f.type for f in fields(DQNConfig)}
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in types:
+            raise InputError(f"--set {item!r}: use FIELD=VALUE with FIELD one of {', '.join(types)}")
+        kind = {"int": int, "float": float, "str": str}.get(str(types[key]), str)
+        try:
+            out[key] = kind(float(value)) if kind is int else kind(value)
+        except ValueError:
+            raise InputError(f"--set {item!r}: {key} takes a {kind.__name__}") from None
+    return out
+
+
+@track.command("eval")
+@click.option("--policy", "policies", required=True, help="Comma-separated policies: " + POLICY_HELP)
+@click.option("--envs", default="Room,City,UrbanCity", show_default=True, help="Comma-separated environments (level L0 unless named).")
+@click.option("--episodes", type=click.IntRange(1, None), default=100, show_default=True)
+@click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first test episode.")
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per (policy, env) on stdout.")
+@click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="The table as CSV.")
+@click.option("--episodes-out", type=click.Path(dir_okay=False), help="Every episode as one JSON line.")
+@click.option("--no-events", is_flag=True, help="Tracking only (Table II); skip the event scores (Table I).")
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@handle_errors
+def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes_out, no_events, encoder):
+    """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment."""
+    from ..io.outputs import check_writable_file
+    from ..track.evaluate import run_episode, summarize
+
+    env_ids = [env_id(e.strip()) for e in envs.split(",") if e.strip()]
+    names = [p.strip() for p in policies.split(",") if p.strip()]
+    built = [build_policy(n, encoder) for n in names]  # a bad name fails before any episode runs
+    for path in (csv_out, episodes_out):
+        if path:
+            check_writable_file(path)
+    perceiver = None
+    rows = []
+    lines = open(episodes_out, "w") if episodes_out else None
+    try:
+        with progress("evaluating", len(built) * len(env_ids) * episodes, interactive() and not as_json) as advance:
+            for name, pol in zip(names, built):
+                for eid in env_ids:
+                    eps = []
+                    for k in range(episodes):
+                        if perceiver is None and (pol.needs_perception or not no_events):
+                            perceiver = build_perceiver(encoder, None, pol)
+                        ep = run_episode(eid, pol, perceiver if (pol.needs_perception or not no_events) else None, seed + k,
+                                         max_steps=steps, events=not no_events, predictor=getattr(pol, "predictor", None))
+                        eps.append(ep)
+                        if lines:
+                            lines.write(json.dumps(ep.record()) + "\n")
+                            lines.flush()
+                        advance(1)
+                    row = {"policy": name, "env": eid, **summarize(eps)}
+                    rows.append(row)
+                    if as_json:
+                        click.echo(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}))
+    finally:
+        if lines:
+            lines.close()
+        if csv_out and rows:
+            _write_table(csv_out, rows)
+    if not as_json:
+        _print_table(rows)
+
+
+TABLE = ("policy", "env", "episodes", "reward_mean", "reward_std", "length_mean", "length_std", "success_rate",
+         "mode1_strict_f1", "mode1_relaxed_f1", "mode1_mof", "mode1_iou", "mode2_mof", "mode2_iou")
+
+
+def _write_table(path, rows):
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(TABLE), extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{r[k]:.4g}" if isinstance(r.get(k), float) else r.get(k, "")) for k in TABLE})
+
+
+def _print_table(rows):
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="closed-loop evaluation (AR: summed reward, AL: episode length; Mode 1: L_E, Mode 2: controller hidden state)")
+    for c in ("policy", "env", "n", "AR", "AL", "success", "IoU (1)", "MoF (1)", "IoU (2)", "MoF (2)"):
+        t.add_column(c, justify="right")
+    for r in rows:
+        t.add_row(r["policy"], r["env"].split("/")[-1], str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
+                  f"{r['length_mean']:.0f} ± {r['length_std']:.0f}", f"{r['success_rate']:.0%}", _fmt(r.get("mode1_iou"), 2),
+                  _fmt(r.get("mode1_mof"), 2), _fmt(r.get("mode2_iou"), 2), _fmt(r.get("mode2_mof"), 2))
+    Console().print(t)

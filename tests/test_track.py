@@ -1,0 +1,267 @@
+"""The closed loop, the intrinsic reward, the DQN and `ease track` (tiny encoder: fast)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from ease_cli.cli import cli
+from ease_cli.core.pipeline import PerceptionConfig, Perceiver
+from ease_cli.errors import PolicyError
+from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, td_loss, train_dqn
+from ease_cli.track.evaluate import event_scores, run_episode, tiles
+from ease_cli.track.intrinsic import intrinsic_reward, uncertainty_location
+from ease_cli.track.loop import Perception, run_loop
+from ease_cli.track.policies import make_policy
+from ease_cli.track.policies.learned import DQNPolicy
+from ease_cli.track.recording import make_env
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return Perceiver(PerceptionConfig(encoder="tiny"))
+
+
+def one_hot(i, j):
+    a = np.zeros((7, 7))
+    a[i, j] = 1.0
+    return a
+
+
+# ---------------------------------------------------------------- intrinsic reward (Eq. 3)
+
+def test_uncertainty_location_and_reward_by_hand():
+    # the centre cell is the view's centre: u = c, no penalty
+    assert uncertainty_location(one_hot(3, 3), "argmax") == (0.0, 0.0)
+    assert intrinsic_reward(one_hot(3, 3), "argmax") == 0.0
+    # top-left cell centre: x = y = (0.5 / 7) * 2 - 1 = -6/7
+    ux, uy = uncertainty_location(one_hot(0, 0), "argmax")
+    assert ux == pytest.approx(-6 / 7) and uy == pytest.approx(-6 / 7)
+    assert intrinsic_reward(one_hot(0, 0), "argmax") == pytest.approx(-math.sqrt(2) * 6 / 7)
+    # row 3, column 6 (right edge, middle): u = (6/7, 0)
+    assert intrinsic_reward(one_hot(3, 6), "centroid") == pytest.approx(-6 / 7)
+    # centroid of two equal cells at columns 1 and 5 of row 3 is the centre; the peak stays at one of them
+    two = (one_hot(3, 1) + one_hot(3, 5)) / 2
+    assert uncertainty_location(two, "centroid") == pytest.approx((0.0, 0.0))
+    assert abs(uncertainty_location(two, "peak")[0]) == pytest.approx(4 / 7)
+    # peak: weighted mean of the arg-max cell and its neighbours
+    a = one_hot(2, 2) * 0.6 + one_hot(2, 3) * 0.2 + one_hot(6, 6) * 0.2
+    px, py = uncertainty_location(a, "peak")
+    x22, x23, y2 = 2.5 / 7 * 2 - 1, 3.5 / 7 * 2 - 1, 2.5 / 7 * 2 - 1
+    assert px == pytest.approx((0.6 * x22 + 0.2 * x23) / 0.8) and py == pytest.approx(y2)
+    with pytest.raises(ValueError):
+        uncertainty_location(a, "nope")
+
+
+# ---------------------------------------------------------------- DQN pieces
+
+class FixedQ(torch.nn.Module):
+    """A stand-in network whose Q-values are given."""
+
+    def __init__(self, q):
+        super().__init__()
+        self.q = torch.nn.Parameter(torch.tensor(q, dtype=torch.float32))
+
+    def forward(self, feats, alpha, state):
+        return self.q.expand(feats.shape[0], -1), state
+
+
+def test_td_target_and_loss_by_hand():
+    q_net, target = FixedQ([[1.0, 2.0, 0.5]]), FixedQ([[0.0, 3.0, -1.0]])
+    b = {"feats": torch.zeros(2, 320, 7, 7), "alpha": torch.zeros(2, 7, 7), "state": torch.zeros(2, 2, 4),
+         "next_feats": torch.zeros(2, 320, 7, 7), "next_alpha": torch.zeros(2, 7, 7), "next_state": torch.zeros(2, 2, 4),
+         "action": torch.tensor([1, 2]), "reward": torch.tensor([-0.5, 1.0]), "done": torch.tensor([0.0, 1.0])}
+    # targets: -0.5 + 0.9 * 3 = 2.2 (bootstrapped), 1.0 (terminal); Q taken: 2.0, 0.5
+    # Huber (delta 1): |2.0 - 2.2| = 0.2 -> 0.02; |0.5 - 1.0| = 0.5 -> 0.125; mean 0.0725
+    loss = td_loss(q_net, target, b, gamma=0.9)
+    assert float(loss.detach()) == pytest.approx(0.0725, abs=1e-6)
+    loss.backward()
+    assert q_net.q.grad is not None and target.q.grad is None
+
+
+def test_linear_schedule_and_replay_buffer():
+    assert linear_schedule(1.0, 0.0, 10, 0) == 1.0
+    assert linear_schedule(1.0, 0.0, 10, 5) == pytest.approx(0.5)
+    assert linear_schedule(1.0, 0.02, 10, 50) == pytest.approx(0.02)
+    buf = ReplayBuffer(5, hidden=4)
+    for k in range(3):  # 3 batches of 2: wraps around a buffer of 5
+        n = torch.full((2, 320, 7, 7), float(k))
+        buf.add(n.half(), torch.zeros(2, 7, 7), torch.zeros(2, 2, 4), [k, k], [k, k], n.half(), torch.zeros(2, 7, 7),
+                torch.zeros(2, 2, 4), [False, True])
+    assert buf.n == 5 and buf.pos == 1
+    assert buf.action.tolist() == [2, 0, 1, 1, 2]  # slot 0 overwritten by the last batch
+    s = buf.sample(64, np.random.default_rng(0))
+    assert s["feats"].shape == (64, 320, 7, 7) and set(s["action"].tolist()) <= {0, 1, 2}
+    assert torch.all(s["feats"][:, 0, 0, 0].float() == s["action"].float())
+
+
+def test_qnetwork_shapes_and_state():
+    net = QNetwork(11, hidden=16, reduce=4)
+    st = net.initial_state(3)
+    q, (h, c) = net(torch.randn(3, 320, 7, 7), torch.full((3, 7, 7), 1 / 49), st)
+    assert q.shape == (3, 11) and h.shape == (3, 16)
+    q2, _ = net(torch.randn(3, 320, 7, 7), torch.full((3, 7, 7), 1 / 49), (h, c))
+    assert not torch.allclose(q, q2)
+
+
+# ---------------------------------------------------------------- the loop
+
+def test_loop_shares_one_encoder_pass_and_prediction(tiny):
+    env = make_env("ease/Room-L0-v0", 64)
+    steps = list(run_loop(env, make_policy("still"), Perception(tiny), seed=3, steps=12))
+    assert [s.t for s in steps] == list(range(12))
+    assert steps[0].state.alpha is None and math.isnan(steps[0].state.error)
+    for s in steps[1:]:
+        assert s.state.features.shape == (320, 7, 7)
+        assert s.state.alpha.shape == (7, 7) and s.state.alpha.sum() == pytest.approx(1.0, abs=1e-5)
+        assert s.result[0] == pytest.approx(s.state.error)  # the policy and the event detector read one prediction
+        assert s.frame.image.shape == (64, 64, 3)
+    assert steps[-1].action is None and all(s.action == 0 for s in steps[:-1])
+
+
+def test_loop_refuses_perception_policy_without_perception():
+    env = make_env("ease/Room-L0-v0", 64)
+    with pytest.raises(ValueError):
+        next(run_loop(env, make_policy("greedy"), None, seed=0))
+
+
+def test_episode_scores_events_against_the_truth(tiny):
+    ep = run_episode("ease/Room-L0-v0", make_policy("oracle"), tiny, seed=5, size=64, max_steps=120)
+    assert ep.length == 120 and ep.success
+    frames = [(s.start_frame, s.end_frame) for s in ep.segments]
+    assert frames[0][0] == 0 and frames[-1][1] == 120  # segments tile every frame seen
+    assert all(b[0] == a[1] + 1 for a, b in zip(frames, frames[1:]))
+    m1 = ep.scores["mode1"]
+    assert m1["true"] > 0 and 0 < m1["mof"] <= 1
+    rec = ep.record()
+    assert {"env", "policy", "seed", "reward", "length", "success", "boundaries", "mode1"} <= set(rec)
+
+
+def test_event_scores_by_hand():
+    truth = [50, 100]
+    spans = tiles(truth, 150)
+    perfect = event_scores([50, 100], truth, tiles([50, 100], 150), spans)
+    assert perfect["strict_f1"] == 1.0 and perfect["mof"] == 1.0 and perfect["iou"] == 1.0
+    none = event_scores([], truth, tiles([], 150), spans)
+    assert none["strict_f1"] == 0.0 and none["mof"] == pytest.approx(50 / 150)
+    # 10 frames late (0.4 s at 25 fps): outside the strict windows up to 0.4 s, inside the relaxed ones
+    late = event_scores([60, 110], truth, tiles([60, 110], 150), spans)
+    assert 0 < late["strict_f1"] < 1 and late["relaxed_f1"] == 1.0
+
+
+# ---------------------------------------------------------------- training and policy files
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory, tiny):
+    out = tmp_path_factory.mktemp("dqn") / "p.pt"
+    cfg = DQNConfig(total_steps=256, num_envs=4, align_steps=128, buffer_size=512, encoder="tiny", checkpoint_every=128,
+                    log_every=64, target_every=64, hidden=16, reduce=4, size=64)
+    res = train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
+    return out, cfg, res
+
+
+def test_train_writes_a_policy_that_loads_and_acts(trained, tiny):
+    out, cfg, res = trained
+    assert res["steps"] == 256 and res["updates"] > 0
+    assert out.is_file() and out.with_suffix(".log.csv").is_file()
+    q, c, pred = load_dqn(out)
+    assert c.reward == "intrinsic" and c.hidden == 16
+    pol = DQNPolicy(out, encoder="tiny")
+    ep = run_episode("ease/Room-L0-v0", pol, tiny, seed=1, size=64, max_steps=40, predictor=pol.predictor)
+    assert ep.length <= 40 and "mode2" in ep.scores  # its hidden-state change is Seg. Mode 2
+
+
+def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
+    out, cfg, _ = trained
+    copy = tmp_path / "p.pt"
+    copy.write_bytes(out.read_bytes())
+    (tmp_path / "p.pt.replay.pt").write_bytes(out.with_suffix(".pt.replay.pt").read_bytes())
+    cfg2 = DQNConfig(**{**cfg.__dict__, "total_steps": 384})
+    msgs = []
+    res = train_dqn(cfg2, copy, resume=True, perceiver=tiny, log=msgs.append)
+    assert res["steps"] == 384 and "step 256" in msgs[0] and "512" not in msgs[0]
+    with pytest.raises(PolicyError, match="other settings"):
+        train_dqn(DQNConfig(**{**cfg.__dict__, "lr": 1.0}), copy, resume=True, perceiver=tiny, log=msgs.append)
+
+
+def test_bad_policy_files(tmp_path, trained):
+    text = tmp_path / "notes.pt"
+    text.write_text("not a checkpoint")
+    with pytest.raises(PolicyError, match="not a policy file"):
+        load_dqn(text)
+    from ease_cli.core.predictor import EventPredictor, save_predictor
+
+    pred = tmp_path / "predictor.pt"
+    save_predictor(EventPredictor(), pred)
+    with pytest.raises(PolicyError, match="not an ease policy file"):
+        load_dqn(pred)
+    out = trained[0]
+    with pytest.raises(PolicyError, match="tiny encoder"):
+        load_dqn(out, encoder="lite0")
+    with pytest.raises(PolicyError, match="actions"):
+        load_dqn(out, n_actions=3)
+    with pytest.raises(PolicyError, match="not found"):
+        load_dqn(tmp_path / "missing.pt")
+
+
+# ---------------------------------------------------------------- the command
+
+def test_track_cli_json_lines():
+    r = CliRunner().invoke(cli, ["track", "--sim", "Room", "--policy", "oracle", "--encoder", "tiny", "--steps", "30",
+                                 "--episodes", "2", "--json"])
+    assert r.exit_code == 0, r.output
+    lines = [json.loads(x) for x in r.output.strip().splitlines()]
+    assert [x["seed"] for x in lines] == [10000, 10001]
+    assert all(x["length"] == 30 and x["env"] == "ease/Room-L0-v0" and "mode1" in x for x in lines)
+
+
+def test_track_cli_out_and_record(tmp_path):
+    r = CliRunner().invoke(cli, ["track", "--sim", "City-L1", "--policy", "greedy", "--encoder", "tiny", "--steps", "25",
+                                 "--out", str(tmp_path / "run"), "--record", str(tmp_path / "run.mp4")])
+    assert r.exit_code == 0, r.output
+    ep_dir = tmp_path / "run" / "City-L1-v0-seed10000"
+    assert (ep_dir / "segments.csv").is_file() and list((ep_dir / "keyframes").glob("*.jpg"))
+    assert (tmp_path / "run" / "episodes.jsonl").is_file()
+    import cv2
+
+    cap = cv2.VideoCapture(str(tmp_path / "run.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 26
+
+
+@pytest.mark.parametrize("args, message", [
+    (["track", "--sim", "Nowhere"], "unknown environment"),
+    (["track", "--sim", "Room", "--policy", "nonsense"], "unknown policy"),
+    (["track"], "--sim"),
+    (["track", "train", "-o", "/proc/x/p.pt", "--encoder", "tiny"], ""),
+    (["track", "train", "-o", "nothing_here.pt", "--resume", "--encoder", "tiny"], "nothing to resume"),
+    (["track", "train", "-o", "p.pt", "--set", "bogus=1"], "FIELD"),
+    (["track", "eval", "--policy", "still,nonsense", "--envs", "Room"], "unknown policy"),
+])
+def test_track_cli_bad_input_is_one_line_exit_2(args, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = subprocess.run([sys.executable, "-m", "ease_cli", *args], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and message in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_track_cli_policy_file_for_another_encoder(trained):
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "track", "--sim", "Room", "--policy", str(trained[0]),
+                        "--encoder", "lite0", "--steps", "5"], capture_output=True, text=True)
+    assert r.returncode == 2 and "tiny encoder" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_track_eval_table(tmp_path):
+    csv_out = tmp_path / "t.csv"
+    r = CliRunner().invoke(cli, ["track", "eval", "--policy", "still,oracle", "--envs", "Room", "--episodes", "2", "--steps", "40",
+                                 "--no-events", "--json", "--csv", str(csv_out)])
+    assert r.exit_code == 0, r.output
+    rows = [json.loads(x) for x in r.output.strip().splitlines()]
+    assert [x["policy"] for x in rows] == ["still", "oracle"]
+    assert rows[1]["success_rate"] == 1.0 and rows[1]["length_mean"] == 40
+    assert csv_out.read_text().splitlines()[0].startswith("policy,env,episodes,reward_mean")
