@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import ease_cli.track  # noqa: F401  (registers the environments)
 from ease_cli.cli import cli
+from ease_cli.errors import EnvError
 from ease_cli.track import ENV_IDS
 from ease_cli.track.env import ACTION_NAMES, LOST_LIMIT, MAX_STEPS, PanCropEnv, tracking_reward
 
@@ -160,3 +161,107 @@ def test_sim_play_and_list(tmp_path):
     assert "UrbanCity" in r.stdout and "L4" in r.stdout
     r = CliRunner().invoke(cli, ["sim", "render", "Nowhere", "-o", str(tmp_path / "x.mp4")])
     assert r.exit_code == 2
+
+
+@pytest.mark.parametrize("env_id, seed", [("ease/City-L0-v0", 1), ("ease/UrbanCity-L0-v0", 2)])
+def test_culling_never_changes_a_frame(env_id, seed):
+    """Props and actors are culled by their whole extent, so wide cars and benches at high zoom
+    never pop in or out of a view they overlap: every render equals the unculled one."""
+    env = make(env_id, size=96)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    zoom_in = ACTION_NAMES.index("zoom_in")
+    action = 0
+    for t in range(240):
+        if t < 30 or t % 25 == 0:
+            action = zoom_in  # zoom all the way in, then hold it there
+        elif t % 8 == 0:
+            action = int(rng.integers(1, 9))  # and sweep about: pan and tilt, slow and fast
+        env.step(action)
+        env.cull = True
+        culled = env._render()[0], env.target_mask()
+        env.cull = False
+        full = env._render()[0], env.target_mask()
+        env.cull = True
+        assert np.array_equal(culled[0], full[0]), f"step {t}: the culled frame differs"
+        assert np.array_equal(culled[1], full[1]), f"step {t}: the culled target mask differs"
+    assert env.zoom > 2.0
+
+
+def test_scripts_run_on_past_the_episode_length(tmp_path):
+    env = make("ease/City-L0-v0", max_steps=1200)
+    env.reset(seed=5)
+    seen = [env.actors[0].action_at(0)[0]]
+    for _ in range(1199):
+        *_, info = env.step(0)
+        seen.append(info["target_action"])
+    bounds = [f for f, _ in env.target_boundaries(1200)]
+    assert bounds == sorted(bounds) and bounds[0] > 0 and bounds[-1] > 1000
+    assert np.diff([0] + bounds + [1200]).max() <= 4 * 25  # no action lasts longer than 4 s: spread over the whole clip
+    spans = env.target_spans(1200)
+    assert spans[0].start == 0 and spans[-1].start < 1200 <= spans[-1].end
+    assert all(a.end == b.start for a, b in zip(spans, spans[1:]))  # they tile the clip
+    assert seen == [s.action for s in spans for _ in range(s.start, min(s.end, 1200))]  # and say what info says
+    assert len(set(seen[1000:])) >= 2  # not the last action repeated for ever
+
+    # the same seed, the same long script, whatever the episode length and however far it was stepped
+    short = make("ease/City-L0-v0")
+    short.reset(seed=5)
+    assert [(s.start, s.action) for s in short.target_spans(1200)] == [(s.start, s.action) for s in spans]
+
+    # and a 1200-frame clip's truth files cover all of it
+    clip = tmp_path / "long.mp4"
+    r = CliRunner().invoke(cli, ["sim", "render", "City-L0", "--seed", "5", "--steps", "1200", "--camera", "fixed",
+                                 "-o", str(clip), "--size", "48"])
+    assert r.exit_code == 0, r.output
+    gt = [int(row.split(",")[1]) for row in (tmp_path / "long.gt.csv").read_text().splitlines()[1:]]
+    assert gt[-1] > 1000
+    rows = [row.split(",") for row in (tmp_path / "long.segments.csv").read_text().splitlines()[1:]]
+    starts, ends = [int(r[1]) for r in rows], [int(r[2]) for r in rows]
+    assert starts[0] == 0 and ends[-1] == 1199 and all(e + 1 == s for e, s in zip(ends, starts[1:]))
+    assert starts[1:] == gt
+
+
+def _scene_video(path, n=30, size=(160, 90)):
+    """n frames: red for the first half, blue for the second."""
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, size)
+    for k in range(n):
+        w.write(np.full((size[1], size[0], 3), (0, 0, 255) if k < n // 2 else (255, 0, 0), np.uint8))
+    w.release()
+    return path
+
+
+def test_scene_video_is_streamed_looping_and_released(tmp_path):
+    path = _scene_video(tmp_path / "scene.mp4")
+    env = PanCropEnv("Room", 0, size=64, scene=str(path))
+    obs, _ = env.reset(seed=0)
+    src = env.scene_source
+
+    def red(obs):  # RGB
+        return float(((obs[..., 0] > 150) & (obs[..., 2] < 100)).mean()) > 0.3
+
+    assert red(obs)
+    for t in range(1, 100):  # past the video's 30 frames, three times over
+        obs, *_ = env.step(0)
+        assert red(obs) == (t % 30 < 15), t
+        # one frame held: no list of frames, no array but the current frame
+        assert not any(isinstance(v, (list, dict)) for v in vars(src).values())
+        assert sum(v.nbytes for v in vars(src).values() if isinstance(v, np.ndarray)) == 900 * 1600 * 3
+    assert src.cap is not None and src.cap.isOpened()
+    cap = src.cap
+    env.close()
+    assert src.cap is None and not cap.isOpened()
+    obs, _ = env.reset(seed=0)  # a later episode opens it again, from its first frame
+    assert red(obs) and src.cap.isOpened()
+    env.close()
+
+
+@pytest.mark.parametrize("content", [b"not a video\n", b""])
+def test_unreadable_scene_is_an_env_error(tmp_path, content):
+    bad = tmp_path / "scene.mp4"
+    bad.write_bytes(content)
+    with pytest.raises(EnvError) as e:
+        PanCropEnv("Room", 0, size=64, scene=str(bad))
+    assert str(bad) in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(EnvError, match="no such file"):
+        PanCropEnv("Room", 0, size=64, scene=str(tmp_path / "missing.mp4"))

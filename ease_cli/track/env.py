@@ -30,12 +30,14 @@ for more than 10 consecutive steps (terminated) — the Random Room rule.
 from __future__ import annotations
 
 import math
+import os
 
 import cv2
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ..errors import EnvError
 from . import world as W
 
 DISCRETE = [
@@ -52,6 +54,7 @@ SLOW = 0.012  # of the view's side per step
 INERTIA = 0.35  # share of the gap to the commanded velocity closed each step
 ZOOM_RATE = 0.03
 ZOOM_RANGE = (0.6, 2.2)
+CULL_PAD = 3  # view px of rounding and line width beyond an object's extent that culling allows for
 
 
 def tracking_reward(center, box_height: float, view: int, visible: bool, expected: float = EXPECTED_SIZE, fov: float = FOV) -> float:
@@ -83,6 +86,7 @@ class PanCropEnv(gym.Env):
         self.observation_space = spaces.Box(0, 255, (self.size, self.size, 3), np.uint8)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32) if continuous else spaces.Discrete(len(DISCRETE))
         self._obs = None
+        self.cull = True  # False draws every prop and actor, seen or not (to check that culling changes no frame)
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -92,7 +96,7 @@ class PanCropEnv(gym.Env):
         self.t = 0
         self.lost = 0
         if self.scene_source is not None:
-            self.background, self.horizon = self.scene_source.frame(0), 0.45
+            self.background, self.horizon = self.scene_source.first(), 0.45
         else:
             self.background, self.horizon = W.make_background(rng, lay, lev.textures)
         self._pyramid = _pyramid(self.background)
@@ -104,10 +108,15 @@ class PanCropEnv(gym.Env):
             outfit = target_outfit if (0 < i <= lay.lookalikes) else (target_outfit if i == 0 else W.random_outfit(rng))
             y = float(rng.uniform(self.horizon * lay.height + 120, lay.height - 20))
             motion = float(rng.uniform(1.0, lev.motion)) if i == 0 else 1.0
-            a = W.Actor(float(rng.uniform(200, lay.width - 200)), y, outfit, int(rng.choice([-1, 1])),
-                        float(rng.uniform(2.0, 4.0)), W.make_script(rng, self.max_steps + 1, motion),
-                        horizon=self.horizon, scene_h=lay.height, motion=motion)
-            self.actors.append(a)
+            x, facing, speed = float(rng.uniform(200, lay.width - 200)), int(rng.choice([-1, 1])), float(rng.uniform(2.0, 4.0))
+            script, next_action = W.make_script(rng, MAX_STEPS + 1, motion)
+            self.actors.append(W.Actor(x, y, outfit, facing, speed, script, horizon=self.horizon, scene_h=lay.height,
+                                       motion=motion, next_action=next_action))
+        # scripts never run out: the first MAX_STEPS + 1 steps come from the episode's stream (as they
+        # always have, whatever max_steps is), the rest from each actor's own stream, spawned here,
+        # as far as anyone asks (action_at, target_boundaries)
+        for a, stream in zip(self.actors, rng.spawn(n)):
+            a.rng = stream
         tgt = self.actors[0]
         self.view_side = 0.5 * lay.height  # scene px seen at zoom 1
         self.cam = np.array([tgt.x, tgt.y - 0.4 * W.scale_at(tgt.y, self.horizon, lay.height)], float)
@@ -141,8 +150,8 @@ class PanCropEnv(gym.Env):
         self.t += 1
         for a in self.actors:
             W.advance(a, self.t, lay.width)
-        if self.scene_source is not None:
-            self.background = self.scene_source.frame(self.t)
+        if self.scene_source is not None and self.scene_source.moving:
+            self.background = self.scene_source.next()
             self._pyramid = _pyramid(self.background)
         self._obs, info = self._render_and_info()
         self.lost = 0 if info["target_in_view"] else self.lost + 1
@@ -153,6 +162,12 @@ class PanCropEnv(gym.Env):
 
     def render(self):
         return None if self._obs is None else self._obs.copy()
+
+    def close(self):
+        """Release a ``scene`` video's capture (a later reset opens it again)."""
+        if self.scene_source is not None:
+            self.scene_source.close()
+        super().close()
 
     # ------------------------------------------------------------------ drawing
     def _to_view(self):
@@ -166,12 +181,24 @@ class PanCropEnv(gym.Env):
         img = _crop(self._pyramid, self.cam, self.view_side / self.zoom, self.size)
         mask = np.zeros((self.size, self.size), np.uint8) if mask_for is not None else None
         boxes = {}
-        items = [(p.y, "prop", p) for p in self.props] + [(a.y, "actor", i) for i, a in enumerate(self.actors)]
+        # culling: skip what paints no pixel of the view -- judged by the object's whole extent
+        # (W.prop_extent / W.actor_extent, plus a few view px of rounding), so it never changes a frame
         side = self.view_side / self.zoom
-        x0, x1 = self.cam[0] - side, self.cam[0] + side  # generous: a body's height beyond the view's edge
+        pad = CULL_PAD / s
+        vx0, vy0 = self.cam[0] - side / 2 - pad, self.cam[1] - side / 2 - pad
+        vx1, vy1 = self.cam[0] + side / 2 + pad, self.cam[1] + side / 2 + pad
+
+        def seen(e):
+            return e[2] > vx0 and e[0] < vx1 and e[3] > vy0 and e[1] < vy1
+
+        cull = self.cull
+        items = [(p.y, "prop", p) for p in self.props if not cull or seen(W.prop_extent(p))]
+        for i, a in enumerate(self.actors):
+            # the target also within a view's side of the centre, drawn or not: its truth box for
+            # controllers steering back to it (info["target_box"]), as before culling went by extent
+            if not cull or seen(W.actor_extent(a)) or (i == 0 and abs(a.x - self.cam[0]) <= side):
+                items.append((a.y, "actor", i))
         for _, kind, obj in sorted(items, key=lambda it: it[0]):  # painter's algorithm: far to near
-            if not x0 <= (self.actors[obj].x if kind == "actor" else obj.x) <= x1:
-                continue
             if kind == "prop":
                 W.draw_prop(img, obj, to_view, s)
                 if mask is not None:  # a prop in front hides what it covers
@@ -221,7 +248,12 @@ class PanCropEnv(gym.Env):
 
     def target_boundaries(self, steps: int) -> list[tuple[int, str]]:
         """(first step, action) of every new action of the target within ``steps`` steps, after step 0."""
-        return [(s.start, s.action) for s in self.actors[0].script if 0 < s.start < steps]
+        return [(s.start, s.action) for s in self.target_spans(steps) if s.start > 0]
+
+    def target_spans(self, steps: int) -> list[W.ActionSpan]:
+        """The target's actions that begin within ``steps`` steps, in order; they tile steps 0 .. steps - 1
+        (the last one may run on past it)."""
+        return self.actors[0].spans(steps)
 
     def overview(self, width: int = 480) -> np.ndarray:
         """The whole scene with the view rectangle and the target's box, RGB, for people to watch."""
@@ -273,24 +305,53 @@ def _crop(pyramid, center, side: float, size: int) -> np.ndarray:
 
 
 class _SceneSource:
-    """A user's image or video as the backdrop (a video plays on, looping)."""
+    """A user's image or video as the backdrop.  A video is streamed, looping: it holds the open
+    capture and the current frame only, and reading on past the end starts it again."""
 
     def __init__(self, path: str, layout: W.Layout):
-        self.path, self.size = path, (layout.width, layout.height)
-        img = cv2.imread(path)
-        self.frames = None
+        self.path, self.size = str(path), (layout.width, layout.height)
+        if not os.path.isfile(self.path):
+            raise EnvError(f"{self.path}: no such file (--scene takes an image or a video)")
+        img = cv2.imread(self.path)
+        self.cap, self.index = None, 0  # the capture and the index of the current frame in the video
+        self.moving = img is None
         if img is not None:
-            self.still = cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
+            self.current = cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
         else:
-            cap = cv2.VideoCapture(path)
-            self.frames = []
-            while len(self.frames) < 2000:
-                ok, f = cap.read()
-                if not ok:
-                    break
-                self.frames.append(cv2.resize(f, self.size, interpolation=cv2.INTER_AREA))
-            if not self.frames:
-                raise ValueError(f"{path}: not an image or a video OpenCV can read")
+            self.current = self._open()
 
-    def frame(self, t: int) -> np.ndarray:
-        return (self.still if self.frames is None else self.frames[t % len(self.frames)]).copy()
+    def _open(self) -> np.ndarray:
+        """(Re)open the video at its first frame and return that frame."""
+        self.close()
+        self.cap = cv2.VideoCapture(self.path)
+        ok, f = self.cap.read() if self.cap.isOpened() else (False, None)
+        if not ok:
+            self.close()
+            raise EnvError(f"{self.path}: not an image or a video OpenCV can read")
+        self.index = 0
+        return cv2.resize(f, self.size, interpolation=cv2.INTER_AREA)
+
+    def first(self) -> np.ndarray:
+        """The backdrop at the start of an episode: a video's first frame."""
+        if self.moving and (self.cap is None or self.index != 0):
+            self.current = self._open()
+        return self.current.copy()
+
+    def next(self) -> np.ndarray:
+        """The backdrop one step on: a video's next frame, its first after its last."""
+        if self.moving:
+            ok, f = self.cap.read() if self.cap is not None else (False, None)
+            if ok:
+                self.index += 1
+                self.current = cv2.resize(f, self.size, interpolation=cv2.INTER_AREA)
+            elif self.index == 0 and self.cap is not None:  # a video of one frame: a still
+                self.moving = False
+                self.close()
+            else:
+                self.current = self._open()
+        return self.current.copy()
+
+    def close(self) -> None:
+        if self.cap is not None:
+            self.cap.release()
+            self.cap = None

@@ -65,14 +65,14 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
     truth = out.with_suffix(".gt.csv")
     try:
         writer.write(obs[..., ::-1])
-        for t in range(1, steps):
-            env.max_steps = max(env.max_steps, steps)  # a clip is as long as asked, not an episode
+        for t in range(1, steps):  # a clip is as long as asked, not an episode: truncation is ignored
             obs, _r, _term, _trunc, info = env.step(camera_action(camera, t, info, size))
             writer.write(obs[..., ::-1])
             if on_step:
                 on_step(t)
     finally:
         writer.release()
+        env.close()  # a scene video's capture; the truth below needs only the scripts
         with open(truth, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["video", "frame", "kind"])
@@ -81,9 +81,8 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
         with open(out.with_suffix(".segments.csv"), "w", newline="") as fh:  # labelled, for MoF / IoU
             w = csv.writer(fh)
             w.writerow(["video", "start_frame", "end_frame", "label"])
-            for s in env.actors[0].script:
-                if s.start < steps:
-                    w.writerow([out.name, s.start, min(s.end, steps) - 1, s.action])
+            for s in env.target_spans(steps):
+                w.writerow([out.name, s.start, min(s.end, steps) - 1, s.action])
     return truth
 
 
@@ -121,4 +120,5 @@ def play(env_id: str, policy: str, out: str | Path, seed: int = 0, steps: int = 
                 break
     finally:
         writer.release()
+        env.close()
     return {"steps": n, "return": total, "terminated": bool(term), "truncated": bool(trunc)}

@@ -12,6 +12,7 @@ Coordinates: scene pixels, x to the right, y down.  The floor starts at the hori
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -156,10 +157,32 @@ def random_outfit(rng) -> Outfit:
 
 
 @dataclass
-class Segment:
+class ActionSpan:
+    """One action of an actor's script: steps start .. end - 1."""
+
     action: str
     start: int  # step
     end: int  # exclusive
+
+
+FOLLOWS = {"walk": ["stop", "turn", "wave", "bend"], "stop": ["walk", "wave", "sit", "bend", "turn"],
+           "turn": ["walk", "stop"], "sit": ["stand_up"], "stand_up": ["walk", "stop", "wave"],
+           "wave": ["walk", "stop"], "bend": ["carry", "stop"], "carry": ["stop", "walk", "turn"]}
+
+
+def _span(rng, action: str, start: int, motion: float) -> ActionSpan:
+    lo, hi = DURATION[action]
+    n = int(rng.uniform(lo, hi) * STEPS_PER_SECOND / (motion if action in ("walk", "carry") else 1.0))
+    return ActionSpan(action, start, start + max(8, n))
+
+
+def make_script(rng, steps: int, motion: float) -> tuple[list[ActionSpan], str]:
+    """A plausible sequence of actions covering ``steps`` steps, and the action that comes next."""
+    seq, a = [], "walk"
+    while not seq or seq[-1].end < steps:
+        seq.append(_span(rng, a, seq[-1].end if seq else 0, motion))
+        a = str(rng.choice(FOLLOWS[a]))
+    return seq, a
 
 
 @dataclass
@@ -169,34 +192,41 @@ class Actor:
     outfit: Outfit
     facing: int  # +1 right, -1 left
     speed: float  # scene px per step while walking, before perspective
-    script: list[Segment] = field(default_factory=list)
+    script: list[ActionSpan] = field(default_factory=list)
     carrying: bool = False
     motion: float = 1.0  # speed multiplier (the target's, from the level)
     horizon: float = 0.4  # of the scene the actor stands in (for perspective)
     scene_h: int = 900
     turned: bool = False
+    # the script goes on for as long as anyone asks: past its end, ``rng`` draws the next spans,
+    # starting with ``next_action`` (without an rng the last action repeats)
+    rng: np.random.Generator | None = field(default=None, repr=False, compare=False)
+    next_action: str = "walk"
+
+    def extend_to(self, steps: int) -> None:
+        """Make the script cover steps 0 .. steps - 1 (a no-op without an rng)."""
+        while self.rng is not None and (not self.script or self.script[-1].end < steps):
+            s = _span(self.rng, self.next_action, self.script[-1].end if self.script else 0, self.motion)
+            self.script.append(s)
+            self.next_action = str(self.rng.choice(FOLLOWS[s.action]))
+
+    def spans(self, steps: int) -> list[ActionSpan]:
+        """The spans that begin before ``steps`` (the last one may run past it)."""
+        self.extend_to(steps)
+        return self.script[:bisect.bisect_left(self.script, steps, key=_start)]
 
     def action_at(self, t: int) -> tuple[str, float]:
-        """(action, phase in [0, 1)) at step t; the script repeats its last action after its end."""
-        for s in self.script:
-            if s.start <= t < s.end:
-                return s.action, (t - s.start) / max(1, s.end - s.start)
-        return self.script[-1].action, 0.0
+        """(action, phase in [0, 1)) at step t, drawing the script on as far as t if need be."""
+        self.extend_to(t + 1)
+        i = bisect.bisect_right(self.script, t, key=_start) - 1
+        if i >= 0 and t < self.script[i].end:
+            s = self.script[i]
+            return s.action, (t - s.start) / max(1, s.end - s.start)
+        return self.script[-1].action, 0.0  # past the end of a script without an rng: its last action
 
 
-def make_script(rng, steps: int, motion: float) -> list[Segment]:
-    """A plausible sequence of actions covering ``steps`` steps."""
-    follows = {"walk": ["stop", "turn", "wave", "bend"], "stop": ["walk", "wave", "sit", "bend", "turn"],
-               "turn": ["walk", "stop"], "sit": ["stand_up"], "stand_up": ["walk", "stop", "wave"],
-               "wave": ["walk", "stop"], "bend": ["carry", "stop"], "carry": ["stop", "walk", "turn"]}
-    seq, t, a = [], 0, "walk"
-    while t < steps:
-        lo, hi = DURATION[a]
-        n = int(rng.uniform(lo, hi) * STEPS_PER_SECOND / (motion if a in ("walk", "carry") else 1.0))
-        seq.append(Segment(a, t, t + max(8, n)))
-        t += max(8, n)
-        a = str(rng.choice(follows[a]))
-    return seq
+def _start(span: ActionSpan) -> int:
+    return span.start
 
 
 def advance(actor: Actor, t: int, W: int):
@@ -322,6 +352,26 @@ def draw_actor(img, actor: Actor, t: int, to_view, zoom: float, mask=None) -> tu
     a = np.array(pts)
     pad = thick / 2 + 1
     return (float(a[:, 0].min() - pad), float(a[:, 1].min() - pad), float(a[:, 0].max() + pad), float(a[:, 1].max() + pad))
+
+
+def prop_extent(p: Prop) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) in scene px holding every pixel ``draw_prop`` paints, but for a
+    view pixel or two of rounding: a lamp's globe and a plant's leaves reach past w/2 and
+    above h, a box's outline reaches past its sides."""
+    if p.kind == "lamp":
+        return p.x - 1.5 * p.w, p.y - p.h - 1.5 * p.w, p.x + 1.5 * p.w, p.y
+    if p.kind == "plant":
+        return p.x - 0.6 * p.w, p.y - 0.6 * p.h - 0.6 * p.w, p.x + 0.6 * p.w, p.y
+    border = 0.0 if p.kind in ("table", "bench", "car") else 0.02 * p.w
+    return p.x - 0.5 * p.w - border, p.y - p.h - border, p.x + 0.5 * p.w + border, p.y + border
+
+
+def actor_extent(a: Actor) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) in scene px holding every pixel ``draw_actor`` paints, in any pose, but
+    for a view pixel or two of rounding: an arm raised to wave reaches above the head, a bent
+    torso and a stretched arm reach well to the side."""
+    h = scale_at(a.y, a.horizon, a.scene_h)
+    return a.x - 0.9 * h, a.y - 1.3 * h, a.x + 0.9 * h, a.y + 0.1 * h
 
 
 def draw_prop(img, p: Prop, to_view, zoom: float):
