@@ -22,7 +22,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from ease_cli.core.energy import uncertainty  # noqa: E402
-from ease_cli.core.pipeline import PerceptionConfig, Perceiver  # noqa: E402
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
 from ease_cli.track.intrinsic import LOCATIONS, uncertainty_location  # noqa: E402
 from ease_cli.track.loop import Perception, run_loop  # noqa: E402
 from ease_cli.track.policies import make_policy  # noqa: E402
@@ -44,6 +44,7 @@ def main():
     for env_name in args.envs.split(","):
         for pol_name in ("oracle", "random"):
             dist = {(how, tau): [] for how in LOCATIONS for tau in taus}
+            dist[("centre (no alpha)", 0.0)] = []  # the null reading: u_t = c_t, how near the target sits anyway
             for seed in range(1000, 1000 + args.seeds):
                 env = make_env(f"ease/{env_name}-v0", 84)
                 policy = make_policy(pol_name)
@@ -53,6 +54,7 @@ def main():
                         continue
                     cx, cy = info["target_center"]
                     true = np.array([cx / 42 - 1, cy / 42 - 1])
+                    dist[("centre (no alpha)", 0.0)].append(float(np.hypot(*true)))
                     for tau in taus:
                         alpha = uncertainty(step.result[1].unsqueeze(0), tau)[0].numpy()
                         for how in LOCATIONS:

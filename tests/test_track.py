@@ -11,7 +11,7 @@ import torch
 from click.testing import CliRunner
 
 from ease_cli.cli import cli
-from ease_cli.core.pipeline import PerceptionConfig, Perceiver
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.errors import PolicyError
 from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, td_loss, train_dqn
 from ease_cli.track.evaluate import event_scores, run_episode, tiles
@@ -169,6 +169,7 @@ def test_train_writes_a_policy_that_loads_and_acts(trained, tiny):
     out, cfg, res = trained
     assert res["steps"] == 256 and res["updates"] > 0
     assert out.is_file() and out.with_suffix(".log.csv").is_file()
+    assert out.stat().st_size < (out.parent / "p.pt.ckpt").stat().st_size / 2  # the policy is the slim file
     q, c, pred = load_dqn(out)
     assert c.reward == "intrinsic" and c.hidden == 16
     pol = DQNPolicy(out, encoder="tiny")
@@ -179,8 +180,8 @@ def test_train_writes_a_policy_that_loads_and_acts(trained, tiny):
 def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
     out, cfg, _ = trained
     copy = tmp_path / "p.pt"
-    copy.write_bytes(out.read_bytes())
-    (tmp_path / "p.pt.replay.pt").write_bytes(out.with_suffix(".pt.replay.pt").read_bytes())
+    for suffix in ("", ".ckpt", ".replay.pt"):
+        (tmp_path / f"p.pt{suffix}").write_bytes((out.parent / f"p.pt{suffix}").read_bytes())
     cfg2 = DQNConfig(**{**cfg.__dict__, "total_steps": 384})
     msgs = []
     res = train_dqn(cfg2, copy, resume=True, perceiver=tiny, log=msgs.append)
@@ -207,6 +208,11 @@ def test_bad_policy_files(tmp_path, trained):
         load_dqn(out, n_actions=3)
     with pytest.raises(PolicyError, match="not found"):
         load_dqn(tmp_path / "missing.pt")
+    # resuming from a policy file is refused: it holds no optimiser
+    (tmp_path / "x.pt.ckpt").write_bytes(out.read_bytes())
+    cfg = trained[1]
+    with pytest.raises(PolicyError, match="not a training checkpoint"):
+        train_dqn(cfg, tmp_path / "x.pt", resume=True, log=lambda m: None)
 
 
 # ---------------------------------------------------------------- the command

@@ -165,14 +165,13 @@ def _print_episodes(results, summary):
 @handle_errors
 def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
     """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning)."""
-    from pathlib import Path
 
     from ..io.outputs import check_writable_file
-    from ..track.dqn import DQNConfig, train_dqn, write_learning_curve
+    from ..track.dqn import DQNConfig, checkpoint_path, train_dqn, write_learning_curve
 
     check_writable_file(output)
-    if resume and not Path(output).is_file():
-        raise InputError(f"nothing to resume: {output} does not exist")
+    if resume and not checkpoint_path(output).is_file():
+        raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
     reward = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[kind]
     fields = {"env": env_id(sim_env), "reward": reward, "seed": seed, "encoder": encoder, **_parse_overrides(overrides)}
     if steps is not None:

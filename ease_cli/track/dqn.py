@@ -25,11 +25,13 @@ The LSTM-QVal is trained from stored states (R2D2's "stored state", no burn-in):
 transition keeps the recurrent state the acting network had before and after it, and a
 TD update unrolls one step from it.
 
-Checkpoint (``torch.save``, loaded with ``weights_only=True``): the config, the Q-network,
-the target network, the optimiser, the adapted predictor and its optimiser, the step, the
-RNG states and the episode counter; the replay buffer goes beside it (``.replay.pt``).
-``resume=True`` restores all of it and goes on from the saved step; episodes that were
-running start afresh (the next seeds in order).
+Files (``torch.save`` of tensors and plain values, loaded with ``weights_only=True``):
+``OUTPUT`` is the policy -- config, Q-network (fp16 storage), the adapted predictor: a few
+MB, what ``ease track --policy OUTPUT`` loads.  ``OUTPUT.ckpt`` is the training checkpoint
+-- also the target network, both optimisers, the step, the RNG states and the episode
+counter -- and ``OUTPUT.replay.pt`` the replay buffer.  ``resume=True`` restores all of it
+and goes on from the saved step; episodes that were running start afresh (the next seeds
+in order).
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import PolicyError
 from .intrinsic import intrinsic_reward
+from .policies.base import State
+from .policies.greedy import GreedyPolicy
 from .recording import make_env
 
 REWARDS = ("intrinsic", "hybrid", "extrinsic")
@@ -75,6 +79,7 @@ class DQNConfig:
     ext_coef: float = 1.0  # weight of the simulator's reward (hybrid, extrinsic)
     int_coef: float = 1.0  # weight of the intrinsic reward (intrinsic, hybrid)
     location: str = "peak"  # how u_t is read off alpha (track/intrinsic.py)
+    guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
     encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
     size: int = 84  # view side in px
     hidden: int = 256  # LSTM-QVal units (the paper: 1024)
@@ -225,7 +230,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     log_rows: list[dict] = []
     # -- resume
     if resume:
-        ck = _load_checkpoint(output)
+        ck = _load_checkpoint(checkpoint_path(output))
+        if "optimizer" not in ck:
+            raise PolicyError(f"{checkpoint_path(output)}: a policy file, not a training checkpoint")
         diff = [k for k, v in ck["config"].items() if k not in RESUMABLE and getattr(cfg, k, None) != v]
         if diff:
             raise PolicyError(f"{output}: saved with other settings ({', '.join(diff)}); resume with the same options")
@@ -238,7 +245,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
         torch.set_rng_state(ck["torch_rng"])
         rng.bit_generator.state = _np_state(ck["numpy_rng"])
         log_rows = _read_log(output)
-        replay = output.with_suffix(output.suffix + ".replay.pt")
+        replay = replay_path(output)
         if replay.is_file():
             buffer.load_state_dict(torch.load(replay, weights_only=True))
         log(f"resumed {output} at step {step:,} ({buffer.n:,} transitions in the replay buffer)")
@@ -254,6 +261,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     feats, alpha, _ = perception(obs, fresh)
     fresh[:] = False
     q_state = q_net.initial_state(cfg.num_envs)
+    guides = [GreedyPolicy(how=cfg.location) for _ in range(cfg.num_envs)]  # truth-free: it reads alpha only
     returns = np.zeros((cfg.num_envs, 2))  # running (mixed, intrinsic) ... per simulator
     ext_returns = np.zeros(cfg.num_envs)
     lengths = np.zeros(cfg.num_envs, int)
@@ -270,8 +278,11 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             with torch.no_grad():
                 q, new_q_state = q_net(feats, alpha, q_state)
             greedy = q.argmax(dim=1).numpy()
+            guided = np.array([g.act(State(0, None, alpha=alpha[k].numpy())) for k, g in enumerate(guides)])
             explore = rng.random(cfg.num_envs) < eps
-            actions = np.where(explore, rng.integers(0, n_actions, cfg.num_envs), greedy)
+            random_actions = rng.integers(0, n_actions, cfg.num_envs)
+            exploratory = np.where(rng.random(cfg.num_envs) < cfg.guide, guided, random_actions)
+            actions = np.where(explore, exploratory, greedy)
             # -- step
             next_obs, r_ext, cut = [], np.zeros(cfg.num_envs), np.zeros(cfg.num_envs, bool)
             terminal = np.zeros(cfg.num_envs, bool)
@@ -299,6 +310,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                     returns[k], ext_returns[k], lengths[k] = 0, 0, 0
                     next_obs[k] = new_episode(k)
                     q_state[0][k], q_state[1][k] = 0, 0
+                    guides[k].reset(None)
                 fresh = torch.from_numpy(cut)
                 next_feats, next_alpha, _ = perception(next_obs, fresh)  # re-encode: new first frames
             feats, alpha = next_feats, next_alpha
@@ -354,8 +366,30 @@ def _saved_np_state(d):
     return {k: (_saved_np_state(v) if isinstance(v, dict) else (f"int:{v}" if isinstance(v, int) else v)) for k, v in d.items()}
 
 
+def checkpoint_path(output: str | Path) -> Path:
+    """The training checkpoint beside a policy file: what ``--resume`` reads."""
+    return Path(str(output) + ".ckpt")
+
+
+def replay_path(output: str | Path) -> Path:
+    return Path(str(output) + ".replay.pt")
+
+
+def slim_policy(ck: dict) -> dict:
+    """What acting needs, from a training checkpoint: config, Q-network (fp16 storage) and predictor."""
+    return {"format": FORMAT, "config": ck["config"], "n_actions": ck["n_actions"], "step": ck["step"],
+            "q_net": {k: v.half() if v.is_floating_point() else v for k, v in ck["q_net"].items()},
+            "predictor": ck["predictor"], "predictor_config": ck["predictor_config"]}
+
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    tmp.replace(path)  # atomic: a crash mid-save never leaves a half-written file
+
+
 def _save(output: Path, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows):
-    payload = {
+    ck = {
         "format": FORMAT, "config": asdict(cfg), "n_actions": int(q_net.head[-1].out_features),
         "q_net": q_net.state_dict(), "target_net": target_net.state_dict(), "optimizer": opt.state_dict(),
         "predictor": perception.online.model.state_dict(), "predictor_config": asdict(perception.online.model.cfg),
@@ -364,14 +398,16 @@ def _save(output: Path, cfg, q_net, target_net, opt, perception, step, episodes,
         "torch_rng": torch.get_rng_state(), "numpy_rng": _saved_np_state(rng.bit_generator.state),
     }
     output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = output.with_suffix(output.suffix + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(output)  # atomic: a crash mid-save never leaves a half-written policy
-    replay = output.with_suffix(output.suffix + ".replay.pt")
-    tmp = replay.with_suffix(".tmp")
-    torch.save(buffer.state_dict(), tmp)
-    tmp.replace(replay)
+    _atomic_save(ck, checkpoint_path(output))
+    _atomic_save(buffer.state_dict(), replay_path(output))
+    _atomic_save(slim_policy(ck), output)
     _write_log(output, log_rows)
+
+
+def export_policy(checkpoint: str | Path, output: str | Path) -> Path:
+    """Write the policy file (a few MB) from a training checkpoint."""
+    _atomic_save(slim_policy(_load_checkpoint(Path(checkpoint))), Path(output))
+    return Path(output)
 
 
 def _log_path(output: Path) -> Path:
@@ -435,7 +471,7 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
         q_net = QNetwork(int(ck["n_actions"]), hidden=cfg.hidden, reduce=cfg.reduce)
-        q_net.load_state_dict(ck["q_net"])
+        q_net.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["q_net"].items()})
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(ck["predictor"])
     except PolicyError:

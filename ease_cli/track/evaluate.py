@@ -57,7 +57,7 @@ class Episode:
 def truth_of(env, length: int) -> tuple[list[int], list[SegmentLabel]]:
     """The target's true action boundaries and labelled spans within the first ``length`` frames."""
     bounds = [start for start, _ in env.target_boundaries(length)]
-    spans = [SegmentLabel(s.start, min(s.end, length) - 1, s.action) for s in env.actors[0].script if s.start < length]
+    spans = [SegmentLabel(s.start, min(s.end, length) - 1, s.action) for s in env.target_spans(length)]
     return bounds, spans
 
 
