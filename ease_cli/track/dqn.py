@@ -333,6 +333,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                 row = {"step": step, "episodes": episodes, "ended": len(finished), "epsilon": round(eps, 4),
                        "return": float(f[:, 0].mean()), "intrinsic_return": float(f[:, 1].mean()),
                        "extrinsic_return": float(f[:, 2].mean()), "length": float(f[:, 3].mean()),
+                       "intrinsic_per_step": float((f[:, 1] / np.maximum(f[:, 3], 1)).mean()),
                        "td_loss": float(np.mean(losses)) if losses else float("nan"),
                        "steps_per_s": (step - step0) / max(1e-9, time.perf_counter() - started)}
                 log_rows.append(row)
