@@ -1,0 +1,61 @@
+"""Camera policies: ``POLICIES = {name: factory}`` and ``make_policy(name, **kw)``.
+
+No-learning policies live here: still, random, oracle (the truth; the upper bound),
+greedy (a PID onto the uncertainty location u_t; the baseline EASE must beat) and the
+OpenCV trackers (mil, camshift, kcf, csrt, mosse, tld).
+
+Learned policies (the ease / hybrid / supervised DQNs) come from checkpoint files: a name
+that is an existing file goes to :func:`load_policy_file`, which dispatches on the file's
+suffix through ``FILE_LOADERS`` -- the place to register their loader
+(``FILE_LOADERS[".pt"] = dqn.load_policy``) -- or add a named factory to ``POLICIES``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+
+from ...errors import PolicyError
+from .base import Policy, State
+from .greedy import GreedyPolicy
+from .oracle import OraclePolicy
+from .pid import PID, PIDConfig, to_action
+from .random import RandomPolicy
+from .still import StillPolicy
+from .trackers import TRACKERS, TrackerPolicy
+
+POLICIES: dict[str, Callable[..., Policy]] = {
+    "still": StillPolicy,
+    "random": RandomPolicy,
+    "oracle": OraclePolicy,
+    "greedy": GreedyPolicy,
+    **{name: partial(TrackerPolicy, name) for name in TRACKERS},
+}
+
+# suffix -> loader(path, **kw) -> Policy, for learned policies saved as files (none yet)
+FILE_LOADERS: dict[str, Callable[..., Policy]] = {}
+
+
+def load_policy_file(path: str | Path, **kw) -> Policy:
+    """A learned policy from its checkpoint file, by the file's suffix."""
+    path = Path(path)
+    loader = FILE_LOADERS.get(path.suffix.lower())
+    if loader is None:
+        known = ", ".join(FILE_LOADERS) or "none yet"
+        raise PolicyError(f"{path}: no loader for {path.suffix or 'suffix-less'} policy files (known: {known})")
+    return loader(path, **kw)
+
+
+def make_policy(name: str, **kw) -> Policy:
+    """The policy called ``name`` (see ``POLICIES``), or the learned one saved in the file ``name``."""
+    if name in POLICIES:
+        return POLICIES[name](**kw)
+    if Path(name).is_file():
+        return load_policy_file(name, **kw)
+    raise PolicyError(f"unknown policy {name!r}: choose {', '.join(POLICIES)}, or a policy file")
+
+
+__all__ = ["FILE_LOADERS", "PID", "POLICIES", "PIDConfig", "Policy", "State", "TRACKERS", "GreedyPolicy",
+           "OraclePolicy", "RandomPolicy", "StillPolicy", "TrackerPolicy", "load_policy_file", "make_policy",
+           "to_action"]

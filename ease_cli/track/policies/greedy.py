@@ -1,0 +1,53 @@
+"""The greedy uncertainty follower: no learning, the baseline the learned EASE policy must beat.
+
+Each step it reads u_t = ``uncertainty_location(state.alpha)`` (view-normalised, the
+centre at (0, 0)) and steers the view's centre onto it with pan/tilt PIDs -- exactly the
+move that maximises the next intrinsic reward r_t = -||c_t - u_t|| if the world held still.
+Zoom is left alone.  ``state.alpha`` is None on the first step: stay.
+
+``smooth`` < 1 smooths u_t by an exponential moving average (the weight of the newest
+u_t).  Off by default: it did not measurably help.  Measured on synthetic alpha maps (a
+bump at the true target + per-cell noise + a spurious peak on a share of frames; seeds
+1000-1009, Room-L0 / City-L0, all 100% success), the return changed < 1.5% between
+smooth 1.0, 0.7, 0.5 and 0.3 at every noise level (e.g. 30% spurious frames: AR
+270.9 / 306.3 unsmoothed, 272.1 / 303.9 at 0.5): the dead zone and the head's inertia
+already filter single-frame jumps.
+"""
+
+from __future__ import annotations
+
+from ..intrinsic import uncertainty_location
+from .base import State
+from .pid import PID, STAY, PIDConfig, to_action
+
+
+class GreedyPolicy:
+    name = "greedy"
+    needs_truth = False
+    needs_perception = True
+
+    def __init__(self, cfg: PIDConfig | None = None, how: str = "peak", smooth: float = 1.0):
+        if not 0 < smooth <= 1:
+            raise ValueError("smooth must be in (0, 1]")
+        self.cfg = cfg or PIDConfig(kd=0.0)  # no derivative: u_t jumps between cells
+        self.how, self.smooth = how, float(smooth)
+        c = self.cfg
+        self.pan = PID(c.kp, c.ki, c.kd, c.i_limit)
+        self.tilt = PID(c.kp, c.ki, c.kd, c.i_limit)
+        self.u: tuple[float, float] | None = None
+
+    def reset(self, state: State, seed: int | None = None) -> None:
+        self.pan.reset()
+        self.tilt.reset()
+        self.u = None
+
+    def act(self, state: State) -> int:
+        if state.alpha is None:
+            return STAY
+        ux, uy = uncertainty_location(state.alpha, self.how)
+        if self.u is not None:
+            k = self.smooth
+            ux, uy = k * ux + (1 - k) * self.u[0], k * uy + (1 - k) * self.u[1]
+        self.u = (ux, uy)
+        c = self.cfg
+        return to_action(self.pan.update(ux), self.tilt.update(uy), None, dead=c.dead, fast=c.fast)
