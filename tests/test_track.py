@@ -271,3 +271,14 @@ def test_track_eval_table(tmp_path):
     assert [x["policy"] for x in rows] == ["still", "oracle"]
     assert rows[1]["success_rate"] == 1.0 and rows[1]["length_mean"] == 40
     assert csv_out.read_text().splitlines()[0].startswith("policy,env,episodes,reward_mean")
+
+
+def test_shipped_policies_load_for_lite0():
+    from ease_cli.track.policies.learned import SHIPPED, shipped_path
+
+    for name in SHIPPED:
+        q, cfg, pred = load_dqn(shipped_path(name), n_actions=11, encoder="lite0")
+        assert cfg.reward == {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[name]
+        assert shipped_path(name).stat().st_size < 8_000_000  # a few MB: no optimiser or replay inside
+    assert make_policy("ease").needs_perception
+

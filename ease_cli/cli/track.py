@@ -8,7 +8,7 @@ import click
 
 from .common import InputError, handle_errors, interactive, progress
 
-LEARNED = ("ease", "hybrid", "supervised")
+LEARNED = ("ease", "hybrid", "supervised")  # the DQN policies `ease track train` makes
 POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, camshift, kcf, csrt, mosse, tld, "
                "random, still, oracle, or a policy file from `ease track train`")
 
@@ -24,16 +24,12 @@ def env_id(name: str) -> str:
 
 
 def build_policy(spec: str, encoder: str):
-    from pathlib import Path
+    """A policy by name or from a policy file; a learned one must match the encoder."""
+    from ..track.policies import make_policy
+    from ..track.policies.learned import SHIPPED
 
-    from ..track.policies import POLICIES, make_policy
-    from ..track.policies.learned import load_learned
-
-    if spec in POLICIES:
-        return make_policy(spec)
-    if spec in LEARNED or Path(spec).is_file():
-        return load_learned(spec, encoder=encoder)
-    return make_policy(spec)  # raises, naming the choices
+    learned = spec in SHIPPED or spec.endswith(".pt")
+    return make_policy(spec, encoder=encoder) if learned else make_policy(spec)
 
 
 def build_perceiver(encoder: str, predictor, policy):

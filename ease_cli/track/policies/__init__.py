@@ -33,8 +33,19 @@ POLICIES: dict[str, Callable[..., Policy]] = {
     **{name: partial(TrackerPolicy, name) for name in TRACKERS},
 }
 
-# suffix -> loader(path, **kw) -> Policy, for learned policies saved as files (none yet)
-FILE_LOADERS: dict[str, Callable[..., Policy]] = {}
+
+
+def _learned(spec: str, **kw) -> Policy:
+    from .learned import load_learned  # lazy: it pulls in the DQN module
+
+    return load_learned(spec, **kw)
+
+
+# the shipped DQN policies (ease_cli/data/policy_*.pt)
+POLICIES.update({name: partial(_learned, name) for name in ("ease", "hybrid", "supervised")})
+
+# suffix -> loader(path, **kw) -> Policy, for learned policies saved as files
+FILE_LOADERS: dict[str, Callable[..., Policy]] = {".pt": _learned}
 
 
 def load_policy_file(path: str | Path, **kw) -> Policy:
