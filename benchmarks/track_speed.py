@@ -50,7 +50,7 @@ def main():
     torch.set_num_threads(args.threads)
     print(f"CPU: {cpu()}; torch threads {args.threads}")
     perceiver = Perceiver(PerceptionConfig())
-    for name in args.policies.split(","):
+    for name in [p for p in args.policies.split(",") if p]:
         if name in ("ease", "hybrid", "supervised"):
             from ease_cli.track.policies.learned import load_learned
 
