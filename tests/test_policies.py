@@ -77,7 +77,8 @@ def test_box_pid():
 
 # ---------------------------------------------------------------- registry
 def test_registry_names():
-    assert set(POLICIES) == {"still", "random", "oracle", "greedy", "mil", "camshift", "kcf", "csrt", "mosse", "tld"}
+    # the no-learning ones (learned policies register beside them)
+    assert {"still", "random", "oracle", "greedy", "mil", "camshift", "kcf", "csrt", "mosse", "tld"} <= set(POLICIES)
     for name in ("still", "random", "oracle", "greedy", "mil", "camshift"):
         p = make_policy(name)
         assert isinstance(p, Policy) and p.name == name

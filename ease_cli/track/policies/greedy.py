@@ -6,12 +6,18 @@ move that maximises the next intrinsic reward r_t = -||c_t - u_t|| if the world 
 Zoom is left alone.  ``state.alpha`` is None on the first step: stay.
 
 ``smooth`` < 1 smooths u_t by an exponential moving average (the weight of the newest
-u_t).  Off by default: it did not measurably help.  Measured on synthetic alpha maps (a
-bump at the true target + per-cell noise + a spurious peak on a share of frames; seeds
-1000-1009, Room-L0 / City-L0, all 100% success), the return changed < 1.5% between
-smooth 1.0, 0.7, 0.5 and 0.3 at every noise level (e.g. 30% spurious frames: AR
-270.9 / 306.3 unsmoothed, 272.1 / 303.9 at 0.5): the dead zone and the head's inertia
-already filter single-frame jumps.
+u_t).  Off by default: it did not measurably help.  Measured with the real perception
+(Lite0, the shipped predictor adapting online, ``track/loop.py``), tuning seeds 1000-1019,
+500-step cap (SR: share reaching the cap; AR: mean summed reward):
+
+| smooth | Room-L0 SR | Room-L0 AR | City-L0 SR | City-L0 AR |
+|---|---|---|---|---|
+| 1.0 (default) | 0.95 | 208.0 | 0.55 | 160.8 |
+| 0.5 | 0.95 | 222.8 | 0.55 | 147.6 |
+
+and on synthetic alpha maps (a bump at the true target + per-cell noise + a spurious
+peak on up to half the frames; seeds 1000-1009) the return moved < 1.5% between smooth
+1.0, 0.7, 0.5 and 0.3: the dead zone and the head's inertia already filter one-frame jumps.
 """
 
 from __future__ import annotations
