@@ -9,18 +9,47 @@ the target's scale, zoom towards d* = 0.5.  When the tracker reports a failure (
 OpenCV raises) the policy holds its last command for ``hold`` steps, then stays.
 
 ``upsample``: the view is only 84 x 84, too few pixels for the trackers' features; the
-frame is enlarged by this factor (bilinear) before tracking.  It matters: MIL's return
-changes by up to 2.3x with it alone.  Each tracker's default is the best setting measured
-below.
+frame is enlarged by this factor (bilinear) before tracking.  It matters: MIL's return on
+City-L0 grows 2.7x from upsample 1 to 3 (table below).  Each tracker's default is its best
+measured setting.
 
 MIL (``cv2.TrackerMIL_create``) and CamShift (``cv2.CamShift`` on a hue histogram of the
 initial box) come with opencv-python-headless.  KCF, CSRT, MOSSE and TLD live only in
 opencv-contrib-python-headless; without it, building their policy raises PolicyError.
 
-Measured (tuning seeds 1000-1019, 500-step cap; SR = share of episodes reaching the cap,
-AR = mean summed reward; the simulator at commit 10d1869):
+Measured on the 20 tuning seeds 1000-1019 of Room-L0 and City-L0 (500-step cap; SR = share
+of episodes reaching the cap, AR = mean summed reward; simulator of commit 10d1869; KCF,
+CSRT, MOSSE and TLD with opencv-contrib-python-headless 4.14.0.94 in a separate
+environment).  **Bold**: the pinned default.
 
-MEASURED_TABLE
+| tracker | upsample | zoom | Room SR | Room AR | City SR | City AR |
+|---|---|---|---|---|---|---|
+| mil | 1 | no | 0.55 | 153.3 | 0.30 | 80.5 |
+| mil | 2 | no | 0.80 | 242.0 | 0.60 | 206.3 |
+| mil | **3** | no | 0.85 | 228.8 | 0.75 | 220.3 |
+| camshift | 1 | no | 0.20 | 47.0 | 0.40 | 101.6 |
+| camshift | 2 | no | 0.10 | 42.4 | 0.45 | 141.0 |
+| camshift | 3 | no | 0.15 | 48.5 | 0.45 | 146.2 |
+| camshift | 1 | yes | 0.40 | 65.9 | 0.30 | 86.8 |
+| camshift | **2** | **yes** | 0.45 | 86.7 | 0.50 | 127.5 |
+| camshift | 3 | yes | 0.30 | 74.8 | 0.55 | 111.4 |
+| kcf | 1 | no | 0.75 | 217.7 | 0.50 | 180.1 |
+| kcf | 2 | no | 0.85 | 243.8 | 0.55 | 187.6 |
+| kcf | **3** | no | 0.90 | 256.1 | 0.65 | 197.5 |
+| mosse | 1 | no | 0.10 | 20.6 | 0.05 | 27.6 |
+| mosse | 2 | no | 0.55 | 139.6 | 0.40 | 120.6 |
+| mosse | **3** | no | 0.70 | 186.0 | 0.35 | 133.6 |
+| csrt | 1 | yes | 0.95 | 223.3 | 0.75 | 213.4 |
+| csrt | **2** | yes | 1.00 | 301.5 | 0.75 | 236.0 |
+| tld | 1 | yes | 0.80 | 104.4 | 0.40 | 67.7 |
+| tld | **2** | yes | 0.90 | 209.0 | 0.75 | 214.7 |
+
+(CSRT and TLD at upsample 3 were not measured: 0.1-0.2 s a step on 2 cores.)  CamShift's
+histogram (16 hue bins, S >= 60, V >= 32) was kept: 32 bins or S >= 100 moved SR by
+<= 0.15 either way, within the noise of 20 seeds.  For scale, on the same seeds and
+environments (Room / City, SR / AR; on a later simulator that differs from 10d1869 in rare
+frames only): oracle 1.00 / 361.6, 1.00 / 366.0; greedy (real perception) 0.95 / 208.0,
+0.55 / 160.8; still 0.10 / 20.5, 0.00 / 18.8; random 0.10 / 24.1, 0.00 / 22.6.
 """
 
 from __future__ import annotations
@@ -96,10 +125,10 @@ TRACKERS: dict[str, Callable[[], object]] = {
     "tld": _opencv("tld", "legacy.TrackerTLD_create"),
 }
 
-# Per tracker: (upsample, zoom). upsample for mil/camshift is the best measured above;
-# zoom only where the tracker's box follows the target's scale (MIL, KCF and MOSSE keep
-# the initial size, so their box height says nothing about the target's).
-DEFAULTS = {"mil": (3, False), "camshift": (2, True), "kcf": (2, False), "csrt": (2, True), "mosse": (2, False),
+# Per tracker: (upsample, zoom), the best measured above.  Zoom only where the tracker's box
+# follows the target's scale: MIL, KCF and MOSSE keep the initial size, so their box's height
+# says nothing about the target's.
+DEFAULTS = {"mil": (3, False), "camshift": (2, True), "kcf": (3, False), "csrt": (2, True), "mosse": (3, False),
             "tld": (2, True)}
 
 
