@@ -155,8 +155,12 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, clip, case):
     assert "Traceback" not in r.stderr
 
 
-def test_ctrl_c_keeps_finished_segments(long_clip, tmp_path):
-    path, truth = long_clip
+def test_ctrl_c_keeps_finished_segments(tmp_path):
+    # long enough (60 s of video) that the run cannot end between two polls on a busy machine
+    from ease_cli.synthetic import make_video
+
+    path = tmp_path / "very_long.mp4"
+    truth = make_video(path, scenes=(60,) * 25, size=(160, 120), seed=5)
     out = tmp_path / "s.csv"
     p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--fps", "25"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
