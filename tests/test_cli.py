@@ -155,6 +155,12 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, clip, case):
     assert "Traceback" not in r.stderr
 
 
+def _sigint_default():
+    # A shell that starts the suite in the background ignores SIGINT, and children inherit
+    # that; Python then raises no KeyboardInterrupt.  Give the child the default handler.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_keeps_finished_segments(tmp_path):
     # long enough (60 s of video) that the run cannot end between two polls on a busy machine
     from ease_cli.synthetic import make_video
@@ -163,7 +169,7 @@ def test_ctrl_c_keeps_finished_segments(tmp_path):
     truth = make_video(path, scenes=(60,) * 25, size=(160, 120), seed=5)
     out = tmp_path / "s.csv"
     p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--fps", "25"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     deadline = time.time() + 240
     while time.time() < deadline:
         if out.exists() and len(out.read_text().splitlines()) >= 3:  # header + two closed segments
@@ -206,7 +212,7 @@ def test_ctrl_c_keeps_closed_segments_in_json_output(long_clip, tmp_path):
     path, truth = long_clip
     out, curve = tmp_path / "s.json", tmp_path / "c.csv"
     p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--curve", str(curve)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     deadline = time.time() + 240
     while time.time() < deadline:
         if curve.exists() and len(curve.read_text().splitlines()) > 200:  # past two cuts (every 60 frames)
