@@ -279,6 +279,6 @@ def test_shipped_policies_load_for_lite0():
     for name in SHIPPED:
         q, cfg, pred = load_dqn(shipped_path(name), n_actions=11, encoder="lite0")
         assert cfg.reward == {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[name]
-        assert shipped_path(name).stat().st_size < 8_000_000  # a few MB: no optimiser or replay inside
+        assert shipped_path(name).stat().st_size < 5_000_000  # a few MB: no optimiser or replay inside
     assert make_policy("ease").needs_perception
 

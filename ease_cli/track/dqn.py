@@ -26,8 +26,8 @@ transition keeps the recurrent state the acting network had before and after it,
 TD update unrolls one step from it.
 
 Files (``torch.save`` of tensors and plain values, loaded with ``weights_only=True``):
-``OUTPUT`` is the policy -- config, Q-network (fp16 storage), the adapted predictor: a few
-MB, what ``ease track --policy OUTPUT`` loads.  ``OUTPUT.ckpt`` is the training checkpoint
+``OUTPUT`` is the policy -- config, Q-network and adapted predictor (fp16 storage): a few
+MB (fp16 storage), what ``ease track --policy OUTPUT`` loads.  ``OUTPUT.ckpt`` is the training checkpoint
 -- also the target network, both optimisers, the step, the RNG states and the episode
 counter -- and ``OUTPUT.replay.pt`` the replay buffer.  ``resume=True`` restores all of it
 and goes on from the saved step; episodes that were running start afresh (the next seeds
@@ -377,10 +377,17 @@ def replay_path(output: str | Path) -> Path:
 
 
 def slim_policy(ck: dict) -> dict:
-    """What acting needs, from a training checkpoint: config, Q-network (fp16 storage) and predictor."""
+    """What acting needs, from a training checkpoint: config, Q-network and predictor (fp16 storage)."""
     return {"format": FORMAT, "config": ck["config"], "n_actions": ck["n_actions"], "step": ck["step"],
-            "q_net": {k: v.half() if v.is_floating_point() else v for k, v in ck["q_net"].items()},
-            "predictor": ck["predictor"], "predictor_config": ck["predictor_config"]}
+            "q_net": _half(ck["q_net"]), "predictor": _half(ck["predictor"]), "predictor_config": ck["predictor_config"]}
+
+
+def _half(state: dict) -> dict:
+    return {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
+
+
+def _float(state: dict) -> dict:
+    return {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
 
 
 def _atomic_save(obj, path: Path) -> None:
@@ -472,9 +479,9 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
         q_net = QNetwork(int(ck["n_actions"]), hidden=cfg.hidden, reduce=cfg.reduce)
-        q_net.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["q_net"].items()})
+        q_net.load_state_dict(_float(ck["q_net"]))
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
-        predictor.load_state_dict(ck["predictor"])
+        predictor.load_state_dict(_float(ck["predictor"]))
     except PolicyError:
         raise
     except Exception as e:
