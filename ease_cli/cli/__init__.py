@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from .common import InputError, fail, handle_errors, interactive, progress  # noqa: F401  (tests import them from here)
+from .common import InputError, env_id, fail, handle_errors, interactive, progress  # noqa: F401  (tests import them from here)
 
 # ---------------------------------------------------------------- shared options
 
@@ -397,17 +397,6 @@ def sim_list():
     click.echo("ids: " + ", ".join(ENV_IDS))
 
 
-def _env_id(name: str) -> str:
-    from ..track import ENV_IDS
-
-    if name in ENV_IDS:
-        return name
-    for candidate in (f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
-        if candidate in ENV_IDS:
-            return candidate
-    raise InputError(f"unknown environment {name!r}: see `ease sim list`")
-
-
 @sim.command("render")
 @click.argument("env")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -424,7 +413,7 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 
     check_writable_file(output)
     with progress("rendering", steps - 1, interactive()) as advance:
-        truth = render_clip(_env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
+        truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
     click.echo(f"{output}: {steps} frames; true boundaries in {truth}")
 
 
@@ -444,7 +433,7 @@ def sim_play(env, policy, output, seed, steps, size, scene):
 
     check_writable_file(output)
     with progress("playing", steps, interactive()) as advance:
-        stats = play(_env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
+        stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
     click.echo(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 

@@ -71,3 +71,13 @@ def progress(description: str, total: int | None, enabled: bool):
                 p.update(task, total=state["n"])
 
         yield advance
+
+
+def env_id(name: str) -> str:
+    """Room, Room-L2, ease/Room-L2-v0 ... -> the registered simulator id."""
+    from ..track import ENV_IDS
+
+    for candidate in (name, f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
+        if candidate in ENV_IDS:
+            return candidate
+    raise InputError(f"unknown environment {name!r}: see `ease sim list`")

@@ -6,21 +6,11 @@ import json
 
 import click
 
-from .common import InputError, handle_errors, interactive, progress
+from .common import InputError, env_id, handle_errors, interactive, progress
 
 LEARNED = ("ease", "hybrid", "supervised")  # the DQN policies `ease track train` makes
 POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, camshift, kcf, csrt, mosse, tld, "
                "random, still, oracle, or a policy file from `ease track train`")
-
-
-def env_id(name: str) -> str:
-    """Room, Room-L2, ease/Room-L2-v0 ... -> the registered id."""
-    from ..track import ENV_IDS
-
-    for candidate in (name, f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
-        if candidate in ENV_IDS:
-            return candidate
-    raise InputError(f"unknown environment {name!r}: see `ease sim list`")
 
 
 def build_policy(spec: str, encoder: str):
@@ -32,7 +22,7 @@ def build_policy(spec: str, encoder: str):
     return make_policy(spec, encoder=encoder) if learned else make_policy(spec)
 
 
-def build_perceiver(encoder: str, predictor, policy):
+def build_perceiver(encoder: str, predictor=None):
     from ..core.pipeline import Perceiver, PerceptionConfig
 
     return Perceiver(PerceptionConfig(encoder=encoder, predictor=predictor))
@@ -78,7 +68,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     if out_dir:
         prepare_folder(out_dir)
     events = not no_events
-    perceiver = build_perceiver(encoder, predictor, pol) if (events or pol.needs_perception) else None
+    perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
     initial = getattr(pol, "predictor", None) if predictor is None else None
     recorder = RunRecorder(record) if record else None
     results = []
@@ -251,7 +241,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes
                     eps = []
                     for k in range(episodes):
                         if perceiver is None and (pol.needs_perception or not no_events):
-                            perceiver = build_perceiver(encoder, None, pol)
+                            perceiver = build_perceiver(encoder)
                         ep = run_episode(eid, pol, perceiver if (pol.needs_perception or not no_events) else None, seed + k,
                                          max_steps=steps, events=not no_events, predictor=getattr(pol, "predictor", None))
                         eps.append(ep)
