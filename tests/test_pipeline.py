@@ -100,8 +100,12 @@ def test_segments_are_handed_out_within_the_declared_delay(clip):
     from ease_cli.core.boundaries import DEFAULTS
 
     window = DEFAULTS["entropy"]["window"]
-    # detector delay (N - 1) + glitch lookahead, then the boundary frame itself and one more to leave the queue
-    assert lags and max(lags) <= (window - 1) + p.cfg.transient + 2
+    # the slower of the two detectors: Eq. 4-5's (N - 1) + glitch lookahead, the action detector's
+    # (window - 1) + min_gap; then the boundary frame itself and one more to leave the queue
+    action = round(p.cfg.action_window * src.fps) - 1 + round(p.cfg.action_gap * src.fps)
+    assert lags and max(lags) <= max((window - 1) + p.cfg.transient, action) + 2
+    # at the medium level only Eq. 4-5 is waited for... it still is the slower detector that sets the pace
+    assert max(lags) > (window - 1) + p.cfg.transient + 2 or action <= (window - 1) + p.cfg.transient
 
 
 def test_boundary_kinds_on_the_clip(clip):

@@ -221,6 +221,82 @@ class ErrorGateDetector(BoundaryDetector):
         return self._z
 
 
+@dataclass
+class LevelDetector(BoundaryDetector):
+    """Action events inside a shot: where the level of log L_E changes and stays changed.
+
+    An action that starts, stops or changes inside a continuous shot moves the error's
+    level (a walk is a steady stream of surprise, a pause a quiet one) without the
+    one-frame spike of a cut that Eq. 4-5 catch.  The score at position c is the
+    two-sample change of log L_E between the ``window`` frames before c and the
+    ``window`` frames from c on, in pooled standard deviations (plus ``spread``, so that
+    a near-constant stream does not fire on wiggles).  A boundary is a score of at least
+    ``threshold`` that is the largest within ``min_gap`` either side; its ``strength`` is
+    that score.  Errors are lifted by ``floor`` times their running median before the log,
+    so the codec's small periodic blips in a frozen picture move no level.
+    Delay: ``window - 1 + min_gap`` frames.  Constants chosen on the tuning split of
+    benchmarks/actions.py.
+    """
+
+    window: int = 12
+    threshold: float = 0.75
+    min_gap: int = 15
+    floor: float = 0.05
+    spread: float = 0.1
+    context: int = 250
+
+    def __post_init__(self):
+        if self.window < 2:
+            raise ValueError("window must be at least 2")
+        self.delay = self.window - 1 + self.min_gap
+        self.x: deque = deque(maxlen=2 * self.window)
+        self.history: deque = deque(maxlen=self.context)
+        self.scores: dict[int, float] = {}
+        self.t = -1
+        self.last = -(10**9)
+        self.fired: list[int] = []
+        self.strengths: dict[int, float] = {}
+        self.armed = True
+        self._score = 0.0
+
+    def update(self, error: float) -> list[int]:
+        self.t += 1
+        e = float(error) if np.isfinite(error) else 0.0
+        self.history.append(e)
+        self.x.append(math.log(e + self.floor * float(np.median(self.history)) + EPS))
+        w = self.window
+        if len(self.x) == 2 * w:
+            x = np.asarray(self.x)
+            a, b = x[:w], x[w:]
+            sd = math.sqrt((a.var() + b.var()) / 2) + self.spread
+            self._score = abs(b.mean() - a.mean()) / sd
+            self.scores[self.t - w + 1] = self._score
+        return self._decide(self.t - w + 1 - self.min_gap)
+
+    def _decide(self, c: int) -> list[int]:
+        out = []
+        s = self.scores.get(c)
+        if s is not None and s >= self.threshold and c - self.last > self.min_gap:
+            near = [self.scores.get(k, 0.0) for k in range(c - self.min_gap, c + self.min_gap + 1) if k != c]
+            # the largest in its neighbourhood (ties go to the earlier position)
+            if all(s > v for v in near[self.min_gap:]) and all(s >= v for v in near[:self.min_gap]):
+                out.append(c)
+                self.last = c
+                self.fired.append(c)
+                self.strengths[c] = s
+        self.scores.pop(c - self.min_gap - 1, None)
+        return out
+
+    def flush(self) -> list[int]:
+        out = []
+        for c in range(self.t - self.window + 2 - self.min_gap, self.t + 1):
+            out += self._decide(c)
+        return out
+
+    def signal(self) -> float:
+        return self._score
+
+
 class TransientFilter:
     """Drops boundaries where the picture jumps away and comes back: a glitch, a flash.
 
@@ -300,6 +376,8 @@ class TransientFilter:
 
 
 MODES = ("entropy", "gate")
+# The hierarchy of boundaries, coarsest first; each level keeps every boundary of the levels above it.
+LEVELS = ("coarse", "medium", "fine")
 # Chosen by measured boundary F1 on the real-footage benchmark (docs/benchmarks.md).
 DEFAULTS = {"entropy": {"window": 6, "threshold": 0.3}, "gate": {"window": 32, "threshold": 5.0}}
 

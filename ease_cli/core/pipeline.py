@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .boundaries import BoundaryStream, TransientFilter, boundary_kind, make_detector, spatial_spread
+from .boundaries import LEVELS, BoundaryStream, LevelDetector, TransientFilter, boundary_kind, make_detector, spatial_spread
 from .encoder import Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframe
@@ -38,6 +38,10 @@ class PerceptionConfig:
     min_gap: float = 0.3  # seconds between two boundaries
     transient: int = 3  # drop boundaries the picture returns from within this many frames (0: keep all)
     kinds: tuple = ("cut", "drop", "rise")  # which kinds of boundary split segments (boundaries.boundary_kind)
+    level: str = "fine"  # coarse (cuts) | medium (+ Eq. 4-5 events: freezes, big changes) | fine (+ actions in a shot)
+    action_window: float = 0.48  # seconds each side of a level change (boundaries.LevelDetector)
+    action_threshold: float = 0.75
+    action_gap: float = 0.6  # seconds between two action boundaries
     fps: float | None = None  # sampling rate; None processes every frame
     batch: int = 4  # frames per encoder call
     seed: int = 0
@@ -52,6 +56,9 @@ class FrameSignal:
     score: float  # the detector's score
     spread: float = float("nan")  # how evenly the error covers the picture (boundaries.spatial_spread)
     is_boundary: bool = False
+    level: str = ""  # of the boundary at this frame: coarse | medium | fine ("" if none)
+    strength: float = float("nan")  # the score of the detector that found it
+    kind: str = ""  # cut | drop | rise, set when the boundary is finalized
 
 
 @dataclass
@@ -68,6 +75,9 @@ class Segment:
     keyframe_image: np.ndarray | None = field(default=None, repr=False)
     partial: bool = False  # closed by an interruption, not by a boundary or the end
     kind: str = "start"  # the boundary that opened it: start (of the video) | cut | drop | rise
+    level: str = ""  # of that boundary: coarse | medium | fine ("" for the video's start)
+    strength: float = float("nan")
+    inner: list = field(default_factory=list)  # finer boundaries inside it that did not split it (dicts)
 
     def row(self) -> dict:
         return {
@@ -80,6 +90,8 @@ class Segment:
             "keyframe": self.keyframe,
             "mean_error": float(f"{self.mean_error:.6g}") if math.isfinite(self.mean_error) else None,
             "kind": self.kind,
+            "level": self.level,
+            "strength": round(self.strength, 4) if math.isfinite(self.strength) else None,
         }
 
 
@@ -87,6 +99,7 @@ class _OpenSegment:
     def __init__(self, first: FrameSignal, kind: str = "start"):
         self.first = first
         self.kind = kind
+        self.inner: list[dict] = []
         self.last = first
         self.err_sum = 0.0
         self.err_n = 0
@@ -104,6 +117,7 @@ class _OpenSegment:
         return Segment(
             video, number, self.first.index, self.last.index, self.first.time, self.last.time,
             self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial, self.kind,
+            self.first.level, self.first.strength, self.inner,
         )
 
 
@@ -163,6 +177,14 @@ class Perceiver:
         closed tracking loop predicts once per frame, for its policy and for the events alike."""
         detector = self._detector(rate)
         stream = BoundaryStream(detector, TransientFilter(lookahead=self.cfg.transient) if self.cfg.transient > 0 else None)
+        # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
+        gap = max(1, int(round(self.cfg.action_gap * rate)))
+        actions = LevelDetector(window=max(2, int(round(self.cfg.action_window * rate))), threshold=self.cfg.action_threshold,
+                                min_gap=gap)
+        action_stream = BoundaryStream(actions)
+        split_rank = LEVELS.index(self.cfg.level)
+        hold = max(stream.delay, action_stream.delay) + 1  # a boundary can still be marked this many frames back
+        coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         seg: _OpenSegment | None = None
         number = 0
@@ -173,19 +195,24 @@ class Perceiver:
             nonlocal seg, number
             closed = None
             if seg is None:
+                sig.is_boundary, sig.level = False, ""
                 seg = _OpenSegment(sig)
             elif sig.is_boundary:
                 later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
                 # the level before the boundary; right at a video's start, the level after it
                 before = float(np.median(recent)) if recent else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
-                kind = boundary_kind(before, sig.error, after, sig.spread)
-                if kind in self.cfg.kinds:
+                sig.kind = boundary_kind(before, sig.error, after, sig.spread)
+                if sig.kind == "cut":
+                    sig.level = "coarse"
+                if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank:
                     closed = seg.close(video, number)
                     number += 1
-                    seg = _OpenSegment(sig, kind)
-                else:
-                    sig.is_boundary = False  # a kind the user did not ask for: the segment goes on
+                    seg = _OpenSegment(sig, sig.kind)
+                else:  # finer than asked, or a kind the user did not ask for: the segment goes on
+                    seg.inner.append({"frame": sig.index, "time": round(sig.time, 4), "kind": sig.kind, "level": sig.level,
+                                      "strength": round(sig.strength, 4) if math.isfinite(sig.strength) else None})
+                    sig.is_boundary = False
             if math.isfinite(sig.error):
                 recent.append(sig.error)
             seg.add(sig, image if keep_keyframes else None)
@@ -193,12 +220,24 @@ class Perceiver:
                 on_signal(sig)
             return closed
 
-        def mark(positions):
+        def mark(positions, level):
+            first_pos = position - len(pending) + 1
             for p in positions:
-                first_pos = position - len(pending) + 1
                 k = p - first_pos
-                if 0 <= k < len(pending):
-                    pending[k][0].is_boundary = True
+                if not 0 <= k < len(pending):
+                    continue
+                sig = pending[k][0]
+                if level == "fine":
+                    if sig.is_boundary or any(abs(p - q) <= gap for q in coarser):
+                        continue
+                    sig.strength = actions.strengths.get(p - 1, float("nan"))
+                else:
+                    coarser.append(p)
+                    sig.strength = detector.signal()
+                    for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
+                        if other.level == "fine" and abs(first_pos + j - p) <= gap:
+                            other.is_boundary, other.level = False, ""
+                sig.is_boundary, sig.level = True, level
 
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
@@ -212,13 +251,16 @@ class Perceiver:
                 position += 1
                 error = res[0] if res is not None else float("nan")
                 bounds = stream.update(error, feat.float().mean(dim=(1, 2)).numpy())
+                fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
                 sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"),
                                   spatial_spread(res[1].numpy()) if res is not None else float("nan"))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
-                mark(bounds)
-                yield from release(stream.delay + 1)  # a boundary can still be marked up to `delay` frames back
-            mark(stream.flush())
+                mark(bounds, "medium")
+                mark(fine, "fine")
+                yield from release(hold)
+            mark(stream.flush(), "medium")
+            mark(action_stream.flush(), "fine")
             yield from release(0)
             if seg is not None:
                 yield seg.close(video, number)
