@@ -51,6 +51,41 @@ def sim_clips():
     return out
 
 
+def visible_truth(env: str, camera: str, seed: int) -> dict:
+    """The target's action boundaries a viewer of the clip can see, and its labelled segments.
+
+    The simulator's script goes on when the target is out of view (a fixed camera loses it
+    as it walks away); frames without it are labelled ``absent``, so leaving and entering
+    the view are boundaries and actions nobody can see are not.  Replays the episode
+    (deterministic: same seed, same camera actions) to read ``target_in_view``.
+    """
+    import json
+
+    from ease_cli.track.recording import camera_action, make_env
+
+    path = OUT / f"{env}_{camera}_{seed}.truth.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    e = make_env(f"ease/{env}-v0", 224)
+    _obs, info = e.reset(seed=seed)
+    visible = [info["target_in_view"]]
+    for t in range(1, STEPS):
+        _obs, _r, _term, _trunc, info = e.step(camera_action(camera, t, info, 224))
+        visible.append(info["target_in_view"])
+    label = np.empty(STEPS, object)
+    for s in e.target_spans(STEPS):
+        label[s.start:min(s.end, STEPS)] = s.action
+    e.close()
+    label[~np.array(visible)] = "absent"
+    bounds = [t for t in range(1, STEPS) if label[t] != label[t - 1]]
+    starts = [0] + bounds
+    ends = bounds + [STEPS]
+    truth = {"bounds": bounds, "segments": [(a, b - 1, str(label[a])) for a, b in zip(starts, ends)],
+             "visible": float(np.mean(visible))}
+    path.write_text(json.dumps(truth))
+    return truth
+
+
 def encode_video(path: Path, dest: Path, encoder) -> None:
     import cv2
 

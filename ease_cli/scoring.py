@@ -15,8 +15,8 @@ def _warn(msg):
     print(f"warning: {msg}", file=sys.stderr)
 
 
-def load(pred_path, gt_path):
-    preds_raw = read_predictions(pred_path)
+def load(pred_path, gt_path, level=None):
+    preds_raw = read_predictions(pred_path, level)
     truth_raw = read_events_csv(gt_path)
     preds = {v: ev for (v, _a), ev in preds_raw.items()}
     truths: dict = {}
@@ -53,8 +53,8 @@ def _fmt(x):
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3f}"
 
 
-def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out):
-    preds, truths = load(pred, gt)
+def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out, level=None):
+    preds, truths = load(pred, gt, level)
     windows = windows_for(tolerance, gebd)
     report = evaluate(preds, truths, windows, missing=missing, fps=fps, warn=_warn)
     sweep_rows = None

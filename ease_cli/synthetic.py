@@ -98,3 +98,49 @@ def write_truth_csv(truth: Truth, path: str | Path, video: str) -> None:
         fh.write("video,frame,kind\n")
         for b, k in zip(truth.boundaries, truth.kinds):
             fh.write(f"{video},{b},{k}\n")
+
+
+def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("move", 40), ("turn", 40)),
+                      size=(160, 120), fps: float = 25.0, seed: int = 0, speed: float = 1.0) -> Truth:
+    """One continuous shot: a still background, and a small square that acts in one part of the view.
+
+    ``phases``: (what, frames) in order.  ``move`` goes right at ``speed`` px per frame,
+    ``turn`` goes the other way, ``still`` stands.  No cut, no freeze: the only events are
+    the square's changes of motion, at the first frame of each phase after the first.
+    """
+    rng = np.random.default_rng(seed)
+    w, h = size
+    bg = _texture(rng, h, w)
+    r = max(4, int(0.07 * min(w, h)))
+    x, y = 0.3 * w, 0.5 * h
+    color = tuple(int(c) for c in rng.integers(0, 255, 3))
+    boundaries, kinds, t = [], [], 0
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not writer.isOpened():
+        raise RuntimeError(f"cannot write {path}")
+    for i, (what, n) in enumerate(phases):
+        if i:
+            boundaries.append(t)
+            kinds.append(what)
+        for _ in range(n):
+            x += {"move": speed, "turn": -speed, "still": 0.0}[what]
+            img = bg.copy()
+            cv2.rectangle(img, (int(x) - r, int(y) - r), (int(x) + r, int(y) + r), color, -1)
+            writer.write(img)
+            t += 1
+    writer.release()
+    return Truth(boundaries, kinds, t, fps)
+
+
+def make_still_video(path: str | Path, frames: int = 150, size=(160, 120), fps: float = 25.0, seed: int = 0) -> Truth:
+    """A frozen picture (one image repeated), compressed: the codec's periodic keyframes are its only change."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    img = _texture(rng, h, w)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not writer.isOpened():
+        raise RuntimeError(f"cannot write {path}")
+    for _ in range(frames):
+        writer.write(img)
+    writer.release()
+    return Truth([], [], frames, fps)

@@ -29,14 +29,16 @@ def test_segment_csv_curve_plot(clip, tmp_path):
     r = run(["segment", str(path), "-o", str(out), "--curve", str(curve), "--plot", str(plot), *TINY])
     assert r.exit_code == 0, r.output
     rows = list(csv.DictReader(open(out)))
-    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind"]
+    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind",
+                             "level", "strength"]
     assert rows[0]["kind"] == "start" and all(r["kind"] in ("cut", "drop", "rise") for r in rows[1:])
+    assert rows[0]["level"] == "" and all(r["level"] in ("coarse", "medium", "fine") and float(r["strength"]) > 0 for r in rows[1:])
     assert rows[0]["video"] == "clip.mp4" and rows[0]["start_frame"] == "0"
     assert int(rows[-1]["end_frame"]) == truth.frames - 1
     assert all(int(r["start_frame"]) <= int(r["keyframe"]) <= int(r["end_frame"]) for r in rows)
     c = list(csv.DictReader(open(curve)))
     assert len(c) == truth.frames
-    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary"}
+    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level"}
     assert sum(int(x["is_boundary"]) for x in c) == len(rows) - 1
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
@@ -48,7 +50,7 @@ def test_segment_json_stdout_and_file(clip, tmp_path):
     lines = [json.loads(x) for x in r.stdout.strip().splitlines()]
     assert len(lines) == 2
     obj = lines[0]
-    assert set(obj) == {"video", "fps", "frames", "boundaries", "segments"}
+    assert set(obj) == {"video", "fps", "frames", "boundaries", "events", "segments"}
     assert obj["frames"] == truth.frames and obj["fps"] == pytest.approx(25.0)
     assert obj["boundaries"] == [s["start_frame"] for s in obj["segments"][1:]]
     saved = json.loads((tmp_path / "s.json").read_text())

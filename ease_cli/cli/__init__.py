@@ -34,6 +34,9 @@ def perception_options(fn):
         click.option("--kinds", default="cut,drop,rise", show_default=True, callback=_parse_kinds,
                      help="Which boundaries split segments: cut (a new view), drop (motion stops, a freeze), "
                           "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
+        click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default="fine", show_default=True,
+                     help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
+                          "Eq. 4-5), fine (+ actions inside a shot). Finer ones are still listed in JSON."),
         click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
         click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True),
         click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
@@ -56,7 +59,7 @@ def make_config(kw):
     return PerceptionConfig(
         encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
         adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
-        threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"],
+        threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
     )
 
 
@@ -152,10 +155,14 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                 signals.append(sig)
                 if curvew:
                     curvew.write({"video": name, "frame": sig.index, "time": round(sig.time, 4), "error": sig.error,
-                                  "entropy": sig.entropy, "score": sig.score, "spread": sig.spread, "is_boundary": int(sig.is_boundary)})
+                                  "entropy": sig.entropy, "score": sig.score, "spread": sig.spread, "is_boundary": int(sig.is_boundary),
+                                  "level": sig.level})
 
-            def on_segment(seg, done=done):
+            inner = []  # finer boundaries inside the segments: listed in JSON as events
+
+            def on_segment(seg, done=done, inner=inner):
                 done.append(seg.row())
+                inner.extend(seg.inner)
                 if writer:
                     writer.write(done[-1])
 
@@ -164,9 +171,9 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                 run_video(perceiver, src, kw["fps"], interactive() and not as_json, on_signal=on_signal, on_segment=on_segment)
             except KeyboardInterrupt:
                 if jsonw and done:
-                    jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done) | {"partial": True})
+                    jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})
                 raise
-            rec = video_record(src.name, src.fps, src.total_frames, done)
+            rec = video_record(src.name, src.fps, src.total_frames, done, inner)
             if jsonw:
                 jsonw.add(rec)
             if as_json:
@@ -191,7 +198,7 @@ def _print_segments(records, output):
     console = Console()
     for rec in records:
         t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps")
-        cols = ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind")
+        cols = ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind", "level")
         for c in cols:
             t.add_column(c, justify="right")
         shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
@@ -355,15 +362,17 @@ def _load_training_features(inputs, kw):
 @click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
+@click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default=None,
+              help="Score only boundaries of this level or coarser (from `ease segment` JSON events or CSV level column).")
 @handle_errors
-def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out):
+def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level):
     """Score boundaries and segments against annotations: precision, recall, F1, MoF, IoU.
 
     Strict and relaxed tolerance windows by default, micro and macro over videos.
     """
     from ..scoring import run_score
 
-    run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out)
+    run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level)
 
 
 @cli.command()

@@ -233,7 +233,9 @@ class LevelDetector(BoundaryDetector):
     a near-constant stream does not fire on wiggles).  A boundary is a score of at least
     ``threshold`` that is the largest within ``min_gap`` either side; its ``strength`` is
     that score.  Errors are lifted by ``floor`` times their running median before the log,
-    so the codec's small periodic blips in a frozen picture move no level.
+    so the codec's small periodic blips in a frozen picture move no level.  The first
+    ``warmup`` frames are left out: the predictor's error falls over them as its hidden
+    state fills, and that settling is not an event.
     Delay: ``window - 1 + min_gap`` frames.  Constants chosen on the tuning split of
     benchmarks/actions.py.
     """
@@ -244,6 +246,7 @@ class LevelDetector(BoundaryDetector):
     floor: float = 0.05
     spread: float = 0.1
     context: int = 250
+    warmup: int = 10
 
     def __post_init__(self):
         if self.window < 2:
@@ -262,9 +265,11 @@ class LevelDetector(BoundaryDetector):
     def update(self, error: float) -> list[int]:
         self.t += 1
         e = float(error) if np.isfinite(error) else 0.0
+        w = self.window
+        if self.t < self.warmup:
+            return []
         self.history.append(e)
         self.x.append(math.log(e + self.floor * float(np.median(self.history)) + EPS))
-        w = self.window
         if len(self.x) == 2 * w:
             x = np.asarray(self.x)
             a, b = x[:w], x[w:]

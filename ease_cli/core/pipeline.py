@@ -180,7 +180,7 @@ class Perceiver:
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         gap = max(1, int(round(self.cfg.action_gap * rate)))
         actions = LevelDetector(window=max(2, int(round(self.cfg.action_window * rate))), threshold=self.cfg.action_threshold,
-                                min_gap=gap)
+                                min_gap=gap, warmup=max(3, int(round(0.4 * rate))))
         action_stream = BoundaryStream(actions)
         split_rank = LEVELS.index(self.cfg.level)
         hold = max(stream.delay, action_stream.delay) + 1  # a boundary can still be marked this many frames back

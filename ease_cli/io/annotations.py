@@ -137,20 +137,38 @@ def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str],
     return out
 
 
-def read_predictions(path: str | Path) -> dict[tuple[str, str], VideoEvents]:
-    """`ease segment` CSV or JSON, or a plain video,frame / video,time boundary list."""
+LEVELS = ("coarse", "medium", "fine")  # as core.boundaries.LEVELS (kept free of the core's imports)
+
+
+def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
+    """`ease segment` CSV or JSON, or a plain video,frame / video,time boundary list.
+
+    ``level``: keep only boundaries of that level or coarser (JSON ``events``; a CSV's
+    ``level`` column, which holds the level its run split at and the coarser ones).
+    """
     path = Path(path)
     if not path.is_file():
         raise AnnotationError(f"{path}: no such file")
+    if level is not None and level not in LEVELS:
+        raise AnnotationError(f"unknown level {level!r}: choose {', '.join(LEVELS)}")
     if path.suffix.lower() in (".json", ".jsonl", ".ndjson"):
-        return _read_prediction_json(path)
+        return _read_prediction_json(path, level)
     cols, _ = _read_csv(path)
     if {"segment", "start_frame", "end_frame"} <= set(cols):
-        return _read_segment_csv(path)
+        if level is not None and "level" not in cols:
+            raise AnnotationError(f"{path}: has no 'level' column (written by an older `ease segment`): drop --level")
+        return _read_segment_csv(path, level)
+    if level is not None:
+        raise AnnotationError(f"{path}: a plain boundary list has no levels: drop --level")
     return read_events_csv(path, prediction=True)
 
 
-def _read_segment_csv(path: Path) -> dict[tuple[str, str], VideoEvents]:
+def _finer(level_of_row: str, level: str | None) -> bool:
+    """True when a boundary of ``level_of_row`` is finer than the asked ``level``."""
+    return level is not None and level_of_row in LEVELS and LEVELS.index(level_of_row) > LEVELS.index(level)
+
+
+def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
     _, rows = _read_csv(path)
     out: dict[tuple[str, str], VideoEvents] = {}
     segs: dict[str, list] = {}
@@ -162,9 +180,17 @@ def _read_segment_csv(path: Path) -> dict[tuple[str, str], VideoEvents]:
             raise AnnotationError(f"{path}: row {i}, column 'end_frame': end {b:g} is before start {a:g}")
         ta = _number(r["start_time"], path, i, "start_time") if r.get("start_time") not in (None, "") else None
         tb = _number(r["end_time"], path, i, "end_time") if r.get("end_time") not in (None, "") else None
-        segs.setdefault(video, []).append((a, b, ta, tb))
+        segs.setdefault(video, []).append((a, b, ta, tb, (r.get("level") or "").strip()))
     for video, ss in segs.items():
         ss.sort()
+        merged = []  # a segment opened by a finer boundary than asked joins the one before it
+        for s in ss:
+            if merged and _finer(s[4], level):
+                p = merged[-1]
+                merged[-1] = (p[0], s[1], p[2], s[3], p[4])
+            else:
+                merged.append(s)
+        ss = [s[:4] for s in merged]
         ev = VideoEvents(video)
         ev.frames = [s[0] for s in ss[1:] if s[0] > 0]
         if all(s[2] is not None for s in ss):
@@ -185,7 +211,7 @@ def _fps_from(ss) -> float | None:
     return f / t if t > 0 and f > 0 else None
 
 
-def _read_prediction_json(path: Path) -> dict[tuple[str, str], VideoEvents]:
+def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
     text = path.read_text()
     try:
         if path.suffix.lower() in (".jsonl", ".ndjson"):
@@ -203,6 +229,13 @@ def _read_prediction_json(path: Path) -> dict[tuple[str, str], VideoEvents]:
         if not isinstance(o, dict) or "video" not in o or "boundaries" not in o:
             raise AnnotationError(f"{path}: object {k + 1} has no 'video' and 'boundaries' keys")
         ev = VideoEvents(video_key(o["video"]))
+        if level is not None:
+            if not isinstance(o.get("events"), list):
+                raise AnnotationError(f"{path}: object {k + 1} has no 'events' (written by an older `ease segment`): drop --level")
+            kept = sorted((e for e in o["events"] if isinstance(e, dict) and not _finer(e.get("level", ""), level)),
+                          key=lambda e: e["frame"])
+            o = dict(o, boundaries=[e["frame"] for e in kept], segments=_segments_from(
+                [e["frame"] for e in kept], {e["frame"]: e.get("time") for e in kept}, o))
         for j, b in enumerate(o["boundaries"]):
             if not isinstance(b, (int, float)) or b < 0 or b != int(b):
                 raise AnnotationError(f"{path}: object {k + 1}, boundaries[{j}]: {b!r} is not a frame number")
@@ -217,3 +250,15 @@ def _read_prediction_json(path: Path) -> dict[tuple[str, str], VideoEvents]:
         ev.segments = [SegmentLabel(float(s["start_frame"]), float(s["end_frame"]), str(i)) for i, s in enumerate(segs)]
         out[(ev.video, "")] = ev
     return out
+
+
+def _segments_from(starts: list, times: dict, record: dict) -> list[dict]:
+    """Segments (start_frame, end_frame, start_time) that boundaries ``starts`` cut a video record into."""
+    n = record.get("frames") or (max([s["end_frame"] for s in record.get("segments", [])], default=0) + 1)
+    first = (record.get("segments") or [{"start_frame": 0, "start_time": 0.0}])[0]
+    bounds = [first["start_frame"]] + [b for b in starts if b > first["start_frame"]] + [n]
+    segs = [{"start_frame": a, "end_frame": b - 1, "start_time": first.get("start_time") if i == 0 else times.get(a)}
+            for i, (a, b) in enumerate(zip(bounds, bounds[1:])) if b > a]
+    if any(s["start_time"] is None for s in segs):
+        segs = [{k: v for k, v in s.items() if k != "start_time"} for s in segs]
+    return segs

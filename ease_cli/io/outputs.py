@@ -16,8 +16,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-SEGMENT_COLUMNS = ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind"]
-CURVE_COLUMNS = ["video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary"]
+SEGMENT_COLUMNS = ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind",
+                   "level", "strength"]
+CURVE_COLUMNS = ["video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level"]
 
 
 class OutputError(RuntimeError):
@@ -93,13 +94,21 @@ class JSONResults:
         tmp.replace(self.path)
 
 
-def video_record(video: str, fps: float, frames: int, segments: list[dict]) -> dict:
-    """The JSON object `ease segment --json` prints for one video."""
+def video_record(video: str, fps: float, frames: int, segments: list[dict], inner: list[dict] | None = None) -> dict:
+    """The JSON object `ease segment --json` prints for one video.
+
+    ``boundaries`` are the segment starts (the chosen level); ``events`` lists every boundary
+    found at any level, with its kind, level and strength, so one run serves every granularity
+    (``inner``: the finer boundaries that did not split a segment).
+    """
+    events = [{"frame": s["start_frame"], "time": s["start_time"], "kind": s["kind"], "level": s["level"], "strength": s["strength"]}
+              for s in segments[1:]] + list(inner or [])
     return {
         "video": video,
         "fps": round(fps, 6),
         "frames": frames,
         "boundaries": [s["start_frame"] for s in segments[1:]],
+        "events": sorted(events, key=lambda e: e["frame"]),
         "segments": segments,
     }
 

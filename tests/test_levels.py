@@ -1,0 +1,118 @@
+"""Action events inside a shot, the coarse/medium/fine hierarchy, and what is not an event."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ease_cli.cli import cli
+from ease_cli.core.boundaries import LevelDetector, detect_offline
+from ease_cli.synthetic import make_action_video, make_still_video
+
+TINY = ["--encoder", "tiny"]
+
+
+def segment_json(path, *args):
+    r = CliRunner().invoke(cli, ["segment", str(path), "--json", *args], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    return json.loads(r.stdout)
+
+
+# ---------------------------------------------------------------- the detector alone
+
+def test_level_detector_finds_a_lasting_change_of_level_and_reports_its_strength():
+    rng = np.random.default_rng(0)
+    errors = np.concatenate([np.exp(rng.normal(0, 0.1, 100)), np.exp(rng.normal(1.5, 0.1, 100))])  # x4.5 from 100 on
+    d = LevelDetector(window=12, threshold=0.75, min_gap=15, warmup=0)
+    found = detect_offline(errors, d)
+    assert found == [100]
+    assert d.strengths[100] > 3  # a jump of 1.5 in log over a noise of 0.1
+
+
+def test_level_detector_ignores_periodic_codec_blips_and_the_warmup():
+    # a frozen picture: near-zero error with a blip at every 12th frame (the codec's keyframes),
+    # after the predictor's warm-up, whose error falls over the first frames
+    errors = np.full(300, 1e-3)
+    errors[::12] = 5e-2
+    errors[:8] = np.geomspace(0.2, 2e-3, 8)
+    assert detect_offline(errors, LevelDetector(window=12, warmup=10)) == []
+
+
+def test_level_detector_streams_within_its_delay():
+    errors = np.r_[np.ones(60), 5 * np.ones(60)]
+    d = LevelDetector(window=12, min_gap=15, warmup=0)
+    for t, e in enumerate(errors):
+        for b in d.update(e):
+            assert t - b <= d.delay
+            assert b == 60
+
+
+# ---------------------------------------------------------------- end to end on synthetic clips
+
+@pytest.fixture(scope="module")
+def action_clip(tmp_path_factory):
+    path = tmp_path_factory.mktemp("action") / "action.mp4"
+    return path, make_action_video(path)  # moves, stands still, moves, turns back: changes at 40, 80, 120
+
+
+def test_a_small_square_that_stops_starts_and_turns_gives_boundaries_there_and_nowhere_else(action_clip):
+    path, truth = action_clip
+    assert truth.boundaries == [40, 80, 120]
+    found = segment_json(path)["boundaries"]  # the default level (fine), the shipped encoder
+    assert all(min(abs(b - t) for t in truth.boundaries) <= 10 for b in found), found
+    assert all(min(abs(b - t) for b in found) <= 10 for t in truth.boundaries), found
+    # the medium level (Eq. 4-5 alone) misses the turn: the action detector is what finds it
+    medium = segment_json(path, "--level", "medium")["boundaries"]
+    assert not any(abs(b - 120) <= 10 for b in medium)
+
+
+@pytest.mark.parametrize("encoder", ["tiny", "lite0"])
+def test_a_compressed_frozen_picture_has_no_boundary_at_any_level(tmp_path, encoder):
+    path = tmp_path / "still.mp4"
+    make_still_video(path, frames=150)
+    rec = segment_json(path, "--encoder", encoder)
+    assert rec["events"] == [] and len(rec["segments"]) == 1
+
+
+def test_levels_nest_and_every_boundary_carries_its_level_and_strength(clip):
+    path, _truth = clip
+    by_level = {lv: set(segment_json(path, "--level", lv, *TINY)["boundaries"]) for lv in ("coarse", "medium", "fine")}
+    assert by_level["coarse"] <= by_level["medium"] <= by_level["fine"]
+    assert by_level["coarse"]  # the clip has cuts
+    rec = segment_json(path, *TINY)
+    assert {e["frame"] for e in rec["events"]} == by_level["fine"]
+    for e in rec["events"]:
+        assert e["level"] in ("coarse", "medium", "fine") and e["strength"] > 0 and e["kind"] in ("cut", "drop", "rise")
+    # a coarse run still lists the finer events, with their levels, so one run serves every granularity
+    coarse = segment_json(path, "--level", "coarse", *TINY)
+    assert {e["frame"] for e in coarse["events"]} == by_level["fine"]
+    assert set(coarse["boundaries"]) == {e["frame"] for e in coarse["events"] if e["level"] == "coarse"}
+
+
+def test_score_level_filters_the_events_of_one_run(clip, tmp_path):
+    path, truth = clip
+    pred = tmp_path / "pred.json"
+    r = CliRunner().invoke(cli, ["segment", str(path), "-o", str(pred), *TINY], catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    gt = path.with_suffix(".gt.csv")
+    reports = {}
+    for lv in ("coarse", "fine"):
+        r = CliRunner().invoke(cli, ["score", str(pred), "--gt", str(gt), "--json", "--level", lv], catch_exceptions=False)
+        assert r.exit_code == 0, r.output
+        reports[lv] = json.loads(r.stdout)
+    coarse = [e["frame"] for e in json.loads(pred.read_text())["events"] if e["level"] == "coarse"]
+    assert reports["coarse"]["videos"][0]["predicted"] == len(coarse)
+    assert reports["fine"]["videos"][0]["predicted"] == len(json.loads(pred.read_text())["events"])
+
+
+def test_bad_level_is_one_line_and_exit_2(clip):
+    path, _ = clip
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "segment", str(path), "--level", "huge", *TINY],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "huge" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "score", str(path.with_suffix(".gt.csv")), "--gt",
+                        str(path.with_suffix(".gt.csv")), "--level", "coarse"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--level" in r.stderr
