@@ -99,20 +99,34 @@ def pixel_errors(thumbs):
     return out
 
 
+def error_stream(perceiver: Perceiver, clip: dict, variant: str) -> list:
+    """Per frame: None (first frame) or (L_E, per-location error map), as OnlinePredictor.observe returns.
+
+    Cached in the clip: detector settings do not change it, so sweeps reuse one pass.
+    """
+    key = f"_stream_{variant}"
+    if key not in clip:
+        if variant == "ease":
+            feats = torch.from_numpy(clip["feats"].astype(np.float32))
+            online = perceiver.online_predictor()
+            clip[key] = [online.observe(feats[t:t + 1]) for t in range(len(feats))]
+        elif variant == "persistence":
+            clip[key] = persistence_errors(clip["feats"])
+        elif variant == "pixel":
+            clip[key] = pixel_errors(clip["thumbs"])
+        else:
+            raise ValueError(variant)
+    return clip[key]
+
+
 def run_variant(perceiver: Perceiver, clip: dict, variant: str) -> dict:
-    """Boundaries per level ({level: [frames]}) from one pass of the pipeline."""
-    feats = torch.from_numpy(clip["feats"].astype(np.float32))
-    if variant == "ease":
-        online = perceiver.online_predictor()
-        results = (online.observe(feats[t:t + 1]) for t in range(len(feats)))
-    elif variant == "persistence":
-        results = iter(persistence_errors(clip["feats"]))
-    elif variant == "pixel":
-        results = iter(pixel_errors(clip["thumbs"]))
-    else:
-        raise ValueError(variant)
-    frames = (SimpleNamespace(index=t, time=float(clip["times"][t]), image=None) for t in range(len(feats)))
-    triples = ((f, feats[f.index], r) for f, r in zip(frames, results))
+    """Boundaries per level ({level: [frames]}) from one pass of the pipeline (core.pipeline.run_observed)."""
+    results = error_stream(perceiver, clip, variant)
+    pooled = clip.get("_pooled")  # the pipeline reads only the spatial mean of each feature map (the glitch filter)
+    if pooled is None:
+        pooled = clip["_pooled"] = torch.from_numpy(clip["feats"].astype(np.float32).mean(axis=(2, 3)))[:, :, None, None]
+    frames = (SimpleNamespace(index=t, time=float(clip["times"][t]), image=None) for t in range(len(results)))
+    triples = ((f, pooled[f.index], r) for f, r in zip(frames, results))
     found = {lv: [] for lv in LEVELS}
     for seg in perceiver.run_observed(triples, clip["name"], clip["fps"]):
         marks = ([(seg.start_frame, seg.level)] if seg.level else []) + [(b["frame"], b["level"]) for b in seg.inner]
@@ -120,6 +134,58 @@ def run_variant(perceiver: Perceiver, clip: dict, variant: str) -> dict:
             for lv in LEVELS[LEVELS.index(level):]:
                 found[lv].append(frame)
     return {lv: sorted(v) for lv, v in found.items()}
+
+
+# ---------------------------------------------------------------- readings of Eq. 4
+
+def nms_peaks(score: np.ndarray, threshold: float, gap: int) -> list[int]:
+    """Positions of scores >= threshold, strongest first, none within ``gap`` of a stronger one."""
+    taken: list[int] = []
+    for t in np.argsort(-score, kind="stable"):
+        if score[t] < threshold:
+            break
+        if all(abs(int(t) - u) > gap for u in taken):
+            taken.append(int(t))
+    return sorted(taken)
+
+
+def eq4_signal(perceiver: Perceiver, clip: dict, reading: str, window: int = 6) -> np.ndarray:
+    """Per-frame score of one reading of Eq. 4 on the ease error stream.
+
+    * ``literal``: H_t / log N over the last N frames (the paper: boundaries at peaks of H_t);
+    * ``locations``: H over the 49 locations of one frame's error map / log 49 (i indexes locations).
+    """
+    from ease_cli.core.boundaries import spatial_spread, window_entropy
+
+    stream = error_stream(perceiver, clip, "ease")
+    if reading == "locations":
+        return np.array([spatial_spread(r[1].numpy()) if r is not None else 0.0 for r in stream])
+    errs = np.array([r[0] if r is not None else np.nan for r in stream])
+    out = np.zeros(len(errs))
+    for t in range(window, len(errs)):
+        w = errs[t - window + 1:t + 1]
+        if np.isfinite(w).all():
+            out[t] = window_entropy(w) / np.log(window)
+    return out
+
+
+EQ4_THRESHOLDS = (0.9, 0.95, 0.98, 0.99, 0.995)
+
+
+def eq4_rows(clips, perceiver, thresholds: dict | None = None) -> tuple[dict, dict]:
+    """Rows for the two other readings of Eq. 4; thresholds chosen here when none are given (tuning)."""
+    rows, chosen = {}, {}
+    for reading in ("literal", "locations"):
+        sig = {c["name"]: eq4_signal(perceiver, c, reading) for c in clips}
+
+        def run(th, sig=sig):
+            return score(clips, {c["name"]: nms_peaks(sig[c["name"]], th, max(1, int(round(perceiver.cfg.action_gap * c["fps"]))))
+                                 for c in clips})
+
+        th = thresholds[reading] if thresholds else max(EQ4_THRESHOLDS, key=lambda t: run(t)["strict_f1"] + run(t)["relaxed_f1"])
+        chosen[reading] = th
+        rows[f"Eq. 4 {reading}: peaks of H (threshold {th})"] = run(th)
+    return rows, chosen
 
 
 def scenedetect_bounds(path: Path) -> list[int]:
@@ -176,7 +242,7 @@ def best_k(clips, key) -> int:
     return max(KS, key=lambda k: key(score(clips, every_k(clips, k))))
 
 
-def evaluate(clips, perceiver, tuned_k: dict | None = None, scenedetect=True) -> dict:
+def evaluate(clips, perceiver, tuned_k: dict | None = None, scenedetect=True, eq4: dict | None = None) -> tuple[dict, dict]:
     rows = {}
     for variant in ("ease", "persistence", "pixel"):
         runs = {c["name"]: run_variant(perceiver, c, variant) for c in clips}
@@ -192,7 +258,9 @@ def evaluate(clips, perceiver, tuned_k: dict | None = None, scenedetect=True) ->
             rows["PySceneDetect detect-content"] = score(clips, {c["name"]: scenedetect_bounds(c["video"]) for c in clips})
         except ImportError:
             print("PySceneDetect not installed: skipped (see docs/benchmarks.md)", file=sys.stderr)
-    return rows
+    more, chosen = eq4_rows(clips, perceiver, eq4)
+    rows.update(more)
+    return rows, chosen
 
 
 def print_table(title, rows):
@@ -209,11 +277,12 @@ def main():
     ap.add_argument("--split", choices=["tuning", "test", "both"], default="both")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--no-scenedetect", action="store_true")
+    ap.add_argument("--predictor", default=None, help="initial predictor of the ease variant [the shipped one]")
     args = ap.parse_args()
     print(f"CPU: {cpu()}")
-    perceiver = Perceiver(PerceptionConfig(), encoder=object())  # features are cached: no encoder is needed
+    perceiver = Perceiver(PerceptionConfig(predictor=args.predictor), encoder=object())  # features are cached: no encoder
     out = {}
-    tuned = {}
+    tuned, eq4 = {}, {}
     for split in (("tuning", "test") if args.split == "both" else (args.split,)):
         for kind in ("sim", "real"):
             clips = [c for c in load_clips(split) if c["kind"] == kind]
@@ -221,7 +290,10 @@ def main():
                 continue
             if split == "tuning":
                 tuned[kind] = {tol: best_k(clips, lambda r, tol=tol: r[tol]) for tol in ("strict_f1", "relaxed_f1")}
-            rows = evaluate(clips, perceiver, tuned.get(kind) if split == "test" else None, not args.no_scenedetect)
+            rows, chosen = evaluate(clips, perceiver, tuned.get(kind) if split == "test" else None, not args.no_scenedetect,
+                                    eq4.get(kind) if split == "test" else None)
+            if split == "tuning":
+                eq4[kind] = chosen
             title = f"{kind} / {split}: {len(clips)} clips ({', '.join(c['name'] for c in clips) if kind == 'real' else 'seeds of this split'})"
             print_table(title, rows)
             out[f"{kind}/{split}"] = rows

@@ -67,6 +67,7 @@ def encode_all(perceiver: Perceiver, paths):
 
 
 KINDS = {}  # video -> {start_frame: kind} of the last default run (see errors_for)
+LEVELED = {}  # video -> [(frame, level)] of every boundary of the last default run, at any level
 
 
 def errors_for(cfg: PerceptionConfig, encoder, cache, keep_kinds=False):
@@ -77,6 +78,7 @@ def errors_for(cfg: PerceptionConfig, encoder, cache, keep_kinds=False):
         segs = list(per.run_encoded(pairs, name, fps, on_signal=sigs.append))
         if keep_kinds:
             KINDS[name] = {s.start_frame: s.kind for s in segs[1:]}
+            LEVELED[name] = [(s.start_frame, s.level) for s in segs[1:]] + [(e["frame"], e["level"]) for s in segs for e in s.inner]
         pooled = np.stack([feat.float().mean(dim=(1, 2)).numpy() for _, feat in pairs])
         out[name] = (np.array([s.index for s in sigs]), np.array([s.error for s in sigs]), fps, frames, pooled)
     return out
@@ -191,6 +193,14 @@ def main():
         "cut-labelled boundaries only": {s: score({p.name: cut_only[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets},
         "per video": {v: sorted(KINDS[v].items()) for v in KINDS},
     }
+    # The hierarchy of the default run, end to end: each level scored on both sets.
+    from ease_cli.core.boundaries import LEVELS
+
+    results["levels"] = {}
+    for lv in LEVELS:
+        keep = LEVELS[:LEVELS.index(lv) + 1]
+        at = {v: sorted(f for f, level in LEVELED[v] if level in keep) for v in LEVELED}
+        results["levels"][lv] = {s: score({p.name: at[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
     preds = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"])
     truth_rows = {}
     for s in sets:
@@ -207,6 +217,9 @@ def main():
         if block:
             print(f"{name:34s} cuts strict F1 {block['cuts']['strict']['f1']:.3f} relaxed {block['cuts']['relaxed']['f1']:.3f}"
                   f" | within strict {block['within']['strict']['f1']:.3f} relaxed {block['within']['relaxed']['f1']:.3f}")
+    for lv, block in results["levels"].items():
+        print(f"{'default run, level ' + lv:34s} cuts strict F1 {block['cuts']['strict']['f1']:.3f} relaxed {block['cuts']['relaxed']['f1']:.3f}"
+              f" | within strict {block['within']['strict']['f1']:.3f} relaxed {block['within']['relaxed']['f1']:.3f}")
     for name, block in results["ablation"].items():
         print(f"ablation {name:50s} cuts strict {block['cuts']['strict']['f1']:.3f} | within strict {block['within']['strict']['f1']:.3f}")
     k = results["kinds"]["cut-labelled boundaries only"]

@@ -73,19 +73,34 @@ def test_summarize_keeps_only_keyframes(clip, tmp_path):
     # nothing but keyframes is kept
     assert sorted(p.name for p in out.iterdir()) == ["contact_sheet.jpg", "index.html", "keyframes", "summary.csv", "timeline.png"]
     assert 'src="timeline.png"' in html
+    # the page is the hierarchy's tree: one section per shot (split at coarse boundaries), events inside
+    shots = 1 + sum(r["level"] == "coarse" for r in rows[1:])
+    events = 1 + sum(r["level"] in ("coarse", "medium") for r in rows[1:])
+    assert shots >= 2 and html.count("<h2>shot ") == shots and html.count("<h3>event ") == events
 
 
 def test_blur_faces_changes_a_face():
+    import importlib.util
+    from pathlib import Path
+
     import cv2
 
     from ease_cli.io.outputs import FaceBlur
 
-    # OpenCV's own sample portrait ships with the test data of no package; draw a face-like pattern instead
-    # and check the blur leaves non-face images untouched.
-    img = (np.random.default_rng(0).random((120, 160, 3)) * 255).astype(np.uint8)
+    # a real portrait that a package ships: scikit-image's astronaut (read as a file, skimage is not imported)
+    portrait = Path(importlib.util.find_spec("skimage").submodule_search_locations[0]) / "data" / "astronaut.png"
+    img = cv2.imread(str(portrait))
     out, n = FaceBlur()(img)
-    assert n == 0 and np.array_equal(out, img)
-    assert not cv2.CascadeClassifier(cv2.data.haarcascades + "haarcascade_frontalface_default.xml").empty()
+    assert n == 1
+    changed = (out != img).any(axis=2)
+    ys, xs = np.nonzero(changed)
+    # the blurred box covers the face (upper middle of the picture) and nothing else
+    assert 1_000 < changed.sum() < 0.25 * changed.size
+    assert 150 < xs.mean() < 300 and 50 < ys.mean() < 200
+    assert np.array_equal(out[400:], img[400:])
+    noise = (np.random.default_rng(0).random((120, 160, 3)) * 255).astype(np.uint8)
+    out, n = FaceBlur()(noise)
+    assert n == 0 and np.array_equal(out, noise)
 
 
 def test_features_npy(clip, tmp_path):

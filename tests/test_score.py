@@ -89,7 +89,8 @@ def test_gebd_and_sweep(tmp_path):
     r = score(tmp_path, SEGMENT_CSV, "video,frame\na.mp4,30\na.mp4,61\n", "--gebd", "--sweep", "--sweep-plot", str(tmp_path / "s.png"))
     rep = report(r)
     assert rep["gebd"]["micro"]["f1"] == 1.0 and len(rep["gebd"]["tolerances"]) == 10
-    assert len(rep["sweep"]) > 10 and all(0 <= row["f1"] <= 1 for row in rep["sweep"])
+    # the two predictions match the two truths exactly: F1 1 at every tolerance swept
+    assert len(rep["sweep"]) > 10 and all(row["f1"] == 1.0 for row in rep["sweep"])
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
 
 

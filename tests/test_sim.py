@@ -1,3 +1,4 @@
+import csv
 import json
 import math
 
@@ -145,9 +146,20 @@ def test_sim_render_round_trips_through_score(tmp_path):
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(cli, ["score", str(tmp_path / "s.csv"), "--gt", str(segs), "--json"])
     seg_scores = json.loads(r.stdout)["segments"]
-    assert 0.0 < seg_scores["mof"] <= 1.0 and 0.0 < seg_scores["iou"] <= 1.0
+    # what `ease score` reports is the metric of the two files, computed here from the rows themselves
+    from types import SimpleNamespace
+
+    from ease_cli.metrics import segment_scores
+
+    def segs_of(path, label):
+        return [SimpleNamespace(start=int(x["start_frame"]), end=int(x["end_frame"]), label=x.get(label) or x["segment"])
+                for x in csv.DictReader(open(path))]
+
+    direct = segment_scores(segs_of(tmp_path / "s.csv", "segment"), segs_of(segs, "label"))
+    assert seg_scores["mof"] == pytest.approx(direct["mof"], abs=1e-4) and seg_scores["iou"] == pytest.approx(direct["iou"], abs=1e-4)
     r = CliRunner().invoke(cli, ["score", str(tmp_path / "s.csv"), "--gt", str(gt), "--json"])
-    assert r.exit_code == 0 and 0.0 <= json.loads(r.stdout)["relaxed"]["micro"]["f1"] <= 1.0
+    rep = json.loads(r.stdout)
+    assert r.exit_code == 0 and rep["videos"][0]["true"] == len(rows) - 1  # every true boundary of the clip was scored
 
 
 def test_sim_play_and_list(tmp_path):

@@ -14,7 +14,7 @@ from ease_cli.cli import cli
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.errors import PolicyError
 from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, td_loss, train_dqn
-from ease_cli.track.evaluate import event_scores, run_episode, tiles
+from ease_cli.track.evaluate import event_scores, run_episode, tiles, truth_of
 from ease_cli.track.intrinsic import intrinsic_reward, uncertainty_location
 from ease_cli.track.loop import Perception, run_loop
 from ease_cli.track.policies import make_policy
@@ -137,7 +137,12 @@ def test_episode_scores_events_against_the_truth(tiny):
     assert frames[0][0] == 0 and frames[-1][1] == 120  # segments tile every frame seen
     assert all(b[0] == a[1] + 1 for a, b in zip(frames, frames[1:]))
     m1 = ep.scores["mode1"]
-    assert m1["true"] > 0 and 0 < m1["mof"] <= 1
+    env = make_env("ease/Room-L0-v0", 64)
+    env.reset(seed=5)
+    truth, spans = truth_of(env, 121)
+    # the episode scores its own boundaries (and only them) against the script's truth of the frames it saw
+    assert m1["true"] == len(truth) > 0 and m1["predicted"] == len(ep.boundaries)
+    assert m1 == pytest.approx(event_scores(ep.boundaries, truth, tiles(ep.boundaries, 121), spans))
     rec = ep.record()
     assert {"env", "policy", "seed", "reward", "length", "success", "boundaries", "mode1"} <= set(rec)
 
@@ -151,7 +156,8 @@ def test_event_scores_by_hand():
     assert none["strict_f1"] == 0.0 and none["mof"] == pytest.approx(50 / 150)
     # 10 frames late (0.4 s at 25 fps): outside the strict windows up to 0.4 s, inside the relaxed ones
     late = event_scores([60, 110], truth, tiles([60, 110], 150), spans)
-    assert 0 < late["strict_f1"] < 1 and late["relaxed_f1"] == 1.0
+    # strict windows k/30 s, k = 2..15: only k = 12..15 (>= 0.4 s) reach a 10-frame lag
+    assert late["strict_f1"] == pytest.approx(4 / 14) and late["relaxed_f1"] == 1.0
 
 
 # ---------------------------------------------------------------- training and policy files

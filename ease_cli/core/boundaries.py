@@ -240,9 +240,9 @@ class LevelDetector(BoundaryDetector):
     benchmarks/actions.py.
     """
 
-    window: int = 12
+    window: int = 12  # the pipeline's defaults at 25 fps (PerceptionConfig.action_*, in seconds)
     threshold: float = 0.75
-    min_gap: int = 15
+    min_gap: int = 10
     floor: float = 0.05
     spread: float = 0.1
     context: int = 250
@@ -407,10 +407,12 @@ def detect_offline(errors, detector: BoundaryDetector) -> list[int]:
 
 
 def spatial_spread(loc_err) -> float:
-    """How evenly a frame's error is spread over the feature map (the α of Eq. 2 at τ → ∞).
+    """How evenly a frame's error is spread over the feature map.
 
-    Normalised entropy of the per-location errors: 1 when every location is as surprised
-    as every other (a new view), towards 0 when the surprise sits in one place.
+    Normalised entropy of the error shares e_ij / sum e (Eq. 5 read over locations instead of
+    frames): 1 when every location is as surprised as every other (a new view), towards 0
+    when the surprise sits in one place.  It is not the α of Eq. 2: softmax(e / τ) tends to
+    the uniform map as τ → ∞ and to the arg-max as τ → 0, never to e / sum e.
     """
     e = np.asarray(loc_err, dtype=np.float64).ravel()
     return window_entropy(e) / math.log(e.size) if e.size > 1 else 1.0

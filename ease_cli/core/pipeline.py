@@ -39,9 +39,10 @@ class PerceptionConfig:
     transient: int = 3  # drop boundaries the picture returns from within this many frames (0: keep all)
     kinds: tuple = ("cut", "drop", "rise")  # which kinds of boundary split segments (boundaries.boundary_kind)
     level: str = "fine"  # coarse (cuts) | medium (+ Eq. 4-5 events: freezes, big changes) | fine (+ actions in a shot)
-    action_window: float = 0.48  # seconds each side of a level change (boundaries.LevelDetector)
+    # the action detector (boundaries.LevelDetector); chosen on the tuning split of benchmarks/actions.py
+    action_window: float = 0.48  # seconds each side of a level change (a whole 12-frame codec GOP at 25 fps)
     action_threshold: float = 0.75
-    action_gap: float = 0.6  # seconds between two action boundaries
+    action_gap: float = 0.4  # seconds between two action boundaries
     fps: float | None = None  # sampling rate; None processes every frame
     batch: int = 4  # frames per encoder call
     seed: int = 0

@@ -238,7 +238,8 @@ class SummaryWriter:
         self.video = video
         self.blur = FaceBlur() if blur_faces else None
         self.faces = 0
-        self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "file"])
+        self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe",
+                                                              "level", "file"])
         self.entries: list[dict] = []
         self.thumbs: list[np.ndarray] = []
         self.signals: list = []  # per-frame L_E, for the timeline picture
@@ -255,7 +256,8 @@ class SummaryWriter:
         if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
             raise OutputError(f"cannot write {self.folder / name}")
         row = {"segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
-               "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": seg.keyframe, "file": name}
+               "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": seg.keyframe,
+               "level": getattr(seg, "level", ""), "file": name}
         self.csv.write(row)
         self.entries.append(row)
         h, w = image.shape[:2]
@@ -264,23 +266,34 @@ class SummaryWriter:
         self._write_index()  # keep the browsable page current, so an interruption leaves a usable one
 
     def _write_index(self) -> None:
-        cards = "\n".join(
-            f'<figure><a href="{html.escape(e["file"])}"><img src="{html.escape(e["file"])}" loading="lazy"></a>'
-            f'<figcaption>segment {e["segment"]}: frames {e["start_frame"]}&ndash;{e["end_frame"]} '
-            f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}</figcaption></figure>'
-            for e in self.entries
-        )
+        def card(e):
+            return (f'<figure><a href="{html.escape(e["file"])}"><img src="{html.escape(e["file"])}" loading="lazy"></a>'
+                    f'<figcaption>segment {e["segment"]}: frames {e["start_frame"]}&ndash;{e["end_frame"]} '
+                    f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}</figcaption></figure>')
+
+        def span(group):
+            return (f'frames {group[0]["start_frame"]}&ndash;{group[-1]["end_frame"]} '
+                    f'({group[0]["start_time"]:.2f}&ndash;{group[-1]["end_time"]:.2f} s)')
+
+        # The tree of the hierarchy: shots (split at coarse boundaries), the events inside each
+        # (medium), and the finer keyframes inside those.
+        sections = []
+        for i, shot in enumerate(_split_at(self.entries, ("coarse",))):
+            events = _split_at(shot, ("coarse", "medium"))
+            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}</h3><main>{"".join(card(e) for e in ev)}</main>' for j, ev in enumerate(events))
+            sections.append(f'<section><h2>shot {i + 1}: {span(shot)}, {len(events)} event(s)</h2>\n{inner}</section>')
+        cards = "\n".join(sections)
         page = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>ease summary: {html.escape(self.video)}</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}
 main{{display:grid;grid-template-columns:repeat(auto-fill,minmax(260px,1fr));gap:14px}}
 figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
+section{{border-left:3px solid #bbb;padding-left:12px;margin:1em 0}}h3{{font-size:15px;color:#444}}
 img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
 <body><h1>{html.escape(self.video)}</h1><p>{len(self.entries)} events, one keyframe each (the frame the predictor found easiest to predict).</p>
 {'<p><img src="timeline.png" style="max-width:100%"></p>' if (self.folder / "timeline.png").exists() else ''}
-<main>
 {cards}
-</main></body></html>
+</body></html>
 """
         (self.folder / "index.html").write_text(page)
 
@@ -291,6 +304,16 @@ img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;colo
             self._write_index()
         if self.thumbs:
             cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
+
+
+def _split_at(entries: list[dict], levels: tuple) -> list[list[dict]]:
+    """Consecutive runs of entries, a new run at every entry opened by a boundary of ``levels``."""
+    runs: list[list[dict]] = []
+    for e in entries:
+        if not runs or e.get("level") in levels:
+            runs.append([])
+        runs[-1].append(e)
+    return runs
 
 
 def contact_sheet(thumbs: list[np.ndarray], columns: int = 5, pad: int = 4) -> np.ndarray:
