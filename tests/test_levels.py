@@ -116,3 +116,15 @@ def test_bad_level_is_one_line_and_exit_2(clip):
     r = subprocess.run([sys.executable, "-m", "ease_cli", "score", str(path.with_suffix(".gt.csv")), "--gt",
                         str(path.with_suffix(".gt.csv")), "--level", "coarse"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--level" in r.stderr
+
+
+def test_online_adaptation_is_what_sees_a_learned_motion_stop(tmp_path):
+    # the square moves for 80 frames (the predictor learns the scene and the motion), stands for 60, moves again
+    path = tmp_path / "stop.mp4"
+    truth = make_action_video(path, phases=(("move", 80), ("still", 60), ("move", 60)), speed=0.5)
+    assert truth.boundaries == [80, 140]
+    adapting = [e["frame"] for e in segment_json(path)["events"]]
+    frozen = [e["frame"] for e in segment_json(path, "--no-adapt")["events"]]
+    assert any(abs(b - 80) <= 5 for b in adapting) and any(abs(b - 140) <= 5 for b in adapting), adapting
+    # without learning, the shipped predictor's error on this unseen scene swamps the square's motion: deaf to both
+    assert not any(abs(b - 80) <= 5 or abs(b - 140) <= 5 for b in frozen), frozen

@@ -43,6 +43,7 @@ class PerceptionConfig:
     action_window: float = 0.48  # seconds each side of a level change (a whole 12-frame codec GOP at 25 fps)
     action_threshold: float = 0.75
     action_gap: float = 0.4  # seconds between two action boundaries
+    action_warmup: float = 1.0  # seconds at a video's start while the adapting predictor settles: no action boundary
     fps: float | None = None  # sampling rate; None processes every frame
     batch: int = 4  # frames per encoder call
     seed: int = 0
@@ -181,7 +182,7 @@ class Perceiver:
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         gap = max(1, int(round(self.cfg.action_gap * rate)))
         actions = LevelDetector(window=max(2, int(round(self.cfg.action_window * rate))), threshold=self.cfg.action_threshold,
-                                min_gap=gap, warmup=max(3, int(round(0.4 * rate))))
+                                min_gap=gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         split_rank = LEVELS.index(self.cfg.level)
         hold = max(stream.delay, action_stream.delay) + 1  # a boundary can still be marked this many frames back
