@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.io.video import VideoSource
@@ -116,3 +117,16 @@ def test_boundary_kinds_on_the_clip(clip):
     for b, k in zip(truth.boundaries, truth.kinds):
         near = [s for s in segs[1:] if abs(s.start_frame - b) <= 2]
         assert len(near) == 1 and near[0].kind == expected[k], (b, k, [(s.start_frame, s.kind) for s in segs])
+
+
+@pytest.mark.parametrize("fps", [None, 12.5, 5.0])
+def test_segments_tile_every_frame_of_the_video_whatever_the_sampling(clip, fps):
+    path, truth = clip
+    p = Perceiver(PerceptionConfig(encoder="tiny", fps=fps))
+    src = VideoSource(str(path), fps=fps)
+    segs = list(p.run(src, "clip.mp4", min(fps or src.fps, src.fps)))
+    assert segs[0].start_frame == 0 and segs[-1].end_frame == truth.frames - 1
+    assert all(b.start_frame == a.end_frame + 1 for a, b in zip(segs, segs[1:]))
+    assert all(a.start_frame <= a.keyframe <= a.end_frame for a in segs)
+    if fps:  # a sampled run's segment ends one native frame before the next one starts
+        assert all(b.start_time - a.end_time == pytest.approx(1 / src.fps, abs=1e-3) for a, b in zip(segs, segs[1:]))

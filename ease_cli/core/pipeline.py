@@ -114,10 +114,13 @@ class _OpenSegment:
             self.err_n += 1
         self.key.offer(sig.index, sig.error, (sig.time, image))
 
-    def close(self, video: str, number: int, partial=False) -> Segment:
+    def close(self, video: str, number: int, partial=False, end: tuple[int, float] | None = None) -> Segment:
+        """``end``: (frame, time) of the segment's last frame when that is not its last processed one
+        (a sampled run: the frames up to the next segment, or to the video's end, belong to it)."""
         ktime, kimage = self.key.payload
+        last_index, last_time = end if end is not None and end[0] > self.last.index else (self.last.index, self.last.time)
         return Segment(
-            video, number, self.first.index, self.last.index, self.first.time, self.last.time,
+            video, number, self.first.index, last_index, self.first.time, last_time,
             self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial, self.kind,
             self.first.level, self.first.strength, self.inner,
         )
@@ -153,11 +156,14 @@ class Perceiver:
         ``frames``: iterable of objects with ``index``, ``time``, ``image`` (see io.video).
         ``rate``: processed frames per second (to turn ``min_gap`` into frames).
         ``on_signal``: called with each frame's final signals, in order.
+        When ``frames`` can tell its native frame rate (``fps``) and, once exhausted, its length
+        (``total_frames``) — as io.video.VideoSource does — segments tile every frame of the
+        original video even when only some frames are processed.
         """
-        return self.run_encoded(self.encode(frames), video, rate, keep_keyframes, on_signal)
+        return self.run_encoded(self.encode(frames), video, rate, keep_keyframes, on_signal, source=frames)
 
     def run_encoded(self, pairs: Iterable[tuple], video: str, rate: float, keep_keyframes: bool = False,
-                    on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
+                    on_signal: Callable[[FrameSignal], None] | None = None, source=None) -> Iterator[Segment]:
         """As ``run``, from (frame, feature map) pairs: lets features be computed once and reused."""
         online = self.online_predictor()
 
@@ -165,7 +171,7 @@ class Perceiver:
             for f, feat in pairs:
                 yield f, feat, online.observe(feat.unsqueeze(0))
 
-        return self.run_observed(observed(), video, rate, keep_keyframes, on_signal)
+        return self.run_observed(observed(), video, rate, keep_keyframes, on_signal, source=source)
 
     def online_predictor(self, initial: EventPredictor | None = None) -> OnlinePredictor:
         """A fresh online predictor for one stream, from ``initial`` or the configured one (seeded: runs repeat)."""
@@ -174,9 +180,20 @@ class Perceiver:
         return OnlinePredictor(model, self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
 
     def run_observed(self, triples: Iterable[tuple], video: str, rate: float, keep_keyframes: bool = False,
-                     on_signal: Callable[[FrameSignal], None] | None = None) -> Iterator[Segment]:
+                     on_signal: Callable[[FrameSignal], None] | None = None, source=None) -> Iterator[Segment]:
         """As ``run``, from (frame, feature map, OnlinePredictor.observe result) triples: the
         closed tracking loop predicts once per frame, for its policy and for the events alike."""
+        native_fps = getattr(source, "fps", None)
+
+        def until(index: int, time: float | None) -> tuple[int, float]:
+            """(index, time) of the original frame ``index``, timed from the native rate when it was not processed."""
+            if time is None:
+                time = seg.last.time + (index - seg.last.index) / native_fps if native_fps else seg.last.time
+            return index, time
+
+        def final_end():
+            total = getattr(source, "total_frames", None)
+            return until(total - 1, None) if total else None
         detector = self._detector(rate)
         stream = BoundaryStream(detector, TransientFilter(lookahead=self.cfg.transient) if self.cfg.transient > 0 else None)
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
@@ -208,7 +225,8 @@ class Perceiver:
                 if sig.kind == "cut":
                     sig.level = "coarse"
                 if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank:
-                    closed = seg.close(video, number)
+                    # the frames between the last processed one and this boundary belong to the closing segment
+                    closed = seg.close(video, number, end=until(sig.index - 1, sig.time - 1 / native_fps if native_fps else None))
                     number += 1
                     seg = _OpenSegment(sig, sig.kind)
                 else:  # finer than asked, or a kind the user did not ask for: the segment goes on
@@ -265,7 +283,7 @@ class Perceiver:
             mark(action_stream.flush(), "fine")
             yield from release(0)
             if seg is not None:
-                yield seg.close(video, number)
+                yield seg.close(video, number, end=final_end())
         except KeyboardInterrupt:
             # Keep what was computed: close the segments we know of, then stop.
             yield from release(0)
