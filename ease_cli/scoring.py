@@ -33,6 +33,22 @@ def load(pred_path, gt_path, level=None):
     if set(preds) == {""} and len(truths) == 1:
         only = next(iter(truths))
         preds = {only: preds[""]}
+    # Names that differ only in case match when that is unambiguous (Clip.MP4 and clip.mp4).
+    by_lower: dict[str, list[str]] = {}
+    for v in truths:
+        by_lower.setdefault(v.lower(), []).append(v)
+    for v in list(preds):
+        if v not in truths and len(by_lower.get(v.lower(), [])) == 1:
+            name = by_lower[v.lower()][0]
+            if name not in preds:
+                preds[name] = preds.pop(v)
+                preds[name].video = name
+    if preds and truths and not set(preds) & set(truths):
+        def few(names):
+            names = sorted(names)
+            return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+
+        raise ScoreError(f"no video is in both files: predictions name {few(preds)}; the truth names {few(truths)}")
     return preds, truths
 
 

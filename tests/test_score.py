@@ -128,3 +128,11 @@ def test_malformed_prediction_json(tmp_path):
 def test_bad_tolerance(tmp_path):
     r = score(tmp_path, SEGMENT_CSV, "video,frame\na.mp4,30\n", "--tolerance", "soon")
     assert r.exit_code == 2 and "bad tolerance" in r.stderr
+
+
+def test_no_video_in_common_is_an_error_and_case_is_forgiven(tmp_path):
+    r = score(tmp_path, "video,frame\nother.mp4,30\n", "video,frame\na.mp4,30\n")
+    assert r.exit_code == 2 and "no video is in both files" in r.output and "other.mp4" in r.output and "a.mp4" in r.output
+    r = score(tmp_path, "video,frame\nA.MP4,30\n", "video,frame\na.mp4,30\n")
+    assert r.exit_code == 0, r.output
+    assert report(r)["strict"]["micro"]["f1"] == 1.0
