@@ -288,3 +288,26 @@ def test_shipped_policies_load_for_lite0():
         assert shipped_path(name).stat().st_size < 5_000_000  # a few MB: no optimiser or replay inside
     assert make_policy("ease").needs_perception
 
+
+
+class SwitchingController:
+    """Stands still; its 'hidden state' changes slowly, then fast from step 60 on: one Mode 2 event."""
+
+    name, needs_truth, needs_perception = "switching", False, False
+
+    def reset(self, state, seed=None):
+        self.t = 0
+        self.report = {}
+
+    def act(self, state):
+        self.t += 1
+        rng = np.random.default_rng(self.t)
+        self.report = {"hidden_change": float((1.0 if self.t < 60 else 8.0) * (1 + 0.05 * rng.standard_normal()))}
+        return 0
+
+
+def test_mode2_reads_the_controller_hidden_state_change_through_the_event_pipeline(tiny):
+    ep = run_episode("ease/Room-L0-v0", SwitchingController(), tiny, seed=5, size=64, max_steps=120)
+    # the one change of the controller's dynamics (its 60th action, reported with frame 60) is found there
+    assert len(ep.mode2_boundaries) == 1 and abs(ep.mode2_boundaries[0] - 60) <= 2, ep.mode2_boundaries
+    assert ep.scores["mode2"]["predicted"] == 1 and ep.record()["mode2_boundaries"] == ep.mode2_boundaries

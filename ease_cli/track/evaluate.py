@@ -14,10 +14,11 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
+import torch
 
-from ..core.boundaries import make_detector, replay
 from ..core.pipeline import Perceiver, Segment
 from ..io.annotations import SegmentLabel
 from ..metrics import RELAXED, STRICT, boundary_counts, segment_scores
@@ -39,6 +40,7 @@ class Episode:
     success: bool  # reached the step cap without losing the target
     segments: list[Segment] = field(default_factory=list)
     scores: dict = field(default_factory=dict)  # {"mode1": {...}, "mode2": {...}}
+    mode2_boundaries: list[int] = field(default_factory=list)  # from the controller's hidden-state change
     seconds: float = 0.0
 
     @property
@@ -49,6 +51,8 @@ class Episode:
         """One JSON object (``ease track --json``)."""
         out = {"env": self.env, "policy": self.policy, "seed": self.seed, "reward": round(self.reward, 4), "length": self.length,
                "success": self.success, "boundaries": self.boundaries, "steps_per_s": round(self.length / max(self.seconds, 1e-9), 2)}
+        if self.mode2_boundaries:
+            out["mode2_boundaries"] = self.mode2_boundaries
         for mode, sc in self.scores.items():
             out[mode] = {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in sc.items()}
         return out
@@ -122,11 +126,14 @@ def run_episode(env_id: str, policy: Policy, perceiver: Perceiver | None, seed: 
     if events and segments:
         true_b, true_s = truth_of(env, length + 1)
         ep.scores["mode1"] = event_scores(ep.boundaries, true_b, tiles(ep.boundaries, length + 1), true_s)
-        if np.isfinite(hidden[1:]).any():  # Seg. Mode 2: the controller's hidden-state change through the same detector
-            changes = [h if math.isfinite(h) else 0.0 for h in hidden[1:]]
-            det = make_detector(perceiver.cfg.mode, perceiver.cfg.window, perceiver.cfg.threshold,
-                                min_gap=max(1, int(round(perceiver.cfg.min_gap * FPS))))
-            b2 = [b + 1 for b in replay(changes, [np.zeros(1)] * len(changes), det)]
+        if np.isfinite(hidden[1:]).any():
+            # Seg. Mode 2: the controller's hidden-state change, read by the same pipeline as L_E
+            # (every level of the hierarchy), in place of the prediction error
+            blank, flat = torch.zeros(1, 1, 1), torch.ones(7, 7)
+            triples2 = ((SimpleNamespace(index=t, time=t / FPS, image=None), blank,
+                         (h, flat) if t > 0 and math.isfinite(h) else None) for t, h in enumerate(hidden))
+            b2 = [seg.start_frame for seg in perceiver.run_observed(triples2, "mode2", FPS)][1:]
+            ep.mode2_boundaries = b2
             ep.scores["mode2"] = event_scores(b2, true_b, tiles(b2, length + 1), true_s)
     return ep
 
