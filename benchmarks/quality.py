@@ -36,6 +36,10 @@ from ease_cli.io.video import VideoSource
 from ease_cli.metrics import RELAXED, STRICT, WindowSet, evaluate
 
 WINDOWS = [WindowSet("strict", STRICT, "time"), WindowSet("relaxed", RELAXED, "time")]
+# A fixed split by video, for choosing constants on some videos and reporting on others.
+# Megamind.avi and Megamind_bugy.avi share their cuts, so they stay on the same side.
+TUNING = {"Megamind.avi", "Megamind_bugy.avi", "joined_0.mp4", "joined_1.mp4", "freeze_0.mp4", "freeze_1.mp4"}
+TEST = {"bikes.mp4", "joined_2.mp4", "joined_3.mp4", "freeze_2.mp4", "freeze_3.mp4", "freeze_4.mp4"}
 
 
 class Lite:
@@ -99,7 +103,8 @@ def score(preds: dict, truth_csv: Path, fps_of: dict):
 
     truth = {}
     for (v, a), ev in read_events_csv(truth_csv).items():
-        truth.setdefault(v, {})[a] = ev
+        if v in preds:  # the videos scored are the ones predicted (a split scores part of a set)
+            truth.setdefault(v, {})[a] = ev
     p = {}
     for v, frames in preds.items():
         ev = VideoEvents(v, frames=[float(f) for f in frames if f > 0], fps=fps_of[v])
@@ -169,6 +174,27 @@ def main():
     sweep_rows.sort(key=lambda r: -r["objective"])
     best = {m: next(r for r in sweep_rows if r["mode"] == m) for m in grid}
 
+    # The same sweep with a split: choose on the tuning videos, report on the test videos.
+    def split_scores(preds_all, names):
+        out = {}
+        for s_ in sets:
+            vids = [p.name for p in sets[s_] if p.name in names]
+            sc = score({v: preds_all[v] for v in vids}, gts[s_], fps_of)
+            out[s_] = sc["strict"]["f1"]
+        return out
+
+    split_rows = []
+    for mode, g in grid.items():
+        for w in g["window"]:
+            for th in g["threshold"]:
+                preds = boundaries_from(default_errors, mode, w, th)
+                tu, te = split_scores(preds, TUNING), split_scores(preds, TEST)
+                split_rows.append({"mode": mode, "window": w, "threshold": th, "tuning": tu, "test": te,
+                                   "tuning_objective": (tu["cuts"] + tu["within"]) / 2})
+    chosen = max(split_rows, key=lambda r: r["tuning_objective"])
+    current = next(r for r in split_rows if r["mode"] == "entropy" and r["window"] == DEFAULTS["entropy"]["window"]
+                   and r["threshold"] == DEFAULTS["entropy"]["threshold"])
+
     def full(errs, mode, w, th, transient=3):
         preds = boundaries_from(errs, mode, w, th, transient=transient)
         return {s: score({p.name: preds[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
@@ -207,6 +233,10 @@ def main():
         for (v, _a), ev in read_events_csv(gts[s]).items():
             truth_rows[v] = [int(f) for f in ev.frames]
     results["default_boundaries"] = {v: {"predicted": preds[v], "true": truth_rows.get(v, [])} for v in preds}
+    results["split"] = {"tuning": sorted(TUNING), "test": sorted(TEST), "chosen_on_tuning": chosen, "current_default": current}
+    no_glitch = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"], transient=0)
+    results["split"]["current_default_without_glitch_filter"] = split_scores(no_glitch, TEST)
+    results["split"]["cut_labelled_only_test"] = split_scores(cut_only, TEST)
     results["seconds"] = round(time.time() - t0, 1)
     (HERE / "out" / "quality.json").write_text(json.dumps(results, indent=1, default=float))
     print(f"\nTop settings (objective = mean strict F1 of the two sets), {len(sweep_rows)} tried:")
@@ -235,6 +265,15 @@ def main():
     for v, d in results["default_boundaries"].items():
         if d["predicted"] != d["true"]:
             print(f"  {v:20s} predicted {d['predicted']}  true {d['true']}")
+    sp = results["split"]
+    print("\nSplit by video (strict F1; tuning: " + ", ".join(sp["tuning"]) + "):")
+    for name, r in (("chosen on tuning", sp["chosen_on_tuning"]), ("current default", sp["current_default"])):
+        print(f"  {name:18s} {r['mode']} N={r['window']} thr={r['threshold']}: tuning cuts {r['tuning']['cuts']:.3f} within "
+              f"{r['tuning']['within']:.3f} | test cuts {r['test']['cuts']:.3f} within {r['test']['within']:.3f}")
+    g = sp["current_default_without_glitch_filter"]
+    k = sp["cut_labelled_only_test"]
+    print(f"  test, current default without the glitch filter: cuts {g['cuts']:.3f} within {g['within']:.3f}; "
+          f"cut-labelled boundaries only: cuts {k['cuts']:.3f}")
     print(f"({results['seconds']} s)")
 
 
