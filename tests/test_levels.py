@@ -128,3 +128,29 @@ def test_online_adaptation_is_what_sees_a_learned_motion_stop(tmp_path):
     assert any(abs(b - 80) <= 5 for b in adapting) and any(abs(b - 140) <= 5 for b in adapting), adapting
     # without learning, the shipped predictor's error on this unseen scene swamps the square's motion: deaf to both
     assert not any(abs(b - 80) <= 5 or abs(b - 140) <= 5 for b in frozen), frozen
+
+
+def test_strength_is_the_score_that_fired_the_boundary(clip, tmp_path):
+    path, _ = clip
+    curve = tmp_path / "curve.csv"
+    r = CliRunner().invoke(cli, ["segment", str(path), "--curve", str(curve), "--json", *TINY], catch_exceptions=False)
+    rec = json.loads(r.stdout)
+    import csv
+
+    scores = [float(row["score"]) if row["score"] else 0.0 for row in csv.DictReader(open(curve))]
+    for e in rec["events"]:
+        if e["level"] in ("coarse", "medium") and e["strength"] <= 1:  # found by Eq. 4-5: its entropy deficit when it fired
+            assert e["strength"] >= 0.3 - 1e-6  # the default threshold it crossed
+            assert any(abs(s - e["strength"]) < 1e-3 for s in scores[e["frame"]:e["frame"] + 8])
+
+
+def test_an_unknown_level_in_a_prediction_file_is_an_error(tmp_path):
+    pred = tmp_path / "p.json"
+    pred.write_text(json.dumps({"video": "a.mp4", "fps": 25, "frames": 100, "boundaries": [50],
+                                "events": [{"frame": 50, "time": 2.0, "kind": "rise", "level": "huge", "strength": 1.0}],
+                                "segments": [{"start_frame": 0, "end_frame": 49, "start_time": 0.0},
+                                             {"start_frame": 50, "end_frame": 99, "start_time": 2.0}]}))
+    gt = tmp_path / "gt.csv"
+    gt.write_text("video,frame\na.mp4,50\n")
+    r = CliRunner().invoke(cli, ["score", str(pred), "--gt", str(gt), "--level", "coarse"])
+    assert r.exit_code == 2 and "unknown level 'huge'" in r.output

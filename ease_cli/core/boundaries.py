@@ -140,6 +140,7 @@ class EntropyDetector(BoundaryDetector):
         self.armed = True
         self._score = 0.0
         self.entropy = float("nan")
+        self.strengths: dict[int, float] = {}  # boundary -> the score that fired it
 
     def retract(self, b: int) -> None:
         super().retract(b)
@@ -173,6 +174,7 @@ class EntropyDetector(BoundaryDetector):
         b = first + change_position(values, lo, skip={m - first for m in self.masked})
         self.last = b
         self.fired.append(b)
+        self.strengths[b] = self._score  # the score that fired it
         return [b]
 
     def signal(self) -> float:
@@ -194,6 +196,7 @@ class ErrorGateDetector(BoundaryDetector):
         self.fired: list[int] = []
         self.armed = True
         self._z = 0.0
+        self.strengths: dict[int, float] = {}
 
     def update(self, error: float) -> list[int]:
         self.t += 1
@@ -211,6 +214,7 @@ class ErrorGateDetector(BoundaryDetector):
                     out.append(self.t)
                     self.last = self.t
                     self.fired.append(self.t)
+                    self.strengths[self.t] = abs(self._z)
                 self.armed = False
             elif abs(self._z) < self.threshold / 2:
                 self.armed = True

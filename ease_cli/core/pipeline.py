@@ -253,7 +253,7 @@ class Perceiver:
                     sig.strength = actions.strengths.get(p - 1, float("nan"))
                 else:
                     coarser.append(p)
-                    sig.strength = detector.signal()
+                    sig.strength = detector.strengths.get(p - 1, float("nan"))  # the score that fired it
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
                         if other.level == "fine" and abs(first_pos + j - p) <= gap:
                             other.is_boundary, other.level = False, ""

@@ -163,9 +163,13 @@ def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[s
     return read_events_csv(path, prediction=True)
 
 
-def _finer(level_of_row: str, level: str | None) -> bool:
+def _finer(level_of_row: str, level: str | None, where: str = "") -> bool:
     """True when a boundary of ``level_of_row`` is finer than the asked ``level``."""
-    return level is not None and level_of_row in LEVELS and LEVELS.index(level_of_row) > LEVELS.index(level)
+    if level is None:
+        return False
+    if level_of_row not in LEVELS:
+        raise AnnotationError(f"{where}: unknown level {level_of_row!r} (expected {', '.join(LEVELS)})")
+    return LEVELS.index(level_of_row) > LEVELS.index(level)
 
 
 def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
@@ -185,7 +189,7 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
         ss.sort()
         merged = []  # a segment opened by a finer boundary than asked joins the one before it
         for s in ss:
-            if merged and _finer(s[4], level):
+            if merged and _finer(s[4], level, f"{path}: video {video}, segment starting at frame {s[0]:g}"):
                 p = merged[-1]
                 merged[-1] = (p[0], s[1], p[2], s[3], p[4])
             else:
@@ -232,7 +236,8 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
         if level is not None:
             if not isinstance(o.get("events"), list):
                 raise AnnotationError(f"{path}: object {k + 1} has no 'events' (written by an older `ease segment`): drop --level")
-            kept = sorted((e for e in o["events"] if isinstance(e, dict) and not _finer(e.get("level", ""), level)),
+            kept = sorted((e for e in o["events"] if isinstance(e, dict)
+                           and not _finer(e.get("level", ""), level, f"{path}: object {k + 1}, event at frame {e.get('frame')}")),
                           key=lambda e: e["frame"])
             o = dict(o, boundaries=[e["frame"] for e in kept], segments=_segments_from(
                 [e["frame"] for e in kept], {e["frame"]: e.get("time") for e in kept}, o))

@@ -267,7 +267,8 @@ class SummaryWriter:
 
     def _write_index(self) -> None:
         def card(e):
-            return (f'<figure><a href="{html.escape(e["file"])}"><img src="{html.escape(e["file"])}" loading="lazy"></a>'
+            return (f'<figure><a href="{html.escape(e["file"])}"><img src="{html.escape(e["file"])}" loading="lazy" '
+                    f'alt="keyframe {e["keyframe"]} of segment {e["segment"]}"></a>'
                     f'<figcaption>segment {e["segment"]}: frames {e["start_frame"]}&ndash;{e["end_frame"]} '
                     f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}</figcaption></figure>')
 
@@ -280,17 +281,20 @@ class SummaryWriter:
         sections = []
         for i, shot in enumerate(_split_at(self.entries, ("coarse",))):
             events = _split_at(shot, ("coarse", "medium"))
-            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}</h3><main>{"".join(card(e) for e in ev)}</main>' for j, ev in enumerate(events))
-            sections.append(f'<section><h2>shot {i + 1}: {span(shot)}, {len(events)} event(s)</h2>\n{inner}</section>')
+            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}, {_count(len(ev), "segment")}</h3>'
+                               f'<div class="grid">{"".join(card(e) for e in ev)}</div>' for j, ev in enumerate(events))
+            sections.append(f'<section><h2>shot {i + 1}: {span(shot)}, {_count(len(events), "event")}</h2>\n{inner}</section>')
         cards = "\n".join(sections)
         page = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>ease summary: {html.escape(self.video)}</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}
-main{{display:grid;grid-template-columns:repeat(auto-fill,minmax(260px,1fr));gap:14px}}
+.grid{{display:grid;grid-template-columns:repeat(auto-fill,minmax(260px,1fr));gap:14px}}
 figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
 section{{border-left:3px solid #bbb;padding-left:12px;margin:1em 0}}h3{{font-size:15px;color:#444}}
 img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
-<body><h1>{html.escape(self.video)}</h1><p>{len(self.entries)} events, one keyframe each (the frame the predictor found easiest to predict).</p>
+<body><h1>{html.escape(self.video)}</h1><p>{_count(len(self.entries), "segment")}, one keyframe each (the frame the predictor
+found easiest to predict), as a tree: shots (split at shot changes), the events inside each (freezes, large changes),
+and the segments inside those (actions, at the finest level asked for).</p>
 {'<p><img src="timeline.png" style="max-width:100%"></p>' if (self.folder / "timeline.png").exists() else ''}
 {cards}
 </body></html>
@@ -304,6 +308,10 @@ img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;colo
             self._write_index()
         if self.thumbs:
             cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def _split_at(entries: list[dict], levels: tuple) -> list[list[dict]]:
