@@ -269,3 +269,20 @@ def test_kinds_cut_makes_a_shot_detector(clip, tmp_path):
     assert obj["boundaries"] == cuts and {s["kind"] for s in obj["segments"][1:]} == {"cut"}
     r = run(["segment", str(path), "--kinds", "scene", *TINY])
     assert r.exit_code == 2 and "choose from cut, drop, rise" in r.output
+
+
+def test_progress_goes_to_stderr_so_piped_json_stays_clean(clip, monkeypatch):
+    import sys
+
+    import ease_cli.cli as cli_pkg
+    from ease_cli.cli import common
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: False, raising=False)
+    assert common.interactive()  # stdout piped (`--json | jq`), stderr a terminal: progress is shown
+    monkeypatch.setattr(cli_pkg, "interactive", lambda: True)
+    path, truth = clip
+    r = CliRunner().invoke(cli, ["segment", str(path), "--json", *TINY], catch_exceptions=False)
+    assert r.exit_code == 0
+    assert json.loads(r.stdout)["frames"] == truth.frames  # stdout holds the JSON and nothing else
+    assert "clip.mp4" in r.stderr and f"{truth.frames}/{truth.frames}" in r.stderr  # the finished bar, on stderr

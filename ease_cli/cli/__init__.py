@@ -168,7 +168,7 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
 
             src = open_video(v, kw["fps"])
             try:
-                run_video(perceiver, src, kw["fps"], interactive() and not as_json, on_signal=on_signal, on_segment=on_segment)
+                run_video(perceiver, src, kw["fps"], interactive(), on_signal=on_signal, on_segment=on_segment)
             except KeyboardInterrupt:
                 if jsonw and done:
                     jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})

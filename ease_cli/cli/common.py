@@ -48,19 +48,22 @@ def handle_errors(fn):
 
 
 def interactive() -> bool:
-    return sys.stdout.isatty() and sys.stderr.isatty()
+    """Whether a person watches stderr: progress goes there, so `--json | jq` still shows it."""
+    return sys.stderr.isatty()
 
 
 @contextmanager
 def progress(description: str, total: int | None, enabled: bool):
-    """A rich progress bar on a terminal; nothing when output is piped."""
+    """A rich progress bar on stderr when it is a terminal (stdout may be piped); nothing otherwise."""
     if not enabled:
         yield lambda n=1, **fields: None
         return
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     cols = [TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn()]
-    with Progress(*cols, transient=False) as p:
+    from rich.console import Console
+
+    with Progress(*cols, transient=False, console=Console(stderr=True)) as p:
         task = p.add_task(description, total=total, rate="")
         state = {"n": 0}
 

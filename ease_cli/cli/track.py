@@ -73,7 +73,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     recorder = RunRecorder(record) if record else None
     results = []
     try:
-        with progress(f"{policy} on {eid}", episodes * steps, interactive() and not as_json) as advance:
+        with progress(f"{policy} on {eid}", episodes * steps, interactive()) as advance:
             for k in range(episodes):
                 s = seed + k
                 writer = SummaryWriter(Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}", f"{eid} seed {s}") if out_dir else None
@@ -235,7 +235,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes
     rows = []
     lines = open(episodes_out, "w") if episodes_out else None
     try:
-        with progress("evaluating", len(built) * len(env_ids) * episodes, interactive() and not as_json) as advance:
+        with progress("evaluating", len(built) * len(env_ids) * episodes, interactive()) as advance:
             for name, pol in zip(names, built):
                 for eid in env_ids:
                     eps = []
