@@ -6,5 +6,7 @@ import os
 # the user's terminal raw; ease reports decode problems itself, once, in plain words.
 # Set before OpenCV is first imported; a user's own setting wins.
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+# OpenCV's own "[ WARN:0@0.1] global cap_v4l.cpp ..." lines likewise: errors reach the user as one line of ours.
+os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
 
 __version__ = "0.1.0"

@@ -286,3 +286,9 @@ def test_progress_goes_to_stderr_so_piped_json_stays_clean(clip, monkeypatch):
     assert r.exit_code == 0
     assert json.loads(r.stdout)["frames"] == truth.frames  # stdout holds the JSON and nothing else
     assert "clip.mp4" in r.stderr and f"{truth.frames}/{truth.frames}" in r.stderr  # the finished bar, on stderr
+
+
+def test_a_missing_camera_is_one_plain_line_without_opencv_chatter():
+    r = ease_subprocess(["segment", "9"])  # no camera at /dev/video9 on a test machine
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == ["ease: error: no camera at index 9 (or it is in use, or this user may not open it)"]

@@ -61,6 +61,8 @@ class VideoSource:
                 raise VideoError(f"{path}: not readable")
         self.cap = cv2.VideoCapture(int(path) if self.is_camera else str(path))
         if not self.cap.isOpened():
+            if self.is_camera:
+                raise VideoError(f"no camera at index {path} (or it is in use, or this user may not open it)")
             raise VideoError(f"{path}: cannot open as a video (not a video file, or an unsupported codec)")
         fps_meta = self.cap.get(cv2.CAP_PROP_FPS)
         self.fps = float(fps_meta) if fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000 else 25.0
