@@ -292,3 +292,12 @@ def test_a_missing_camera_is_one_plain_line_without_opencv_chatter():
     r = ease_subprocess(["segment", "9"])  # no camera at /dev/video9 on a test machine
     assert r.returncode == 2
     assert r.stderr.strip().splitlines() == ["ease: error: no camera at index 9 (or it is in use, or this user may not open it)"]
+
+
+def test_an_early_failure_leaves_no_header_only_csv(tmp_path):
+    bad = tmp_path / "trunc.mp4"
+    bad.write_bytes(b"\x00\x00\x00\x18ftypmp42" + b"\x00" * 200)  # a truncated mp4: opens, decodes nothing
+    out, curve = tmp_path / "x.csv", tmp_path / "c.csv"
+    r = ease_subprocess(["segment", str(bad), "-o", str(out), "--curve", str(curve), "--encoder", "tiny"])
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not out.exists() and not curve.exists()

@@ -57,22 +57,27 @@ def _num(x):
 
 
 class StreamingCSV:
-    """A CSV file written one row at a time, flushed after each row."""
+    """A CSV file written one row at a time, flushed after each row.
+
+    The file is created with its first row: a run that fails before computing anything
+    leaves no header-only file behind (the path is checked for writing at once).
+    """
 
     def __init__(self, path: str | Path, columns: list[str]):
         self.path = check_writable_file(path)
-        self.fh = open(self.path, "w", newline="")
         self.columns = columns
-        self.writer = csv.DictWriter(self.fh, fieldnames=columns, extrasaction="ignore")
-        self.writer.writeheader()
-        self.fh.flush()
+        self.fh = None
 
     def write(self, row: dict):
+        if self.fh is None:
+            self.fh = open(self.path, "w", newline="")
+            self.writer = csv.DictWriter(self.fh, fieldnames=self.columns, extrasaction="ignore")
+            self.writer.writeheader()
         self.writer.writerow({k: _num(v) if v is not None else "" for k, v in row.items()})
         self.fh.flush()
 
     def close(self):
-        if not self.fh.closed:
+        if self.fh is not None and not self.fh.closed:
             self.fh.close()
 
 
