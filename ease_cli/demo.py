@@ -14,8 +14,9 @@ EXAMPLE_TRUTH = DATA / "example.gt.csv"
 def run_demo(out_dir: str, encoder: str = "lite0") -> None:
     from .cli import cli
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from .io.outputs import prepare_folder
+
+    out = prepare_folder(out_dir)
     seg_csv, plot, curve = out / "segments.csv", out / "signals.png", out / "signals.csv"
     click.echo(f"1/3 ease segment {EXAMPLE.name} -> {seg_csv}")
     common = ["--encoder", encoder]

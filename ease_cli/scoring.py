@@ -70,6 +70,11 @@ def _fmt(x):
 
 
 def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out, level=None):
+    from .io.outputs import check_writable_file
+
+    for path in (csv_out, sweep_plot):  # fail before scoring, not after
+        if path:
+            check_writable_file(path)
     preds, truths = load(pred, gt, level)
     windows = windows_for(tolerance, gebd)
     report = evaluate(preds, truths, windows, missing=missing, fps=fps, warn=_warn)

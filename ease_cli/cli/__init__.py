@@ -417,10 +417,10 @@ def sim_list():
 @handle_errors
 def sim_render(env, seed, steps, output, camera, size, scene):
     """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`."""
-    from ..io.outputs import check_writable_file
+    from ..io.outputs import check_video_file
     from ..track.recording import render_clip
 
-    check_writable_file(output)
+    check_video_file(output)
     with progress("rendering", steps - 1, interactive()) as advance:
         truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
     click.echo(f"{output}: {steps} frames; true boundaries in {truth}")
@@ -437,10 +437,10 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 @handle_errors
 def sim_play(env, policy, output, seed, steps, size, scene):
     """Record what the agent sees beside an overview of the scene (view, target, reward)."""
-    from ..io.outputs import check_writable_file
+    from ..io.outputs import check_video_file
     from ..track.recording import play
 
-    check_writable_file(output)
+    check_video_file(output)
     with progress("playing", steps, interactive()) as advance:
         stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")

@@ -16,7 +16,9 @@ class InputError(EaseError):
 
 
 def fail(msg: str, code: int = 2):
-    click.echo(f"ease: error: {msg}", err=True)
+    """One line on stderr, then exit: a library's multi-line message is cut to its first line."""
+    first = next((line.strip() for line in str(msg).splitlines() if line.strip()), "failed")
+    click.echo(f"ease: error: {first}", err=True)
     sys.exit(code)
 
 

@@ -55,7 +55,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         return
     from pathlib import Path
 
-    from ..io.outputs import SummaryWriter, check_writable_file, prepare_folder
+    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
     from ..track.evaluate import run_episode, summarize
     from ..track.overlay import RunRecorder
 
@@ -64,7 +64,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     eid = env_id(sim_env)
     pol = build_policy(policy, encoder)
     if record:
-        check_writable_file(record)
+        check_video_file(record)
     if out_dir:
         prepare_folder(out_dir)
     events = not no_events

@@ -246,7 +246,7 @@ def _torch_load(path: Path) -> dict:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # pickle errors, truncated files, non-checkpoints
-        raise EncoderError(f"cannot read weights file {path}: {e.__class__.__name__}: {e}") from e
+        raise EncoderError(f"{path}: not a weights file torch can read ({e.__class__.__name__})") from e
     if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
         state = state["state_dict"]
     if not isinstance(state, dict):

@@ -81,10 +81,16 @@ def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
         raise CheckpointError(f"predictor checkpoint not found: {path}")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # not a torch file at all, truncated, or pickled objects weights_only refuses
+        raise CheckpointError(f"{path}: not a predictor file from `ease train` (torch cannot read it: {e.__class__.__name__})") from e
+    if not isinstance(payload, dict) or "config" not in payload or "state_dict" not in payload:
+        hint = " (a training checkpoint? give OUTPUT, not OUTPUT.state)" if isinstance(payload, dict) and "optimizer" in payload else ""
+        raise CheckpointError(f"{path}: not a predictor file from `ease train`{hint}")
+    try:
         model = EventPredictor(PredictorConfig(**payload["config"]))
         model.load_state_dict(payload["state_dict"])
     except Exception as e:
-        raise CheckpointError(f"cannot load predictor {path}: {e.__class__.__name__}: {e}") from e
+        raise CheckpointError(f"cannot load predictor {path}: {e.__class__.__name__}: {str(e).splitlines()[0] if str(e) else ''}") from e
     return model, payload.get("extra", {})
 
 

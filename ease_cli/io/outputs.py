@@ -37,6 +37,17 @@ def check_writable_file(path: str | Path) -> Path:
     return path
 
 
+VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".m4v")
+
+
+def check_video_file(path: str | Path) -> Path:
+    """A video to write: a writable place and an extension OpenCV's writer knows."""
+    path = check_writable_file(path)
+    if path.suffix.lower() not in VIDEO_EXTENSIONS:
+        raise OutputError(f"{path}: unknown video extension {path.suffix or '(none)'!r}: use one of {', '.join(VIDEO_EXTENSIONS)}")
+    return path
+
+
 def prepare_folder(path: str | Path) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():

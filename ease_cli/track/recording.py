@@ -48,9 +48,11 @@ def camera_action(mode: str, t: int, info: dict, size: int) -> int:
 
 
 def _writer(path: Path, size: tuple[int, int], fps: float):
+    from ..io.outputs import OutputError
+
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
     if not w.isOpened():
-        raise OSError(f"cannot write video {path}")
+        raise OutputError(f"{path}: cannot write a video there (OpenCV's writer refused it)")
     return w
 
 

@@ -1,0 +1,82 @@
+"""Every command, each kind of bad path and bad file: one line on stderr and exit 2, never a traceback."""
+
+import sys
+
+import pytest
+import torch
+
+from ease_cli.cli import main
+from ease_cli.synthetic import make_video, write_truth_csv
+
+TINY = ["--encoder", "tiny"]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad")
+    video = d / "v.mp4"
+    truth = make_video(video, scenes=(15, 15), size=(96, 72))
+    write_truth_csv(truth, d / "v.gt.csv", "v.mp4")
+    (d / "text.mp4").write_text("not a video\n")
+    (d / "empty.mp4").write_bytes(b"")
+    (d / "pred.csv").write_text("video,frame\nv.mp4,15\n")
+    (d / "broken.json").write_text("{not json")
+    (d / "garbage.csv").write_bytes(b"\x00\x01\x02 nothing here\n")
+    torch.save({"a": 1}, d / "junk.pt")
+    torch.save({"model": {}, "optimizer": {}, "config": {}}, d / "train.state")
+    (d / "folder").mkdir()
+    return d
+
+
+def cases(d):
+    v, gt = str(d / "v.mp4"), str(d / "v.gt.csv")
+    nowhere = "/proc/no/such/folder"
+    return {
+        "segment: missing video": ["segment", str(d / "nope.mp4"), *TINY],
+        "segment: a folder as video": ["segment", str(d / "folder"), *TINY],
+        "segment: text as video": ["segment", str(d / "text.mp4"), *TINY],
+        "segment: empty video": ["segment", str(d / "empty.mp4"), *TINY],
+        "segment: output nowhere": ["segment", v, "-o", f"{nowhere}/s.csv", *TINY],
+        "segment: output is a folder": ["segment", v, "-o", str(d / "folder"), *TINY],
+        "segment: plot nowhere": ["segment", v, "--plot", f"{nowhere}/p.png", *TINY],
+        "segment: text as predictor": ["segment", v, "--predictor", str(d / "text.mp4")],
+        "segment: junk checkpoint as predictor": ["segment", v, "--predictor", str(d / "junk.pt")],
+        "segment: training state as predictor": ["segment", v, "--predictor", str(d / "train.state")],
+        "segment: text as encoder weights": ["segment", v, "--encoder", "b0", "--weights", str(d / "text.mp4")],
+        "segment: bad level": ["segment", v, "--level", "huge", *TINY],
+        "summarize: text as video": ["summarize", str(d / "text.mp4"), "--out", str(d / "sum"), *TINY],
+        "summarize: out nowhere": ["summarize", v, "--out", nowhere, *TINY],
+        "features: output nowhere": ["features", v, "-o", f"{nowhere}/f.npy", *TINY],
+        "train: text as input": ["train", str(d / "text.mp4"), "-o", str(d / "p.pt"), *TINY],
+        "score: missing prediction": ["score", str(d / "nope.csv"), "--gt", gt],
+        "score: broken JSON prediction": ["score", str(d / "broken.json"), "--gt", gt],
+        "score: garbage truth": ["score", str(d / "pred.csv"), "--gt", str(d / "garbage.csv")],
+        "score: csv nowhere": ["score", str(d / "pred.csv"), "--gt", gt, "--csv", f"{nowhere}/a.csv"],
+        "score: sweep plot nowhere": ["score", str(d / "pred.csv"), "--gt", gt, "--sweep-plot", f"{nowhere}/s.png"],
+        "score: level on a plain list": ["score", str(d / "pred.csv"), "--gt", gt, "--level", "coarse"],
+        "demo: out nowhere": ["demo", "--out", nowhere, "--encoder", "tiny"],
+        "sim render: unknown env": ["sim", "render", "Moon", "-o", str(d / "c.mp4"), "--steps", "3"],
+        "sim render: not a video extension": ["sim", "render", "City", "-o", str(d / "c.txt"), "--steps", "3"],
+        "sim render: text as scene": ["sim", "render", "City", "-o", str(d / "c.mp4"), "--steps", "3", "--scene", str(d / "text.mp4")],
+        "sim render: empty scene": ["sim", "render", "City", "-o", str(d / "c.mp4"), "--steps", "3", "--scene", str(d / "empty.mp4")],
+        "sim play: not a video extension": ["sim", "play", "City", "-o", str(d / "p.txt"), "--steps", "3"],
+        "track: unknown env": ["track", "--sim", "Moon", "--policy", "still", "--episodes", "1", "--steps", "3"],
+        "track: text as policy file": ["track", "--sim", "Room", "--policy", str(d / "text.mp4"), "--episodes", "1", "--steps", "3"],
+        "track: junk policy file": ["track", "--sim", "Room", "--policy", str(d / "junk.pt"), "--episodes", "1", "--steps", "3"],
+        "track: record not a video": ["track", "--sim", "Room", "--policy", "still", "--episodes", "1", "--steps", "3",
+                                      "--record", str(d / "r.txt")],
+    }
+
+
+CASE_NAMES = list(cases(__import__("pathlib").Path("/x")))
+
+
+@pytest.mark.parametrize("name", CASE_NAMES)
+def test_bad_input_is_one_line_and_exit_2(name, files, monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["ease", *cases(files)[name]])
+    with pytest.raises(SystemExit) as e:
+        main()
+    err = capsys.readouterr().err
+    assert e.value.code == 2, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ease: error: ") and "Traceback" not in err, err
