@@ -60,7 +60,7 @@ def test_b0_needs_weights_and_bad_files_are_clear(tmp_path):
         build_encoder("b0")
     bad = tmp_path / "junk.pth"
     bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(EncoderError, match="cannot read"):
+    with pytest.raises(EncoderError, match="not a weights file torch can read"):
         build_encoder("b0", bad)
     torch.save({"x": torch.zeros(1)}, tmp_path / "other.pth")
     with pytest.raises(EncoderError, match="keys missing"):
