@@ -86,8 +86,11 @@ def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_
         if sweep_plot:
             plot_sweep(sweep_rows, sweep_plot)
     if csv_out:
-        rows = report["videos"]
-        cols = sorted({k for r in rows for k in r}, key=lambda k: (k != "video", k))
+        rows = [_clean(r) for r in report["videos"]]
+        # a stable order: the video, its counts, then each window set as asked (f1, precision, recall), then the rest
+        lead = ["video", "true", "predicted"] + [f"{w.name}_{m}" for w in windows for m in ("f1", "precision", "recall")]
+        present = {k for r in rows for k in r}
+        cols = [c for c in lead if c in present] + sorted(present - set(lead))
         with open(csv_out, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=cols)
             w.writeheader()
@@ -101,8 +104,9 @@ def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_
 
 
 def _clean(x):
-    if isinstance(x, float) and math.isnan(x):
-        return None
+    """NaN to null, floats to 6 decimals (no 0.9000000000000001), recursively."""
+    if isinstance(x, float):
+        return None if math.isnan(x) else round(x, 6)
     if isinstance(x, dict):
         return {k: _clean(v) for k, v in x.items()}
     if isinstance(x, list):

@@ -136,3 +136,14 @@ def test_no_video_in_common_is_an_error_and_case_is_forgiven(tmp_path):
     r = score(tmp_path, "video,frame\nA.MP4,30\n", "video,frame\na.mp4,30\n")
     assert r.exit_code == 0, r.output
     assert report(r)["strict"]["micro"]["f1"] == 1.0
+
+
+def test_floats_are_rounded_and_csv_columns_keep_a_stable_order(tmp_path):
+    out = tmp_path / "s.csv"
+    r = score(tmp_path, "video,frame\nv.mp4,10\nv.mp4,31\nv.mp4,52\n", "video,frame\nv.mp4,10\nv.mp4,30\nv.mp4,70\nv.mp4,90\n",
+              "--fps", "25", "--csv", str(out))
+    rep = report(r)
+    assert rep["strict"]["micro"]["f1"] == round(4 / 7, 6) and rep["strict"]["tolerances"][0] == round(2 / 30, 6)
+    header, row = out.read_text().splitlines()
+    assert header == "video,true,predicted,strict_f1,strict_precision,strict_recall,relaxed_f1,relaxed_precision,relaxed_recall"
+    assert row.split(",")[3] == str(round(4 / 7, 6))
