@@ -307,15 +307,30 @@ def train(inputs, output, **kw):
     feats = _load_training_features(inputs, kw)
     with progress("training", cfg.epochs, interactive()) as advance:
         try:
-            result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss: advance(1, rate=f"loss {loss:.4g}"),
-                                     log=lambda m: click.echo(m, err=True))
+            result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss, held, pers: advance(
+                1, rate=f"loss {loss:.4g}, held out {held:.4g} (persistence {pers:.4g})"), log=lambda m: click.echo(m, err=True))
         except ValueError as e:
             raise InputError(str(e)) from None
     from ..io.outputs import write_loss_curve
 
-    curve = write_loss_curve(result["losses"], output)
+    curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence"])
     click.echo(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
                f"over {len(result['losses'])} epochs; curve in {curve}")
+    click.echo(_verdict(result["heldout"], result["persistence"], cfg.holdout))
+
+
+def _verdict(heldout: list[float], persistence: float, share: float) -> str:
+    """One plain sentence: does the trained predictor beat f_hat = f_t on frames it never saw?"""
+    import math
+
+    if not heldout or not math.isfinite(heldout[-1]) or not math.isfinite(persistence):
+        return "no held-out frames (inputs too short): cannot say whether the predictor beats persistence"
+    gain = 1 - heldout[-1] / persistence
+    where = f"on the held-out last {share:.0%} of each input"
+    if gain > 0:
+        return f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: the predictor beats it by {gain:.1%}"
+    return (f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: the predictor does NOT beat "
+            f"persistence ({-gain:.1%} worse)")
 
 
 def _load_training_features(inputs, kw):

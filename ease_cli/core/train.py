@@ -3,7 +3,10 @@
 Read top to bottom: hyper-parameters in one dataclass, random windows of ``seq_len``
 frames from the feature sequences, truncated back-propagation through each window,
 a checkpoint (with optimiser state) after every epoch so that ``--resume`` continues
-where an interrupted run stopped.
+where an interrupted run stopped.  The last ``holdout`` share of every sequence is never
+trained on: after each epoch the predictor's loss there is reported beside the loss of
+the persistence predictor f_hat = f_t on the same frames, so a run says plainly whether
+it learned anything a frame difference does not already know.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ class TrainConfig:
     hidden: int = 64
     seed: int = 0
     grad_clip: float = 1.0
+    holdout: float = 0.1  # last share of each sequence, never trained on: the held-out loss
 
 
 def _state_path(output: Path) -> Path:
@@ -43,15 +47,24 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
     features, not 1 GB) and each batch is turned back into float32.
     """
     output = Path(output)
-    seqs = [torch.from_numpy(np.array(s, dtype=np.float16)) for s in sequences if len(s) > cfg.seq_len]
+    seqs, held = [], []
+    for s in sequences:
+        cut = len(s) - int(len(s) * cfg.holdout) if cfg.holdout > 0 else len(s)
+        if cut > cfg.seq_len:
+            seqs.append(torch.from_numpy(np.array(s[:cut], dtype=np.float16)))
+            if len(s) - cut >= 2:
+                held.append(torch.from_numpy(np.array(s[cut:], dtype=np.float16)))
     if not seqs:
-        raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames")
+        raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames "
+                         f"(after holding out the last {cfg.holdout:.0%})")
+    persistence = heldout_loss(None, held, cfg)
     torch.manual_seed(cfg.seed)
     torch.set_flush_denormal(True)  # see OnlinePredictor: denormals slow CPUs badly
     rng = np.random.default_rng(cfg.seed)
     model = EventPredictor(PredictorConfig(channels=seqs[0].shape[1], hidden=cfg.hidden))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     losses: list[float] = []
+    heldout: list[float] = []
     start = 0
     state_file = _state_path(output)
     if resume and state_file.is_file():
@@ -63,6 +76,7 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         opt.load_state_dict(st["optimizer"])
         losses = list(st["losses"])
+        heldout = list(st.get("heldout", []))
         start = len(losses)
         rng = np.random.default_rng([cfg.seed, start])
         log(f"resuming after epoch {start}")
@@ -92,19 +106,41 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 opt.step()
                 total += float(loss.detach())
             losses.append(total / steps)
-            _checkpoint(model, opt, cfg, losses, output)
+            heldout.append(heldout_loss(model, held, cfg))
+            _checkpoint(model, opt, cfg, losses, output, heldout)
             if on_epoch:
-                on_epoch(epoch + 1, losses[-1])
+                on_epoch(epoch + 1, losses[-1], heldout[-1], persistence)
     except KeyboardInterrupt:
         log(f"interrupted; checkpoint after epoch {len(losses)} kept in {output} (continue with --resume)")
         raise
-    return {"losses": losses, "model": model}
+    return {"losses": losses, "heldout": heldout, "persistence": persistence, "model": model}
 
 
-def _checkpoint(model, opt, cfg, losses, output: Path):
-    save_predictor(model, output, extra={"losses": losses, "train_config": asdict(cfg)})
-    st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "config": asdict(cfg),
-          "predictor_config": asdict(model.cfg)}
+@torch.no_grad()
+def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: TrainConfig) -> float:
+    """Mean Eq. 1 loss over every held-out frame, each sequence run through in order from a fresh state.
+
+    ``model=None`` is the persistence predictor f_hat_{t+1} = f_t.  NaN without held-out frames.
+    """
+    total, n = 0.0, 0
+    for seq in held:
+        x = seq.float()
+        state = None
+        for t in range(len(x) - 1):
+            if model is None:
+                f_hat = x[t:t + 1]
+            else:
+                model.eval()
+                f_hat, state = model(x[t:t + 1], state)
+            total += float(free_energy_loss(x[t + 1:t + 2], f_hat, cfg.lam, cfg.tau))
+            n += 1
+    return total / n if n else float("nan")
+
+
+def _checkpoint(model, opt, cfg, losses, output: Path, heldout=()):
+    save_predictor(model, output, extra={"losses": losses, "heldout": list(heldout), "train_config": asdict(cfg)})
+    st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "heldout": list(heldout),
+          "config": asdict(cfg), "predictor_config": asdict(model.cfg)}
     tmp = _state_path(output).with_suffix(".tmp")
     torch.save(st, tmp)
     tmp.replace(_state_path(output))

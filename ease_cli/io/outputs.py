@@ -167,27 +167,40 @@ def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int
     plt.close(fig)
 
 
-def write_loss_curve(losses: list[float], checkpoint: str | Path) -> Path:
-    """CHECKPOINT.loss.csv and CHECKPOINT.loss.png beside a trained predictor; returns the PNG path."""
+def write_loss_curve(losses: list[float], checkpoint: str | Path, heldout: list[float] | None = None,
+                     persistence: float | None = None) -> Path:
+    """CHECKPOINT.loss.csv and CHECKPOINT.loss.png beside a trained predictor; returns the PNG path.
+
+    With ``heldout`` (per epoch) and ``persistence`` (the persistence predictor's held-out loss),
+    both are written and drawn beside the training loss.
+    """
     checkpoint = Path(checkpoint)
+    heldout = list(heldout or [])
     with open(checkpoint.with_suffix(".loss.csv"), "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["epoch", "loss"])
+        w.writerow(["epoch", "loss", "heldout_loss", "persistence_heldout_loss"])
         for i, loss in enumerate(losses, 1):
-            w.writerow([i, f"{loss:.6g}"])
+            h = heldout[i - 1] if i <= len(heldout) else float("nan")
+            w.writerow([i, f"{loss:.6g}", _num(h), _num(persistence) if persistence is not None else ""])
     png = checkpoint.with_suffix(".loss.png")
-    plot_loss(losses, png)
+    plot_loss(losses, png, heldout, persistence)
     return png
 
 
-def plot_loss(losses: list[float], path: str | Path) -> None:
+def plot_loss(losses: list[float], path: str | Path, heldout: list[float] | None = None, persistence: float | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
-    ax.plot(np.arange(1, len(losses) + 1), losses, marker="o", ms=3)
+    ax.plot(np.arange(1, len(losses) + 1), losses, marker="o", ms=3, label="training")
+    if heldout:
+        ax.plot(np.arange(1, len(heldout) + 1), heldout, marker="s", ms=3, label="held out")
+    if persistence is not None and math.isfinite(persistence):
+        ax.axhline(persistence, color="#888", ls="--", label="persistence f̂ = f, held out")
+    if heldout or persistence is not None:
+        ax.legend(fontsize=8)
     ax.set_xlabel("epoch")
     ax.set_ylabel("free-energy loss (Eq. 1)")
     ax.set_yscale("log")
