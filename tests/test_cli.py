@@ -184,8 +184,8 @@ def test_ctrl_c_keeps_finished_segments(tmp_path):
 
     path = tmp_path / "very_long.mp4"
     truth = make_video(path, scenes=(60,) * 25, size=(160, 120), seed=5)
-    out = tmp_path / "s.csv"
-    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--fps", "25"],
+    out, plot = tmp_path / "s.csv", tmp_path / "p.png"
+    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--plot", str(plot), "--fps", "25"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     deadline = time.time() + 240
     while time.time() < deadline:
@@ -198,7 +198,10 @@ def test_ctrl_c_keeps_finished_segments(tmp_path):
     rows = list(csv.DictReader(open(out)))
     assert len(rows) >= 2
     assert int(rows[-1]["end_frame"]) < truth.frames - 1  # really stopped part-way
-    assert "results so far are saved" in err
+    # the requested plot is drawn from what was computed, and one line says where everything is
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("ease: interrupted; kept ") and str(out) in lines[0] and str(plot) in lines[0]
 
 
 def test_help_lists_commands():

@@ -170,9 +170,20 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
             try:
                 run_video(perceiver, src, kw["fps"], interactive(), on_signal=on_signal, on_segment=on_segment)
             except KeyboardInterrupt:
+                # Every requested output is written from what was computed, and the message says where.
+                kept = []
                 if jsonw and done:
                     jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})
-                raise
+                if output and done:
+                    kept.append(f"{output} ({len(done)} segments, frames 0-{done[-1]['end_frame']})")
+                if curvew and signals:
+                    kept.append(f"{curve} ({len(signals)} frames)")
+                if plot and signals:
+                    target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(v).stem}{Path(plot).suffix}"))
+                    plot_curve(signals, target, title=f"{src.name} (interrupted)",
+                               truth=sorted(true_frames.get(src.name, true_frames.get("", set()))))
+                    kept.append(target)
+                raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
             rec = video_record(src.name, src.fps, src.total_frames, done, inner)
             if jsonw:
                 jsonw.add(rec)

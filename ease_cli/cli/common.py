@@ -40,8 +40,9 @@ def handle_errors(fn):
             return fn(*a, **kw)
         except _known_errors() as e:
             fail(str(e))
-        except KeyboardInterrupt:
-            click.echo("ease: interrupted; results so far are saved", err=True)
+        except KeyboardInterrupt as e:
+            # a command that knows what it kept says so (one line); otherwise the general promise
+            click.echo(str(e.args[0]) if e.args else "ease: interrupted; results so far are saved", err=True)
             sys.exit(130)
         except BrokenPipeError:
             sys.exit(0)
