@@ -204,6 +204,33 @@ def test_ctrl_c_keeps_finished_segments(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("ease: interrupted; kept ") and str(out) in lines[0] and str(plot) in lines[0]
 
 
+def test_ctrl_c_in_train_keeps_the_checkpoint_and_the_curves_and_says_so_once(clip, tmp_path):
+    path, _ = clip
+    feats = tmp_path / "f.npy"
+    assert run(["features", str(path), "-o", str(feats), *TINY]).exit_code == 0
+    ckpt = tmp_path / "p.pt"
+    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "train", str(feats), "-o", str(ckpt), "--epochs", "1000000",
+                          "--seq-len", "8", "--batch", "2", "--hidden", "8"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
+    state = tmp_path / "p.pt.state"
+    deadline = time.time() + 120
+    while time.time() < deadline and not state.exists():
+        time.sleep(0.2)
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "checkpoint after epoch" in lines[0] and "loss curve in" in lines[0], err
+    epochs = int(lines[0].split("checkpoint after epoch ")[1].split()[0])
+    rows = list(csv.DictReader(open(tmp_path / "p.loss.csv")))
+    assert epochs >= 1 and len(rows) == epochs  # the curve holds exactly the epochs the checkpoint holds
+    r = run(["train", str(feats), "-o", str(ckpt), "--epochs", str(epochs + 1), "--seq-len", "8", "--batch", "2", "--hidden", "8",
+             "--resume"])
+    assert r.exit_code == 0 and f"resuming after epoch {epochs}" in r.output
+    assert len(list(csv.DictReader(open(tmp_path / "p.loss.csv")))) == epochs + 1
+
+
 def test_help_lists_commands():
     r = ease_subprocess(["--help"])
     assert r.returncode == 0

@@ -308,7 +308,7 @@ def train(inputs, output, **kw):
     The loss is Eq. 1 of the paper: global prediction error plus lambda times the
     uncertainty-weighted error.
     """
-    from ..core.train import TrainConfig, train_predictor
+    from ..core.train import TrainConfig, completed_epochs, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
                       tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
@@ -316,13 +316,23 @@ def train(inputs, output, **kw):
 
     check_writable_file(output)
     feats = _load_training_features(inputs, kw)
-    with progress("training", cfg.epochs, interactive()) as advance:
-        try:
-            result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss, held, pers: advance(
-                1, rate=f"loss {loss:.4g}, held out {held:.4g} (persistence {pers:.4g})"), log=lambda m: click.echo(m, err=True))
-        except ValueError as e:
-            raise InputError(str(e)) from None
     from ..io.outputs import write_loss_curve
+
+    done = completed_epochs(output) if kw["resume"] else 0
+    try:
+        with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
+            try:
+                result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss, held, pers: advance(
+                    1, rate=f"epoch {e}: loss {loss:.4g}, held out {held:.4g} (persistence {pers:.4g})"),
+                    log=lambda m: click.echo(m, err=True))
+            except ValueError as e:
+                raise InputError(str(e)) from None
+    except KeyboardInterrupt as e:
+        res = getattr(e, "result", None)
+        msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted"
+        if res and res["losses"]:  # the curves of the epochs that finished are kept too
+            msg += f"; loss curve in {write_loss_curve(res['losses'], output, res['heldout'], res['persistence'])}"
+        raise KeyboardInterrupt(msg) from None
 
     curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence"])
     click.echo(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "

@@ -56,8 +56,10 @@ def interactive() -> bool:
 
 
 @contextmanager
-def progress(description: str, total: int | None, enabled: bool):
-    """A rich progress bar on stderr when it is a terminal (stdout may be piped); nothing otherwise."""
+def progress(description: str, total: int | None, enabled: bool, completed: int = 0):
+    """A rich progress bar on stderr when it is a terminal (stdout may be piped); nothing otherwise.
+
+    ``completed``: work already done (a resumed run starts its bar there)."""
     if not enabled:
         yield lambda n=1, **fields: None
         return
@@ -67,8 +69,8 @@ def progress(description: str, total: int | None, enabled: bool):
     from rich.console import Console
 
     with Progress(*cols, transient=False, console=Console(stderr=True)) as p:
-        task = p.add_task(description, total=total, rate="")
-        state = {"n": 0}
+        task = p.add_task(description, total=total, rate="", completed=completed)
+        state = {"n": completed}
 
         def advance(n=1, **fields):
             state["n"] += n

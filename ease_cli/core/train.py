@@ -84,6 +84,7 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
     steps = cfg.steps_per_epoch or max(1, total_frames // (cfg.seq_len * cfg.batch))
     weights = np.array([len(s) - cfg.seq_len for s in seqs], dtype=float)
     weights /= weights.sum()
+    saved = start  # epochs the checkpoint on disk holds
     try:
         for epoch in range(start, cfg.epochs):
             model.train()
@@ -108,12 +109,26 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
             losses.append(total / steps)
             heldout.append(heldout_loss(model, held, cfg))
             _checkpoint(model, opt, cfg, losses, output, heldout)
+            saved = len(losses)
             if on_epoch:
                 on_epoch(epoch + 1, losses[-1], heldout[-1], persistence)
     except KeyboardInterrupt:
-        log(f"interrupted; checkpoint after epoch {len(losses)} kept in {output} (continue with --resume)")
-        raise
+        # the caller says what was kept (one message); it gets the curves of the epochs that finished
+        e = KeyboardInterrupt(f"interrupted; checkpoint after epoch {saved} kept in {output} (continue with --resume)")
+        e.result = {"losses": losses[:saved], "heldout": heldout[:saved], "persistence": persistence, "model": model}
+        raise e from None
     return {"losses": losses, "heldout": heldout, "persistence": persistence, "model": model}
+
+
+def completed_epochs(output) -> int:
+    """Epochs finished by the checkpoint beside OUTPUT (0 without one): where ``--resume`` goes on from."""
+    path = _state_path(Path(output))
+    if not path.is_file():
+        return 0
+    try:
+        return len(torch.load(path, map_location="cpu", weights_only=True).get("losses", []))
+    except Exception:
+        return 0
 
 
 @torch.no_grad()
