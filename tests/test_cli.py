@@ -29,8 +29,10 @@ def test_segment_csv_curve_plot(clip, tmp_path):
     r = run(["segment", str(path), "-o", str(out), "--curve", str(curve), "--plot", str(plot), *TINY])
     assert r.exit_code == 0, r.output
     rows = list(csv.DictReader(open(out)))
-    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind",
-                             "level", "strength"]
+    assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "start_timecode", "end_timecode",
+                             "frames", "keyframe", "mean_error", "kind", "level", "strength"]
+    assert rows[0]["start_timecode"] == "00:00:00.000" and all(
+        int(r["frames"]) == int(r["end_frame"]) - int(r["start_frame"]) + 1 for r in rows)
     assert rows[0]["kind"] == "start" and all(r["kind"] in ("cut", "drop", "rise") for r in rows[1:])
     assert rows[0]["level"] == "" and all(r["level"] in ("coarse", "medium", "fine") and float(r["strength"]) > 0 for r in rows[1:])
     assert rows[0]["video"] == "clip.mp4" and rows[0]["start_frame"] == "0"

@@ -130,3 +130,9 @@ def test_segments_tile_every_frame_of_the_video_whatever_the_sampling(clip, fps)
     assert all(a.start_frame <= a.keyframe <= a.end_frame for a in segs)
     if fps:  # a sampled run's segment ends one native frame before the next one starts
         assert all(b.start_time - a.end_time == pytest.approx(1 / src.fps, abs=1e-3) for a, b in zip(segs, segs[1:]))
+
+
+def test_timecodes():
+    from ease_cli.core.pipeline import timecode
+
+    assert timecode(0) == "00:00:00.000" and timecode(61.2345) == "00:01:01.234" and timecode(3725.5) == "01:02:05.500"

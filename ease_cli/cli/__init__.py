@@ -203,18 +203,22 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
 
 
 def _print_segments(records, output):
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
     console = Console()
     for rec in records:
-        t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps")
-        cols = ("segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind", "level")
-        for c in cols:
-            t.add_column(c, justify="right")
+        t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps",
+                  box=box.SIMPLE_HEAD, pad_edge=False)
+        # fits an 80-column terminal; the CSV / JSON have every column
+        cols = {"segment": "#", "start_timecode": "start", "end_timecode": "end", "start_frame": "first", "end_frame": "last",
+                "frames": "frames", "keyframe": "key", "kind": "kind", "level": "level"}
+        for c in cols.values():
+            t.add_column(c, justify="right", no_wrap=True)
         shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
         for s in shown:
-            t.add_row(*(str(s[c]) if s[c] is not None else "" for c in cols))
+            t.add_row(*(str(s[c]) if s.get(c) is not None else "" for c in cols))
         console.print(t)
     if output:
         console.print(f"segments written to [bold]{output}[/bold]")

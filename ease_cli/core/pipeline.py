@@ -89,12 +89,24 @@ class Segment:
             "end_frame": self.end_frame,
             "start_time": round(self.start_time, 4),
             "end_time": round(self.end_time, 4),
+            "start_timecode": timecode(self.start_time),
+            "end_timecode": timecode(self.end_time),
+            "frames": self.end_frame - self.start_frame + 1,
             "keyframe": self.keyframe,
             "mean_error": float(f"{self.mean_error:.6g}") if math.isfinite(self.mean_error) else None,
             "kind": self.kind,
             "level": self.level,
             "strength": round(self.strength, 4) if math.isfinite(self.strength) else None,
         }
+
+
+def timecode(seconds: float) -> str:
+    """HH:MM:SS.mmm, as video tools print it."""
+    ms = int(round(max(0.0, seconds) * 1000))
+    h, ms = divmod(ms, 3_600_000)
+    m, ms = divmod(ms, 60_000)
+    s, ms = divmod(ms, 1000)
+    return f"{h:02d}:{m:02d}:{s:02d}.{ms:03d}"
 
 
 class _OpenSegment:

@@ -16,8 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-SEGMENT_COLUMNS = ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "mean_error", "kind",
-                   "level", "strength"]
+SEGMENT_COLUMNS = ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "start_timecode", "end_timecode",
+                   "frames", "keyframe", "mean_error", "kind", "level", "strength"]
 CURVE_COLUMNS = ["video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level"]
 
 
