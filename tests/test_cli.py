@@ -333,3 +333,10 @@ def test_an_early_failure_leaves_no_header_only_csv(tmp_path):
     r = ease_subprocess(["segment", str(bad), "-o", str(out), "--curve", str(curve), "--encoder", "tiny"])
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not out.exists() and not curve.exists()
+
+
+@pytest.mark.parametrize("command", [["segment"], ["summarize"], ["features"], ["train"], ["score"], ["demo"], ["sim", "render"],
+                                     ["sim", "play"], ["track"], ["track", "train"], ["track", "eval"]])
+def test_every_command_has_an_example_in_its_help(command):
+    r = CliRunner().invoke(cli, [*command, "--help"])
+    assert r.exit_code == 0 and "Example" in r.output and f"ease {' '.join(command)}" in r.output

@@ -122,7 +122,15 @@ def cli():
 @perception_options
 @handle_errors
 def segment(videos, output, as_json, curve, plot, truth, **kw):
-    """Find event boundaries; one row per segment."""
+    """Find event boundaries; one row per segment.
+
+    \b
+    Examples:
+      ease segment talk.mp4                            a table on the terminal
+      ease segment talk.mp4 -o events.csv --plot p.png
+      ease segment edit.mp4 --level coarse             shot cuts only
+      ease segment a.mp4 b.mp4 --json | jq .events     every boundary of every level
+    """
     from ..core.pipeline import Perceiver
     from ..io.outputs import CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve, video_record
 
@@ -234,6 +242,11 @@ def summarize(video, out_dir, blur_faces, **kw):
     """Keep one keyframe per event, its best-predicted frame, and nothing else.
 
     The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
+
+    \b
+    Examples:
+      ease summarize talk.mp4 --out keyframes/
+      ease summarize ward.mp4 --out ward/ --blur-faces --level medium
     """
     from ..core.pipeline import Perceiver
     from ..io.outputs import SummaryWriter
@@ -264,6 +277,10 @@ def features(video, output, fps, encoder, weights, precision):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
     Also writes OUT.frames.csv: row, frame, time.
+
+    \b
+    Example:
+      ease features talk.mp4 -o talk.npy --fps 5
     """
     from ..core.encoder import FEATURE_SHAPE, Encoder
     from ..core.pipeline import encode_batches
@@ -310,7 +327,14 @@ def train(inputs, output, **kw):
     """Train the predictor with the free-energy loss on videos or feature .npy files.
 
     The loss is Eq. 1 of the paper: global prediction error plus lambda times the
-    uncertainty-weighted error.
+    uncertainty-weighted error.  The last 10% of each input is held out, and the run
+    says whether the predictor beats the persistence predictor there.
+
+    \b
+    Examples:
+      ease train clip1.mp4 clip2.mp4 -o predictor.pt --epochs 30
+      ease train clip1.mp4 -o predictor.pt --epochs 60 --resume   after Ctrl-C
+      ease segment talk.mp4 --predictor predictor.pt
     """
     from ..core.train import TrainConfig, completed_epochs, train_predictor
 
@@ -409,6 +433,11 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
     """Score boundaries and segments against annotations: precision, recall, F1, MoF, IoU.
 
     Strict and relaxed tolerance windows by default, micro and macro over videos.
+
+    \b
+    Examples:
+      ease score events.csv --gt truth.csv
+      ease score events.json --gt truth.csv --level coarse --tolerance 0.5s --json
     """
     from ..scoring import run_score
 
@@ -420,7 +449,12 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
 @handle_errors
 def demo(out_dir, encoder):
-    """Run segment, summarize and score on the bundled example."""
+    """Run segment, summarize and score on the bundled example.
+
+    \b
+    Example:
+      ease demo --out ease-demo/
+    """
     from ..demo import run_demo
 
     run_demo(out_dir, encoder)
@@ -456,7 +490,14 @@ def sim_list():
 @click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
 @handle_errors
 def sim_render(env, seed, steps, output, camera, size, scene):
-    """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`."""
+    """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`.
+
+    ENV: Room, City or UrbanCity, with a level L0-L4 (Room = Room-L0; see `ease sim list`).
+
+    \b
+    Example:
+      ease sim render City-L2 --seed 3 -o city.mp4 && ease segment city.mp4 -o s.csv && ease score s.csv --gt city.gt.csv
+    """
     from ..io.outputs import check_video_file
     from ..track.recording import render_clip
 
@@ -476,7 +517,12 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 @click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
 @handle_errors
 def sim_play(env, policy, output, seed, steps, size, scene):
-    """Record what the agent sees beside an overview of the scene (view, target, reward)."""
+    """Record what the agent sees beside an overview of the scene (view, target, reward).
+
+    \b
+    Example:
+      ease sim play UrbanCity --policy random -o run.mp4
+    """
     from ..io.outputs import check_video_file
     from ..track.recording import play
 

@@ -46,6 +46,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     """Closed-loop active tracking: the camera follows what it finds surprising, and segments what it sees.
 
     \b
+    Examples:
     ease track --sim Room --policy ease --episodes 5
     ease track --sim City --policy mil --record run.mp4
     ease track train --sim Room-L4 --policy ease -o my_policy.pt
@@ -150,7 +151,14 @@ def _print_episodes(results, summary):
 @click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE", help="Any DQNConfig field, e.g. --set lr=1e-4 (repeatable).")
 @handle_errors
 def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
-    """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning)."""
+    """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning).
+
+    \b
+    Examples:
+      ease track train --sim Room-L4 --policy ease -o my_policy.pt --steps 40000
+      ease track train --sim Room-L4 --policy ease -o my_policy.pt --resume       after Ctrl-C
+      ease track --sim City --policy my_policy.pt --episodes 10
+    """
 
     from ..io.outputs import check_writable_file
     from ..track.dqn import DQNConfig, checkpoint_path, train_dqn, write_learning_curve
@@ -221,7 +229,12 @@ def _parse_overrides(items) -> dict:
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
 @handle_errors
 def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes_out, no_events, encoder):
-    """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment."""
+    """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment.
+
+    \b
+    Example:
+      ease track eval --policy ease,greedy,mil --envs Room,City,UrbanCity --episodes 100 --csv table.csv
+    """
     from ..io.outputs import check_writable_file
     from ..track.evaluate import run_episode, summarize
 
