@@ -277,3 +277,12 @@ def test_unreadable_scene_is_an_env_error(tmp_path, content):
     assert str(bad) in str(e.value) and "\n" not in str(e.value)
     with pytest.raises(EnvError, match="no such file"):
         PanCropEnv("Room", 0, size=64, scene=str(tmp_path / "missing.mp4"))
+
+
+def test_environment_names_match_case_insensitively_and_a_wrong_one_lists_the_choices():
+    from ease_cli.cli.common import InputError, env_id
+
+    assert env_id("room-l2") == "ease/Room-L2-v0" and env_id("URBANCITY") == "ease/UrbanCity-L0-v0"
+    assert env_id("ease/City-L1-v0") == "ease/City-L1-v0"
+    with pytest.raises(InputError, match="choose City, Room, UrbanCity"):
+        env_id("Moon")

@@ -85,7 +85,9 @@ def env_id(name: str) -> str:
     """Room, Room-L2, ease/Room-L2-v0 ... -> the registered simulator id."""
     from ..track import ENV_IDS
 
+    by_lower = {e.lower(): e for e in ENV_IDS}  # room-l2 and ROOM work as Room-L2 and Room
     for candidate in (name, f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
-        if candidate in ENV_IDS:
-            return candidate
-    raise InputError(f"unknown environment {name!r}: see `ease sim list`")
+        if candidate.lower() in by_lower:
+            return by_lower[candidate.lower()]
+    names = sorted({e.split("/")[1].rsplit("-", 2)[0] for e in ENV_IDS})
+    raise InputError(f"unknown environment {name!r}: choose {', '.join(names)}, with a level -L0 .. -L4 (see `ease sim list`)")
