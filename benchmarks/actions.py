@@ -39,7 +39,7 @@ sys.path.insert(0, str(HERE))
 from event_clips import OUT, RAW, REAL_TEST, REAL_TUNING, sim_clips, visible_truth  # noqa: E402
 
 from ease_cli.core.boundaries import LEVELS  # noqa: E402
-from ease_cli.core.pipeline import PerceptionConfig, Perceiver  # noqa: E402
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
 from ease_cli.metrics import RELAXED, STRICT, match_count, segment_scores  # noqa: E402
 
 SIM_FPS = 25.0
@@ -249,7 +249,7 @@ def evaluate(clips, perceiver, tuned_k: dict | None = None, scenedetect=True, eq
         for lv in LEVELS:
             rows[f"{variant} {lv}"] = score(clips, {n: r[lv] for n, r in runs.items()})
     for tol in ("strict_f1", "relaxed_f1"):
-        k_here = best_k(clips, lambda r: r[tol])
+        k_here = best_k(clips, lambda r, tol=tol: r[tol])
         rows[f"every k, best k here for {tol[:-3]} (k={k_here})"] = score(clips, every_k(clips, k_here))
         if tuned_k:
             rows[f"every k, k from tuning for {tol[:-3]} (k={tuned_k[tol]})"] = score(clips, every_k(clips, tuned_k[tol]))

@@ -13,7 +13,6 @@ EXAMPLE_TRUTH = DATA / "example.gt.csv"
 
 def run_demo(out_dir: str, encoder: str = "lite0") -> None:
     from .cli import cli
-
     from .io.outputs import prepare_folder
 
     out = prepare_folder(out_dir)

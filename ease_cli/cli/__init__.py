@@ -154,6 +154,13 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
         open_video(v, kw["fps"]).close()
     perceiver = Perceiver(make_config(kw))
     table_rows = []
+
+    def draw_plot(signals, name, video, note=""):
+        """--plot for one video (FILE_<video>.png when there are several), true boundaries beside ours; returns its path."""
+        target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))
+        plot_curve(signals, target, title=name + note, truth=sorted(true_frames.get(name, true_frames.get("", set()))))
+        return target
+
     try:
         for v in videos:
             signals = []
@@ -187,10 +194,7 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                 if curvew and signals:
                     kept.append(f"{curve} ({len(signals)} frames)")
                 if plot and signals:
-                    target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(v).stem}{Path(plot).suffix}"))
-                    plot_curve(signals, target, title=f"{src.name} (interrupted)",
-                               truth=sorted(true_frames.get(src.name, true_frames.get("", set()))))
-                    kept.append(target)
+                    kept.append(draw_plot(signals, src.name, v, " (interrupted)"))
                 raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
             rec = video_record(src.name, src.fps, src.total_frames, done, inner)
             if jsonw:
@@ -199,9 +203,7 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                 click.echo(json.dumps(rec))
             table_rows.append(rec)
             if plot:
-                target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(v).stem}{Path(plot).suffix}"))
-                marks = true_frames.get(src.name, true_frames.get("", set()))
-                plot_curve(signals, target, title=src.name, truth=sorted(marks))
+                draw_plot(signals, src.name, v)
     finally:
         for w in (writer, curvew):
             if w:

@@ -96,8 +96,12 @@ class Segment:
             "mean_error": float(f"{self.mean_error:.6g}") if math.isfinite(self.mean_error) else None,
             "kind": self.kind,
             "level": self.level,
-            "strength": round(self.strength, 4) if math.isfinite(self.strength) else None,
+            "strength": _rounded(self.strength),
         }
+
+
+def _rounded(x: float, digits: int = 4):
+    return round(x, digits) if math.isfinite(x) else None
 
 
 def timecode(seconds: float) -> str:
@@ -243,7 +247,7 @@ class Perceiver:
                     seg = _OpenSegment(sig, sig.kind)
                 else:  # finer than asked, or a kind the user did not ask for: the segment goes on
                     seg.inner.append({"frame": sig.index, "time": round(sig.time, 4), "kind": sig.kind, "level": sig.level,
-                                      "strength": round(sig.strength, 4) if math.isfinite(sig.strength) else None})
+                                      "strength": _rounded(sig.strength)})
                     sig.is_boundary = False
             if math.isfinite(sig.error):
                 recent.append(sig.error)

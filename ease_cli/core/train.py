@@ -138,6 +138,8 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
     ``model=None`` is the persistence predictor f_hat_{t+1} = f_t.  NaN without held-out frames.
     """
     total, n = 0.0, 0
+    if model is not None:
+        model.eval()  # the next epoch's model.train() switches back
     for seq in held:
         x = seq.float()
         state = None
@@ -145,7 +147,6 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
             if model is None:
                 f_hat = x[t:t + 1]
             else:
-                model.eval()
                 f_hat, state = model(x[t:t + 1], state)
             total += float(free_energy_loss(x[t + 1:t + 2], f_hat, cfg.lam, cfg.tau))
             n += 1

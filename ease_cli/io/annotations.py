@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core.boundaries import LEVELS
+
 
 class AnnotationError(ValueError):
     pass
@@ -137,7 +139,6 @@ def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str],
     return out
 
 
-LEVELS = ("coarse", "medium", "fine")  # as core.boundaries.LEVELS (kept free of the core's imports)
 
 
 def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
