@@ -15,7 +15,7 @@ from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.errors import PolicyError
 from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, td_loss, train_dqn
 from ease_cli.track.evaluate import event_scores, run_episode, tiles, truth_of
-from ease_cli.track.intrinsic import intrinsic_reward, uncertainty_location
+from ease_cli.track.intrinsic import FOLLOW_SIGMA, Locator, intrinsic_reward, uncertainty_location
 from ease_cli.track.loop import Perception, run_loop
 from ease_cli.track.policies import make_policy
 from ease_cli.track.policies.learned import DQNPolicy
@@ -56,6 +56,26 @@ def test_uncertainty_location_and_reward_by_hand():
     assert px == pytest.approx((0.6 * x22 + 0.2 * x23) / 0.8) and py == pytest.approx(y2)
     with pytest.raises(ValueError):
         uncertainty_location(a, "nope")
+
+
+def test_follow_keeps_to_the_surprise_it_was_following():
+    c = lambda k: (k + 0.5) / 7 * 2 - 1  # noqa: E731 -- cell centre, view-normalised
+    # a weaker surprise next to u_{t-1} beats a stronger one across the view (a distractor)
+    a = one_hot(3, 3) * 0.3 + one_hot(3, 0) * 0.7
+    assert uncertainty_location(a, "peak")[0] == pytest.approx(c(0))
+    assert uncertainty_location(a, "follow", prev=(0.0, 0.0)) == pytest.approx((0.0, 0.0))
+    # ... unless the far one is much stronger: the Gaussian weight at distance 6/7 is exp(-(6/7)^2 / (2 sigma^2))
+    far = math.exp(-(c(0) ** 2) / (2 * FOLLOW_SIGMA**2))
+    b = one_hot(3, 3) * (far * 0.5) + one_hot(3, 0) * (1 - far * 0.5)
+    assert uncertainty_location(b, "follow", prev=(0.0, 0.0))[0] == pytest.approx(c(0))
+    # a Locator carries u_{t-1} across steps and starts each episode at the centre
+    loc = Locator("follow")
+    assert loc.reward(one_hot(3, 4)) == pytest.approx(-c(4))
+    assert loc(one_hot(3, 4) * 0.4 + one_hot(6, 0) * 0.6) == pytest.approx((c(4), 0.0))  # keeps to column 4
+    loc.reset()
+    assert loc.u == (0.0, 0.0)
+    with pytest.raises(ValueError):
+        Locator("nope")
 
 
 # ---------------------------------------------------------------- DQN pieces

@@ -129,6 +129,18 @@ class OnlinePredictor:
         res = self.observe_batch(f)
         return None if res is None else (float(res[0][0]), res[1][0])
 
+    def restart_streams(self, streams: torch.Tensor, f: torch.Tensor) -> None:
+        """Streams ``streams`` (indices) start anew with the frames ``f`` (len(streams), C, H, W):
+        their past is forgotten; the next observe_batch predicts from ``f``."""
+        if self.f_prev is None:
+            return
+        self.f_prev = self.f_prev.clone()
+        self.f_prev[streams] = f.detach()
+        if self.state is not None:
+            self.state = tuple(s.clone() for s in self.state)
+            for s in self.state:
+                s[streams] = 0
+
     def observe_batch(self, f: torch.Tensor, fresh: torch.Tensor | None = None):
         """f: (B, C, H, W), B parallel streams sharing the weights (each keeps its own hidden state).
 

@@ -50,7 +50,7 @@ from ..core.energy import uncertainty
 from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import PolicyError
-from .intrinsic import intrinsic_reward
+from .intrinsic import Locator
 from .policies.base import State
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
@@ -78,7 +78,7 @@ class DQNConfig:
     eps_fraction: float = 0.4  # share of stage 2 over which epsilon decays linearly
     ext_coef: float = 1.0  # weight of the simulator's reward (hybrid, extrinsic)
     int_coef: float = 1.0  # weight of the intrinsic reward (intrinsic, hybrid)
-    location: str = "peak"  # how u_t is read off alpha (track/intrinsic.py)
+    location: str = "follow"  # how u_t is read off alpha (track/intrinsic.py)
     guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
     encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
     size: int = 84  # view side in px
@@ -200,11 +200,22 @@ class BatchPerception:
         alpha = uncertainty(loc, self.tau)
         return feats, alpha, res[0]
 
+    def restart(self, streams, images_rgb: list[np.ndarray], feats: torch.Tensor, alpha: torch.Tensor):
+        """Streams ``streams`` start a new episode with ``images_rgb``: only those frames are
+        encoded, their past is forgotten, and nothing predicted them (alpha uniform)."""
+        new = self.perceiver.encoder([im[..., ::-1] for im in images_rgb])
+        feats, alpha = feats.clone(), alpha.clone()
+        idx = torch.as_tensor(streams, dtype=torch.long)
+        feats[idx] = new
+        alpha[idx] = 1 / alpha[0].numel()
+        self.online.restart_streams(idx, new)
+        return feats, alpha
+
 
 # ------------------------------------------------------------------ training
 
-def _reward(cfg: DQNConfig, alpha: np.ndarray, r_ext: float) -> tuple[float, float]:
-    r_int = intrinsic_reward(alpha, cfg.location)
+def _reward(cfg: DQNConfig, locate: Locator, alpha: np.ndarray, r_ext: float) -> tuple[float, float]:
+    r_int = locate.reward(alpha)
     mix = {"intrinsic": cfg.int_coef * r_int, "hybrid": cfg.int_coef * r_int + cfg.ext_coef * r_ext,
            "extrinsic": cfg.ext_coef * r_ext}[cfg.reward]
     return mix, r_int
@@ -262,6 +273,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     fresh[:] = False
     q_state = q_net.initial_state(cfg.num_envs)
     guides = [GreedyPolicy(how=cfg.location) for _ in range(cfg.num_envs)]  # truth-free: it reads alpha only
+    locators = [Locator(cfg.location) for _ in range(cfg.num_envs)]  # u_t of each stream, for r_t
     returns = np.zeros((cfg.num_envs, 2))  # running (mixed, intrinsic) ... per simulator
     ext_returns = np.zeros(cfg.num_envs)
     lengths = np.zeros(cfg.num_envs, int)
@@ -295,7 +307,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             # -- store (rewards from alpha of the frame the action led to)
             rewards = np.zeros(cfg.num_envs)
             for k in range(cfg.num_envs):
-                rewards[k], r_int = _reward(cfg, next_alpha[k].numpy(), r_ext[k])
+                rewards[k], r_int = _reward(cfg, locators[k], next_alpha[k].numpy(), r_ext[k])
                 returns[k] += (rewards[k], r_int)
                 ext_returns[k] += r_ext[k]
                 lengths[k] += 1
@@ -311,8 +323,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                     next_obs[k] = new_episode(k)
                     q_state[0][k], q_state[1][k] = 0, 0
                     guides[k].reset(None)
-                fresh = torch.from_numpy(cut)
-                next_feats, next_alpha, _ = perception(next_obs, fresh)  # re-encode: new first frames
+                    locators[k].reset()
+                next_feats, next_alpha = perception.restart(np.flatnonzero(cut), [next_obs[k] for k in np.flatnonzero(cut)],
+                                                            next_feats, next_alpha)
             feats, alpha = next_feats, next_alpha
             # -- learn
             n_updates = step // cfg.train_every - (step - cfg.num_envs) // cfg.train_every

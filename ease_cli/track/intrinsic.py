@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-LOCATIONS = ("centroid", "argmax", "peak")
+LOCATIONS = ("centroid", "argmax", "peak", "follow")
+# ``follow``: how far from u_{t-1} a surprise may lie and still be the one followed
+# (view-normalised).  Chosen on tuning seeds 1000-1007 with the greedy controller (docs/tracking.md).
+FOLLOW_SIGMA = 0.3
 
 
 def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -19,13 +22,27 @@ def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     return np.meshgrid(xs, ys)
 
 
-def uncertainty_location(alpha: np.ndarray, how: str = "peak") -> tuple[float, float]:
+def _around(a: np.ndarray, gx: np.ndarray, gy: np.ndarray, i: int, j: int) -> tuple[float, float]:
+    """The alpha-weighted mean position over cell (i, j) and its 8 neighbours."""
+    sl = (slice(max(0, i - 1), i + 2), slice(max(0, j - 1), j + 2))
+    wgt = a[sl]
+    s = float(wgt.sum())
+    if s <= 0:
+        return float(gx[i, j]), float(gy[i, j])
+    return float((wgt * gx[sl]).sum() / s), float((wgt * gy[sl]).sum() / s)
+
+
+def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
     """u_t from alpha (h x w, sums to 1), view-normalised (x, y).
 
     * ``centroid``: the alpha-weighted mean of the cell centres.
     * ``argmax``: the centre of the most uncertain cell.
     * ``peak``: the alpha-weighted mean over the most uncertain cell and its 8
       neighbours -- the arg-max's robustness to spread-out error, with sub-cell precision.
+    * ``follow``: ``peak`` around the cell that maximises alpha times a Gaussian
+      (``FOLLOW_SIGMA``) of its distance to ``prev`` = u_{t-1}: the surprise the camera has
+      been following, not one that flares up elsewhere (another walker) unless it is far
+      stronger.  Use :class:`Locator` to carry ``prev`` from step to step.
     """
     a = np.asarray(alpha, dtype=np.float64)
     h, w = a.shape
@@ -33,18 +50,43 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak") -> tuple[float, f
     if how == "centroid":
         s = a.sum()
         return (float((a * gx).sum() / s), float((a * gy).sum() / s)) if s > 0 else (0.0, 0.0)
+    if how == "follow":
+        near = a * np.exp(-((gx - prev[0]) ** 2 + (gy - prev[1]) ** 2) / (2 * FOLLOW_SIGMA**2))
+        i, j = np.unravel_index(int(np.argmax(near)), a.shape)
+        return _around(a, gx, gy, i, j)
     i, j = np.unravel_index(int(np.argmax(a)), a.shape)
     if how == "argmax":
         return float(gx[i, j]), float(gy[i, j])
     if how == "peak":
-        sl = (slice(max(0, i - 1), i + 2), slice(max(0, j - 1), j + 2))
-        wgt = a[sl]
-        s = wgt.sum()
-        return float((wgt * gx[sl]).sum() / s), float((wgt * gy[sl]).sum() / s)
+        return _around(a, gx, gy, i, j)
     raise ValueError(f"unknown uncertainty location {how!r}: choose {', '.join(LOCATIONS)}")
 
 
-def intrinsic_reward(alpha: np.ndarray, how: str = "peak") -> float:
+class Locator:
+    """u_t step by step over one episode: carries u_{t-1} for ``follow`` (the others ignore it).
+
+    An episode starts with u = c_t = (0, 0): the camera starts on what it is to follow.
+    """
+
+    def __init__(self, how: str = "follow"):
+        if how not in LOCATIONS:
+            raise ValueError(f"unknown uncertainty location {how!r}: choose {', '.join(LOCATIONS)}")
+        self.how = how
+        self.u = (0.0, 0.0)
+
+    def reset(self) -> None:
+        self.u = (0.0, 0.0)
+
+    def __call__(self, alpha: np.ndarray) -> tuple[float, float]:
+        self.u = uncertainty_location(alpha, self.how, self.u)
+        return self.u
+
+    def reward(self, alpha: np.ndarray) -> float:
+        """r_t = -||c_t - u_t|| for this step's alpha (and moves u on)."""
+        return -float(np.hypot(*self(alpha)))
+
+
+def intrinsic_reward(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0)) -> float:
     """r_t = -||c_t - u_t|| with c_t = (0, 0), the view's centre."""
-    ux, uy = uncertainty_location(alpha, how)
+    ux, uy = uncertainty_location(alpha, how, prev)
     return -float(np.hypot(ux, uy))

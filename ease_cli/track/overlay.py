@@ -9,17 +9,18 @@ import numpy as np
 
 from ..errors import EaseError
 from .env import ACTION_NAMES
-from .intrinsic import uncertainty_location
+from .intrinsic import Locator
 
 
-def agent_view(obs_rgb: np.ndarray, alpha: np.ndarray | None, location: str = "peak", side: int = 336) -> np.ndarray:
+def agent_view(obs_rgb: np.ndarray, alpha: np.ndarray | None, u: tuple[float, float] | None, side: int = 336) -> np.ndarray:
     """The view (BGR, ``side`` px) with alpha as a heat overlay and u_t as a blue circle, the centre c_t as a cross."""
     img = cv2.resize(obs_rgb[..., ::-1], (side, side), interpolation=cv2.INTER_NEAREST)
     if alpha is not None:
         a = np.asarray(alpha, np.float32)
         heat = cv2.resize((a / max(float(a.max()), 1e-12) * 255).astype(np.uint8), (side, side), interpolation=cv2.INTER_LINEAR)
         img = cv2.addWeighted(img, 0.7, cv2.applyColorMap(heat, cv2.COLORMAP_INFERNO), 0.3, 0)
-        ux, uy = uncertainty_location(a, location)
+    if u is not None:
+        ux, uy = u
         cv2.circle(img, (int((ux + 1) / 2 * side), int((uy + 1) / 2 * side)), side // 14, (255, 80, 0), 2, cv2.LINE_AA)
     c = side // 2
     cv2.line(img, (c - 8, c), (c + 8, c), (255, 255, 255), 1)
@@ -30,13 +31,17 @@ def agent_view(obs_rgb: np.ndarray, alpha: np.ndarray | None, location: str = "p
 class RunRecorder:
     """Writes ``path`` (mp4): agent view | the whole scene with the view rectangle and the target."""
 
-    def __init__(self, path: str | Path, side: int = 336, fps: float = 25.0, location: str = "peak"):
-        self.path, self.side, self.fps, self.location = Path(path), side, fps, location
+    def __init__(self, path: str | Path, side: int = 336, fps: float = 25.0, location: str = "follow"):
+        self.path, self.side, self.fps = Path(path), side, fps
+        self.locate = Locator(location)
         self.writer = None
         self.total = 0.0
 
     def add(self, step, env, episode: str = "") -> None:
-        view = agent_view(step.state.image, step.state.alpha, self.location, self.side)
+        if step.t == 0:
+            self.locate.reset()
+        u = self.locate(step.state.alpha) if step.state.alpha is not None else None
+        view = agent_view(step.state.image, step.state.alpha, u, self.side)
         over = env.overview()[..., ::-1]
         over = cv2.resize(over, (int(over.shape[1] * self.side / over.shape[0]), self.side), interpolation=cv2.INTER_AREA)
         frame = np.ascontiguousarray(np.concatenate([view, over], axis=1))

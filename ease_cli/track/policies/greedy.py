@@ -22,7 +22,7 @@ peak on up to half the frames; seeds 1000-1009) the return moved < 1.5% between 
 
 from __future__ import annotations
 
-from ..intrinsic import uncertainty_location
+from ..intrinsic import Locator
 from .base import State
 from .pid import PID, STAY, PIDConfig, to_action
 
@@ -32,11 +32,12 @@ class GreedyPolicy:
     needs_truth = False
     needs_perception = True
 
-    def __init__(self, cfg: PIDConfig | None = None, how: str = "peak", smooth: float = 1.0):
+    def __init__(self, cfg: PIDConfig | None = None, how: str = "follow", smooth: float = 1.0):
         if not 0 < smooth <= 1:
             raise ValueError("smooth must be in (0, 1]")
         self.cfg = cfg or PIDConfig(kd=0.0)  # no derivative: u_t jumps between cells
         self.how, self.smooth = how, float(smooth)
+        self.locate = Locator(how)
         c = self.cfg
         self.pan = PID(c.kp, c.ki, c.kd, c.i_limit)
         self.tilt = PID(c.kp, c.ki, c.kd, c.i_limit)
@@ -45,12 +46,13 @@ class GreedyPolicy:
     def reset(self, state: State, seed: int | None = None) -> None:
         self.pan.reset()
         self.tilt.reset()
+        self.locate.reset()
         self.u = None
 
     def act(self, state: State) -> int:
         if state.alpha is None:
             return STAY
-        ux, uy = uncertainty_location(state.alpha, self.how)
+        ux, uy = self.locate(state.alpha)
         if self.u is not None:
             k = self.smooth
             ux, uy = k * ux + (1 - k) * self.u[0], k * uy + (1 - k) * self.u[1]
