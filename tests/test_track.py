@@ -216,6 +216,30 @@ def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
         train_dqn(DQNConfig(**{**cfg.__dict__, "lr": 1.0}), copy, resume=True, perceiver=tiny, log=msgs.append)
 
 
+def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
+    # 2,048 steps of the real training loop on the tiny encoder, then the greedy Q-policy
+    # against random actions on held-out seeds: mean intrinsic reward per step (Eq. 3).
+    # u_t is read with "peak": the tiny encoder's alpha is nearly flat, and "follow" then
+    # stays at the centre whatever the camera does (nothing to learn from).
+    cfg = DQNConfig(total_steps=2048, num_envs=4, align_steps=256, buffer_size=4096, encoder="tiny", checkpoint_every=10**9,
+                    log_every=512, target_every=256, hidden=16, reduce=4, size=64, eps_fraction=0.5, lr=1e-3, train_every=1,
+                    location="peak", seed=0)
+    out = tmp_path / "short.pt"
+    train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
+
+    def per_step(policy, predictor=None):
+        means = []
+        for seed in range(5000, 5006):
+            loc = Locator("peak")
+            steps = run_loop(make_env("ease/Room-L0-v0", 64), policy, Perception(tiny, predictor), seed=seed, steps=100, truth=False)
+            means.append(np.mean([loc.reward(s.state.alpha) for s in steps if s.state.alpha is not None]))
+        return float(np.mean(means))
+
+    learned = DQNPolicy(out, encoder="tiny")
+    trained_return, random_return = per_step(learned, learned.predictor), per_step(make_policy("random"))
+    assert trained_return > random_return + 0.03, (trained_return, random_return)  # measured: -0.531 against -0.625
+
+
 def test_bad_policy_files(tmp_path, trained):
     text = tmp_path / "notes.pt"
     text.write_text("not a checkpoint")
