@@ -303,6 +303,23 @@ def test_kinds_cut_makes_a_shot_detector(clip, tmp_path):
     assert r.exit_code == 2 and "choose from cut, drop, rise" in r.output
 
 
+def test_min_length_keeps_boundaries_that_come_too_soon_as_inner_events(clip):
+    path, truth = clip  # cuts at 30 and 60 frames (25 fps), a freeze from 45 to 60
+    r = run(["segment", str(path), "--json", *TINY])
+    every = json.loads(r.stdout)
+    assert every["boundaries"] == [30, 45, 61, 75]
+    for length in ("20", "1s"):  # 20 frames; 1 s = 25 frames
+        r = run(["segment", str(path), "--json", "--min-length", length, *TINY])
+        assert r.exit_code == 0, r.output
+        obj = json.loads(r.stdout)
+        # 45 is 15 frames after 30, 75 is 14 after 61: both too soon, and still listed as events
+        assert obj["boundaries"] == [30, 61]
+        assert [(s["start_frame"], s["end_frame"]) for s in obj["segments"]] == [(0, 29), (30, 60), (61, 104)]
+        assert [e["frame"] for e in obj["events"]] == [e["frame"] for e in every["events"]]
+    r = run(["segment", str(path), "--json", "--min-length", "0.5s", *TINY])  # 12.5 frames: nothing is too soon
+    assert json.loads(r.stdout)["boundaries"] == every["boundaries"]
+
+
 def test_progress_goes_to_stderr_so_piped_json_stays_clean(clip, monkeypatch):
     import sys
 

@@ -24,6 +24,18 @@ def _parse_kinds(ctx, param, value):
     return kinds
 
 
+def _parse_min_length(ctx, param, value: str) -> tuple[float, str]:
+    text = str(value).strip().lower()
+    unit = "s" if text.endswith("s") else "frames"
+    try:
+        n = float(text[:-1] if unit == "s" else text)
+    except ValueError:
+        n = -1.0
+    if not n >= 0 or (unit == "frames" and n != int(n)):
+        raise click.BadParameter(f"{value!r}: give a whole number of frames (15) or seconds with an s (0.6s)")
+    return n, unit
+
+
 def perception_options(fn):
     opts = [
         click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
@@ -38,6 +50,9 @@ def perception_options(fn):
                      help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
                           "Eq. 4-5), fine (+ actions inside a shot). Finer ones are still listed in JSON."),
         click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
+        click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
+                     help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
+                          "that after the last one does not split (it stays in the JSON events)."),
         click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True),
         click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
         click.option("--predictor", type=click.Path(dir_okay=False), default=None, help="Initial predictor from `ease train` [shipped one]."),
@@ -60,6 +75,7 @@ def make_config(kw):
         encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
         adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
         threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
+        min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
     )
 
 

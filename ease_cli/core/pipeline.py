@@ -45,6 +45,8 @@ class PerceptionConfig:
     action_gap: float = 0.4  # seconds between two action boundaries
     action_warmup: float = 1.0  # seconds at a video's start while the adapting predictor settles: no action boundary
     fps: float | None = None  # sampling rate; None processes every frame
+    min_length: float = 0.0  # the shortest segment a boundary may close (PySceneDetect's --min-scene-len) ...
+    min_length_unit: str = "s"  # ... in seconds ("s") or in the video's frames ("frames")
     batch: int = 4  # frames per encoder call
     seed: int = 0
 
@@ -226,6 +228,11 @@ class Perceiver:
         position = -1  # processed frames so far - 1
         recent: deque = deque(maxlen=8)  # errors of the last finalized frames: the level before a boundary
 
+        def too_short(sig: FrameSignal) -> bool:
+            """Would this boundary close a segment shorter than ``min_length``?  Then it stays an inner event."""
+            so_far = sig.index - seg.first.index if self.cfg.min_length_unit == "frames" else sig.time - seg.first.time
+            return so_far < self.cfg.min_length
+
         def finalize(sig: FrameSignal, image):
             nonlocal seg, number
             closed = None
@@ -240,12 +247,12 @@ class Perceiver:
                 sig.kind = boundary_kind(before, sig.error, after, sig.spread)
                 if sig.kind == "cut":
                     sig.level = "coarse"
-                if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank:
+                if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(sig):
                     # the frames between the last processed one and this boundary belong to the closing segment
                     closed = seg.close(video, number, end=until(sig.index - 1, sig.time - 1 / native_fps if native_fps else None))
                     number += 1
                     seg = _OpenSegment(sig, sig.kind)
-                else:  # finer than asked, or a kind the user did not ask for: the segment goes on
+                else:  # finer than asked, a kind the user did not ask for, or too soon: the segment goes on
                     seg.inner.append({"frame": sig.index, "time": round(sig.time, 4), "kind": sig.kind, "level": sig.level,
                                       "strength": _rounded(sig.strength)})
                     sig.is_boundary = False
