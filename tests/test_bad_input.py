@@ -45,6 +45,8 @@ def cases(d):
         "segment: text as encoder weights": ["segment", v, "--encoder", "b0", "--weights", str(d / "text.mp4")],
         "segment: bad level": ["segment", v, "--level", "huge", *TINY],
         "segment: bad min-length": ["segment", v, "--min-length", "2.5", *TINY],
+        "segment: unknown export": ["segment", v, "--export", "xml", *TINY],
+        "segment: export folder nowhere": ["segment", v, "--export", "edl", "--export-dir", nowhere, *TINY],
         "summarize: text as video": ["summarize", str(d / "text.mp4"), "--out", str(d / "sum"), *TINY],
         "summarize: out nowhere": ["summarize", v, "--out", nowhere, *TINY],
         "features: output nowhere": ["features", v, "-o", f"{nowhere}/f.npy", *TINY],

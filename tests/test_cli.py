@@ -320,6 +320,29 @@ def test_min_length_keeps_boundaries_that_come_too_soon_as_inner_events(clip):
     assert json.loads(r.stdout)["boundaries"] == every["boundaries"]
 
 
+def test_exports_edl_otio_and_ffmpeg_cuts_tile_the_video(clip, tmp_path):
+    otio = pytest.importorskip("opentimelineio")
+    path, truth = clip
+    r = run(["segment", str(path), "--json", "--export", "edl,otio", "--export", "ffmpeg-cuts", "--export-dir", str(tmp_path / "x"), *TINY])
+    assert r.exit_code == 0, r.output
+    rec = json.loads(r.stdout)
+    segs = [(s["start_frame"], s["end_frame"]) for s in rec["segments"]]  # [(0, 29), (30, 44), (45, 60), (61, 74), (75, 104)]
+    # OpenTimelineIO reads the file back: one clip per segment, frames at the video's rate, the source file referenced
+    tl = otio.adapters.read_from_file(str(tmp_path / "x" / "clip.otio"))
+    clips = list(tl.tracks[0].find_clips())
+    assert [(c.source_range.start_time.to_frames(), c.source_range.end_time_inclusive().to_frames()) for c in clips] == segs
+    assert clips[0].media_reference.target_url == path.resolve().as_uri() and tl.duration().to_frames() == 105
+    # EDL: one event per segment, out points exclusive, 25 fps timecodes (frame 75 = 00:00:03:00)
+    events = [ln.split() for ln in (tmp_path / "x" / "clip.edl").read_text().splitlines() if ln[:3].isdigit()]
+    assert [e[0] for e in events] == ["001", "002", "003", "004", "005"]
+    assert events[4][4:] == ["00:00:03:00", "00:00:04:05", "00:00:03:00", "00:00:04:05"]
+    assert events[0][4:6] == ["00:00:00:00", "00:00:01:05"]
+    # ffmpeg -segment_times: the starts after the first, in seconds
+    assert (tmp_path / "x" / "clip.cuts.txt").read_text() == "1.200,1.800,2.440,3.000\n"
+    r = run(["segment", str(path), "--export", "xml", *TINY])
+    assert r.exit_code == 2 and "choose from edl, otio, ffmpeg-cuts" in r.output
+
+
 def test_progress_goes_to_stderr_so_piped_json_stays_clean(clip, monkeypatch):
     import sys
 

@@ -24,6 +24,19 @@ def _parse_kinds(ctx, param, value):
     return kinds
 
 
+def _parse_exports(ctx, param, values) -> tuple[str, ...]:
+    from ..io.exports import EXPORTS
+
+    out = []
+    for v in values:
+        for fmt in (x.strip().lower() for x in v.split(",") if x.strip()):
+            if fmt not in EXPORTS:
+                raise click.BadParameter(f"{fmt!r}: choose from {', '.join(EXPORTS)}")
+            if fmt not in out:
+                out.append(fmt)
+    return tuple(out)
+
+
 def _parse_min_length(ctx, param, value: str) -> tuple[float, str]:
     text = str(value).strip().lower()
     unit = "s" if text.endswith("s") else "frames"
@@ -135,9 +148,14 @@ def cli():
 @click.option("--curve", type=click.Path(dir_okay=False), help="Write per-frame signals to FILE.csv.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Draw the signals and boundaries to FILE.png.")
 @click.option("--gt", "truth", type=click.Path(dir_okay=False), help="Annotations CSV whose boundaries --plot draws beside ours.")
+@click.option("--export", "exports", multiple=True, callback=_parse_exports, metavar="FMT",
+              help="Also write each video's segments as edl (CMX 3600), otio (OpenTimelineIO) or ffmpeg-cuts "
+                   "(times for ffmpeg -segment_times); repeatable or comma-separated.")
+@click.option("--export-dir", type=click.Path(file_okay=False), default=None,
+              help="Folder for --export files, named after each video [beside -o, else the current folder].")
 @perception_options
 @handle_errors
-def segment(videos, output, as_json, curve, plot, truth, **kw):
+def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **kw):
     """Find event boundaries; one row per segment.
 
     \b
@@ -146,9 +164,12 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
       ease segment talk.mp4 -o events.csv --plot p.png
       ease segment edit.mp4 --level coarse             shot cuts only
       ease segment a.mp4 b.mp4 --json | jq .events     every boundary of every level
+      ease segment film.mp4 --export edl,otio          cut lists for an editor
     """
     from ..core.pipeline import Perceiver
-    from ..io.outputs import CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve, video_record
+    from ..io.exports import write_exports
+    from ..io.outputs import (CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve,
+                              prepare_folder, video_record)
 
     writer = jsonw = curvew = None
     if output:
@@ -160,6 +181,8 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
         curvew = StreamingCSV(curve, CURVE_COLUMNS)
     if plot:
         check_writable_file(plot)
+    if exports:
+        export_dir = prepare_folder(export_dir or (Path(output).parent if output else "."))
     true_frames = {}
     if truth:
         from ..io.annotations import read_events_csv
@@ -211,6 +234,9 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
                     kept.append(f"{curve} ({len(signals)} frames)")
                 if plot and signals:
                     kept.append(draw_plot(signals, src.name, v, " (interrupted)"))
+                if exports and done:
+                    rec = video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner)
+                    kept += [str(p) for p in write_exports(rec, v, exports, export_dir)]
                 raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
             rec = video_record(src.name, src.fps, src.total_frames, done, inner)
             if jsonw:
@@ -220,6 +246,8 @@ def segment(videos, output, as_json, curve, plot, truth, **kw):
             table_rows.append(rec)
             if plot:
                 draw_plot(signals, src.name, v)
+            if exports:
+                write_exports(rec, v, exports, export_dir)
     finally:
         for w in (writer, curvew):
             if w:

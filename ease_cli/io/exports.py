@@ -1,0 +1,93 @@
+"""Segments as the cut lists editors and ffmpeg read: CMX 3600 EDL, OpenTimelineIO, ffmpeg cut times.
+
+Each writer takes one video's record (``outputs.video_record``: fps, frames, segments
+with start/end frames and times) and the video's path, and writes one file atomically.
+
+* ``edl``: CMX 3600, one event per segment, NON-DROP FRAME timecodes at the video's
+  frame rate rounded to a whole number (29.97 -> 30), source and record times equal.
+* ``otio``: OpenTimelineIO's JSON (``.otio``): one video track, one clip per segment
+  referring to the source file, times as RationalTime at the video's exact rate.  Written
+  by hand (the schema is plain JSON); the tests read it back with opentimelineio.
+* ``ffmpeg-cuts``: the segment start times after the first, in seconds, comma-separated
+  -- what ffmpeg's segment muxer takes:
+  ``ffmpeg -i V -f segment -segment_times "$(cat V.cuts.txt)" -reset_timestamps 1 -c copy part%03d.mp4``
+  (with ``-c copy`` ffmpeg can cut only on keyframes; re-encode for frame-exact cuts).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+EXPORTS = {"edl": ".edl", "otio": ".otio", "ffmpeg-cuts": ".cuts.txt"}
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def smpte(frame: int, fps: float) -> str:
+    """HH:MM:SS:FF at a whole-number rate (non-drop frame)."""
+    rate = max(1, round(fps))
+    f = int(frame)
+    return f"{f // (3600 * rate):02d}:{f // (60 * rate) % 60:02d}:{f // rate % 60:02d}:{f % rate:02d}"
+
+
+def edl(rec: dict, video: str | Path) -> str:
+    name = Path(video).name
+    lines = [f"TITLE: {Path(video).stem}", "FCM: NON-DROP FRAME", ""]
+    for i, s in enumerate(rec["segments"], 1):
+        a, b = int(s["start_frame"]), int(s["end_frame"]) + 1  # EDL out points are exclusive
+        tc = f"{smpte(a, rec['fps'])} {smpte(b, rec['fps'])}"
+        lines += [f"{i:03d}  AX       V     C        {tc} {tc}", f"* FROM CLIP NAME: {name}", ""]
+    return "\n".join(lines)
+
+
+def _rational(value: float, rate: float) -> dict:
+    return {"OTIO_SCHEMA": "RationalTime.1", "rate": float(rate), "value": float(value)}
+
+
+def _item(schema: str, name: str, **extra) -> dict:
+    return {"OTIO_SCHEMA": schema, "metadata": extra.pop("metadata", {}), "name": name, "source_range": None, "effects": [],
+            "markers": [], "enabled": True, **extra}
+
+
+def otio(rec: dict, video: str | Path) -> str:
+    url = Path(video).resolve().as_uri()
+    rate = float(rec["fps"])
+    clips = []
+    for s in rec["segments"]:
+        a, n = int(s["start_frame"]), int(s["end_frame"]) - int(s["start_frame"]) + 1
+        clip = _item("Clip.2", f"segment {s['segment']}", metadata={"ease": {k: s.get(k) for k in ("kind", "level", "strength", "keyframe")}},
+                     media_references={"DEFAULT_MEDIA": {"OTIO_SCHEMA": "ExternalReference.1", "metadata": {}, "name": "",
+                                                         "available_range": None, "available_image_bounds": None, "target_url": url}},
+                     active_media_reference_key="DEFAULT_MEDIA")
+        clip["source_range"] = {"OTIO_SCHEMA": "TimeRange.1", "duration": _rational(n, rate), "start_time": _rational(a, rate)}
+        clips.append(clip)
+    track = _item("Track.1", "Video", children=clips, kind="Video")
+    timeline = {"OTIO_SCHEMA": "Timeline.1", "metadata": {}, "name": Path(video).stem, "global_start_time": None,
+                "tracks": _item("Stack.1", "tracks", children=[track])}
+    return json.dumps(timeline, indent=1)
+
+
+def ffmpeg_cuts(rec: dict, video: str | Path) -> str:
+    return ",".join(f"{float(s['start_time']):.3f}" for s in rec["segments"][1:]) + "\n"
+
+
+WRITERS = {"edl": edl, "otio": otio, "ffmpeg-cuts": ffmpeg_cuts}
+
+
+def export_path(video: str | Path, fmt: str, folder: str | Path) -> Path:
+    return Path(folder) / (Path(video).stem + EXPORTS[fmt])
+
+
+def write_exports(rec: dict, video: str | Path, formats: tuple[str, ...], folder: str | Path) -> list[Path]:
+    """Write each format for one video into ``folder``; returns the paths written."""
+    out = []
+    for fmt in formats:
+        path = export_path(video, fmt, folder)
+        _atomic_write(path, WRITERS[fmt](rec, video))
+        out.append(path)
+    return out
