@@ -380,3 +380,37 @@ def test_an_early_failure_leaves_no_header_only_csv(tmp_path):
 def test_every_command_has_an_example_in_its_help(command):
     r = CliRunner().invoke(cli, [*command, "--help"])
     assert r.exit_code == 0 and "Example" in r.output and f"ease {' '.join(command)}" in r.output
+
+
+def test_config_file_sets_defaults_and_the_command_line_wins(clip, tmp_path, monkeypatch):
+    path, _ = clip
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ease.toml").write_text('encoder = "tiny"\n\n[segment]\nmin-length = "20"\njson = true\n\n[track.eval]\nepisodes = 3\n')
+    r = run(["segment", str(path)])  # ./ease.toml is read: tiny encoder, JSON, 20-frame minimum
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["boundaries"] == [30, 61]
+    r = run(["segment", str(path), "--min-length", "0"])
+    assert json.loads(r.stdout)["boundaries"] == [30, 45, 61, 75]
+    from ease_cli.cli import cli as group
+    from ease_cli.cli.config import load_config
+
+    defaults = load_config(tmp_path / "ease.toml", group)
+    assert defaults["track"]["eval"]["episodes"] == 3 and defaults["track"]["eval"]["encoder"] == "tiny"
+    assert defaults["features"]["encoder"] == "tiny" and "min_length" not in defaults["features"]
+    other = tmp_path / "other.toml"
+    other.write_text('[segment]\nlevel = "coarse"\nencoder = "tiny"\njson = true\n')
+    r = run(["--config", str(other), "segment", str(path)])
+    assert json.loads(r.stdout)["boundaries"] == [30, 75]
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[segment]\nlevl = "fine"\n', "[segment] has no option --levl"),
+    ('colour = 1\n', "no command has an option --colour"),
+    ('[segmnet]\nlevel = "fine"\n', "[segmnet]: no such command"),
+    ('[segment\n', "not valid TOML"),
+])
+def test_a_bad_config_file_is_one_line_and_exit_2(tmp_path, text, message):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "--config", str(bad), "segment", "x.mp4"], capture_output=True, text=True)
+    assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

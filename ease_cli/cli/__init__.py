@@ -133,12 +133,23 @@ def run_video(perceiver, src, fps, show_progress: bool, keep_keyframes=False, on
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ease")
-def cli():
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), envvar="EASE_CONFIG",
+              help="TOML file of default options per command [$EASE_CONFIG, else ./ease.toml if there is one].")
+@click.pass_context
+def cli(ctx, config_path):
     """EASE: self-supervised event perception in video.
 
     A predictor learns the dynamics of what it sees; its prediction error tells where
     events begin and end and which frame best sums each one up.
     """
+    from .config import DEFAULT_FILE, ConfigError, load_config
+
+    path = config_path or (DEFAULT_FILE if Path(DEFAULT_FILE).is_file() else None)
+    if path:
+        try:
+            ctx.default_map = load_config(path, cli)
+        except ConfigError as e:
+            fail(str(e))
 
 
 @cli.command()

@@ -1,0 +1,90 @@
+"""Options used on every run, from a TOML file: ``ease --config FILE``, ``$EASE_CONFIG``, or ``./ease.toml``.
+
+Keys are option names as typed on the command line, without the dashes (``min-length``,
+``level``, ``json``); a table per command (``[segment]``, ``[track.eval]``) sets that
+command's defaults, and top-level keys set the option on every command that has it::
+
+    encoder = "lite0"        # every command with --encoder
+
+    [segment]
+    level = "medium"
+    min-length = "0.6s"
+    export = ["edl"]
+
+    [track.eval]
+    episodes = 20
+
+What is given on the command line wins over the file.  An unknown command or option is
+an error, so a typo never passes silently.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import click
+
+from ..errors import EaseError
+
+DEFAULT_FILE = "ease.toml"
+
+
+class ConfigError(EaseError):
+    pass
+
+
+def _names(cmd: click.Command) -> dict[str, str]:
+    """Option spellings (without dashes, both - and _) -> the parameter name click stores."""
+    out = {}
+    for p in cmd.params:
+        if isinstance(p, click.Option):
+            for opt in p.opts:
+                key = opt.lstrip("-")
+                out[key] = out[key.replace("-", "_")] = p.name
+    return out
+
+
+def _command_defaults(cmd: click.Command, table: dict, where: str, shared: dict) -> dict:
+    names = _names(cmd)
+    out = {names[k]: v for k, v in shared.items() if k in names}
+    for key, value in table.items():
+        if isinstance(cmd, click.Group) and key in cmd.commands and isinstance(value, dict):
+            out[key] = _command_defaults(cmd.commands[key], value, f"{where}.{key}", shared)
+        elif key in names:
+            out[names[key]] = value
+        else:
+            raise ConfigError(f"[{where}] has no option --{key} (see `ease {where.replace('.', ' ')} --help`)")
+    if isinstance(cmd, click.Group):  # shared keys reach the group's commands with no table of their own
+        for name, sub in cmd.commands.items():
+            out.setdefault(name, _command_defaults(sub, {}, f"{where}.{name}", shared))
+    return out
+
+
+def load_config(path: str | Path, group: click.Group) -> dict:
+    """The file as click's ``default_map`` for ``group``."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot read the config file ({e.__class__.__name__})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    shared = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    known = set().union(*(_names(c) for c in group.commands.values() if not isinstance(c, click.Group)))
+    for key in shared:
+        if key not in known:
+            raise ConfigError(f"{path}: no command has an option --{key}")
+    out = {}
+    for name, cmd in group.commands.items():
+        table = data.get(name, {})
+        try:
+            out[name] = _command_defaults(cmd, table if isinstance(table, dict) else {}, name, shared)
+        except ConfigError as e:
+            raise ConfigError(f"{path}: {e}") from None
+    for name in data:
+        if isinstance(data[name], dict) and name not in group.commands:
+            raise ConfigError(f"{path}: [{name}]: no such command (see `ease --help`)")
+    return out
