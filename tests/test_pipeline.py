@@ -136,3 +136,20 @@ def test_timecodes():
     from ease_cli.core.pipeline import timecode
 
     assert timecode(0) == "00:00:00.000" and timecode(61.2345) == "00:01:01.234" and timecode(3725.5) == "01:02:05.500"
+
+
+def test_a_sampled_run_places_a_cut_on_its_exact_frame(tmp_path):
+    from ease_cli.synthetic import make_video
+
+    path = tmp_path / "cuts.mp4"
+    truth = make_video(path, scenes=(33, 29, 28), size=(160, 120), seed=4)
+    assert truth.boundaries == [33, 62]
+    src = VideoSource(str(path), fps=5.0)  # every 5th frame of 25: 0, 5, ..., 35, ...: 33 is never processed
+    frames = list(src)
+    # every original frame up to the last processed one is in exactly one processed frame's changes
+    assert [c[0] for f in frames for c in f.changes] == list(range(frames[-1].index + 1))
+    at_35 = next(f for f in frames if f.index == 35)
+    assert [c[0] for c in at_35.changes] == [31, 32, 33, 34, 35] and max(at_35.changes, key=lambda c: c[2])[0] == 33
+    segs = list(Perceiver(PerceptionConfig(encoder="tiny", fps=5.0)).run(VideoSource(str(path), fps=5.0), "cuts.mp4", 5.0))
+    assert segs[1].start_frame == 33 and segs[1].kind == "cut" and segs[0].end_frame == 32
+    assert segs[1].start_time == pytest.approx(33 / 25, abs=1e-3)

@@ -63,6 +63,7 @@ class FrameSignal:
     level: str = ""  # of the boundary at this frame: coarse | medium | fine ("" if none)
     strength: float = float("nan")  # the score of the detector that found it
     kind: str = ""  # cut | drop | rise, set when the boundary is finalized
+    changes: tuple = field(default=(), repr=False)  # io.video.Frame.changes: the original frames up to this one (sampled runs)
 
 
 @dataclass
@@ -116,8 +117,10 @@ def timecode(seconds: float) -> str:
 
 
 class _OpenSegment:
-    def __init__(self, first: FrameSignal, kind: str = "start"):
+    def __init__(self, first: FrameSignal, kind: str = "start", start: tuple[int, float] | None = None):
         self.first = first
+        # (frame, time) the segment starts at: the first signal's, or the exact cut frame between two samples
+        self.start = start or (first.index, first.time)
         self.kind = kind
         self.inner: list[dict] = []
         self.last = first
@@ -138,7 +141,7 @@ class _OpenSegment:
         ktime, kimage = self.key.payload
         last_index, last_time = end if end is not None and end[0] > self.last.index else (self.last.index, self.last.time)
         return Segment(
-            video, number, self.first.index, last_index, self.first.time, last_time,
+            video, number, self.start[0], last_index, self.start[1], last_time,
             self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial, self.kind,
             self.first.level, self.first.strength, self.inner,
         )
@@ -228,9 +231,9 @@ class Perceiver:
         position = -1  # processed frames so far - 1
         recent: deque = deque(maxlen=8)  # errors of the last finalized frames: the level before a boundary
 
-        def too_short(sig: FrameSignal) -> bool:
-            """Would this boundary close a segment shorter than ``min_length``?  Then it stays an inner event."""
-            so_far = sig.index - seg.first.index if self.cfg.min_length_unit == "frames" else sig.time - seg.first.time
+        def too_short(start: tuple[int, float]) -> bool:
+            """Would a boundary at ``start`` close a segment shorter than ``min_length``?  Then it stays an inner event."""
+            so_far = start[0] - seg.start[0] if self.cfg.min_length_unit == "frames" else start[1] - seg.start[1]
             return so_far < self.cfg.min_length
 
         def finalize(sig: FrameSignal, image):
@@ -245,15 +248,18 @@ class Perceiver:
                 before = float(np.median(recent)) if recent else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
                 sig.kind = boundary_kind(before, sig.error, after, sig.spread)
+                start = (sig.index, sig.time)
                 if sig.kind == "cut":
                     sig.level = "coarse"
-                if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(sig):
+                    if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
+                        start = max(sig.changes, key=lambda c: c[2])[:2]
+                if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(start):
                     # the frames between the last processed one and this boundary belong to the closing segment
-                    closed = seg.close(video, number, end=until(sig.index - 1, sig.time - 1 / native_fps if native_fps else None))
+                    closed = seg.close(video, number, end=until(start[0] - 1, start[1] - 1 / native_fps if native_fps else None))
                     number += 1
-                    seg = _OpenSegment(sig, sig.kind)
+                    seg = _OpenSegment(sig, sig.kind, start)
                 else:  # finer than asked, a kind the user did not ask for, or too soon: the segment goes on
-                    seg.inner.append({"frame": sig.index, "time": round(sig.time, 4), "kind": sig.kind, "level": sig.level,
+                    seg.inner.append({"frame": start[0], "time": round(start[1], 4), "kind": sig.kind, "level": sig.level,
                                       "strength": _rounded(sig.strength)})
                     sig.is_boundary = False
             if math.isfinite(sig.error):
@@ -297,7 +303,8 @@ class Perceiver:
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
                 sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"),
-                                  spatial_spread(res[1].numpy()) if res is not None else float("nan"))
+                                  spatial_spread(res[1].numpy()) if res is not None else float("nan"),
+                                  changes=getattr(f, "changes", ()))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 mark(bounds, "medium")
                 mark(fine, "fine")

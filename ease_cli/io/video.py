@@ -30,6 +30,10 @@ class Frame:
     index: int  # 0-based position in decode order of the original video
     time: float  # seconds, from the stream timestamps
     image: np.ndarray  # BGR uint8 (H, W, 3)
+    # sampled runs (--fps): (index, time, change) of every original frame since the previous
+    # processed one, this one included; change = mean |difference| of 32x18 grey thumbnails
+    # against the frame before it -- what puts a cut found between samples on its exact frame
+    changes: tuple = ()
 
 
 def _warn(msg: str) -> None:
@@ -84,6 +88,8 @@ class VideoSource:
         last_time = -1.0
         next_sample = 0.0
         warned = False
+        changes: list = []  # since the last processed frame (sampled runs only)
+        thumb_prev = None
         try:
             while True:
                 ok = cap.grab()
@@ -101,9 +107,8 @@ class VideoSource:
                 index += 1
                 t = self._timestamp(index, last_time)
                 last_time = t
-                if self.sample_fps is not None and t + 1e-6 < next_sample:
-                    continue
-                ok, image = cap.retrieve()
+                skip = self.sample_fps is not None and t + 1e-6 < next_sample
+                ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
                 if not ok or image is None:
                     if not warned:
                         _warn(f"{self.name}: some frames failed to decode; skipping them")
@@ -111,9 +116,15 @@ class VideoSource:
                     self.frames_failed += 1
                     continue
                 if self.sample_fps is not None:
+                    thumb = cv2.resize(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), (32, 18), interpolation=cv2.INTER_AREA).astype(np.float32)
+                    changes.append((index, t, float(np.abs(thumb - thumb_prev).mean()) if thumb_prev is not None else 0.0))
+                    thumb_prev = thumb
+                    if skip:
+                        continue
                     next_sample = max(next_sample + 1.0 / self.sample_fps, t - 0.5 / self.sample_fps)
                 self.frames_decoded += 1
-                yield Frame(index, t, image)
+                yield Frame(index, t, image, tuple(changes))
+                changes = []
         finally:
             self.total_frames = index + 1
         self.frames_failed -= failures  # trailing failures were just the end of the stream
