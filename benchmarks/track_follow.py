@@ -1,0 +1,56 @@
+"""How should u_t be read for the greedy controller (and so for the intrinsic reward)?
+
+    python benchmarks/track_follow.py [--envs Room-L0,City-L0,UrbanCity-L0] [--seeds 8] [--sigmas 0.3,0.6]
+
+Runs `greedy` (a PID onto u_t; no learning, no truth) in closed loop with the Lite0 encoder
+and the shipped predictor adapting online, on tuning seeds 1000+ (500-step cap), with u_t
+read as ``peak`` (the arg-max neighbourhood) and as ``follow`` (alpha times a Gaussian of
+the distance to u_{t-1}) for each sigma.  Prints AR (mean summed reward), AL (mean length)
+and SR (share reaching 500 steps) per env and reading.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
+from ease_cli.track import intrinsic  # noqa: E402
+from ease_cli.track.loop import Perception, run_loop  # noqa: E402
+from ease_cli.track.policies.greedy import GreedyPolicy  # noqa: E402
+from ease_cli.track.recording import make_env  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--envs", default="Room-L0,City-L0,UrbanCity-L0")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--sigmas", default="0.3,0.6")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    print(platform.processor() or platform.machine(), file=sys.stderr)
+    perception = Perception(Perceiver(PerceptionConfig()))
+    readings = [("peak", None)] + [("follow", float(s)) for s in args.sigmas.split(",")]
+    for env_name in args.envs.split(","):
+        for how, sigma in readings:
+            if sigma is not None:
+                intrinsic.FOLLOW_SIGMA = sigma
+            ar, al = [], []
+            for seed in range(1000, 1000 + args.seeds):
+                steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how), perception, seed=seed, truth=False))
+                ar.append(sum(s.reward for s in steps))
+                al.append(len(steps) - 1)
+            ar, al = np.array(ar), np.array(al)
+            label = how if sigma is None else f"follow sigma {sigma:g}"
+            print(f"{env_name:13s} {label:18s} AR {ar.mean():6.1f} ± {ar.std():5.1f}  AL {al.mean():5.0f}  SR {np.mean(al >= 500):.2f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()
