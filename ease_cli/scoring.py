@@ -69,10 +69,10 @@ def _fmt(x):
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3f}"
 
 
-def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out, level=None):
+def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out, level=None, json_out=None):
     from .io.outputs import check_writable_file
 
-    for path in (csv_out, sweep_plot):  # fail before scoring, not after
+    for path in (csv_out, sweep_plot, json_out):  # fail before scoring, not after
         if path:
             check_writable_file(path)
     preds, truths = load(pred, gt, level)
@@ -96,6 +96,9 @@ def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_
             w.writeheader()
             for r in rows:
                 w.writerow(r)
+    if json_out:
+        with open(json_out, "w") as fh:
+            json.dump(_clean(report), fh, indent=2)
     if as_json:
         print(json.dumps(_clean(report), indent=2))
         return report

@@ -414,3 +414,35 @@ def test_a_bad_config_file_is_one_line_and_exit_2(tmp_path, text, message):
     bad.write_text(text)
     r = subprocess.run([sys.executable, "-m", "ease_cli", "--config", str(bad), "segment", "x.mp4"], capture_output=True, text=True)
     assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_every_option_of_every_command_has_a_help_line():
+    import click
+
+    def walk(cmd, path):
+        if isinstance(cmd, click.Group):
+            for name, sub in cmd.commands.items():
+                yield from walk(sub, [*path, name])
+        yield path, cmd
+
+    bare = [(" ".join(path), p.opts[-1]) for path, cmd in walk(cli, ["ease"]) for p in cmd.params
+            if isinstance(p, click.Option) and p.name not in ("help", "version") and not (p.help or "").strip()]
+    assert bare == []
+
+
+def test_output_formats_come_from_the_extension(clip, tmp_path):
+    path, truth = clip
+    r = run(["segment", str(path), "-o", str(tmp_path / "s.txt"), *TINY])
+    assert r.exit_code == 2 and "unknown output format .txt; use .csv or .json" in r.output
+    pred = tmp_path / "p.json"
+    assert run(["segment", str(path), "-o", str(pred), *TINY]).exit_code == 0
+    gt = path.with_name("clip.gt.csv")
+    r = run(["score", str(pred), "--gt", str(gt), "-o", str(tmp_path / "r.json")])
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "r.json").read_text())
+    r = run(["score", str(pred), "--gt", str(gt), "-o", str(tmp_path / "r.csv")])
+    rows = list(csv.DictReader(open(tmp_path / "r.csv")))
+    assert [row["video"] for row in rows] == [v["video"] for v in report["videos"]] == ["clip.mp4"]
+    assert run(["score", str(pred), "--gt", str(gt), "-o", str(tmp_path / "r.xlsx")]).exit_code == 2
+    r = run(["summarize", str(path), "-o", str(tmp_path / "keys"), *TINY])  # -o is --out's other name
+    assert r.exit_code == 0 and (tmp_path / "keys" / "index.html").is_file()

@@ -24,6 +24,15 @@ def _parse_kinds(ctx, param, value):
     return kinds
 
 
+def output_format(path: str, known: tuple[str, ...]) -> str:
+    """The format named by an output file's extension; an unknown one is an error, never a silent default."""
+    ext = Path(path).suffix.lower().lstrip(".")
+    if ext not in known:
+        raise InputError(f"{path}: unknown output format {('.' + ext) if ext else '(no extension)'}; use " +
+                         " or ".join(f".{k}" for k in known))
+    return ext
+
+
 def _parse_exports(ctx, param, values) -> tuple[str, ...]:
     from ..io.exports import EXPORTS
 
@@ -66,7 +75,8 @@ def perception_options(fn):
         click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
                      help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
                           "that after the last one does not split (it stays in the JSON events)."),
-        click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True),
+        click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
+                     help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests)."),
         click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
         click.option("--predictor", type=click.Path(dir_okay=False), default=None, help="Initial predictor from `ease train` [shipped one]."),
         click.option("--no-adapt", is_flag=True, help="Do not learn online while watching."),
@@ -179,12 +189,20 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
     """
     from ..core.pipeline import Perceiver
     from ..io.exports import write_exports
-    from ..io.outputs import (CURVE_COLUMNS, SEGMENT_COLUMNS, JSONResults, StreamingCSV, check_writable_file, plot_curve,
-                              prepare_folder, video_record)
+    from ..io.outputs import (
+        CURVE_COLUMNS,
+        SEGMENT_COLUMNS,
+        JSONResults,
+        StreamingCSV,
+        check_writable_file,
+        plot_curve,
+        prepare_folder,
+        video_record,
+    )
 
     writer = jsonw = curvew = None
     if output:
-        if output.lower().endswith(".json"):
+        if output_format(output, ("csv", "json")) == "json":
             jsonw = JSONResults(output)
         else:
             writer = StreamingCSV(output, SEGMENT_COLUMNS)
@@ -291,7 +309,8 @@ def _print_segments(records, output):
 
 @cli.command()
 @click.argument("video")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Folder for keyframes, summary.csv, contact sheet and index.html.")
+@click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for keyframes, summary.csv, contact sheet and index.html.")
 @click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
 @perception_options
 @handle_errors
@@ -326,9 +345,12 @@ def summarize(video, out_dir, blur_faces, **kw):
 @click.argument("video")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="feats.npy: (T, 320, 7, 7) float32.")
 @click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
-@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True)
-@click.option("--weights", type=click.Path(dir_okay=False), default=None)
-@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True)
+@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
+@click.option("--weights", type=click.Path(dir_okay=False), default=None,
+              help="Encoder weights file (needed for b0).")
+@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
+              help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
 @handle_errors
 def features(video, output, fps, encoder, weights, precision):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
@@ -367,18 +389,26 @@ def features(video, output, fps, encoder, weights, precision):
 @cli.command()
 @click.argument("inputs", nargs=-1, required=True)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="predictor.pt")
-@click.option("--epochs", type=click.IntRange(1, None), default=20, show_default=True)
+@click.option("--epochs", type=click.IntRange(1, None), default=20, show_default=True,
+              help="Passes over the training frames.")
 @click.option("--seq-len", type=click.IntRange(2, None), default=16, show_default=True, help="Truncated BPTT length in frames.")
-@click.option("--batch", type=click.IntRange(1, None), default=8, show_default=True)
-@click.option("--lr", type=click.FloatRange(0, None, min_open=True), default=1e-3, show_default=True)
+@click.option("--batch", type=click.IntRange(1, None), default=8, show_default=True,
+              help="Sequences per optimiser step.")
+@click.option("--lr", type=click.FloatRange(0, None, min_open=True), default=1e-3, show_default=True,
+              help="Adam learning rate.")
 @click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1.")
 @click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2.")
-@click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True)
-@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None)
-@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True)
-@click.option("--weights", type=click.Path(dir_okay=False), default=None)
+@click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True,
+              help="Channels of the predictor's ConvLSTM state.")
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None,
+              help="Train on about this many frames per second of each video [all].")
+@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
+@click.option("--weights", type=click.Path(dir_okay=False), default=None,
+              help="Encoder weights file (needed for b0).")
 @click.option("--resume", is_flag=True, help="Continue from OUTPUT's checkpoint if it exists.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of initialisation, shuffling and the held-out split.")
 @handle_errors
 def train(inputs, output, **kw):
     """Train the predictor with the free-energy loss on videos or feature .npy files.
@@ -483,10 +513,12 @@ def _load_training_features(inputs, kw):
 @click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="OUT.csv: per-video rows (as --csv); OUT.json: the whole report (as --json prints it).")
 @click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default=None,
               help="Score only boundaries of this level or coarser (from `ease segment` JSON events or CSV level column).")
 @handle_errors
-def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level):
+def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, output, level):
     """Score boundaries and segments against annotations: precision, recall, F1, MoF, IoU.
 
     Strict and relaxed tolerance windows by default, micro and macro over videos.
@@ -498,12 +530,18 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
     """
     from ..scoring import run_score
 
-    run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level)
+    json_out = None
+    if output:
+        kind = output_format(output, ("csv", "json"))
+        csv_out, json_out = (output, None) if kind == "csv" else (csv_out, output)
+    run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level, json_out)
 
 
 @cli.command()
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="ease-demo", show_default=True)
-@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False), default="ease-demo", show_default=True,
+              help="Folder for the demo clip, its segments, plot and keyframes.")
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @handle_errors
 def demo(out_dir, encoder):
     """Run segment, summarize and score on the bundled example.
@@ -539,11 +577,15 @@ def sim_list():
 
 @sim.command("render")
 @click.argument("env")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--steps", type=click.IntRange(2, None), default=500, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Scene and script seed: the same seed renders the same clip.")
+@click.option("--steps", type=click.IntRange(2, None), default=500, show_default=True,
+              help="Frames to render (25 per second).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="clip.mp4 (truth goes to clip.gt.csv)")
-@click.option("--camera", type=click.Choice(["fixed", "scripted", "follow"]), default="follow", show_default=True)
-@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True)
+@click.option("--camera", type=click.Choice(["fixed", "scripted", "follow"]), default="follow", show_default=True,
+              help="fixed: never moves; scripted: pans on a schedule; follow: keeps the target in view (from the truth).")
+@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True,
+              help="View side in pixels.")
 @click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
 @handle_errors
 def sim_render(env, seed, steps, output, camera, size, scene):
@@ -566,11 +608,16 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 
 @sim.command("play")
 @click.argument("env")
-@click.option("--policy", type=click.Choice(["random", "scripted"]), default="scripted", show_default=True)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False))
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True)
-@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True)
+@click.option("--policy", type=click.Choice(["random", "scripted"]), default="scripted", show_default=True,
+              help="Who moves the camera: random actions or the scripted follower.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="The agent's view beside the whole scene, as a video (.mp4 or .avi).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Episode seed.")
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
+              help="Steps to play (25 per second).")
+@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True,
+              help="View side in pixels.")
 @click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
 @handle_errors
 def sim_play(env, policy, output, seed, steps, size, scene):

@@ -20,10 +20,10 @@ an error, so a typo never passes silently.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import click
+import tomllib
 
 from ..errors import EaseError
 

@@ -31,13 +31,16 @@ def build_perceiver(encoder: str, predictor=None):
 @click.group(invoke_without_command=True)
 @click.option("--sim", "sim_env", metavar="ENV", help="Simulator environment: Room, City, UrbanCity, optionally -L0..-L4 [Room-L0].")
 @click.option("--policy", default="ease", show_default=True, help=POLICY_HELP)
-@click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True)
+@click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True,
+              help="Episodes to run, seeds SEED, SEED+1, ...")
 @click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first episode (test seeds start at 10000).")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True, help="Step cap of an episode.")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), help="Per episode: segments.csv and keyframes (as `ease summarize`).")
+@click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False),
+              help="Per episode: segments.csv and keyframes (as `ease summarize`).")
 @click.option("--record", type=click.Path(dir_okay=False), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per episode on stdout.")
-@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--predictor", type=click.Path(dir_okay=False, exists=True), help="Initial event predictor [the policy's own, else the shipped one].")
 @click.option("--no-events", is_flag=True, help="Track only: skip the event segmentation (faster for the baselines).")
 @click.pass_context
@@ -145,9 +148,11 @@ def _print_episodes(results, summary):
               help="ease: intrinsic reward only; hybrid: intrinsic + the simulator's; supervised: the simulator's only.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="policy.pt (log CSV and curve PNG beside it).")
 @click.option("--steps", type=click.IntRange(1, None), default=None, help="Environment steps [DQNConfig.total_steps].")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Training seed (episode seeds SEED * 1,000,003 + k).")
 @click.option("--resume", is_flag=True, help="Go on from OUTPUT's checkpoint.")
-@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE", help="Any DQNConfig field, e.g. --set lr=1e-4 (repeatable).")
 @handle_errors
 def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
@@ -219,14 +224,17 @@ def _parse_overrides(items) -> dict:
 @track.command("eval")
 @click.option("--policy", "policies", required=True, help="Comma-separated policies: " + POLICY_HELP)
 @click.option("--envs", default="Room,City,UrbanCity", show_default=True, help="Comma-separated environments (level L0 unless named).")
-@click.option("--episodes", type=click.IntRange(1, None), default=100, show_default=True)
+@click.option("--episodes", type=click.IntRange(1, None), default=100, show_default=True,
+              help="Test episodes per policy and environment.")
 @click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first test episode.")
-@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True)
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
+              help="Step cap of an episode.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per (policy, env) on stdout.")
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="The table as CSV.")
 @click.option("--episodes-out", type=click.Path(dir_okay=False), help="Every episode as one JSON line.")
 @click.option("--no-events", is_flag=True, help="Tracking only (Table II); skip the event scores (Table I).")
-@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True)
+@click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @handle_errors
 def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes_out, no_events, encoder):
     """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment.
