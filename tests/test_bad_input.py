@@ -47,6 +47,8 @@ def cases(d):
         "segment: bad min-length": ["segment", v, "--min-length", "2.5", *TINY],
         "segment: unknown export": ["segment", v, "--export", "xml", *TINY],
         "segment: export folder nowhere": ["segment", v, "--export", "edl", "--export-dir", nowhere, *TINY],
+        "split: text as video": ["split", str(d / "text.mp4"), "-o", str(d / "clips"), *TINY],
+        "split: out nowhere": ["split", v, "-o", nowhere, *TINY],
         "summarize: text as video": ["summarize", str(d / "text.mp4"), "--out", str(d / "sum"), *TINY],
         "summarize: out nowhere": ["summarize", v, "--out", nowhere, *TINY],
         "features: output nowhere": ["features", v, "-o", f"{nowhere}/f.npy", *TINY],

@@ -375,7 +375,7 @@ def test_an_early_failure_leaves_no_header_only_csv(tmp_path):
     assert not out.exists() and not curve.exists()
 
 
-@pytest.mark.parametrize("command", [["segment"], ["summarize"], ["features"], ["train"], ["score"], ["demo"], ["sim", "render"],
+@pytest.mark.parametrize("command", [["segment"], ["summarize"], ["split"], ["features"], ["train"], ["score"], ["demo"], ["sim", "render"],
                                      ["sim", "play"], ["track"], ["track", "train"], ["track", "eval"]])
 def test_every_command_has_an_example_in_its_help(command):
     r = CliRunner().invoke(cli, [*command, "--help"])
@@ -446,3 +446,16 @@ def test_output_formats_come_from_the_extension(clip, tmp_path):
     assert run(["score", str(pred), "--gt", str(gt), "-o", str(tmp_path / "r.xlsx")]).exit_code == 2
     r = run(["summarize", str(path), "-o", str(tmp_path / "keys"), *TINY])  # -o is --out's other name
     assert r.exit_code == 0 and (tmp_path / "keys" / "index.html").is_file()
+
+
+def test_split_writes_one_clip_per_segment_covering_every_frame(clip, tmp_path):
+    import cv2
+
+    path, truth = clip
+    r = run(["split", str(path), "-o", str(tmp_path / "clips"), *TINY])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(open(tmp_path / "clips" / "segments.csv")))
+    assert [row["clip"] for row in rows] == [f"clip-{i:03d}.mp4" for i in range(1, len(rows) + 1)] and len(rows) == 5
+    counts = [int(cv2.VideoCapture(str(tmp_path / "clips" / row["clip"])).get(cv2.CAP_PROP_FRAME_COUNT)) for row in rows]
+    assert counts == [int(row["frames"]) for row in rows] and sum(counts) == truth.frames
+    assert "-segment_times 1.200,1.800,2.440,3.000" in r.output  # the ffmpeg command for lossless cuts

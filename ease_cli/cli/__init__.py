@@ -310,6 +310,45 @@ def _print_segments(records, output):
 @cli.command()
 @click.argument("video")
 @click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for the clips, VIDEO-001.mp4, VIDEO-002.mp4, ..., and segments.csv.")
+@click.option("--format", "ext", type=click.Choice(["mp4", "avi"]), default="mp4", show_default=True,
+              help="Container of the clips (OpenCV re-encodes: mp4v in mp4, MJPG in avi).")
+@perception_options
+@handle_errors
+def split(video, out_dir, ext, **kw):
+    """Cut a video into one clip per segment.
+
+    Segments as `ease segment` finds them (same options); every frame lands in exactly
+    one clip.  OpenCV re-encodes the clips; the command for lossless cuts with ffmpeg is
+    printed at the end.
+
+    \b
+    Examples:
+      ease split lecture.mp4 -o clips/
+      ease split film.mp4 -o shots/ --level coarse --min-length 1s
+    """
+    from ..core.pipeline import Perceiver
+    from ..io.clips import lossless_hint, write_clips
+    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, prepare_folder
+
+    src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
+    folder = prepare_folder(out_dir)
+    rows = []
+    segs = run_video(Perceiver(make_config(kw)), src, kw["fps"], interactive(), on_segment=lambda seg: rows.append(seg.row()))
+    total = segs[-1].end_frame + 1
+    with progress(f"{src.name}: writing clips", total, interactive()) as advance:
+        paths = write_clips(video, rows, folder, "." + ext, on_frame=lambda: advance(1))
+    table = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS + ["clip"])
+    for row, path in zip(rows, paths):
+        table.write(row | {"clip": path.name})
+    table.close()
+    click.echo(f"{len(paths)} clips in {out_dir}/ (segments.csv lists them)")
+    click.echo(lossless_hint(video, rows))
+
+
+@cli.command()
+@click.argument("video")
+@click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Folder for keyframes, summary.csv, contact sheet and index.html.")
 @click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
 @perception_options

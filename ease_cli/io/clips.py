@@ -1,0 +1,65 @@
+"""One video file per segment: what `ease split` writes.
+
+A second pass over the video after segmenting it: every original frame goes to the clip
+of the segment it belongs to (segments tile the video), so nothing is held in memory but
+the open writer.  OpenCV re-encodes (mp4v in .mp4, MJPG in .avi): quick and dependency
+free, not lossless.  For lossless cuts on keyframes use ffmpeg with the cut times
+(``ease segment --export ffmpeg-cuts``).
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+
+from .outputs import OutputError
+from .video import VideoSource
+
+FOURCC = {".mp4": "mp4v", ".avi": "MJPG", ".mov": "mp4v", ".mkv": "mp4v"}
+
+
+def clip_name(video: str | Path, number: int, ext: str) -> str:
+    return f"{Path(video).stem}-{number + 1:03d}{ext}"
+
+
+def write_clips(video: str | Path, segments: list[dict], out_dir: str | Path, ext: str = ".mp4",
+                on_frame: Callable[[], None] | None = None) -> list[Path]:
+    """Write each segment (rows with ``segment``, ``start_frame``, ``end_frame``) as its own clip."""
+    if ext not in FOURCC:
+        raise OutputError(f"cannot write {ext} clips: use {', '.join(FOURCC)}")
+    src = VideoSource(str(video))
+    starts = {int(s["start_frame"]): int(s["segment"]) for s in segments}
+    writer, paths = None, []
+    try:
+        for frame in src:
+            if frame.index in starts:
+                if writer is not None:
+                    writer.release()
+                path = Path(out_dir) / clip_name(video, starts[frame.index], ext)
+                h, w = frame.image.shape[:2]
+                writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC[ext]), src.fps, (w, h))
+                if not writer.isOpened():
+                    raise OutputError(f"cannot write video {path}")
+                paths.append(path)
+            if writer is not None:
+                writer.write(frame.image)
+            if on_frame:
+                on_frame()
+    finally:
+        if writer is not None:
+            writer.release()
+        src.close()
+    return paths
+
+
+def lossless_hint(video: str | Path, segments: list[dict]) -> str:
+    """How to cut the same segments without re-encoding, with ffmpeg."""
+    times = ",".join(f"{float(s['start_time']):.3f}" for s in segments[1:])
+    stem = Path(video).stem
+    cmd = (f"ffmpeg -i {video} -f segment -segment_times {times} -reset_timestamps 1 -c copy {stem}-%03d{Path(video).suffix}"
+           if times else f"(one segment: the video itself)")
+    where = "" if shutil.which("ffmpeg") else " (ffmpeg is not installed here)"
+    return f"lossless cuts on keyframes{where}: {cmd}"
