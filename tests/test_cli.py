@@ -459,3 +459,19 @@ def test_split_writes_one_clip_per_segment_covering_every_frame(clip, tmp_path):
     counts = [int(cv2.VideoCapture(str(tmp_path / "clips" / row["clip"])).get(cv2.CAP_PROP_FRAME_COUNT)) for row in rows]
     assert counts == [int(row["frames"]) for row in rows] and sum(counts) == truth.frames
     assert "-segment_times 1.200,1.800,2.440,3.000" in r.output  # the ffmpeg command for lossless cuts
+
+
+def test_summarize_n_keeps_the_best_frame_of_each_part_and_marks_eq6(clip, tmp_path):
+    path, _ = clip
+    assert run(["summarize", str(path), "-o", str(tmp_path / "one"), *TINY]).exit_code == 0
+    r = run(["summarize", str(path), "-o", str(tmp_path / "three"), "-n", "3", *TINY])
+    assert r.exit_code == 0, r.output
+    one = list(csv.DictReader(open(tmp_path / "one" / "summary.csv")))
+    three = list(csv.DictReader(open(tmp_path / "three" / "summary.csv")))
+    assert len(three) == 3 * len(one) == 15 and len(list((tmp_path / "three" / "keyframes").iterdir())) == 15
+    for seg in one:
+        rows = [r for r in three if r["segment"] == seg["segment"]]
+        assert [r["part"] for r in rows] == ["1", "2", "3"]
+        assert all(int(seg["start_frame"]) <= int(r["keyframe"]) <= int(seg["end_frame"]) for r in rows)
+        assert [r["keyframe"] for r in rows if r["eq6"] == "1"] == [seg["keyframe"]]  # Eq. 6's own keyframe is among them
+    assert "up to 3 keyframes each" in (tmp_path / "three" / "index.html").read_text()

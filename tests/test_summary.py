@@ -1,6 +1,9 @@
 import math
+import random
 
-from ease_cli.core.summary import RunningKeyframe, keyframe_index
+import pytest
+
+from ease_cli.core.summary import BLOCKS, RunningKeyframes, keyframe_index
 
 
 def test_eq6_argmin_within_inclusive_bounds():
@@ -14,8 +17,41 @@ def test_eq6_argmin_within_inclusive_bounds():
 
 def test_running_keyframe_matches_offline():
     e = [math.nan, 0.5, 0.2, 0.9, 0.1, 0.3, 0.1]
-    k = RunningKeyframe()
+    k = RunningKeyframes(1)
     for i, x in enumerate(e):
         k.offer(i, x, payload=f"img{i}")
-    assert k.index == keyframe_index(e, 0, len(e) - 1) == 4
-    assert k.payload == "img4"
+    assert k.best() == [(4, "img4")] and keyframe_index(e, 0, len(e) - 1) == 4
+    nan_only = RunningKeyframes(1)
+    for i in range(3):
+        nan_only.offer(i, math.nan, i)
+    assert nan_only.best() == [(0, 0)]
+
+
+def test_n_keyframes_are_the_argmin_of_n_nearly_equal_parts_holding_a_bounded_number_of_frames():
+    rng = random.Random(0)
+    for _ in range(300):
+        length, n = rng.randint(1, 1500), rng.randint(1, 6)
+        e = [rng.random() for _ in range(length)]
+        k = RunningKeyframes(n)
+        held = 0
+        for i, x in enumerate(e):
+            k.offer(i, x, i)
+            held = max(held, len(k.blocks))
+        best = k.best()
+        assert held <= BLOCKS * n and len(best) == min(n, length)
+        # each keyframe is the argmin of a contiguous run of the segment, the runs tile it, and
+        # their lengths differ by less than two blocks
+        bounds, start = [], 0
+        for part in range(len(best)):
+            end = round((part + 1) * len(k.blocks) / len(best))
+            frames = sum(b[0] for b in k.blocks[start:end])
+            bounds.append((sum(b[0] for b in k.blocks[:start]), frames))
+            start = end
+        assert sum(f for _, f in bounds) == length
+        assert max(f for _, f in bounds) - min(f for _, f in bounds) < 2 * k.size
+        if length > BLOCKS * n:  # a long segment: every part spans at least three blocks
+            assert min(f for _, f in bounds) >= 3 * k.size
+        for (a, f), (idx, payload) in zip(bounds, best):
+            assert idx == payload == keyframe_index(e, a, a + f - 1)
+    with pytest.raises(ValueError):
+        RunningKeyframes(0)

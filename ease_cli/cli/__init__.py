@@ -351,9 +351,11 @@ def split(video, out_dir, ext, **kw):
 @click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Folder for keyframes, summary.csv, contact sheet and index.html.")
 @click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
+@click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
+              help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
 @perception_options
 @handle_errors
-def summarize(video, out_dir, blur_faces, **kw):
+def summarize(video, out_dir, blur_faces, n_keyframes, **kw):
     """Keep one keyframe per event, its best-predicted frame, and nothing else.
 
     The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
@@ -362,19 +364,22 @@ def summarize(video, out_dir, blur_faces, **kw):
     Examples:
       ease summarize talk.mp4 --out keyframes/
       ease summarize ward.mp4 --out ward/ --blur-faces --level medium
+      ease summarize talk.mp4 --out talk/ -n 3         three keyframes per segment
     """
+    from dataclasses import replace
+
     from ..core.pipeline import Perceiver
     from ..io.outputs import SummaryWriter
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
     writer = SummaryWriter(out_dir, src.name, blur_faces=blur_faces)
-    perceiver = Perceiver(make_config(kw))
+    perceiver = Perceiver(replace(make_config(kw), keyframes=n_keyframes))
     try:
         segs = run_video(perceiver, src, kw["fps"], interactive(), keep_keyframes=True,
                          on_signal=writer.add_signal, on_segment=writer.add)
     finally:
         writer.close()
-    msg = f"{len(segs)} keyframes in {out_dir}/ (open {out_dir}/index.html)"
+    msg = f"{len(writer.entries)} keyframes of {len(segs)} segments in {out_dir}/ (open {out_dir}/index.html)"
     if blur_faces:
         msg += f"; {writer.faces} faces blurred"
     click.echo(msg)

@@ -19,7 +19,7 @@ import torch
 from .boundaries import LEVELS, BoundaryStream, LevelDetector, TransientFilter, boundary_kind, make_detector, spatial_spread
 from .encoder import Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
-from .summary import RunningKeyframe
+from .summary import RunningKeyframes
 
 
 @dataclass
@@ -48,6 +48,7 @@ class PerceptionConfig:
     min_length: float = 0.0  # the shortest segment a boundary may close (PySceneDetect's --min-scene-len) ...
     min_length_unit: str = "s"  # ... in seconds ("s") or in the video's frames ("frames")
     batch: int = 4  # frames per encoder call
+    keyframes: int = 1  # per segment: 1 is Eq. 6; n > 1 also keeps the best frame of each of n equal parts
     seed: int = 0
 
 
@@ -83,6 +84,8 @@ class Segment:
     level: str = ""  # of that boundary: coarse | medium | fine ("" for the video's start)
     strength: float = float("nan")
     inner: list = field(default_factory=list)  # finer boundaries inside it that did not split it (dicts)
+    # PerceptionConfig.keyframes > 1: (frame, time, image) of the best frame of each of that many parts
+    keyframes: list = field(default_factory=list, repr=False)
 
     def row(self) -> dict:
         return {
@@ -117,7 +120,7 @@ def timecode(seconds: float) -> str:
 
 
 class _OpenSegment:
-    def __init__(self, first: FrameSignal, kind: str = "start", start: tuple[int, float] | None = None):
+    def __init__(self, first: FrameSignal, kind: str = "start", start: tuple[int, float] | None = None, keyframes: int = 1):
         self.first = first
         # (frame, time) the segment starts at: the first signal's, or the exact cut frame between two samples
         self.start = start or (first.index, first.time)
@@ -126,7 +129,8 @@ class _OpenSegment:
         self.last = first
         self.err_sum = 0.0
         self.err_n = 0
-        self.key = RunningKeyframe()
+        self.key = RunningKeyframes(1)  # Eq. 6: the segment's keyframe
+        self.parts = RunningKeyframes(keyframes) if keyframes > 1 else None  # and the best of each of n parts
 
     def add(self, sig: FrameSignal, image):
         self.last = sig
@@ -134,16 +138,19 @@ class _OpenSegment:
             self.err_sum += sig.error
             self.err_n += 1
         self.key.offer(sig.index, sig.error, (sig.time, image))
+        if self.parts is not None:
+            self.parts.offer(sig.index, sig.error, (sig.time, image))
 
     def close(self, video: str, number: int, partial=False, end: tuple[int, float] | None = None) -> Segment:
         """``end``: (frame, time) of the segment's last frame when that is not its last processed one
         (a sampled run: the frames up to the next segment, or to the video's end, belong to it)."""
-        ktime, kimage = self.key.payload
+        kindex, (ktime, kimage) = self.key.best()[0]
+        parts = [(i, t, img) for i, (t, img) in self.parts.best()] if self.parts is not None else []
         last_index, last_time = end if end is not None and end[0] > self.last.index else (self.last.index, self.last.time)
         return Segment(
             video, number, self.start[0], last_index, self.start[1], last_time,
-            self.key.index, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial, self.kind,
-            self.first.level, self.first.strength, self.inner,
+            kindex, ktime, self.err_sum / self.err_n if self.err_n else float("nan"), kimage, partial, self.kind,
+            self.first.level, self.first.strength, self.inner, parts,
         )
 
 
@@ -241,7 +248,7 @@ class Perceiver:
             closed = None
             if seg is None:
                 sig.is_boundary, sig.level = False, ""
-                seg = _OpenSegment(sig)
+                seg = _OpenSegment(sig, keyframes=self.cfg.keyframes)
             elif sig.is_boundary:
                 later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
                 # the level before the boundary; right at a video's start, the level after it
@@ -257,7 +264,7 @@ class Perceiver:
                     # the frames between the last processed one and this boundary belong to the closing segment
                     closed = seg.close(video, number, end=until(start[0] - 1, start[1] - 1 / native_fps if native_fps else None))
                     number += 1
-                    seg = _OpenSegment(sig, sig.kind, start)
+                    seg = _OpenSegment(sig, sig.kind, start, self.cfg.keyframes)
                 else:  # finer than asked, a kind the user did not ask for, or too soon: the segment goes on
                     seg.inner.append({"frame": start[0], "time": round(start[1], 4), "kind": sig.kind, "level": sig.level,
                                       "strength": _rounded(sig.strength)})

@@ -18,19 +18,58 @@ def keyframe_index(errors, start: int, end: int) -> int:
     return pos
 
 
-class RunningKeyframe:
-    """Streaming Eq. 6: keeps only the best frame seen so far in the open segment."""
+BLOCKS = 8  # blocks kept per part
 
-    def __init__(self):
-        self.reset()
 
-    def reset(self):
-        self.best = math.inf
-        self.index = None
-        self.payload = None
+class RunningKeyframes:
+    """Streaming Eq. 6 over ``n`` equal parts of a segment whose length is not known yet.
 
-    def offer(self, index: int, error: float, payload=None):
-        if self.index is None or (error == error and error < self.best):
-            self.best = error if error == error else math.inf
-            self.index = index
-            self.payload = payload
+    The frames are cut into blocks of ``size`` frames, keeping only each block's best
+    frame; when there are more than ``BLOCKS`` * n blocks, neighbours merge pairwise and the
+    block size doubles.  At the end the blocks (more than half of ``BLOCKS`` per part, once
+    the segment is long) are grouped into n runs of nearly equal length and each run's best
+    frame is kept.  So at most ``BLOCKS`` * n payloads (images) are held, whatever the
+    segment's length, and the n keyframes are the argmin of L_E over n parts of the segment
+    whose lengths differ by less than two blocks (on a long segment every part spans at least
+    three).  ``n = 1`` is Eq. 6 itself.
+    """
+
+    def __init__(self, n: int = 1):
+        if n < 1:
+            raise ValueError("n must be at least 1")
+        self.n = n
+        self.size = 1
+        self.blocks: list[list] = []  # [count, best error, index, payload], oldest first
+        self.seen = 0
+
+    def offer(self, index: int, error: float, payload=None) -> None:
+        err = error if error == error else math.inf
+        if not self.blocks or self.blocks[-1][0] >= self.size:
+            self.blocks.append([0, math.inf, None, None])
+        b = self.blocks[-1]
+        if b[2] is None or err < b[1]:
+            b[1], b[2], b[3] = err, index, payload
+        b[0] += 1
+        self.seen += 1
+        if len(self.blocks) > BLOCKS * self.n:  # merge pairs: the older of two equal errors wins (ties go early)
+            merged = []
+            for i in range(0, len(self.blocks), 2):
+                pair = self.blocks[i:i + 2]
+                best = min(pair, key=lambda x: (x[1], x[2]))
+                merged.append([sum(x[0] for x in pair), best[1], best[2], best[3]])
+            self.blocks = merged
+            self.size *= 2
+
+    def best(self) -> list[tuple[int, object]]:
+        """(index, payload) of each part's best frame, in order; fewer than n when fewer frames were seen."""
+        k = min(self.n, len(self.blocks))
+        if k == 0:
+            return []
+        out, start = [], 0
+        for part in range(k):
+            end = round((part + 1) * len(self.blocks) / k)
+            run = self.blocks[start:end]
+            b = min(run, key=lambda x: (x[1], x[2]))
+            out.append((b[2], b[3]))
+            start = end
+        return out

@@ -267,8 +267,9 @@ class SummaryWriter:
         self.video = video
         self.blur = FaceBlur() if blur_faces else None
         self.faces = 0
+        # one row per keyframe: ``part`` of the segment it is the best of (1 unless -n), ``eq6`` 1 for the segment's Eq. 6 keyframe
         self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe",
-                                                              "level", "file"])
+                                                              "part", "eq6", "level", "file"])
         self.entries: list[dict] = []
         self.thumbs: list[np.ndarray] = []
         self.signals: list = []  # per-frame L_E, for the timeline picture
@@ -277,21 +278,23 @@ class SummaryWriter:
         self.signals.append(sig)
 
     def add(self, seg) -> None:
-        image = seg.keyframe_image
-        if self.blur is not None:
-            image, n = self.blur(image)
-            self.faces += n
-        name = f"keyframes/segment_{seg.segment:04d}_frame_{seg.keyframe:06d}.jpg"
-        if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
-            raise OutputError(f"cannot write {self.folder / name}")
-        row = {"segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
-               "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": seg.keyframe,
-               "level": getattr(seg, "level", ""), "file": name}
-        self.csv.write(row)
-        self.entries.append(row)
-        h, w = image.shape[:2]
-        tw = 240
-        self.thumbs.append(cv2.resize(image, (tw, max(1, int(h * tw / w))), interpolation=cv2.INTER_AREA))
+        """Write the segment's keyframe -- or, with ``keyframes`` > 1, the best frame of each part of it."""
+        shots = seg.keyframes or [(seg.keyframe, seg.keyframe_time, seg.keyframe_image)]
+        for part, (index, _time, image) in enumerate(shots, 1):
+            if self.blur is not None:
+                image, n = self.blur(image)
+                self.faces += n
+            name = f"keyframes/segment_{seg.segment:04d}_frame_{index:06d}.jpg"
+            if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
+                raise OutputError(f"cannot write {self.folder / name}")
+            row = {"segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
+                   "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": index,
+                   "part": part, "eq6": int(index == seg.keyframe), "level": getattr(seg, "level", ""), "file": name}
+            self.csv.write(row)
+            self.entries.append(row)
+            h, w = image.shape[:2]
+            tw = 240
+            self.thumbs.append(cv2.resize(image, (tw, max(1, int(h * tw / w))), interpolation=cv2.INTER_AREA))
         self._write_index()  # keep the browsable page current, so an interruption leaves a usable one
 
     def _write_index(self) -> None:
@@ -310,10 +313,12 @@ class SummaryWriter:
         sections = []
         for i, shot in enumerate(_split_at(self.entries, ("coarse",))):
             events = _split_at(shot, ("coarse", "medium"))
-            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}, {_count(len(ev), "segment")}</h3>'
+            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}, {_count(_segments(ev), "segment")}</h3>'
                                f'<div class="grid">{"".join(card(e) for e in ev)}</div>' for j, ev in enumerate(events))
             sections.append(f'<section><h2>shot {i + 1}: {span(shot)}, {_count(len(events), "event")}</h2>\n{inner}</section>')
         cards = "\n".join(sections)
+        n = max((e["part"] for e in self.entries), default=1)
+        keyframes = "one keyframe each" if n == 1 else f"up to {n} keyframes each, one per equal part of the segment"
         page = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>ease summary: {html.escape(self.video)}</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}
@@ -321,7 +326,7 @@ class SummaryWriter:
 figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
 section{{border-left:3px solid #bbb;padding-left:12px;margin:1em 0}}h3{{font-size:15px;color:#444}}
 img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
-<body><h1>{html.escape(self.video)}</h1><p>{_count(len(self.entries), "segment")}, one keyframe each (the frame the predictor
+<body><h1>{html.escape(self.video)}</h1><p>{_count(_segments(self.entries), "segment")}, {keyframes} (the frame the predictor
 found easiest to predict), as a tree: shots (split at shot changes), the events inside each (freezes, large changes),
 and the segments inside those (actions, at the finest level asked for).</p>
 {'<p><img src="timeline.png" style="max-width:100%"></p>' if (self.folder / "timeline.png").exists() else ''}
@@ -343,11 +348,15 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
+def _segments(entries: list[dict]) -> int:
+    return len({e["segment"] for e in entries})
+
+
 def _split_at(entries: list[dict], levels: tuple) -> list[list[dict]]:
     """Consecutive runs of entries, a new run at every entry opened by a boundary of ``levels``."""
     runs: list[list[dict]] = []
     for e in entries:
-        if not runs or e.get("level") in levels:
+        if not runs or (e.get("level") in levels and e.get("part", 1) == 1):
             runs.append([])
         runs[-1].append(e)
     return runs
