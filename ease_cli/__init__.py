@@ -10,3 +10,12 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    """``ease_cli.segment`` and ``ease_cli.config`` (ease_cli/api.py), imported on first use: the CLI starts fast."""
+    if name in ("segment", "config", "Result"):
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'ease_cli' has no attribute {name!r}")

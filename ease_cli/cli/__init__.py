@@ -47,15 +47,12 @@ def _parse_exports(ctx, param, values) -> tuple[str, ...]:
 
 
 def _parse_min_length(ctx, param, value: str) -> tuple[float, str]:
-    text = str(value).strip().lower()
-    unit = "s" if text.endswith("s") else "frames"
+    from ..api import parse_min_length
+
     try:
-        n = float(text[:-1] if unit == "s" else text)
-    except ValueError:
-        n = -1.0
-    if not n >= 0 or (unit == "frames" and n != int(n)):
-        raise click.BadParameter(f"{value!r}: give a whole number of frames (15) or seconds with an s (0.6s)")
-    return n, unit
+        return parse_min_length(value)
+    except ValueError as e:
+        raise click.BadParameter(str(e).split(": ", 1)[1]) from None
 
 
 def perception_options(fn):
@@ -92,9 +89,9 @@ def perception_options(fn):
 
 
 def make_config(kw):
-    from ..core.pipeline import PerceptionConfig
+    from ..api import config
 
-    return PerceptionConfig(
+    return config(
         encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
         adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
         threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
@@ -108,10 +105,10 @@ def open_video(path: str, fps):
     return VideoSource(path, fps=fps)
 
 
-def run_video(perceiver, src, fps, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None):
-    """Run the core over one opened video; calls on_segment as each segment closes. Returns the segments."""
-    rate = min(fps, src.fps) if fps else src.fps
-    segments = []
+def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None):
+    """Run the core over one opened video (``ease_cli.api.segment``) with a progress bar; returns its Result."""
+    from ..api import segment as segment_video
+
     with progress(src.name, src.claimed_frames, show_progress) as advance:
         started = time.perf_counter()
 
@@ -125,18 +122,8 @@ def run_video(perceiver, src, fps, show_progress: bool, keep_keyframes=False, on
 
         signal.last = -1
         signal.count = 0
-        try:
-            for seg in perceiver.run(src, src.name, rate, keep_keyframes=keep_keyframes, on_signal=signal):
-                segments.append(seg)
-                if on_segment:
-                    on_segment(seg)
-        finally:
-            src.close()
-    if not segments:
-        from ..io.video import VideoError
-
-        raise VideoError(f"{src.path}: no decodable frames")
-    return segments
+        return segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
+                             on_segment=on_segment)
 
 
 # ---------------------------------------------------------------- commands
@@ -251,7 +238,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
 
             src = open_video(v, kw["fps"])
             try:
-                run_video(perceiver, src, kw["fps"], interactive(), on_signal=on_signal, on_segment=on_segment)
+                result = run_video(perceiver, src, interactive(), on_signal=on_signal, on_segment=on_segment)
             except KeyboardInterrupt:
                 # Every requested output is written from what was computed, and the message says where.
                 kept = []
@@ -267,7 +254,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
                     rec = video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner)
                     kept += [str(p) for p in write_exports(rec, v, exports, export_dir)]
                 raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
-            rec = video_record(src.name, src.fps, src.total_frames, done, inner)
+            rec = result.to_json()
             if jsonw:
                 jsonw.add(rec)
             if as_json:
@@ -333,9 +320,9 @@ def split(video, out_dir, ext, **kw):
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
     folder = prepare_folder(out_dir)
-    rows = []
-    segs = run_video(Perceiver(make_config(kw)), src, kw["fps"], interactive(), on_segment=lambda seg: rows.append(seg.row()))
-    total = segs[-1].end_frame + 1
+    result = run_video(Perceiver(make_config(kw)), src, interactive())
+    rows = result.segments
+    total = result.frames
     with progress(f"{src.name}: writing clips", total, interactive()) as advance:
         paths = write_clips(video, rows, folder, "." + ext, on_frame=lambda: advance(1))
     table = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS + ["clip"])
@@ -375,11 +362,11 @@ def summarize(video, out_dir, blur_faces, n_keyframes, **kw):
     writer = SummaryWriter(out_dir, src.name, blur_faces=blur_faces)
     perceiver = Perceiver(replace(make_config(kw), keyframes=n_keyframes))
     try:
-        segs = run_video(perceiver, src, kw["fps"], interactive(), keep_keyframes=True,
+        result = run_video(perceiver, src, interactive(), keep_keyframes=True,
                          on_signal=writer.add_signal, on_segment=writer.add)
     finally:
         writer.close()
-    msg = f"{len(writer.entries)} keyframes of {len(segs)} segments in {out_dir}/ (open {out_dir}/index.html)"
+    msg = f"{len(writer.entries)} keyframes of {len(result.segments)} segments in {out_dir}/ (open {out_dir}/index.html)"
     if blur_faces:
         msg += f"; {writer.faces} faces blurred"
     click.echo(msg)

@@ -60,6 +60,6 @@ def lossless_hint(video: str | Path, segments: list[dict]) -> str:
     times = ",".join(f"{float(s['start_time']):.3f}" for s in segments[1:])
     stem = Path(video).stem
     cmd = (f"ffmpeg -i {video} -f segment -segment_times {times} -reset_timestamps 1 -c copy {stem}-%03d{Path(video).suffix}"
-           if times else f"(one segment: the video itself)")
+           if times else "(one segment: the video itself)")
     where = "" if shutil.which("ffmpeg") else " (ffmpeg is not installed here)"
     return f"lossless cuts on keyframes{where}: {cmd}"

@@ -1,0 +1,134 @@
+"""The Python API: what `ease segment` computes, in one call.
+
+    import ease_cli as ease
+
+    result = ease.segment("talk.mp4", level="medium", min_length="1s")
+    result.boundaries        # [frame, ...]: the segment starts (the level asked for)
+    result.segments          # one dict per segment: the columns of `ease segment -o OUT.csv`
+    result.events            # every boundary of every level, with kind, level and strength
+    result.signals           # one dict per processed frame: the columns of `--curve FILE.csv`
+    result.to_json()         # the object `ease segment --json` prints
+
+``source`` is a video file, a camera index or stream URL, or an iterable of BGR uint8
+frames (numpy arrays, ``rate`` frames per second).  Options are the command's, with
+underscores (``min_gap``, ``no_adapt`` as ``adapt=False``, ...): any field of
+:class:`ease_cli.core.pipeline.PerceptionConfig`.  The CLI runs through this function
+too, so the two always agree.  Modelled on PySceneDetect's ``detect()``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from .core.pipeline import FrameSignal, Perceiver, PerceptionConfig, Segment
+from .io.outputs import video_record
+from .io.video import Frame, VideoError, VideoSource
+
+SIGNAL_COLUMNS = ("frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level")
+
+
+@dataclass
+class Result:
+    video: str
+    fps: float
+    frames: int  # frames of the video (not only the processed ones)
+    segments: list[dict]
+    boundaries: list[int]
+    events: list[dict]
+    signals: list[dict] = field(default_factory=list, repr=False)
+
+    def to_json(self) -> dict:
+        """The object `ease segment --json` prints."""
+        return {"video": self.video, "fps": self.fps, "frames": self.frames, "boundaries": self.boundaries,
+                "events": self.events, "segments": self.segments}
+
+
+def parse_min_length(value) -> tuple[float, str]:
+    """``15`` (frames), ``"15"`` (frames) or ``"0.6s"`` (seconds) -> (n, "frames" | "s")."""
+    text = str(value).strip().lower()
+    unit = "s" if text.endswith("s") else "frames"
+    try:
+        n = float(text[:-1] if unit == "s" else text)
+    except ValueError:
+        n = -1.0
+    if not n >= 0 or (unit == "frames" and n != int(n)):
+        raise ValueError(f"min_length {value!r}: give a whole number of frames (15) or seconds with an s (0.6s)")
+    return n, unit
+
+
+def config(**options) -> PerceptionConfig:
+    """A PerceptionConfig from keyword options; ``min_length`` may be ``15`` or ``"0.6s"``, ``kinds`` a comma list."""
+    known = {f.name for f in fields(PerceptionConfig)}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise TypeError(f"unknown option {unknown[0]!r}; options: {', '.join(sorted(known))}")
+    if "min_length" in options and "min_length_unit" not in options:
+        options["min_length"], options["min_length_unit"] = parse_min_length(options["min_length"])
+    if isinstance(options.get("kinds"), str):
+        options["kinds"] = tuple(k.strip() for k in options["kinds"].split(",") if k.strip())
+    return PerceptionConfig(**options)
+
+
+class ArraySource:
+    """Frames given as arrays: what ``Perceiver.run`` reads from a video, from memory."""
+
+    def __init__(self, frames: Iterable[np.ndarray], rate: float = 25.0, name: str = "frames"):
+        self.frames, self.fps, self.name = frames, float(rate), name
+        self.total_frames = None
+
+    def __iter__(self):
+        n = -1
+        for n, image in enumerate(self.frames):
+            image = np.asarray(image)
+            if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+                raise VideoError(f"frame {n}: expected an H x W x 3 uint8 BGR array, got {image.dtype} {image.shape}")
+            yield Frame(n, n / self.fps, image)
+        self.total_frames = n + 1
+
+    def close(self) -> None:
+        pass
+
+
+def open_source(source, fps: float | None = None, rate: float = 25.0):
+    """A frame source: VideoSource for a path, camera index or URL; ArraySource for frames."""
+    if isinstance(source, (str, Path, int)):
+        return VideoSource(source if isinstance(source, int) else str(source), fps=fps)
+    return ArraySource(source, rate)
+
+
+def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, keep_keyframes: bool = False,
+            keep_signals: bool = True, on_signal: Callable[[FrameSignal], None] | None = None,
+            on_segment: Callable[[Segment], None] | None = None, **options) -> Result:
+    """Segment one video; see the module docstring.  ``perceiver`` reuses a loaded model
+    (its config wins over ``options``); ``on_signal`` / ``on_segment`` see each frame's
+    signals and each segment as they are final (streaming); ``keep_keyframes`` keeps each
+    segment's keyframe image for ``on_segment``."""
+    perceiver = perceiver or Perceiver(config(**options))
+    fps = perceiver.cfg.fps
+    src = source if hasattr(source, "__iter__") and hasattr(source, "fps") and hasattr(source, "close") else open_source(source, fps, rate)
+    run_rate = min(fps, src.fps) if fps else src.fps
+    rows, inner, signals = [], [], []
+
+    def signal(sig):
+        if keep_signals:
+            signals.append({"frame": sig.index, "time": round(sig.time, 4), "error": sig.error, "entropy": sig.entropy,
+                            "score": sig.score, "spread": sig.spread, "is_boundary": int(sig.is_boundary), "level": sig.level})
+        if on_signal:
+            on_signal(sig)
+
+    try:
+        for seg in perceiver.run(src, src.name, run_rate, keep_keyframes=keep_keyframes, on_signal=signal):
+            rows.append(seg.row())
+            inner.extend(seg.inner)
+            if on_segment:
+                on_segment(seg)
+    finally:
+        src.close()
+    if not rows:
+        raise VideoError(f"{getattr(src, 'path', src.name)}: no decodable frames")
+    rec = video_record(src.name, src.fps, src.total_frames or rows[-1]["end_frame"] + 1, rows, inner)
+    return Result(rec["video"], rec["fps"], rec["frames"], rows, rec["boundaries"], rec["events"], signals)

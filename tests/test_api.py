@@ -1,0 +1,41 @@
+"""The Python API (ease_cli.api): the same segments as the CLI, from a path or from frames."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ease_cli as ease
+from ease_cli.cli import cli
+from ease_cli.io.video import VideoError, VideoSource
+
+
+def test_segment_a_path_gives_what_the_cli_prints(clip):
+    path, truth = clip
+    result = ease.segment(str(path), encoder="tiny", min_length="0.5s")
+    cli_json = json.loads(CliRunner().invoke(cli, ["segment", str(path), "--json", "--encoder", "tiny", "--min-length", "0.5s"]).stdout)
+    assert result.to_json() == cli_json
+    assert result.boundaries == [30, 45, 61, 75] and result.frames == truth.frames
+    assert len(result.signals) == truth.frames and result.signals[30]["is_boundary"] == 1
+    assert [s["frame"] for s in result.signals] == list(range(truth.frames))
+
+
+def test_segment_frames_from_memory_matches_the_file(clip):
+    path, _ = clip
+    frames = [f.image for f in VideoSource(str(path))]
+    from_file = ease.segment(str(path), encoder="tiny")
+    from_arrays = ease.segment(iter(frames), rate=25.0, encoder="tiny")
+    assert from_arrays.boundaries == from_file.boundaries and from_arrays.frames == len(frames)
+    assert [s["end_frame"] for s in from_arrays.segments] == [s["end_frame"] for s in from_file.segments]
+
+
+def test_options_are_checked():
+    with pytest.raises(TypeError, match="unknown option 'levle'"):
+        ease.config(levle="fine")
+    assert ease.config(min_length="0.6s").min_length == 0.6 and ease.config(min_length=15).min_length_unit == "frames"
+    assert ease.config(kinds="cut, drop").kinds == ("cut", "drop")
+    with pytest.raises(ValueError, match="whole number of frames"):
+        ease.config(min_length="2.5")
+    with pytest.raises(VideoError, match="uint8 BGR"):
+        ease.segment([np.zeros((8, 8), np.float32)], encoder="tiny")
