@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import click
+from .cli.common import say
 
 DATA = Path(__file__).resolve().parent / "data"
 EXAMPLE = DATA / "example.mp4"
@@ -17,15 +17,15 @@ def run_demo(out_dir: str, encoder: str = "lite0") -> None:
 
     out = prepare_folder(out_dir)
     seg_csv, plot, curve = out / "segments.csv", out / "signals.png", out / "signals.csv"
-    click.echo(f"1/3 ease segment {EXAMPLE.name} -> {seg_csv}")
+    say(f"1/3 ease segment {EXAMPLE.name} -> {seg_csv}")
     common = ["--encoder", encoder]
     _invoke(cli, ["segment", str(EXAMPLE), "-o", str(seg_csv), "--plot", str(plot), "--gt", str(EXAMPLE_TRUTH),
                   "--curve", str(curve), *common])
-    click.echo(f"2/3 ease summarize {EXAMPLE.name} -> {out / 'summary'}/")
+    say(f"2/3 ease summarize {EXAMPLE.name} -> {out / 'summary'}/")
     _invoke(cli, ["summarize", str(EXAMPLE), "--out", str(out / "summary"), *common])
-    click.echo(f"3/3 ease score {seg_csv.name} --gt {EXAMPLE_TRUTH.name}")
+    say(f"3/3 ease score {seg_csv.name} --gt {EXAMPLE_TRUTH.name}")
     _invoke(cli, ["score", str(seg_csv), "--gt", str(EXAMPLE_TRUTH)])
-    click.echo(
+    say(
         "\nWhere to look:\n"
         f"  {seg_csv}            one row per detected event\n"
         f"  {plot}             prediction error and detector score, boundaries in red, truth dashed\n"

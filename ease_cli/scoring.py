@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
-import sys
 
 from .io.annotations import read_events_csv, read_predictions
 from .metrics import GEBD, RELAXED, STRICT, ScoreError, WindowSet, evaluate, parse_tolerance, sweep
 
 
-def _warn(msg):
-    print(f"warning: {msg}", file=sys.stderr)
+def _warn(msg: str) -> None:
+    logging.getLogger("ease").warning(msg)  # the CLI shows it as "warning: ..." (none with -q)
 
 
 def load(pred_path, gt_path, level=None):
@@ -102,7 +102,10 @@ def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_
     if as_json:
         print(json.dumps(_clean(report), indent=2))
         return report
-    print_report(report, windows, sweep_rows if do_sweep else None)
+    from .cli.common import quiet
+
+    if not quiet():
+        print_report(report, windows, sweep_rows if do_sweep else None)
     return report
 
 

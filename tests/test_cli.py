@@ -475,3 +475,38 @@ def test_summarize_n_keeps_the_best_frame_of_each_part_and_marks_eq6(clip, tmp_p
         assert all(int(seg["start_frame"]) <= int(r["keyframe"]) <= int(seg["end_frame"]) for r in rows)
         assert [r["keyframe"] for r in rows if r["eq6"] == "1"] == [seg["keyframe"]]  # Eq. 6's own keyframe is among them
     assert "up to 3 keyframes each" in (tmp_path / "three" / "index.html").read_text()
+
+
+def test_quiet_says_nothing_but_errors_and_verbose_says_what_runs(clip, tmp_path):
+    path, _ = clip
+    gt = path.with_name("clip.gt.csv")
+    pred = tmp_path / "p.csv"
+    pred.write_text("video,frame\nclip.mp4,30\nother.mp4,10\n")  # other.mp4 is not in the truth: a warning
+    loud = ease_subprocess(["score", str(pred), "--gt", str(gt)])
+    assert loud.returncode == 0 and "warning: other.mp4: in predictions but not in the truth" in loud.stderr and loud.stdout
+    hushed = ease_subprocess(["score", str(pred), "--gt", str(gt), "-q", "-o", str(tmp_path / "r.json")])
+    assert hushed.returncode == 0 and hushed.stdout == "" and hushed.stderr == "" and (tmp_path / "r.json").is_file()
+    r = ease_subprocess(["segment", str(path), "-q", *TINY])
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == ""
+    r = ease_subprocess(["segment", str(path), "-q", "--json", *TINY])  # output asked for still comes
+    assert json.loads(r.stdout)["boundaries"] == [30, 45, 61, 75]
+    r = ease_subprocess(["segment", str(path), "-v", "-o", str(tmp_path / "s.csv"), *TINY])
+    lines = r.stderr.strip().splitlines()
+    assert lines[0].startswith("ease: encoder tiny") and "105 frames, 105 processed in" in lines[1] and "5 segments" in lines[1]
+    assert ease_subprocess(["segment", str(path), "-q", "-v", *TINY]).stderr == ""  # quiet wins
+    r = ease_subprocess(["segment", str(path), "-q", "-o", str(tmp_path / "nowhere" / "x" / "s.csv"), *TINY])
+    assert r.returncode == 2 and r.stderr.startswith("ease: error:")  # errors are never silenced
+
+
+def test_every_command_takes_quiet_and_verbose():
+    import click
+
+    def leaves(cmd):
+        if isinstance(cmd, click.Group):
+            for sub in cmd.commands.values():
+                yield from leaves(sub)
+        else:
+            yield cmd
+
+    missing = [c.name for c in leaves(cli) if not {"-q", "-v"} <= {o for p in c.params for o in p.opts}]
+    assert missing == []

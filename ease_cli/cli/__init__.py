@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from .common import InputError, env_id, fail, handle_errors, interactive, progress  # noqa: F401  (tests import them from here)
+from .common import LOG, InputError, add_verbosity_options, env_id, fail, handle_errors, interactive, progress, quiet, say  # noqa: F401  (tests import them from here)
 
 # ---------------------------------------------------------------- shared options
 
@@ -91,6 +91,9 @@ def perception_options(fn):
 def make_config(kw):
     from ..api import config
 
+    predictor = kw["predictor"] or ("untrained (starts as persistence)" if kw["encoder"] == "tiny" else "shipped")
+    LOG.info(f"encoder {kw['encoder']} ({kw['precision']} precision), predictor {predictor}"
+             f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
     return config(
         encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
         adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
@@ -122,8 +125,12 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
 
         signal.last = -1
         signal.count = 0
-        return segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
-                             on_segment=on_segment)
+        result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
+                               on_segment=on_segment)
+    took = time.perf_counter() - started
+    LOG.info(f"{src.name}: {result.frames} frames, {signal.count} processed in {took:.1f} s ({signal.count / max(took, 1e-9):.0f} "
+             f"frames/s); {len(result.segments)} segments")
+    return result
 
 
 # ---------------------------------------------------------------- commands
@@ -268,7 +275,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
         for w in (writer, curvew):
             if w:
                 w.close()
-    if not as_json:
+    if not as_json and not quiet():
         _print_segments(table_rows, output)
 
 
@@ -329,8 +336,8 @@ def split(video, out_dir, ext, **kw):
     for row, path in zip(rows, paths):
         table.write(row | {"clip": path.name})
     table.close()
-    click.echo(f"{len(paths)} clips in {out_dir}/ (segments.csv lists them)")
-    click.echo(lossless_hint(video, rows))
+    say(f"{len(paths)} clips in {out_dir}/ (segments.csv lists them)")
+    say(lossless_hint(video, rows))
 
 
 @cli.command()
@@ -369,7 +376,7 @@ def summarize(video, out_dir, blur_faces, n_keyframes, **kw):
     msg = f"{len(writer.entries)} keyframes of {len(result.segments)} segments in {out_dir}/ (open {out_dir}/index.html)"
     if blur_faces:
         msg += f"; {writer.faces} faces blurred"
-    click.echo(msg)
+    say(msg)
 
 
 @cli.command()
@@ -414,7 +421,7 @@ def features(video, output, fps, encoder, weights, precision):
         src.close()
     if out.count == 0:
         raise InputError(f"{video}: no decodable frames")
-    click.echo(f"{out.count} x {FEATURE_SHAPE} features written to {output}")
+    say(f"{out.count} x {FEATURE_SHAPE} features written to {output}")
 
 
 @cli.command()
@@ -481,9 +488,9 @@ def train(inputs, output, **kw):
         raise KeyboardInterrupt(msg) from None
 
     curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence"])
-    click.echo(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
+    say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
                f"over {len(result['losses'])} epochs; curve in {curve}")
-    click.echo(_verdict(result["heldout"], result["persistence"], cfg.holdout))
+    say(_verdict(result["heldout"], result["persistence"], cfg.holdout))
 
 
 def _verdict(heldout: list[float], persistence: float, share: float) -> str:
@@ -634,7 +641,7 @@ def sim_render(env, seed, steps, output, camera, size, scene):
     check_video_file(output)
     with progress("rendering", steps - 1, interactive()) as advance:
         truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
-    click.echo(f"{output}: {steps} frames; true boundaries in {truth}")
+    say(f"{output}: {steps} frames; true boundaries in {truth}")
 
 
 @sim.command("play")
@@ -665,12 +672,13 @@ def sim_play(env, policy, output, seed, steps, size, scene):
     with progress("playing", steps, interactive()) as advance:
         stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
-    click.echo(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
+    say(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 
 
 from .track import track  # noqa: E402  (the group lives in its own module)
 
 cli.add_command(track)
+add_verbosity_options(cli)  # -q / -v on every command
 
 
 def main():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import logging
 import sys
 from contextlib import contextmanager
 
@@ -50,9 +51,59 @@ def handle_errors(fn):
     return wrapper
 
 
+# ---------------------------------------------------------------- how much to say: -q / -v on every command
+
+LOG = logging.getLogger("ease")  # the core and io warn through it; -v adds its info lines
+_state = {"verbosity": 0}  # -1 quiet, 0 normal, 1+ verbose
+
+
+class _Format(logging.Formatter):
+    def format(self, record):
+        prefix = "warning: " if record.levelno >= logging.WARNING else "ease: "
+        return prefix + record.getMessage()
+
+
+def _set_verbosity(ctx, param, value):
+    ctx.meta[f"ease.{param.name}"] = value  # each flag's own callback; they may come in either order
+    quiet_, verbose = ctx.meta.get("ease.quiet", False), ctx.meta.get("ease.verbose", 0)
+    _state["verbosity"] = -1 if quiet_ else int(verbose or 0)
+    level = {-1: logging.ERROR, 0: logging.WARNING}.get(_state["verbosity"], logging.INFO)
+    for h in list(LOG.handlers):
+        LOG.removeHandler(h)
+    handler = logging.StreamHandler(sys.stderr)  # made now: the stderr of this very run
+    handler.setFormatter(_Format())
+    LOG.addHandler(handler)
+    LOG.setLevel(level)
+    LOG.propagate = False
+
+
+def add_verbosity_options(group: click.Group) -> None:
+    """-q/--quiet and -v/--verbose on every command of ``group`` (and of its subgroups)."""
+    for cmd in group.commands.values():
+        if isinstance(cmd, click.Group):
+            add_verbosity_options(cmd)
+            continue
+        cmd.params[:0] = [
+            click.Option(["-q", "--quiet"], is_flag=True, expose_value=False, is_eager=True, callback=_set_verbosity,
+                         help="Only errors: no progress, tables, messages or warnings (output asked for, as --json, still prints)."),
+            click.Option(["-v", "--verbose"], count=True, expose_value=False, is_eager=True, callback=_set_verbosity,
+                         help="Also say what runs: models, settings, timings (on stderr)."),
+        ]
+
+
+def quiet() -> bool:
+    return _state["verbosity"] < 0
+
+
+def say(message: str) -> None:
+    """A status line for a person (not data): on stdout, unless -q."""
+    if not quiet():
+        click.echo(message)
+
+
 def interactive() -> bool:
-    """Whether a person watches stderr: progress goes there, so `--json | jq` still shows it."""
-    return sys.stderr.isatty()
+    """Whether a person watches stderr: progress goes there, so `--json | jq` still shows it (never with -q)."""
+    return not quiet() and sys.stderr.isatty()
 
 
 @contextmanager

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from .common import InputError, env_id, handle_errors, interactive, progress
+from .common import InputError, env_id, handle_errors, interactive, progress, quiet, say
 
 LEARNED = ("ease", "hybrid", "supervised")  # the DQN policies `ease track train` makes
 POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, camshift, kcf, csrt, mosse, tld, "
@@ -136,9 +136,10 @@ def _print_episodes(results, summary):
         m = e.scores.get("mode1", {})
         t.add_row(e.env.split("/")[-1], e.policy, str(e.seed), f"{e.reward:.1f}", str(e.length), "yes" if e.success else "no",
                   str(len(e.boundaries)), _fmt(m.get("strict_f1")), _fmt(m.get("relaxed_f1")), _fmt(m.get("mof")), _fmt(m.get("iou")))
-    Console().print(t)
+    if not quiet():
+        Console().print(t)
     if len(results) > 1:
-        click.echo(f"AR {summary['reward_mean']:.1f} ± {summary['reward_std']:.1f}, AL {summary['length_mean']:.0f} ± "
+        say(f"AR {summary['reward_mean']:.1f} ± {summary['reward_std']:.1f}, AL {summary['length_mean']:.0f} ± "
                    f"{summary['length_std']:.0f}, success {summary['success_rate']:.0%}")
 
 
@@ -191,7 +192,7 @@ def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
             result = train_dqn(cfg, output, resume=resume, on_step=on_step, log=lambda m: click.echo(m, err=True))
         finally:
             curve = write_learning_curve(output)
-    click.echo(f"{output}: {result['steps']:,} steps, {result['episodes']} episodes, {result['updates']:,} TD updates in "
+    say(f"{output}: {result['steps']:,} steps, {result['episodes']} episodes, {result['updates']:,} TD updates in "
                f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
 
 
@@ -308,4 +309,5 @@ def _print_table(rows):
         t.add_row(r["policy"], r["env"].split("/")[-1], str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
                   f"{r['length_mean']:.0f} ± {r['length_std']:.0f}", f"{r['success_rate']:.0%}", _fmt(r.get("mode1_iou"), 2),
                   _fmt(r.get("mode1_mof"), 2), _fmt(r.get("mode2_iou"), 2), _fmt(r.get("mode2_mof"), 2))
-    Console().print(t)
+    if not quiet():
+        Console().print(t)

@@ -8,8 +8,8 @@ whatever frame count it claims, and skip over frames that fail to decode.
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +37,7 @@ class Frame:
 
 
 def _warn(msg: str) -> None:
-    print(f"warning: {msg}", file=sys.stderr)
+    logging.getLogger("ease").warning(msg)  # the CLI shows it as "warning: ..." (none with -q)
 
 
 class VideoSource:
