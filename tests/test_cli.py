@@ -510,3 +510,21 @@ def test_every_command_takes_quiet_and_verbose():
 
     missing = [c.name for c in leaves(cli) if not {"-q", "-v"} <= {o for p in c.params for o in p.opts}]
     assert missing == []
+
+
+def test_summarize_several_videos_into_one_index(clip, long_clip, tmp_path):
+    (a, _), (b, _) = clip, long_clip
+    r = run(["summarize", str(a), str(b), "-o", str(tmp_path / "all"), *TINY])
+    assert r.exit_code == 0, r.output
+    for stem in ("clip", "long"):
+        sub = tmp_path / "all" / stem
+        assert (sub / "index.html").is_file() and (sub / "summary.csv").is_file()
+    page = (tmp_path / "all" / "index.html").read_text()
+    assert '<a href="clip/index.html">clip.mp4</a>' in page and '<a href="long/index.html">long.mp4</a>' in page
+    n_clip = len(list(csv.DictReader(open(tmp_path / "all" / "clip" / "summary.csv"))))
+    assert f"{n_clip} segments, {n_clip} keyframes" in page
+    twin = tmp_path / "twin"
+    twin.mkdir()
+    (twin / "clip.mp4").write_bytes(a.read_bytes())
+    r = run(["summarize", str(a), str(twin / "clip.mp4"), "-o", str(tmp_path / "x"), *TINY])
+    assert r.exit_code == 2 and "two videos share a name" in r.output

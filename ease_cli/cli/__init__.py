@@ -341,15 +341,16 @@ def split(video, out_dir, ext, **kw):
 
 
 @cli.command()
-@click.argument("video")
+@click.argument("videos", nargs=-1, required=True)
 @click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="Folder for keyframes, summary.csv, contact sheet and index.html.")
+              help="Folder for keyframes, summary.csv, contact sheet and index.html (several videos: one subfolder each "
+                   "and one index.html over all).")
 @click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
 @click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
               help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
 @perception_options
 @handle_errors
-def summarize(video, out_dir, blur_faces, n_keyframes, **kw):
+def summarize(videos, out_dir, blur_faces, n_keyframes, **kw):
     """Keep one keyframe per event, its best-predicted frame, and nothing else.
 
     The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
@@ -359,24 +360,37 @@ def summarize(video, out_dir, blur_faces, n_keyframes, **kw):
       ease summarize talk.mp4 --out keyframes/
       ease summarize ward.mp4 --out ward/ --blur-faces --level medium
       ease summarize talk.mp4 --out talk/ -n 3         three keyframes per segment
+      ease summarize day1/*.mp4 --out days/            one index over all the videos
     """
     from dataclasses import replace
 
     from ..core.pipeline import Perceiver
-    from ..io.outputs import SummaryWriter
+    from ..io.outputs import SummaryWriter, prepare_folder, write_collection_index
 
-    src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
-    writer = SummaryWriter(out_dir, src.name, blur_faces=blur_faces)
+    for v in videos:  # a bad input fails before any folder is made or any minute is spent
+        open_video(v, kw["fps"]).close()
+    stems = [Path(v).stem for v in videos]
+    if len(set(stems)) < len(stems):
+        raise InputError("two videos share a name (" + next(s for s in stems if stems.count(s) > 1) + "): summarize them apart")
     perceiver = Perceiver(replace(make_config(kw), keyframes=n_keyframes))
-    try:
-        result = run_video(perceiver, src, interactive(), keep_keyframes=True,
-                         on_signal=writer.add_signal, on_segment=writer.add)
-    finally:
-        writer.close()
-    msg = f"{len(writer.entries)} keyframes of {len(result.segments)} segments in {out_dir}/ (open {out_dir}/index.html)"
-    if blur_faces:
-        msg += f"; {writer.faces} faces blurred"
-    say(msg)
+    done = []
+    for v in videos:
+        folder = Path(out_dir) if len(videos) == 1 else Path(out_dir) / Path(v).stem
+        src = open_video(v, kw["fps"])
+        writer = SummaryWriter(folder, src.name, blur_faces=blur_faces)
+        try:
+            result = run_video(perceiver, src, interactive(), keep_keyframes=True, on_signal=writer.add_signal, on_segment=writer.add)
+        finally:
+            writer.close()
+            if len(videos) > 1 and writer.entries:  # the index over all stays current, even if interrupted
+                done.append((src.name, folder.name, writer))
+                write_collection_index(prepare_folder(out_dir), done)
+        msg = f"{len(writer.entries)} keyframes of {len(result.segments)} segments in {folder}/ (open {folder}/index.html)"
+        if blur_faces:
+            msg += f"; {writer.faces} faces blurred"
+        say(msg)
+    if len(videos) > 1:
+        say(f"{len(videos)} videos: open {out_dir}/index.html")
 
 
 @cli.command()

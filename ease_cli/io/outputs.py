@@ -344,6 +344,29 @@ and the segments inside those (actions, at the finest level asked for).</p>
             cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
 
 
+def write_collection_index(folder: Path, summaries: list[tuple[str, str, SummaryWriter]]) -> Path:
+    """``folder/index.html`` over several videos' summaries: (video name, subfolder, its SummaryWriter)."""
+    rows = []
+    for video, sub, w in summaries:
+        first = w.entries[0]["file"] if w.entries else ""
+        sheet = f"{sub}/contact_sheet.jpg" if (folder / sub / "contact_sheet.jpg").exists() else f"{sub}/{first}"
+        rows.append(f'<section><h2><a href="{html.escape(sub)}/index.html">{html.escape(video)}</a></h2>'
+                    f'<p>{_count(_segments(w.entries), "segment")}, {_count(len(w.entries), "keyframe")}'
+                    f'{f", {w.faces} faces blurred" if w.blur is not None else ""}</p>'
+                    f'<a href="{html.escape(sub)}/index.html"><img src="{html.escape(sheet)}" alt="keyframes of {html.escape(video)}"></a></section>')
+    page = f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>ease summaries: {_count(len(summaries), "video")}</title>
+<style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}section{{margin:1.5em 0}}
+img{{max-width:100%;border-radius:4px;border:1px solid #ddd}}</style></head>
+<body><h1>{_count(len(summaries), "video")}</h1>
+{chr(10).join(rows)}
+</body></html>
+"""
+    path = folder / "index.html"
+    path.write_text(page)
+    return path
+
+
 def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
