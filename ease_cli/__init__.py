@@ -9,6 +9,11 @@ os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 # OpenCV's own "[ WARN:0@0.1] global cap_v4l.cpp ..." lines likewise: errors reach the user as one line of ours.
 os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
 
+# torch's OpenMP threads spin while they wait for work; beside another busy process on a
+# small machine they then steal each other's cores (benchmarks/threads.py: 2.5x slower
+# beside a second job without this, 5% slower alone with it).  Set before torch loads.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 __version__ = "0.1.0"
 
 

@@ -528,3 +528,17 @@ def test_summarize_several_videos_into_one_index(clip, long_clip, tmp_path):
     (twin / "clip.mp4").write_bytes(a.read_bytes())
     r = run(["summarize", str(a), str(twin / "clip.mp4"), "-o", str(tmp_path / "x"), *TINY])
     assert r.exit_code == 2 and "two videos share a name" in r.output
+
+
+def test_threads_sets_torch_and_opencv_threads(clip):
+    import cv2
+    import torch
+
+    before, before_cv = torch.get_num_threads(), cv2.getNumThreads()
+    try:
+        r = run(["segment", str(clip[0]), "--threads", "1", "-q", *TINY])
+        assert r.exit_code == 0 and torch.get_num_threads() == 1 and cv2.getNumThreads() == 1
+        assert run(["segment", str(clip[0]), "--threads", "0", *TINY]).exit_code == 2
+    finally:
+        torch.set_num_threads(before)
+        cv2.setNumThreads(before_cv)

@@ -77,12 +77,26 @@ def _set_verbosity(ctx, param, value):
     LOG.propagate = False
 
 
+def _set_threads(ctx, param, value):
+    if value is None:
+        return
+    import cv2
+    import torch
+
+    torch.set_num_threads(value)
+    cv2.setNumThreads(value)
+
+
 def add_verbosity_options(group: click.Group) -> None:
-    """-q/--quiet and -v/--verbose on every command of ``group`` (and of its subgroups)."""
+    """-q/--quiet, -v/--verbose and --threads on every command of ``group`` (and of its subgroups)."""
     for cmd in group.commands.values():
         if isinstance(cmd, click.Group):
             add_verbosity_options(cmd)
             continue
+        cmd.params[len(cmd.params):] = [
+            click.Option(["--threads"], type=click.IntRange(1, 256), default=None, expose_value=False, callback=_set_threads,
+                         envvar="EASE_THREADS", help="CPU threads for torch and OpenCV [$EASE_THREADS, else all cores]."),
+        ]
         cmd.params[:0] = [
             click.Option(["-q", "--quiet"], is_flag=True, expose_value=False, is_eager=True, callback=_set_verbosity,
                          help="Only errors: no progress, tables, messages or warnings (output asked for, as --json, still prints)."),
