@@ -321,6 +321,10 @@ def test_track_eval_table(tmp_path):
     assert [x["policy"] for x in rows] == ["still", "oracle"]
     assert rows[1]["success_rate"] == 1.0 and rows[1]["length_mean"] == 40
     assert csv_out.read_text().splitlines()[0].startswith("policy,env,episodes,reward_mean")
+    r = CliRunner().invoke(cli, ["track", "eval", "--policy", "still,oracle", "--envs", "Room", "--episodes", "2", "--steps", "40",
+                                 "--no-events", "-q", "-o", str(tmp_path / "t.json")])
+    assert r.exit_code == 0 and r.output == ""
+    assert json.loads((tmp_path / "t.json").read_text()) == rows
 
 
 def test_shipped_policies_load_for_lite0():

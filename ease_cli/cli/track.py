@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import click
 
@@ -232,12 +233,13 @@ def _parse_overrides(items) -> dict:
               help="Step cap of an episode.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per (policy, env) on stdout.")
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="The table as CSV.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="The table as OUT.csv (as --csv) or OUT.json (a list of rows).")
 @click.option("--episodes-out", type=click.Path(dir_okay=False), help="Every episode as one JSON line.")
 @click.option("--no-events", is_flag=True, help="Tracking only (Table II); skip the event scores (Table I).")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @handle_errors
-def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes_out, no_events, encoder):
+def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, episodes_out, no_events, encoder):
     """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment.
 
     \b
@@ -246,11 +248,15 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes
     """
     from ..io.outputs import check_writable_file
     from ..track.evaluate import run_episode, summarize
+    from . import output_format
 
+    json_out = None
+    if output:
+        csv_out, json_out = (output, None) if output_format(output, ("csv", "json")) == "csv" else (csv_out, output)
     env_ids = [env_id(e.strip()) for e in envs.split(",") if e.strip()]
     names = [p.strip() for p in policies.split(",") if p.strip()]
     built = [build_policy(n, encoder) for n in names]  # a bad name fails before any episode runs
-    for path in (csv_out, episodes_out):
+    for path in (csv_out, json_out, episodes_out):
         if path:
             check_writable_file(path)
     perceiver = None
@@ -280,6 +286,9 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, episodes
             lines.close()
         if csv_out and rows:
             _write_table(csv_out, rows)
+        if json_out and rows:
+            with open(json_out, "w") as fh:
+                json.dump([{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in rows], fh, indent=1)
     if not as_json:
         _print_table(rows)
 
@@ -302,11 +311,15 @@ def _print_table(rows):
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title="closed-loop evaluation (AR: summed reward, AL: episode length; Mode 1: L_E, Mode 2: controller hidden state)")
-    for c in ("policy", "env", "n", "AR", "AL", "success", "IoU (1)", "MoF (1)", "IoU (2)", "MoF (2)"):
-        t.add_column(c, justify="right")
+    from rich import box
+
+    # fits 80 columns; the CSV / JSON have every column
+    t = Table(title="closed-loop evaluation", caption="AR summed reward, AL episode length, SR reached the step cap; "
+              "events: Mode 1 from L_E, Mode 2 from the controller's hidden state", box=box.SIMPLE_HEAD, pad_edge=False)
+    for c in ("policy", "env", "n", "AR", "AL", "SR", "IoU1", "MoF1", "IoU2", "MoF2"):
+        t.add_column(c, justify="right", no_wrap=True)
     for r in rows:
-        t.add_row(r["policy"], r["env"].split("/")[-1], str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
+        t.add_row(Path(r["policy"]).stem, r["env"].split("/")[-1].removesuffix("-v0"), str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
                   f"{r['length_mean']:.0f} ± {r['length_std']:.0f}", f"{r['success_rate']:.0%}", _fmt(r.get("mode1_iou"), 2),
                   _fmt(r.get("mode1_mof"), 2), _fmt(r.get("mode2_iou"), 2), _fmt(r.get("mode2_mof"), 2))
     if not quiet():
