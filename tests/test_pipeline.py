@@ -150,6 +150,35 @@ def test_a_sampled_run_places_a_cut_on_its_exact_frame(tmp_path):
     assert [c[0] for f in frames for c in f.changes] == list(range(frames[-1].index + 1))
     at_35 = next(f for f in frames if f.index == 35)
     assert [c[0] for c in at_35.changes] == [31, 32, 33, 34, 35] and max(at_35.changes, key=lambda c: c[2])[0] == 33
-    segs = list(Perceiver(PerceptionConfig(encoder="tiny", fps=5.0)).run(VideoSource(str(path), fps=5.0), "cuts.mp4", 5.0))
-    assert segs[1].start_frame == 33 and segs[1].kind == "cut" and segs[0].end_frame == 32
-    assert segs[1].start_time == pytest.approx(33 / 25, abs=1e-3)
+    for fps in (5.0, 2.0):  # at 2 fps, 62 lies between the processed frames 50 and 62.5 -> 75
+        segs = list(Perceiver(PerceptionConfig(encoder="tiny", fps=fps)).run(VideoSource(str(path), fps=fps), "cuts.mp4", fps))
+        assert [(s.start_frame, s.kind) for s in segs] == [(0, "start"), (33, "cut"), (62, "cut")], fps
+        assert segs[0].end_frame == 32 and segs[1].end_frame == 61 and segs[2].end_frame == truth.frames - 1
+        assert segs[1].start_time == pytest.approx(33 / 25, abs=1e-3)
+
+
+def test_thumbnail_cuts_find_one_frame_spikes_and_skip_glitches_and_motion():
+    from ease_cli.core.boundaries import ThumbnailCuts
+
+    def run(changes):
+        d = ThumbnailCuts()
+        return [k for i, c in enumerate(changes) for k in d.update(i, c)] + d.flush()
+
+    steady = [3.0] * 40
+    assert run(steady) == []
+    cut = steady.copy()
+    cut[17] = 60.0
+    assert run(cut) == [17]
+    glitch = steady.copy()
+    glitch[17] = glitch[18] = 60.0  # a frame that appears and is undone: two spikes
+    assert run(glitch) == []
+    fast = [16.0] * 40  # fast motion: a cut must stand 2.5x above it
+    fast[20] = 35.0
+    assert run(fast) == []
+    fast[20] = 48.0
+    assert run(fast) == [20]
+    small = steady.copy()
+    small[10] = 15.0  # 5x its neighbours but under 20 grey levels: a sudden small motion, not a cut
+    assert run(small) == []
+    end = steady[:12] + [60.0] + [3.0] * 2  # decided at the end of the stream too
+    assert run(end) == [12]

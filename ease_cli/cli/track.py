@@ -308,10 +308,9 @@ def _write_table(path, rows):
 
 
 def _print_table(rows):
+    from rich import box
     from rich.console import Console
     from rich.table import Table
-
-    from rich import box
 
     # fits 80 columns; the CSV / JSON have every column
     t = Table(title="closed-loop evaluation", caption="AR summed reward, AL episode length, SR reached the step cap; "

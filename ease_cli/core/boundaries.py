@@ -391,6 +391,63 @@ LEVELS = ("coarse", "medium", "fine")
 DEFAULTS = {"entropy": {"window": 6, "threshold": 0.3}, "gate": {"window": 32, "threshold": 5.0}}
 
 
+class ThumbnailCuts:
+    """Cuts between the frames a sampled run processes, from every original frame's thumbnail change.
+
+    A run with ``--fps`` encodes only some frames; a cut between two of them reaches the
+    error stream only as one of many large sampled changes (fast motion looks the same),
+    so the predictor's detectors can miss it.  Every original frame is still decoded, and
+    the mean absolute change of its 32x18 grey thumbnail (io.video.Frame.changes) is
+    cheap: a cut is one frame whose change is at least ``floor`` grey levels and at least
+    ``ratio`` times the median change of the ``context`` frames before it and of those after
+    it.  A change that the next frames undo (a one- or two-frame glitch) spikes twice and
+    is not a cut.  Decisions are ``context`` frames late.  Constants chosen on bikes.mp4 and
+    the tuning split of benchmarks/quality.py (docs/benchmarks.md).
+    """
+
+    def __init__(self, floor: float = 20.0, ratio: float = 2.5, context: int = 5):
+        self.floor, self.ratio, self.context = floor, ratio, context
+        self.buf: list = []  # (index, change) of recent frames; buf[0] is frame number ``self.first`` of the stream
+        self.first = 0
+        self.next = 0  # the next frame (stream position) to decide
+
+    def _spike(self, pos: int) -> bool:
+        k = pos - self.first
+        if not 0 <= k < len(self.buf):
+            return False
+        c = self.buf[k][1]
+        before = [x[1] for x in self.buf[max(0, k - self.context):k]]
+        after = [x[1] for x in self.buf[k + 1:k + 1 + self.context]]
+        base = max(float(np.median(before)) if before else 0.0, float(np.median(after)) if after else 0.0, 1.0)
+        return c >= self.floor and c >= self.ratio * base
+
+    def _decide(self, pos: int) -> list[int]:
+        if not self._spike(pos) or any(self._spike(p) for p in (pos - 2, pos - 1, pos + 1, pos + 2)):
+            return []
+        return [self.buf[pos - self.first][0]]
+
+    def update(self, index: int, change: float) -> list[int]:
+        """Feed one original frame; returns the cut frames now decided (the change into them)."""
+        self.buf.append((index, float(change)))
+        out = []
+        while self.next + self.context + 2 <= self.first + len(self.buf) - 1:  # context (and the glitch check) seen after it
+            out += self._decide(self.next)
+            self.next += 1
+        drop = max(0, self.next - self.first - self.context - 2)  # keep what is still needed before ``next``
+        if drop:
+            del self.buf[:drop]
+            self.first += drop
+        return out
+
+    def flush(self) -> list[int]:
+        """The frames still undecided at the end of the video."""
+        out = []
+        while self.next < self.first + len(self.buf):
+            out += self._decide(self.next)
+            self.next += 1
+        return out
+
+
 def make_detector(mode: str = "entropy", window: int | None = None, threshold: float | None = None, min_gap: int = 4) -> BoundaryDetector:
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}: choose {', '.join(MODES)}")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .boundaries import LEVELS, BoundaryStream, LevelDetector, TransientFilter, boundary_kind, make_detector, spatial_spread
+from .boundaries import LEVELS, BoundaryStream, LevelDetector, ThumbnailCuts, TransientFilter, boundary_kind, make_detector, spatial_spread
 from .encoder import Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframes
@@ -65,6 +65,7 @@ class FrameSignal:
     strength: float = float("nan")  # the score of the detector that found it
     kind: str = ""  # cut | drop | rise, set when the boundary is finalized
     changes: tuple = field(default=(), repr=False)  # io.video.Frame.changes: the original frames up to this one (sampled runs)
+    forced_kind: str = ""  # "cut" when boundaries.ThumbnailCuts found a cut among ``changes``
 
 
 @dataclass
@@ -229,6 +230,7 @@ class Perceiver:
         actions = LevelDetector(window=max(2, int(round(self.cfg.action_window * rate))), threshold=self.cfg.action_threshold,
                                 min_gap=gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
+        thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
         split_rank = LEVELS.index(self.cfg.level)
         hold = max(stream.delay, action_stream.delay) + 1  # a boundary can still be marked this many frames back
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
@@ -254,7 +256,7 @@ class Perceiver:
                 # the level before the boundary; right at a video's start, the level after it
                 before = float(np.median(recent)) if recent else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
-                sig.kind = boundary_kind(before, sig.error, after, sig.spread)
+                sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread)
                 start = (sig.index, sig.time)
                 if sig.kind == "cut":
                     sig.level = "coarse"
@@ -295,6 +297,17 @@ class Perceiver:
                             other.is_boundary, other.level = False, ""
                 sig.is_boundary, sig.level = True, level
 
+        def mark_cuts(frames):
+            """Cuts ThumbnailCuts found between samples: a coarse boundary at the processed frame after each."""
+            first_pos = position - len(pending) + 1
+            hits = []
+            for k in frames:
+                j = next((j for j, (sig, _img) in enumerate(pending) if sig.index >= k), None)
+                if j is not None and first_pos + j > 0:  # the video's first frame starts a segment anyway
+                    pending[j][0].forced_kind = "cut"
+                    hits.append(first_pos + j)
+            mark(hits, "medium")
+
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
             while len(pending) > keep:
@@ -314,9 +327,12 @@ class Perceiver:
                                   changes=getattr(f, "changes", ()))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 mark(bounds, "medium")
+                if sig.changes:  # a sampled run: cuts between the processed frames (every original frame fed)
+                    mark_cuts([k for c in sig.changes for k in thumb_cuts.update(c[0], c[2])])
                 mark(fine, "fine")
                 yield from release(hold)
             mark(stream.flush(), "medium")
+            mark_cuts(thumb_cuts.flush())
             mark(action_stream.flush(), "fine")
             yield from release(0)
             if seg is not None:
