@@ -401,8 +401,8 @@ class ThumbnailCuts:
     cheap: a cut is one frame whose change is at least ``floor`` grey levels and at least
     ``ratio`` times the median change of the ``context`` frames before it and of those after
     it.  A change that the next frames undo (a one- or two-frame glitch) spikes twice and
-    is not a cut.  Decisions are ``context`` frames late.  Constants chosen on bikes.mp4 and
-    the tuning split of benchmarks/quality.py (docs/benchmarks.md).
+    is not a cut.  Decisions are ``context`` + 2 frames late.  Constants set from bikes.mp4
+    (benchmarks/thumbnail_cuts.py checks them on every benchmark video; docs/benchmarks.md).
     """
 
     def __init__(self, floor: float = 20.0, ratio: float = 2.5, context: int = 5):
