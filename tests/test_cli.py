@@ -180,6 +180,7 @@ def _sigint_default():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_finished_segments(tmp_path):
     # long enough (60 s of video) that the run cannot end between two polls on a busy machine
     from ease_cli.synthetic import make_video
@@ -206,6 +207,7 @@ def test_ctrl_c_keeps_finished_segments(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("ease: interrupted; kept ") and str(out) in lines[0] and str(plot) in lines[0]
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_train_keeps_the_checkpoint_and_the_curves_and_says_so_once(clip, tmp_path):
     path, _ = clip
     feats = tmp_path / "f.npy"
@@ -257,6 +259,7 @@ def test_segment_plot_with_truth_overlay(clip, tmp_path):
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_closed_segments_in_json_output(long_clip, tmp_path):
     path, truth = long_clip
     out, curve = tmp_path / "s.json", tmp_path / "c.csv"
@@ -477,6 +480,7 @@ def test_summarize_n_keeps_the_best_frame_of_each_part_and_marks_eq6(clip, tmp_p
     assert "up to 3 keyframes each" in (tmp_path / "three" / "index.html").read_text()
 
 
+@pytest.mark.slow
 def test_quiet_says_nothing_but_errors_and_verbose_says_what_runs(clip, tmp_path):
     path, _ = clip
     gt = path.with_name("clip.gt.csv")
@@ -501,17 +505,18 @@ def test_quiet_says_nothing_but_errors_and_verbose_says_what_runs(clip, tmp_path
 def test_every_command_takes_quiet_and_verbose():
     import click
 
-    def leaves(cmd):
+    def leaves(cmd):  # every command that runs something, `ease track` (a group that runs episodes) included
         if isinstance(cmd, click.Group):
             for sub in cmd.commands.values():
                 yield from leaves(sub)
-        else:
+        if not isinstance(cmd, click.Group) or cmd.invoke_without_command:
             yield cmd
 
     missing = [c.name for c in leaves(cli) if not {"-q", "-v"} <= {o for p in c.params for o in p.opts}]
     assert missing == []
 
 
+@pytest.mark.slow
 def test_summarize_several_videos_into_one_index(clip, long_clip, tmp_path):
     (a, _), (b, _) = clip, long_clip
     r = run(["summarize", str(a), str(b), "-o", str(tmp_path / "all"), *TINY])

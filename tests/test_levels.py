@@ -58,6 +58,7 @@ def action_clip(tmp_path_factory):
     return path, make_action_video(path)  # moves, stands still, moves, turns back: changes at 40, 80, 120
 
 
+@pytest.mark.slow
 def test_a_small_square_that_stops_starts_and_turns_gives_boundaries_there_and_nowhere_else(action_clip):
     path, truth = action_clip
     assert truth.boundaries == [40, 80, 120]
@@ -118,6 +119,7 @@ def test_bad_level_is_one_line_and_exit_2(clip):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "--level" in r.stderr
 
 
+@pytest.mark.slow
 def test_online_adaptation_is_what_sees_a_learned_motion_stop(tmp_path):
     # the square moves for 80 frames (the predictor learns the scene and the motion), stands for 60, moves again
     path = tmp_path / "stop.mp4"

@@ -163,6 +163,7 @@ def test_greedy_smooths_u():
 
 
 # ---------------------------------------------------------------- trackers
+@pytest.mark.slow
 def test_mil_keeps_the_target_in_view():
     # Room-L0 seed 1: the still camera loses the target (terminated at step 68); measured, MIL
     # (upsample 3) + PID keeps it in view on all 150 steps

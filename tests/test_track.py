@@ -216,6 +216,7 @@ def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
         train_dqn(DQNConfig(**{**cfg.__dict__, "lr": 1.0}), copy, resume=True, perceiver=tiny, log=msgs.append)
 
 
+@pytest.mark.slow
 def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
     # 2,048 steps of the real training loop on the tiny encoder, then the greedy Q-policy
     # against random actions on held-out seeds: mean intrinsic reward per step (Eq. 3).

@@ -92,7 +92,8 @@ def add_verbosity_options(group: click.Group) -> None:
     for cmd in group.commands.values():
         if isinstance(cmd, click.Group):
             add_verbosity_options(cmd)
-            continue
+            if not cmd.invoke_without_command:  # a group that does work itself (`ease track`) takes them too
+                continue
         cmd.params[len(cmd.params):] = [
             click.Option(["--threads"], type=click.IntRange(1, 256), default=None, expose_value=False, callback=_set_threads,
                          envvar="EASE_THREADS", help="CPU threads for torch and OpenCV [$EASE_THREADS, else all cores]."),
