@@ -419,6 +419,7 @@ def features(video, output, fps, encoder, weights, precision):
 
     src = open_video(video, fps)
     enc = Encoder(encoder, weights, precision)
+    output_format(output, ("npy",))
     out = FeatureFile(output, FEATURE_SHAPE)
     index = StreamingCSV(Path(output).with_suffix(".frames.csv"), ["row", "frame", "time"])
     try:
@@ -481,6 +482,7 @@ def train(inputs, output, **kw):
                       tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
     from ..io.outputs import check_writable_file
 
+    output_format(output, ("pt", "pth"))
     check_writable_file(output)
     feats = _load_training_features(inputs, kw)
     from ..io.outputs import write_loss_curve

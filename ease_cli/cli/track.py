@@ -170,6 +170,9 @@ def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
     from ..io.outputs import check_writable_file
     from ..track.dqn import DQNConfig, checkpoint_path, train_dqn, write_learning_curve
 
+    from . import output_format
+
+    output_format(output, ("pt", "pth"))
     check_writable_file(output)
     if resume and not checkpoint_path(output).is_file():
         raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
