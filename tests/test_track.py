@@ -360,3 +360,26 @@ def test_mode2_reads_the_controller_hidden_state_change_through_the_event_pipeli
     # the one change of the controller's dynamics (its 60th action, reported with frame 60) is found there
     assert len(ep.mode2_boundaries) == 1 and abs(ep.mode2_boundaries[0] - 60) <= 2, ep.mode2_boundaries
     assert ep.scores["mode2"]["predicted"] == 1 and ep.record()["mode2_boundaries"] == ep.mode2_boundaries
+
+
+def test_the_follow_choice_is_the_greedy_controllers_move(tiny, tmp_path):
+    cfg = DQNConfig(total_steps=64, num_envs=2, align_steps=32, buffer_size=128, encoder="tiny", checkpoint_every=10**9,
+                    log_every=32, target_every=32, hidden=8, reduce=2, size=64, follow=True, location="peak")
+    out = tmp_path / "f.pt"
+    train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
+    q, c, _ = load_dqn(out, n_actions=11)
+    assert c.follow and q.head[-1].out_features == 12  # 11 camera actions + "follow"
+    pol = DQNPolicy(out, encoder="tiny")
+    with torch.no_grad():  # make "follow" the best choice: the policy must then move exactly as greedy does
+        q.head[-1].bias[:] = 0
+        q.head[-1].weight[:] = 0
+        q.head[-1].bias[11] = 1.0
+    pol.q_net = q
+    greedy = make_policy("greedy", how="peak")
+    steps = list(run_loop(make_env("ease/Room-L0-v0", 64), pol, Perception(tiny, pol.predictor), seed=3, steps=30, truth=False))
+    for s in steps:
+        if s.t == 0:
+            greedy.reset(s.state)
+        expected = greedy.act(s.state if s.state.alpha is not None else type(s.state)(s.t, None, alpha=np.full((7, 7), 1 / 49)))
+        if s.action is not None:
+            assert s.action == expected

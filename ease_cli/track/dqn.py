@@ -80,6 +80,7 @@ class DQNConfig:
     int_coef: float = 1.0  # weight of the intrinsic reward (intrinsic, hybrid)
     location: str = "follow"  # how u_t is read off alpha (track/intrinsic.py)
     guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
+    follow: bool = False  # one more action: "follow the surprise" (the greedy controller's move on u_t); the rest stay primitive
     encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
     size: int = 84  # view side in px
     hidden: int = 256  # LSTM-QVal units (the paper: 1024)
@@ -233,7 +234,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     perception = BatchPerception(perceiver)
     envs = [make_env(cfg.env, cfg.size) for _ in range(cfg.num_envs)]
     n_actions = int(envs[0].action_space.n)
-    q_net = QNetwork(n_actions, hidden=cfg.hidden, reduce=cfg.reduce)
+    choices = n_actions + int(cfg.follow)  # the Q-network's outputs: the camera's actions (+ "follow")
+    q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce)
     target_net = copy.deepcopy(q_net)
     opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
     buffer = ReplayBuffer(cfg.buffer_size, hidden=cfg.hidden)
@@ -292,14 +294,15 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             greedy = q.argmax(dim=1).numpy()
             guided = np.array([g.act(State(0, None, alpha=alpha[k].numpy())) for k, g in enumerate(guides)])
             explore = rng.random(cfg.num_envs) < eps
-            random_actions = rng.integers(0, n_actions, cfg.num_envs)
+            random_actions = rng.integers(0, choices, cfg.num_envs)
             exploratory = np.where(rng.random(cfg.num_envs) < cfg.guide, guided, random_actions)
-            actions = np.where(explore, exploratory, greedy)
+            actions = np.where(explore, exploratory, greedy)  # what the buffer keeps: the choice made
+            moves = np.where(actions == n_actions, guided, actions)  # what the camera does ("follow" -> greedy's move)
             # -- step
             next_obs, r_ext, cut = [], np.zeros(cfg.num_envs), np.zeros(cfg.num_envs, bool)
             terminal = np.zeros(cfg.num_envs, bool)
             for k, env in enumerate(envs):
-                o, r, term, trunc, _ = env.step(int(actions[k]))
+                o, r, term, trunc, _ = env.step(int(moves[k]))
                 next_obs.append(o)
                 r_ext[k], cut[k] = r, term or trunc
                 terminal[k] = term and cfg.reward != "intrinsic"  # EASE knows no "target lost"
@@ -411,7 +414,7 @@ def _atomic_save(obj, path: Path) -> None:
 
 def _save(output: Path, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows):
     ck = {
-        "format": FORMAT, "config": asdict(cfg), "n_actions": int(q_net.head[-1].out_features),
+        "format": FORMAT, "config": asdict(cfg), "n_actions": int(q_net.head[-1].out_features) - int(cfg.follow),
         "q_net": q_net.state_dict(), "target_net": target_net.state_dict(), "optimizer": opt.state_dict(),
         "predictor": perception.online.model.state_dict(), "predictor_config": asdict(perception.online.model.cfg),
         "predictor_optimizer": perception.online.opt.state_dict(),
@@ -491,7 +494,7 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
     names = {f.name for f in fields(DQNConfig)}
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
-        q_net = QNetwork(int(ck["n_actions"]), hidden=cfg.hidden, reduce=cfg.reduce)
+        q_net = QNetwork(int(ck["n_actions"]) + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce)
         q_net.load_state_dict(_float(ck["q_net"]))
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(_float(ck["predictor"]))

@@ -13,6 +13,7 @@ import torch
 
 from ..dqn import load_dqn
 from .base import State
+from .greedy import GreedyPolicy
 
 # the policies that ship in the package, trained by the command in docs/tracking.md
 SHIPPED = {"ease": "policy_ease.pt", "hybrid": "policy_hybrid.pt", "supervised": "policy_supervised.pt"}
@@ -29,6 +30,9 @@ class DQNPolicy:
     def __init__(self, path: str | Path, name: str | None = None, n_actions: int = 11, encoder: str | None = None):
         self.path = Path(path)
         self.q_net, self.cfg, self.predictor = load_dqn(self.path, n_actions=n_actions, encoder=encoder)
+        self.n_actions = n_actions
+        # a policy trained with the "follow" choice resolves it with the same controller as in training
+        self.guide = GreedyPolicy(how=self.cfg.location) if self.cfg.follow else None
         self.name = name or self.path.stem
         self.report: dict = {}
         self.state = None
@@ -36,6 +40,8 @@ class DQNPolicy:
     def reset(self, state: State, seed: int | None = None) -> None:
         self.state = self.q_net.initial_state(1)
         self.report = {}
+        if self.guide is not None:
+            self.guide.reset(state, seed)
 
     @torch.no_grad()
     def act(self, state: State) -> int:
@@ -44,7 +50,10 @@ class DQNPolicy:
         q, new = self.q_net(feats, torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0), self.state)
         self.report = {"hidden_change": float((new[0] - self.state[0]).norm()), "q_max": float(q.max())}
         self.state = new
-        return int(q.argmax(dim=1))
+        choice = int(q.argmax(dim=1))
+        # the controller runs every step, as in training, so its PID and u_t memory stay the same
+        follow = self.guide.act(State(state.step, None, alpha=alpha)) if self.guide is not None else None
+        return follow if choice == self.n_actions and follow is not None else choice
 
 
 def load_learned(spec: str, **kw) -> DQNPolicy:
