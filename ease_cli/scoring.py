@@ -70,11 +70,13 @@ def _fmt(x):
 
 
 def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_json, csv_out, level=None, json_out=None):
-    from .io.outputs import check_writable_file
+    from .io.outputs import check_plot_file, check_writable_file
 
-    for path in (csv_out, sweep_plot, json_out):  # fail before scoring, not after
+    for path in (csv_out, json_out):  # fail before scoring, not after
         if path:
             check_writable_file(path)
+    if sweep_plot:
+        check_plot_file(sweep_plot)
     preds, truths = load(pred, gt, level)
     windows = windows_for(tolerance, gebd)
     report = evaluate(preds, truths, windows, missing=missing, fps=fps, warn=_warn)

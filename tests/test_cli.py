@@ -45,9 +45,9 @@ def test_segment_csv_curve_plot(clip, tmp_path):
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
 
-def test_segment_json_stdout_and_file(clip, tmp_path):
+def test_segment_json_stdout_and_file(clip, long_clip, tmp_path):
     path, truth = clip
-    r = run(["segment", str(path), str(path), "--json", "-o", str(tmp_path / "s.json"), *TINY])
+    r = run(["segment", str(path), str(long_clip[0]), "--json", "-o", str(tmp_path / "s.json"), *TINY])
     assert r.exit_code == 0, r.output
     lines = [json.loads(x) for x in r.stdout.strip().splitlines()]
     assert len(lines) == 2
@@ -56,7 +56,9 @@ def test_segment_json_stdout_and_file(clip, tmp_path):
     assert obj["frames"] == truth.frames and obj["fps"] == pytest.approx(25.0)
     assert obj["boundaries"] == [s["start_frame"] for s in obj["segments"][1:]]
     saved = json.loads((tmp_path / "s.json").read_text())
-    assert isinstance(saved, list) and saved[0]["boundaries"] == obj["boundaries"]
+    assert isinstance(saved, list) and saved[0]["boundaries"] == obj["boundaries"] and saved[1]["video"] == "long.mp4"
+    r = run(["segment", str(path), str(path), "--json", *TINY])  # one name twice: rows could not be told apart
+    assert r.exit_code == 2 and "two videos share a file name" in r.output
 
 
 def test_summarize_keeps_only_keyframes(clip, tmp_path):

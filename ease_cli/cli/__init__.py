@@ -94,12 +94,15 @@ def make_config(kw):
     predictor = kw["predictor"] or ("untrained (starts as persistence)" if kw["encoder"] == "tiny" else "shipped")
     LOG.info(f"encoder {kw['encoder']} ({kw['precision']} precision), predictor {predictor}"
              f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
-    return config(
-        encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
-        adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
-        threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
-        min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
-    )
+    try:
+        return config(
+            encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
+            adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
+            threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
+            min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
+        )
+    except ValueError as e:
+        raise InputError(str(e)) from None
 
 
 def open_video(path: str, fps):
@@ -188,22 +191,27 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
         SEGMENT_COLUMNS,
         JSONResults,
         StreamingCSV,
+        check_plot_file,
         check_writable_file,
         plot_curve,
         prepare_folder,
         video_record,
     )
 
-    writer = jsonw = curvew = None
-    if output:
-        if output_format(output, ("csv", "json")) == "json":
-            jsonw = JSONResults(output)
-        else:
-            writer = StreamingCSV(output, SEGMENT_COLUMNS)
-    if curve:
-        curvew = StreamingCSV(curve, CURVE_COLUMNS)
+    kind = output_format(output, ("csv", "json")) if output else None
+    for path in (output, curve):
+        if path:
+            check_writable_file(path)
     if plot:
-        check_writable_file(plot)
+        check_plot_file(plot)
+    if export_dir and not exports:
+        raise InputError("--export-dir without --export: say which formats (--export edl,otio,ffmpeg-cuts)")
+    if truth and not plot:
+        raise InputError("--gt draws the true boundaries on --plot: give --plot FILE.png too (to score, use `ease score`)")
+    stems = [Path(v).name.lower() for v in videos]
+    if len(set(stems)) < len(stems):
+        raise InputError("two videos share a file name (" + next(s for s in stems if stems.count(s) > 1) + "): their rows and "
+                         "files could not be told apart; segment them apart")
     if exports:
         export_dir = prepare_folder(export_dir or (Path(output).parent if output else "."))
     true_frames = {}
@@ -215,6 +223,13 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
     for v in videos:  # fail fast on a bad input before spending minutes on the good ones
         open_video(v, kw["fps"]).close()
     perceiver = Perceiver(make_config(kw))
+    writer = jsonw = curvew = None
+    if kind == "json":
+        jsonw = JSONResults(output)
+    elif kind == "csv":
+        writer = StreamingCSV(output, SEGMENT_COLUMNS)
+    if curve:
+        curvew = StreamingCSV(curve, CURVE_COLUMNS)
     table_rows = []
 
     def draw_plot(signals, name, video, note=""):

@@ -47,6 +47,8 @@ def handle_errors(fn):
             sys.exit(130)
         except BrokenPipeError:
             sys.exit(0)
+        except OSError as e:  # a file that could not be read or written mid-run (disk full, unplugged drive)
+            fail(f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e))
 
     return wrapper
 

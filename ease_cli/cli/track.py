@@ -169,7 +169,6 @@ def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
 
     from ..io.outputs import check_writable_file
     from ..track.dqn import DQNConfig, checkpoint_path, train_dqn, write_learning_curve
-
     from . import output_format
 
     output_format(output, ("pt", "pth"))
@@ -218,11 +217,16 @@ def _parse_overrides(items) -> dict:
         key, sep, value = item.partition("=")
         if not sep or key not in types:
             raise InputError(f"--set {item!r}: use FIELD=VALUE with FIELD one of {', '.join(types)}")
-        kind = {"int": int, "float": float, "str": str}.get(str(types[key]), str)
+        kind = {"int": int, "float": float, "str": str, "bool": bool}.get(str(types[key]), str)
         try:
-            out[key] = kind(float(value)) if kind is int else kind(value)
+            if kind is bool:
+                if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                    raise ValueError(value)
+                out[key] = value.lower() in ("true", "1", "yes")
+            else:
+                out[key] = kind(float(value)) if kind is int else kind(value)
         except ValueError:
-            raise InputError(f"--set {item!r}: {key} takes a {kind.__name__}") from None
+            raise InputError(f"--set {item!r}: {key} takes a {'true/false' if kind is bool else kind.__name__}") from None
     return out
 
 

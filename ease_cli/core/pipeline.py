@@ -51,6 +51,31 @@ class PerceptionConfig:
     keyframes: int = 1  # per segment: 1 is Eq. 6; n > 1 also keeps the best frame of each of n equal parts
     seed: int = 0
 
+    def __post_init__(self):
+        """Bad values are one clear ValueError here, not a failure deep in a run."""
+        from .boundaries import MODES
+
+        def bad(msg):
+            raise ValueError(msg)
+
+        if self.mode not in MODES:
+            bad(f"mode {self.mode!r}: choose {', '.join(MODES)}")
+        if self.level not in LEVELS:
+            bad(f"level {self.level!r}: choose {', '.join(LEVELS)}")
+        kinds = ("cut", "drop", "rise")
+        if isinstance(self.kinds, str) or not self.kinds or any(k not in kinds for k in self.kinds):
+            bad(f"kinds {self.kinds!r}: a non-empty tuple of {', '.join(kinds)}")
+        if self.threshold is not None and not (0 < self.threshold < 1 if self.mode == "entropy" else self.threshold > 0):
+            bad(f"threshold {self.threshold}: the entropy mode's is a deficit in (0, 1); the gate mode's is positive"
+                if self.mode == "entropy" else f"threshold {self.threshold}: must be positive")
+        for name in ("min_gap", "min_length", "lr", "lam", "action_window", "action_gap", "action_warmup"):
+            if not getattr(self, name) >= 0:
+                bad(f"{name} {getattr(self, name)}: must be 0 or more")
+        if self.tau <= 0 or (self.fps is not None and self.fps <= 0):
+            bad("tau and fps must be positive")
+        if self.min_length_unit not in ("s", "frames") or self.keyframes < 1 or self.batch < 1:
+            bad("min_length_unit is s or frames; keyframes and batch are at least 1")
+
 
 @dataclass
 class FrameSignal:
@@ -108,7 +133,7 @@ class Segment:
 
 
 def _rounded(x: float, digits: int = 4):
-    return round(x, digits) if math.isfinite(x) else None
+    return round(float(x), digits) if math.isfinite(x) else None  # a plain float, never numpy's
 
 
 def timecode(seconds: float) -> str:

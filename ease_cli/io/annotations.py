@@ -61,7 +61,7 @@ def _number(value: str, path, row: int, col: str, integer=False, nonneg=True) ->
 
 def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
     if not path.is_file():
-        raise AnnotationError(f"{path}: no such file")
+        raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
@@ -149,7 +149,7 @@ def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[s
     """
     path = Path(path)
     if not path.is_file():
-        raise AnnotationError(f"{path}: no such file")
+        raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
     if level is not None and level not in LEVELS:
         raise AnnotationError(f"unknown level {level!r}: choose {', '.join(LEVELS)}")
     if path.suffix.lower() in (".json", ".jsonl", ".ndjson"):

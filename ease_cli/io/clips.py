@@ -9,6 +9,7 @@ free, not lossless.  For lossless cuts on keyframes use ffmpeg with the cut time
 
 from __future__ import annotations
 
+import shlex
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -58,8 +59,8 @@ def write_clips(video: str | Path, segments: list[dict], out_dir: str | Path, ex
 def lossless_hint(video: str | Path, segments: list[dict]) -> str:
     """How to cut the same segments without re-encoding, with ffmpeg."""
     times = ",".join(f"{float(s['start_time']):.3f}" for s in segments[1:])
-    stem = Path(video).stem
-    cmd = (f"ffmpeg -i {video} -f segment -segment_times {times} -reset_timestamps 1 -c copy {stem}-%03d{Path(video).suffix}"
-           if times else "(one segment: the video itself)")
+    parts = shlex.quote(f"{Path(video).stem}-%03d{Path(video).suffix}")
+    cmd = (f"ffmpeg -i {shlex.quote(str(video))} -f segment -segment_times {times} -segment_start_number 1 "
+           f"-reset_timestamps 1 -c copy {parts}" if times else "(one segment: the video itself)")
     where = "" if shutil.which("ffmpeg") else " (ffmpeg is not installed here)"
     return f"lossless cuts on keyframes{where}: {cmd}"

@@ -34,7 +34,26 @@ def check_writable_file(path: str | Path) -> Path:
         raise OutputError(f"{path}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise OutputError(f"{path}: not writable")
+    existed = path.exists()
+    try:  # permissions are not the whole story (/proc, read-only mounts as root): try it
+        with open(path, "a"):
+            pass
+    except OSError as e:
+        raise OutputError(f"{path}: cannot write ({e.strerror})") from None
+    if not existed:
+        path.unlink()  # nothing is left behind before something was computed
     return path
+
+
+PLOT_EXTENSIONS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
+def check_plot_file(path: str | Path) -> Path:
+    """A picture to write: a writable place and a format the plotting library writes."""
+    path = Path(path)
+    if path.suffix.lower() not in PLOT_EXTENSIONS:
+        raise OutputError(f"{path}: unknown picture format {path.suffix or '(no extension)'}; use {', '.join(PLOT_EXTENSIONS)}")
+    return check_writable_file(path)
 
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".m4v")
