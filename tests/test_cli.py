@@ -380,11 +380,12 @@ def test_an_early_failure_leaves_no_header_only_csv(tmp_path):
     assert not out.exists() and not curve.exists()
 
 
-@pytest.mark.parametrize("command", [["segment"], ["summarize"], ["split"], ["features"], ["train"], ["score"], ["demo"], ["sim", "render"],
+@pytest.mark.parametrize("command", [[], ["segment"], ["summarize"], ["split"], ["features"], ["train"], ["score"], ["demo"], ["sim"],
+                                     ["sim", "list"], ["sim", "render"],
                                      ["sim", "play"], ["track"], ["track", "train"], ["track", "eval"]])
 def test_every_command_has_an_example_in_its_help(command):
     r = CliRunner().invoke(cli, [*command, "--help"])
-    assert r.exit_code == 0 and "Example" in r.output and f"ease {' '.join(command)}" in r.output
+    assert r.exit_code == 0 and "Example" in r.output and f"ease {' '.join(command)}".strip() in r.output
 
 
 def test_config_file_sets_defaults_and_the_command_line_wins(clip, tmp_path, monkeypatch):
@@ -413,6 +414,10 @@ def test_config_file_sets_defaults_and_the_command_line_wins(clip, tmp_path, mon
     ('colour = 1\n', "no command has an option --colour"),
     ('[segmnet]\nlevel = "fine"\n', "[segmnet]: no such command"),
     ('[segment\n', "not valid TOML"),
+    ('[segment]\nlevel = "huge"\n', "[segment] level = 'huge': Invalid value for '--level'"),
+    ('threads = 1.5\n', "threads = 1.5: a whole number"),
+    ('[track.evl]\nepisodes = 3\n', "[track.evl]: no such command"),
+    ('[segment]\nmin-length = "2.5"\n', "give a whole number of frames"),
 ])
 def test_a_bad_config_file_is_one_line_and_exit_2(tmp_path, text, message):
     bad = tmp_path / "bad.toml"

@@ -92,7 +92,7 @@ def make_config(kw):
     from ..api import config
 
     predictor = kw["predictor"] or ("untrained (starts as persistence)" if kw["encoder"] == "tiny" else "shipped")
-    LOG.info(f"encoder {kw['encoder']} ({kw['precision']} precision), predictor {predictor}"
+    LOG.info(f"encoder {kw['encoder']}, predictor {predictor}"
              f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
     try:
         return config(
@@ -131,8 +131,9 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
         result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
                                on_segment=on_segment)
     took = time.perf_counter() - started
+    precision = getattr(perceiver.encoder, "precision", "?")
     LOG.info(f"{src.name}: {result.frames} frames, {signal.count} processed in {took:.1f} s ({signal.count / max(took, 1e-9):.0f} "
-             f"frames/s); {len(result.segments)} segments")
+             f"frames/s, encoder in {precision}); {len(result.segments)} segments")
     return result
 
 
@@ -148,6 +149,13 @@ def cli(ctx, config_path):
 
     A predictor learns the dynamics of what it sees; its prediction error tells where
     events begin and end and which frame best sums each one up.
+
+    \b
+    Examples:
+      ease demo                                  try it on the bundled clip
+      ease segment talk.mp4 -o events.csv        event boundaries, one row per segment
+      ease summarize talk.mp4 -o keyframes/      one keyframe per event
+      ease track --sim Room --policy ease        a camera that follows its own surprise
     """
     from .config import DEFAULT_FILE, ConfigError, load_config
 
@@ -302,12 +310,12 @@ def _print_segments(records, output):
     console = Console()
     for rec in records:
         t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps",
-                  box=box.SIMPLE_HEAD, pad_edge=False)
-        # fits an 80-column terminal; the CSV / JSON have every column
+                  box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 1), collapse_padding=True)
+        # fits an 80-column terminal (9 columns, the widest 12 characters); the CSV / JSON have every column
         cols = {"segment": "#", "start_timecode": "start", "end_timecode": "end", "start_frame": "first", "end_frame": "last",
                 "frames": "frames", "keyframe": "key", "kind": "kind", "level": "level"}
         for c in cols.values():
-            t.add_column(c, justify="right", no_wrap=True)
+            t.add_column(c, justify="right", no_wrap=True, min_width=len("coarse") if c == "level" else None)
         shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
         for s in shown:
             t.add_row(*(str(s[c]) if s.get(c) is not None else "" for c in cols))
@@ -626,12 +634,23 @@ def demo(out_dir, encoder):
 
 @cli.group()
 def sim():
-    """The built-in PanCrop simulator: a pan/tilt/zoom camera over a 2-D scene."""
+    """The built-in PanCrop simulator: a pan/tilt/zoom camera over a 2-D scene.
+
+    \b
+    Examples:
+      ease sim list
+      ease sim render City-L2 -o city.mp4 --steps 250
+    """
 
 
 @sim.command("list")
 def sim_list():
-    """Name the environments and their levels."""
+    """Name the environments and their levels.
+
+    \b
+    Example:
+      ease sim list
+    """
     from ..track import ENV_IDS
     from ..track.world import LAYOUTS, LEVELS
 

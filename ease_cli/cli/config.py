@@ -34,25 +34,43 @@ class ConfigError(EaseError):
     pass
 
 
-def _names(cmd: click.Command) -> dict[str, str]:
-    """Option spellings (without dashes, both - and _) -> the parameter name click stores."""
+def _names(cmd: click.Command) -> dict[str, click.Option]:
+    """Option spellings (without dashes, both - and _) -> the option."""
     out = {}
     for p in cmd.params:
         if isinstance(p, click.Option):
             for opt in p.opts:
                 key = opt.lstrip("-")
-                out[key] = out[key.replace("-", "_")] = p.name
+                out[key] = out[key.replace("-", "_")] = p
     return out
+
+
+def _checked(cmd: click.Command, opt: click.Option, key: str, value, where: str):
+    """The value as the command line would take it: converted and checked by the option's own type and callback."""
+    ctx = click.Context(cmd)
+    if opt.multiple and isinstance(value, str):
+        value = [value]  # export = "edl,otio" as on the command line
+    if isinstance(opt.type, click.types.IntParamType) and isinstance(value, float) and not value.is_integer():
+        raise ConfigError(f"[{where}] {key} = {value!r}: a whole number")  # click would round 1.5 down silently
+    try:
+        converted = opt.type_cast_value(ctx, value)
+        if opt.callback is not None and opt.expose_value:  # the parsing callbacks; not -q/-v/--threads, which act
+            opt.callback(ctx, opt, converted)
+    except click.ClickException as e:
+        raise ConfigError(f"[{where}] {key} = {value!r}: {e.format_message()}") from None
+    return value
 
 
 def _command_defaults(cmd: click.Command, table: dict, where: str, shared: dict) -> dict:
     names = _names(cmd)
-    out = {names[k]: v for k, v in shared.items() if k in names}
+    out = {names[k].name: _checked(cmd, names[k], k, v, where) for k, v in shared.items() if k in names}
     for key, value in table.items():
-        if isinstance(cmd, click.Group) and key in cmd.commands and isinstance(value, dict):
+        if isinstance(cmd, click.Group) and isinstance(value, dict):
+            if key not in cmd.commands:
+                raise ConfigError(f"[{where}.{key}]: no such command (see `ease {where.replace('.', ' ')} --help`)")
             out[key] = _command_defaults(cmd.commands[key], value, f"{where}.{key}", shared)
         elif key in names:
-            out[names[key]] = value
+            out[names[key].name] = _checked(cmd, names[key], key, value, where)
         else:
             raise ConfigError(f"[{where}] has no option --{key} (see `ease {where.replace('.', ' ')} --help`)")
     if isinstance(cmd, click.Group):  # shared keys reach the group's commands with no table of their own
