@@ -46,6 +46,7 @@ def cases(d):
         "segment: bad level": ["segment", v, "--level", "huge", *TINY],
         "segment: bad min-length": ["segment", v, "--min-length", "2.5", *TINY],
         "segment: unknown export": ["segment", v, "--export", "xml", *TINY],
+        "segment: curve not a .csv": ["segment", v, "--curve", str(d / "c.txt"), *TINY],
         "segment: plot in an unknown format": ["segment", v, "--plot", str(d / "p.txt"), *TINY],
         "segment: output in /proc": ["segment", v, "-o", "/proc/x.csv", *TINY],
         "segment: export-dir without export": ["segment", v, "--export-dir", str(d / "e"), *TINY],

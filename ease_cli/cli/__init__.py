@@ -207,6 +207,8 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
     )
 
     kind = output_format(output, ("csv", "json")) if output else None
+    if curve:
+        output_format(curve, ("csv",))
     for path in (output, curve):
         if path:
             check_writable_file(path)
