@@ -5,7 +5,9 @@ s_t = {f_t, alpha_t} (Sec. II.A.2): the encoder's 320x7x7 features and the uncer
 map of Eq. 2 from the online LSTM-Event predictor, both of the same stream the policy
 steers.  The Q-network follows the paper's shape, shrunk for a CPU: a 1x1 convolution
 (321 -> 32 channels) before the LSTM-QVal (256 units instead of 1024), then FC 256 ->
-FC 64 -> one Q per action.
+FC 64 -> one Q per action.  With ``follow`` it has one choice more, "follow the surprise":
+the greedy controller's move on u_t (policies/greedy.py), so the DQN starts from the
+mapping that the intrinsic reward alone favours and learns when another move pays more.
 
 Reward (the ``reward`` field):
 * ``intrinsic`` -- EASE: r_t = -||c_t - u_t|| (Eq. 3's reward; track/intrinsic.py).  It never
