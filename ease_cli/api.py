@@ -28,8 +28,6 @@ from .core.pipeline import FrameSignal, Perceiver, PerceptionConfig, Segment
 from .io.outputs import video_record
 from .io.video import Frame, VideoError, VideoSource
 
-SIGNAL_COLUMNS = ("frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level")
-
 
 @dataclass
 class Result:
@@ -115,8 +113,7 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
 
     def signal(sig):
         if keep_signals:
-            signals.append({"frame": sig.index, "time": round(sig.time, 4), "error": sig.error, "entropy": sig.entropy,
-                            "score": sig.score, "spread": sig.spread, "is_boundary": int(sig.is_boundary), "level": sig.level})
+            signals.append(sig.row())
         if on_signal:
             on_signal(sig)
 

@@ -256,9 +256,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
             def on_signal(sig, name=Path(v).name, signals=signals):
                 signals.append(sig)
                 if curvew:
-                    curvew.write({"video": name, "frame": sig.index, "time": round(sig.time, 4), "error": sig.error,
-                                  "entropy": sig.entropy, "score": sig.score, "spread": sig.spread, "is_boundary": int(sig.is_boundary),
-                                  "level": sig.level})
+                    curvew.write({"video": name} | sig.row())
 
             inner = []  # finer boundaries inside the segments: listed in JSON as events
 

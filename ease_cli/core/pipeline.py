@@ -92,6 +92,11 @@ class FrameSignal:
     changes: tuple = field(default=(), repr=False)  # io.video.Frame.changes: the original frames up to this one (sampled runs)
     forced_kind: str = ""  # "cut" when boundaries.ThumbnailCuts found a cut among ``changes``
 
+    def row(self) -> dict:
+        """The columns of `ease segment --curve` (less ``video``) and of the API's ``signals``."""
+        return {"frame": self.index, "time": round(self.time, 4), "error": self.error, "entropy": self.entropy,
+                "score": self.score, "spread": self.spread, "is_boundary": int(self.is_boundary), "level": self.level}
+
 
 @dataclass
 class Segment:

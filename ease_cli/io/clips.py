@@ -16,6 +16,7 @@ from pathlib import Path
 
 import cv2
 
+from .exports import ffmpeg_cuts
 from .outputs import OutputError
 from .video import VideoSource
 
@@ -58,7 +59,7 @@ def write_clips(video: str | Path, segments: list[dict], out_dir: str | Path, ex
 
 def lossless_hint(video: str | Path, segments: list[dict]) -> str:
     """How to cut the same segments without re-encoding, with ffmpeg."""
-    times = ",".join(f"{float(s['start_time']):.3f}" for s in segments[1:])
+    times = ffmpeg_cuts({"segments": segments}, video).strip()  # the list `--export ffmpeg-cuts` writes
     parts = shlex.quote(f"{Path(video).stem}-%03d{Path(video).suffix}")
     cmd = (f"ffmpeg -i {shlex.quote(str(video))} -f segment -segment_times {times} -segment_start_number 1 "
            f"-reset_timestamps 1 -c copy {parts}" if times else "(one segment: the video itself)")
