@@ -53,5 +53,6 @@ def test_n_keyframes_are_the_argmin_of_n_nearly_equal_parts_holding_a_bounded_nu
             assert min(f for _, f in bounds) >= 3 * k.size
         for (a, f), (idx, payload) in zip(bounds, best):
             assert idx == payload == keyframe_index(e, a, a + f - 1)
+        assert k.overall() == (keyframe_index(e, 0, length - 1),) * 2  # Eq. 6 over the whole segment
     with pytest.raises(ValueError):
         RunningKeyframes(0)

@@ -160,8 +160,8 @@ class _OpenSegment:
         self.last = first
         self.err_sum = 0.0
         self.err_n = 0
-        self.key = RunningKeyframes(1)  # Eq. 6: the segment's keyframe
-        self.parts = RunningKeyframes(keyframes) if keyframes > 1 else None  # and the best of each of n parts
+        self.key = RunningKeyframes(keyframes)  # Eq. 6's keyframe, and with keyframes > 1 the best of each part
+        self.n_parts = keyframes
 
     def add(self, sig: FrameSignal, image):
         self.last = sig
@@ -169,14 +169,12 @@ class _OpenSegment:
             self.err_sum += sig.error
             self.err_n += 1
         self.key.offer(sig.index, sig.error, (sig.time, image))
-        if self.parts is not None:
-            self.parts.offer(sig.index, sig.error, (sig.time, image))
 
     def close(self, video: str, number: int, partial=False, end: tuple[int, float] | None = None) -> Segment:
         """``end``: (frame, time) of the segment's last frame when that is not its last processed one
         (a sampled run: the frames up to the next segment, or to the video's end, belong to it)."""
-        kindex, (ktime, kimage) = self.key.best()[0]
-        parts = [(i, t, img) for i, (t, img) in self.parts.best()] if self.parts is not None else []
+        kindex, (ktime, kimage) = self.key.overall()
+        parts = [(i, t, img) for i, (t, img) in self.key.best()] if self.n_parts > 1 else []
         last_index, last_time = end if end is not None and end[0] > self.last.index else (self.last.index, self.last.time)
         return Segment(
             video, number, self.start[0], last_index, self.start[1], last_time,

@@ -60,6 +60,11 @@ class RunningKeyframes:
             self.blocks = merged
             self.size *= 2
 
+    def overall(self) -> tuple[int, object]:
+        """(index, payload) of the segment's best frame: Eq. 6, the best of the blocks (ties go early)."""
+        b = min(self.blocks, key=lambda x: (x[1], x[2]))
+        return b[2], b[3]
+
     def best(self) -> list[tuple[int, object]]:
         """(index, payload) of each part's best frame, in order; fewer than n when fewer frames were seen."""
         k = min(self.n, len(self.blocks))
