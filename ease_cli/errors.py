@@ -20,3 +20,9 @@ class PolicyError(EaseError):
 
 class DeviceError(EaseError):
     """A camera or pan/tilt head that cannot be opened or stops answering."""
+
+
+class DeviceLost(DeviceError):
+    """A camera or head that worked and then went away mid-run: the head is stopped, exit 1."""
+
+    exit_code = 1

@@ -725,7 +725,10 @@ def sim_play(env, policy, output, seed, steps, size, scene):
     say(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 
 
+from .hardware import sim_serve  # noqa: E402
 from .track import track  # noqa: E402  (the group lives in its own module)
+
+sim.add_command(sim_serve)
 
 cli.add_command(track)
 add_verbosity_options(cli)  # -q / -v on every command

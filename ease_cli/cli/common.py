@@ -40,7 +40,7 @@ def handle_errors(fn):
         try:
             return fn(*a, **kw)
         except _known_errors() as e:
-            fail(str(e))
+            fail(str(e), getattr(e, "exit_code", 2))
         except KeyboardInterrupt as e:
             # a command that knows what it kept says so (one line); otherwise the general promise
             click.echo(str(e.args[0]) if e.args else "ease: interrupted; results so far are saved", err=True)

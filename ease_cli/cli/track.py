@@ -8,7 +8,9 @@ from pathlib import Path
 import click
 
 from .common import InputError, env_id, handle_errors, interactive, progress, quiet, say
+from .hardware import head_options, motion_options, run_device, track_calibrate
 
+_HARDWARE_ONLY = ("baud", "address", "dry_run", "profile", "invert_pan", "invert_tilt", "pan_range", "tilt_range", "box")
 LEARNED = ("ease", "hybrid", "supervised")  # the DQN policies `ease track train` makes
 POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, camshift, kcf, csrt, mosse, tld, "
                "random, still, oracle, or a policy file from `ease track train`")
@@ -35,7 +37,8 @@ def build_perceiver(encoder: str, predictor=None):
 @click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True,
               help="Episodes to run, seeds SEED, SEED+1, ...")
 @click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first episode (test seeds start at 10000).")
-@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True, help="Step cap of an episode.")
+@click.option("--steps", type=click.IntRange(1, None), default=None,
+              help="Step cap of an episode [500; on a device: until Ctrl-C or the camera's end].")
 @click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False),
               help="Per episode: segments.csv and keyframes (as `ease summarize`).")
 @click.option("--record", type=click.Path(dir_okay=False), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
@@ -44,9 +47,12 @@ def build_perceiver(encoder: str, predictor=None):
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--predictor", type=click.Path(dir_okay=False, exists=True), help="Initial event predictor [the policy's own, else the shipped one].")
 @click.option("--no-events", is_flag=True, help="Track only: skip the event segmentation (faster for the baselines).")
+@head_options
+@motion_options
 @click.pass_context
 @handle_errors
-def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json, encoder, predictor, no_events):
+def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json, encoder, predictor, no_events, device, camera,
+          **hardware):
     """Closed-loop active tracking: the camera follows what it finds surprising, and segments what it sees.
 
     \b
@@ -55,9 +61,20 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     ease track --sim City --policy mil --record run.mp4
     ease track train --sim Room-L4 --policy ease -o my_policy.pt
     ease track eval --policy ease,greedy,mil --envs Room,City,UrbanCity --episodes 20
+    ease track --device /dev/ttyUSB0 --camera 0 --policy ease     a real camera on a pan/tilt head
     """
     if ctx.invoked_subcommand is not None:
         return
+    if device or camera:
+        if sim_env:
+            raise InputError("--sim and --device/--camera exclude each other: track in the simulator or on hardware")
+        run_device(policy=policy, encoder=encoder, predictor=predictor, steps=steps, out_dir=out_dir, record=record,
+                   no_events=no_events, device=device, camera=camera, **hardware)
+        return
+    used = [f"--{k.replace('_', '-')}" for k, v in hardware.items() if v not in (None, False) and k in _HARDWARE_ONLY]
+    if used:
+        raise InputError(f"{', '.join(used)} only apply with --device and --camera")
+    steps = steps or 500
     from pathlib import Path
 
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
@@ -330,3 +347,6 @@ def _print_table(rows):
                   _fmt(r.get("mode1_mof"), 2), _fmt(r.get("mode2_iou"), 2), _fmt(r.get("mode2_mof"), 2))
     if not quiet():
         Console().print(t)
+
+
+track.add_command(track_calibrate)

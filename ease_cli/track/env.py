@@ -86,6 +86,7 @@ class PanCropEnv(gym.Env):
         self.observation_space = spaces.Box(0, 255, (self.size, self.size, 3), np.uint8)
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32) if continuous else spaces.Discrete(len(DISCRETE))
         self._obs = None
+        self.rate_limit = 1.0  # continuous: the top rate; the HIL rig's faster heads raise it
         self.cull = True  # False draws every prop and actor, seen or not (to check that culling changes no frame)
 
     # ------------------------------------------------------------------ episode
@@ -134,7 +135,7 @@ class PanCropEnv(gym.Env):
     def step(self, action):
         lay = self.layout
         if self.continuous:
-            a = np.clip(np.asarray(action, dtype=np.float64), -1, 1)
+            a = np.clip(np.asarray(action, dtype=np.float64), -self.rate_limit, self.rate_limit)
             cmd_v, cmd_z = np.array([a[0], a[1]]) * 3 * SLOW, float(a[2]) * ZOOM_RATE
         else:
             _, px, py, z = DISCRETE[int(action)]

@@ -29,7 +29,8 @@ def agent_view(obs_rgb: np.ndarray, alpha: np.ndarray | None, u: tuple[float, fl
 
 
 class RunRecorder:
-    """Writes ``path`` (mp4): agent view | the whole scene with the view rectangle and the target."""
+    """Writes ``path`` (mp4): agent view | the whole scene with the view rectangle and the target
+    (on real hardware, ``env`` is None: the agent's view alone)."""
 
     def __init__(self, path: str | Path, side: int = 336, fps: float = 25.0, location: str = "follow"):
         self.path, self.side, self.fps = Path(path), side, fps
@@ -42,9 +43,11 @@ class RunRecorder:
             self.locate.reset()
         u = self.locate(step.state.alpha) if step.state.alpha is not None else None
         view = agent_view(step.state.image, step.state.alpha, u, self.side)
-        over = env.overview()[..., ::-1]
-        over = cv2.resize(over, (int(over.shape[1] * self.side / over.shape[0]), self.side), interpolation=cv2.INTER_AREA)
-        frame = np.ascontiguousarray(np.concatenate([view, over], axis=1))
+        if env is not None:  # the simulator: the whole scene beside the view
+            over = env.overview()[..., ::-1]
+            over = cv2.resize(over, (int(over.shape[1] * self.side / over.shape[0]), self.side), interpolation=cv2.INTER_AREA)
+            view = np.concatenate([view, over], axis=1)
+        frame = np.ascontiguousarray(view)
         self.total = step.reward if step.t == 0 else self.total + step.reward
         act = ACTION_NAMES[step.action] if step.action is not None else "-"
         cv2.putText(frame, f"{episode} t={step.t} r={step.reward:+.2f} sum={self.total:+.1f} {act}", (6, 18),

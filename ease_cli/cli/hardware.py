@@ -1,0 +1,305 @@
+"""Real hardware: `ease track --device` (the closed loop on a camera and a serial pan/tilt head),
+`ease track calibrate`, and `ease sim serve` (the simulator posing as both, for testing)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from contextlib import contextmanager
+
+import click
+
+from .common import LOG, InputError, env_id, handle_errors, say
+
+PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
+
+
+def _range(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in value.split(":"))
+    except ValueError:
+        raise click.BadParameter("use LOW:HIGH in views from the start, e.g. -1.5:1.5") from None
+    if not lo < 0 < hi:
+        raise click.BadParameter("LOW must be below 0 and HIGH above it (the head starts at 0)")
+    return lo, hi
+
+
+def _box(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        box = tuple(float(v) for v in value.split(","))
+    except ValueError:
+        box = ()
+    if len(box) != 4 or box[2] <= 0 or box[3] <= 0:
+        raise click.BadParameter("use X,Y,W,H in camera pixels, W and H above 0")
+    return box
+
+
+def head_options(fn):
+    """The options that say how to reach a camera and a head (ease track --device, ease track calibrate)."""
+    opts = [
+        click.option("--device", metavar="PORT", help="Serial port of the pan/tilt head, e.g. /dev/ttyUSB0 (real hardware)."),
+        click.option("--camera", metavar="SRC", help="Camera: an index (0), /dev/video0, rtsp://..., http://.../stream.mjpg or a video file."),
+        click.option("--protocol", type=click.Choice(PROTOCOL_NAMES), default="pelco-d", show_default=True,
+                     help="Head protocol: pelco-d (2400 baud), visca (9600) or ascii (115200; examples/pan_tilt_ascii)."),
+        click.option("--baud", type=click.IntRange(300, 4_000_000), default=None, help="Baud rate [the protocol's]."),
+        click.option("--address", type=click.IntRange(0, 255), default=None, help="Head address [1; pelco-d 1-255, visca 1-7]."),
+        click.option("--dry-run", is_flag=True, help="Do not open the port: log the bytes that would be sent."),
+        click.option("--camera-timeout", type=click.FloatRange(0.1, None), default=5.0, show_default=True,
+                     help="Seconds without a frame before the stream counts as lost (the head stops, exit 1)."),
+    ]
+    for opt in reversed(opts):
+        fn = opt(fn)
+    return fn
+
+
+def motion_options(fn):
+    """How the policy's actions become speed commands (ease track --device)."""
+    opts = [
+        click.option("--profile", type=click.Path(dir_okay=False), help="Device profile from `ease track calibrate`."),
+        click.option("--invert-pan", is_flag=True, help="Swap left and right."),
+        click.option("--invert-tilt", is_flag=True, help="Swap up and down."),
+        click.option("--speed-scale", type=click.FloatRange(0, 1), default=1.0, show_default=True,
+                     help="Scale every speed (after the profile)."),
+        click.option("--command-rate", type=click.FloatRange(1, 100), default=20.0, show_default=True,
+                     help="At most this many commands a second."),
+        click.option("--watchdog", type=click.FloatRange(0.05, None), default=0.5, show_default=True,
+                     help="Stop the head when the loop sends nothing for this many seconds."),
+        click.option("--pan-range", callback=_range, metavar="LOW:HIGH", help="Soft pan limits in views from the start (dead-reckoned)."),
+        click.option("--tilt-range", callback=_range, metavar="LOW:HIGH", help="Soft tilt limits in views from the start (dead-reckoned)."),
+        click.option("--box", callback=_box, metavar="X,Y,W,H", help="The target's box in the first camera frame (OpenCV tracker policies)."),
+    ]
+    for opt in reversed(opts):
+        fn = opt(fn)
+    return fn
+
+
+@contextmanager
+def sigterm_as_interrupt():
+    """For the length of the block SIGTERM raises KeyboardInterrupt, so every `finally` (the head's stop) runs."""
+
+    def raise_interrupt(signum, frame):
+        raise KeyboardInterrupt("ease: terminated; the head is stopped")
+
+    try:
+        old = signal.signal(signal.SIGTERM, raise_interrupt)
+    except ValueError:  # not the main thread (CliRunner in a thread): nothing to install
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _warn(message: str) -> None:
+    LOG.warning(message)
+
+
+def open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, *, mapping=None, command_rate=20.0,
+                  watchdog=0.5, limits=None):
+    """(Camera, PanTiltHead), neither opened yet; bad specs fail here, before anything moves."""
+    from ..track.devices import open_head
+    from ..track.devices.camera import Camera
+
+    if not device:
+        raise InputError("say which head: --device PORT (e.g. /dev/ttyUSB0; --dry-run to only log the bytes)")
+    if not camera:
+        raise InputError("say which camera: --camera 0 | /dev/video0 | rtsp://... | http://.../stream.mjpg | FILE")
+    cam = Camera(camera, timeout_s=camera_timeout, warn=_warn)
+    head = open_head(device, protocol, baud=baud, address=address, dry_run=dry_run, say=lambda m: click.echo(m, err=True),
+                     mapping=mapping, rate_hz=command_rate, watchdog_s=watchdog, limits=limits, warn=_warn)
+    return cam, head
+
+
+def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events, device, camera, protocol, baud, address,
+               dry_run, camera_timeout, profile, invert_pan, invert_tilt, speed_scale, command_rate, watchdog, pan_range,
+               tilt_range, box):
+    """`ease track --device ...`: one closed loop on the camera and the head until --steps, the file's end or Ctrl-C."""
+    from pathlib import Path
+
+    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
+    from ..track.devices import Mapping, Profile
+    from ..track.devices.live import LiveEnv, box_to_view
+    from ..track.loop import Perception, run_loop
+    from ..track.overlay import RunRecorder
+    from .track import build_perceiver, build_policy
+
+    pol = build_policy(policy, encoder)
+    if pol.needs_truth:
+        raise InputError(f"policy {policy} steers from the simulator's truth: there is none on real hardware")
+    if hasattr(pol, "init_box") and box is None:
+        raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
+    prof = Profile.load(profile) if profile else None
+    if prof is not None and prof.protocol != protocol:
+        LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
+    mapping = Mapping(prof, speed_scale, invert_pan, invert_tilt)
+    limits = {k: v for k, v in (("pan", pan_range), ("tilt", tilt_range)) if v}
+    if record:
+        check_video_file(record)
+    if out_dir:
+        prepare_folder(out_dir)
+    cam, head = open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, mapping=mapping,
+                              command_rate=command_rate, watchdog=watchdog, limits=limits)
+    events = not no_events
+    perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
+    initial = getattr(pol, "predictor", None) if predictor is None else None
+    perception = Perception(perceiver, initial) if perceiver is not None else None
+    recorder = RunRecorder(record) if record else None
+    writer = SummaryWriter(Path(out_dir), f"{camera} via {device}") if out_dir else None
+    size = 84
+    counts = {"steps": 0, "boundaries": 0}
+    started = time.monotonic()
+
+    def on_signal(sig):
+        if sig.is_boundary:
+            counts["boundaries"] += 1
+            click.echo(json.dumps({"boundary": sig.index, "time": round(sig.time, 3), "kind": sig.kind, "level": sig.level,
+                                   "strength": None if sig.strength != sig.strength else round(sig.strength, 4)}))
+            sys.stdout.flush()
+
+    with sigterm_as_interrupt():
+        try:
+            with cam, head:
+                env = LiveEnv(cam, head, size)
+                if box is not None and hasattr(pol, "init_box"):
+                    pol.init_box = box_to_view(box, cam.shape, size)
+
+                def loop():
+                    for step in run_loop(env, pol, perception, steps=steps, truth=False):
+                        counts["steps"] = step.t + 1
+                        if recorder:
+                            recorder.add(step, None, camera)
+                        yield step
+
+                if events and perception is not None:
+                    for seg in perceiver.run_observed((s.triple for s in loop()), str(camera), cam.fps or 25.0,
+                                                      keep_keyframes=bool(out_dir), on_signal=on_signal):
+                        if writer:
+                            writer.add(seg)
+                else:
+                    for _ in loop():
+                        pass
+        finally:
+            if writer:
+                writer.close()
+            if recorder:
+                recorder.close()
+            seconds = time.monotonic() - started
+            st = cam.stats()
+            if counts["steps"]:
+                LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
+            click.echo(f"ease: {counts['steps']} steps, {counts['boundaries']} boundaries; camera: {st['frames']} frames, "
+                       f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands sent, "
+                       f"{head.watchdog_stops} watchdog stops; the head is stopped", err=True)
+
+
+@click.command("calibrate")
+@head_options
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="profile.json for `ease track --profile`.")
+@click.option("--rates", default="0.1,0.25,0.5,0.75,1.0", show_default=True,
+              help="Comma-separated speeds to drive, as fractions of the top speed.")
+@click.option("--move-seconds", type=click.FloatRange(0.1, 10), default=0.5, show_default=True,
+              help="How long each move lasts (each is driven one way, then back).")
+@click.option("--axes", default="pan,tilt,zoom", show_default=True, help="Which axes to calibrate.")
+@handle_errors
+def track_calibrate(device, camera, protocol, baud, address, dry_run, camera_timeout, output, rates, move_seconds, axes):
+    """Measure the head's speed per command, dead band and latency; write a profile for `ease track --profile`.
+
+    The head moves: give it room to turn about a view's width either way, and point the
+    camera at a still, textured scene (phase correlation measures the background's shift).
+
+    \b
+    Examples:
+      ease track calibrate --device /dev/ttyUSB0 --camera 0 -o head.json
+      ease track --device /dev/ttyUSB0 --camera 0 --profile head.json --policy ease
+    """
+    from ..io.outputs import check_writable_file
+    from ..track.devices import codec_for
+    from ..track.devices.calibrate import CalibrationConfig, calibrate
+    from ..track.devices.commands import AXES
+    from . import output_format
+
+    if dry_run:
+        raise InputError("calibration watches the head move: --dry-run moves nothing")
+    output_format(output, ("json",))
+    check_writable_file(output)
+    try:
+        rate_list = tuple(float(r) for r in rates.split(","))
+    except ValueError:
+        rate_list = ()
+    if not rate_list or not all(0 < r <= 1 for r in rate_list):
+        raise InputError(f"--rates {rates!r}: comma-separated numbers in (0, 1]")
+    axis_list = tuple(a.strip() for a in axes.split(",") if a.strip())
+    if not axis_list or any(a not in AXES for a in axis_list):
+        raise InputError(f"--axes {axes!r}: a comma-separated choice of {', '.join(AXES)}")
+    cam, head = open_hardware(device, camera, protocol, baud, address, False, camera_timeout, watchdog=max(1.0, move_seconds))
+    cfg = CalibrationConfig(rates=rate_list, move_s=move_seconds, axes=axis_list)
+    with sigterm_as_interrupt(), cam, head:
+        profile = calibrate(cam, head, codec_for(protocol), cfg,
+                            on_move=lambda axis, rate, speed: LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s"))
+    profile.save(output)
+    for axis, fit in profile.axes.items():
+        unit = "log-scale/s" if axis == "zoom" else "views/s"
+        say(f"{axis}: {fit.gain:.3f} {unit} per unit rate above a dead band of {fit.dead_band:.2f}, latency "
+            f"{fit.latency_s * 1000:.0f} ms" + (", reversed" if fit.sign < 0 else ""))
+    for note in profile.notes:
+        LOG.warning(note)
+    say(f"{output}: use it with `ease track --device {device} --camera {camera} --profile {output}`")
+
+
+@click.command("serve")
+@click.argument("env")
+@click.option("--protocol", type=click.Choice(PROTOCOL_NAMES), default="pelco-d", show_default=True, help="What the simulated head speaks.")
+@click.option("--address", type=click.IntRange(0, 255), default=None, help="The simulated head's address [1].")
+@click.option("--seed", type=int, default=10_000, show_default=True, help="Episode seed.")
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True, help="World steps of the episode; then the world holds still.")
+@click.option("--fps", type=click.FloatRange(1, 100), default=25.0, show_default=True, help="World steps (and frames) per second.")
+@click.option("--size", type=click.IntRange(32, 1024), default=84, show_default=True, help="Side of the served view in pixels.")
+@click.option("--head-gain", type=click.FloatRange(0.1, 5), default=1.0, show_default=True,
+              help="The head's speed per command rate, as a multiple of the simulator's.")
+@click.option("--head-dead-band", type=click.FloatRange(0, 0.9), default=0.0, show_default=True,
+              help="Command rates below this do not move the head.")
+@click.option("--head-delay", type=click.IntRange(0, 100), default=0, show_default=True, help="Steps before a command takes effect.")
+@click.option("--port", type=click.IntRange(0, 65535), default=0, show_default=True, help="HTTP port of the MJPEG stream [0: any free one].")
+@click.option("--stream-steps", type=click.IntRange(1, None), default=None,
+              help="Cut the video stream after this many steps (to test camera loss).")
+@click.option("--linger", type=click.FloatRange(0, None), default=10.0, show_default=True,
+              help="After the episode, wait this long for the controller to close the port.")
+@click.option("--report", type=click.Path(dir_okay=False), help="Also write the final report (JSON) to this file.")
+@handle_errors
+def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_dead_band, head_delay, port, stream_steps, linger, report):
+    """Pose as hardware: a serial pan/tilt head on a pseudo-terminal and its camera as MJPEG over HTTP.
+
+    Prints one JSON line with the port (`pty`), the stream (`camera`) and the target's first
+    box, then runs until the controller closes the port; then one JSON line of what it saw:
+    AR, the share of steps with the target in view, every frame's verdict, the last command.
+
+    \b
+    Example:
+      ease sim serve Room --protocol pelco-d &
+      ease track --device /dev/pts/3 --camera http://127.0.0.1:40123/stream.mjpg --policy ease
+    """
+    from ..io.outputs import check_writable_file
+    from ..track.devices.server import HilServer, SimHead
+
+    if report:
+        check_writable_file(report)
+    server = HilServer(env_id(env), protocol, seed=seed, fps=fps, size=size, steps=steps, address=address, port=port,
+                       head=SimHead(head_gain, head_dead_band, head_delay), stream_steps=stream_steps, linger_s=linger)
+    server.start()
+    click.echo(json.dumps(server.banner()))
+    sys.stdout.flush()
+    with sigterm_as_interrupt():
+        result = server.run()
+    line = json.dumps(result)
+    if report:
+        with open(report, "w") as fh:
+            fh.write(line + "\n")
+    click.echo(line)
+

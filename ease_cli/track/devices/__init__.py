@@ -1,0 +1,42 @@
+"""Real hardware for ``ease track --device``: a camera, and a pan/tilt head over serial.
+
+``PROTOCOLS`` maps a protocol name to its codec module (``encode``/``decode``/``Decoder``,
+``BAUD``, ``TOP`` speed steps, ``ADDRESSES``); codecs are pure and do no I/O.
+``open_head`` builds a :class:`PanTiltHead` on a serial port, or on a log with ``dry_run``.
+``server.py`` is the hardware-in-the-loop rig: the simulator posing as a camera and a head.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ...errors import DeviceError
+from . import ascii, pelco_d, visca
+from .commands import STOP, Move, from_action
+from .head import PanTiltHead
+from .profile import Mapping, Profile
+from .transport import DryRunTransport, MemoryTransport, SerialTransport
+
+PROTOCOLS = {pelco_d.NAME: pelco_d, visca.NAME: visca, ascii.NAME: ascii}
+
+
+def codec_for(protocol: str):
+    try:
+        return PROTOCOLS[protocol]
+    except KeyError:
+        raise DeviceError(f"unknown protocol {protocol!r}: choose {', '.join(PROTOCOLS)}") from None
+
+
+def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, address: int | None = None,
+              dry_run: bool = False, say: Callable[[str], None] = print, **kw) -> PanTiltHead:
+    """A head on ``port`` (not opened yet: use it as ``with open_head(...) as head``)."""
+    codec = codec_for(protocol)
+    address = (0 if codec is ascii else 1) if address is None else address
+    if address not in codec.ADDRESSES:
+        raise DeviceError(f"{protocol} addresses are {codec.ADDRESSES.start}..{codec.ADDRESSES.stop - 1}, not {address}")
+    transport = DryRunTransport(port, say) if dry_run else SerialTransport(port, baud or codec.BAUD)
+    return PanTiltHead(codec, transport, address=address, name=port, **kw)
+
+
+__all__ = ["PROTOCOLS", "STOP", "DryRunTransport", "Mapping", "MemoryTransport", "Move", "PanTiltHead", "Profile",
+           "SerialTransport", "codec_for", "from_action", "open_head"]

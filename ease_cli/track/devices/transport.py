@@ -1,0 +1,116 @@
+"""Where a head's bytes go: a serial port (pyserial), memory (tests) or a log (--dry-run).
+
+A transport has ``open()``, ``write(data)``, ``close()``.  ``SerialTransport`` turns the
+errors people meet into one clear line (no such port, permission, unplugged) and drains
+what the head answers, so a chatty VISCA camera cannot fill the line.
+"""
+
+from __future__ import annotations
+
+import errno
+from collections.abc import Callable
+
+from ...errors import DeviceError
+
+
+class SerialTransport:
+    def __init__(self, port: str, baud: int):
+        self.port, self.baud = port, int(baud)
+        self.ser = None
+
+    def open(self) -> None:
+        import serial  # pyserial
+
+        try:
+            self.ser = serial.Serial(self.port, self.baud, bytesize=8, parity="N", stopbits=1, timeout=0, write_timeout=1.0)
+        except (serial.SerialException, OSError) as e:
+            raise DeviceError(explain_open_error(self.port, e)) from None
+
+    def write(self, data: bytes) -> None:
+        if self.ser is None:
+            raise DeviceError(f"{self.port}: not open")
+        import serial
+
+        try:
+            self.ser.write(data)
+            self.ser.flush()
+            waiting = self.ser.in_waiting
+            if waiting:
+                self.ser.read(waiting)  # ACKs and completions: not needed, not left to pile up
+        except (serial.SerialException, OSError) as e:
+            raise DeviceError(f"{self.port}: {_reason(e)}") from None
+
+    def close(self) -> None:
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            except Exception:  # noqa: BLE001  closing an unplugged port may fail; nothing is left to save
+                pass
+            self.ser = None
+
+
+def _reason(e: Exception) -> str:
+    return str(getattr(e, "strerror", None) or e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def explain_open_error(port: str, e: Exception) -> str:
+    code = getattr(e, "errno", None)
+    if code is None and isinstance(e.__context__, OSError):
+        code = e.__context__.errno
+    text = str(e)
+    if code == errno.ENOENT or "No such file" in text:
+        return (f"{port}: no such serial device (is the adapter plugged in? list ports with "
+                f"`ls /dev/ttyUSB* /dev/ttyACM*` or `python -m serial.tools.list_ports`)")
+    if code == errno.EACCES or "Permission denied" in text:
+        return (f"{port}: permission denied (add yourself to the dialout group: "
+                f"`sudo usermod -aG dialout $USER`, then log out and in again)")
+    if code == errno.EBUSY or "busy" in text.lower():
+        return f"{port}: busy (another program has the port open)"
+    return f"{port}: cannot open: {_reason(e)}"
+
+
+class MemoryTransport:
+    """Keeps every write; ``fail_writes`` makes the next writes raise as an unplugged port does."""
+
+    def __init__(self):
+        self.writes: list[bytes] = []
+        self.opened = 0
+        self.is_open = False
+        self.fail_writes = 0  # how many writes to fail from now on (-1: all)
+        self.fail_opens = 0
+
+    def open(self) -> None:
+        if self.fail_opens:
+            self.fail_opens -= 1 if self.fail_opens > 0 else 0
+            raise DeviceError("memory: cannot open")
+        self.opened += 1
+        self.is_open = True
+
+    def write(self, data: bytes) -> None:
+        if not self.is_open:
+            raise DeviceError("memory: not open")
+        if self.fail_writes:
+            self.fail_writes -= 1 if self.fail_writes > 0 else 0
+            raise DeviceError("memory: device gone")
+        self.writes.append(bytes(data))
+
+    def close(self) -> None:
+        self.is_open = False
+
+
+class DryRunTransport:
+    """``--dry-run``: says the bytes it would send, one line each, instead of opening a port."""
+
+    def __init__(self, port: str, say: Callable[[str], None]):
+        self.port, self.say = port, say
+        self.writes: list[bytes] = []
+
+    def open(self) -> None:
+        self.say(f"dry run: {self.port} is not opened; the bytes it would get follow")
+
+    def write(self, data: bytes) -> None:
+        self.writes.append(bytes(data))
+        self.say(f"dry run -> {self.port}: {data.hex(' ').upper()}")
+
+    def close(self) -> None:
+        pass
