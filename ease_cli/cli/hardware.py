@@ -11,7 +11,7 @@ from contextlib import contextmanager
 
 import click
 
-from .common import LOG, InputError, env_id, handle_errors, say
+from .common import LOG, InputError, env_id, handle_errors, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
 
@@ -165,7 +165,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
 
     with sigterm_as_interrupt():
         try:
-            with cam, head:
+            with head, cam:  # the port first: a missing head fails before the camera is opened
+                counts["opened"] = True
                 env = LiveEnv(cam, head, size)
                 if box is not None and hasattr(pol, "init_box"):
                     pol.init_box = box_to_view(box, cam.shape, size)
@@ -190,13 +191,14 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 writer.close()
             if recorder:
                 recorder.close()
-            seconds = time.monotonic() - started
-            st = cam.stats()
-            if counts["steps"]:
-                LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
-            click.echo(f"ease: {counts['steps']} steps, {counts['boundaries']} boundaries; camera: {st['frames']} frames, "
-                       f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands sent, "
-                       f"{head.watchdog_stops} watchdog stops; the head is stopped", err=True)
+            if counts.get("opened"):  # what the run did, also when it ends by an error or Ctrl-C
+                seconds, st = time.monotonic() - started, cam.stats()
+                if counts["steps"]:
+                    LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
+                if not quiet():
+                    click.echo(f"ease: {counts['steps']} steps, {counts['boundaries']} boundaries; camera: {st['frames']} frames, "
+                               f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands sent, "
+                               f"{head.watchdog_stops} watchdog stops; the head is stopped", err=True)
 
 
 @click.command("calibrate")

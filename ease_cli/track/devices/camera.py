@@ -28,6 +28,11 @@ class Camera:
         self.spec, self.timeout_s, self.warn = str(spec), float(timeout_s), warn
         self.is_file = os.path.isfile(self.spec)
         self.live = not self.is_file
+        s = self.spec  # a spec that cannot work fails now, before the head is opened
+        if s.startswith("/dev/") and not os.path.exists(s):
+            raise DeviceError(f"camera {s}: no such device (list cameras with `ls /dev/video*`)")
+        if not (s.isdigit() or self.is_file or s.startswith("/dev/") or s.lower().startswith(URL_SCHEMES)):
+            raise DeviceError(f"camera {s!r}: not a camera index, /dev/video*, stream URL or existing file")
         self.frames = self.dropped = self.late = 0
         self.fps = 0.0
         self.last_time = 0.0  # time.monotonic() when the frame read() returned last arrived
@@ -49,12 +54,8 @@ class Camera:
         elif self.is_file or s.lower().startswith(URL_SCHEMES):
             ms = int(self.timeout_s * 1000)
             cap = cv2.VideoCapture(s, cv2.CAP_FFMPEG, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, ms, cv2.CAP_PROP_READ_TIMEOUT_MSEC, ms])
-        elif s.startswith("/dev/"):
-            if not os.path.exists(s):
-                raise DeviceError(f"camera {s}: no such device (list cameras with `ls /dev/video*`)")
+        else:  # /dev/video*
             cap = cv2.VideoCapture(s)
-        else:
-            raise DeviceError(f"camera {s!r}: not a camera index, /dev/video*, stream URL or existing file")
         if not cap.isOpened():
             cap.release()
             return None

@@ -1,0 +1,321 @@
+"""The device layer: protocol bytes, a head that is never left moving, profiles, the camera and the HIL rig."""
+
+import errno
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ease_cli.errors import DeviceError
+from ease_cli.track.devices import PROTOCOLS, STOP, Mapping, MemoryTransport, Move, PanTiltHead, Profile, ascii, from_action
+from ease_cli.track.devices import pelco_d, visca
+from ease_cli.track.devices.commands import quantize
+from ease_cli.track.devices.profile import NOMINAL, AxisFit
+from ease_cli.track.devices.transport import SerialTransport, explain_open_error
+
+H = bytes.fromhex
+
+
+# ---------------------------------------------------------------- golden bytes, written by hand from the protocol documents
+def test_pelco_d_golden_frames():
+    assert pelco_d.encode(STOP, 1) == H("FF 01 00 00 00 00 01")
+    assert pelco_d.encode(Move(pan=-32 / 63), 1) == H("FF 01 00 04 20 00 25")  # pan left at 0x20
+    assert pelco_d.encode(Move(pan=1, tilt=1), 2) == H("FF 02 00 0A 3F 3F 8A")  # right + up, full speed
+    assert pelco_d.encode(Move(tilt=-0.5, zoom=1), 1) == H("FF 01 00 30 00 20 51")  # down at 0x20, zoom tele
+    assert pelco_d.encode(Move(zoom=-1), 5) == H("FF 05 00 40 00 00 45")  # zoom wide
+
+
+def test_visca_golden_messages():
+    drive_stop, zoom_stop = H("81 01 06 01 01 01 03 03 FF"), H("81 01 04 07 00 FF")
+    assert visca.encode(STOP, 1) == drive_stop + zoom_stop  # a stop stops pan, tilt and zoom
+    assert visca.encode(Move(pan=1, tilt=1), 1)[:9] == H("81 01 06 01 18 14 02 01 FF")  # right, up, top speeds
+    assert visca.encode(Move(pan=-0.5), 2)[:9] == H("82 01 06 01 0C 01 01 03 FF")  # left at 0x0C, tilt held
+    assert visca.encode(Move(zoom=1), 1)[9:] == H("81 01 04 07 27 FF")  # tele at p = 7
+    assert visca.encode(Move(zoom=-0.25), 1)[9:] == H("81 01 04 07 31 FF")  # wide at p = 1
+
+
+def test_ascii_lines():
+    assert ascii.encode(STOP) == b"S\n"
+    assert ascii.encode(Move(1 / 3, -1, 0)) == b"M 33 -100 0\n"
+    assert ascii.encode(Move(0.001, 0, 0)) == b"S\n"  # rounds to nothing: a stop, not "M 0 0 0"
+    assert ascii.decode(b"M 40 -10 0\n") == (0, Move(0.4, -0.1, 0.0))
+
+
+def test_actions_map_to_moves():
+    assert from_action(0) == STOP
+    assert from_action(2) == Move(pan=-1.0)  # pan left fast
+    assert from_action(3) == Move(pan=1 / 3)  # pan right slow
+    assert from_action(5) == Move(tilt=1 / 3)  # tilt up slow: + is up on the wire, down in the simulator
+    assert from_action(8) == Move(tilt=-1.0)
+    assert from_action(9) == Move(zoom=1.0) and from_action(10) == Move(zoom=-1.0)
+
+
+# ---------------------------------------------------------------- decoders reject what a head would
+@pytest.mark.parametrize("frame, why", [
+    ("FE 01 00 00 00 00 01", "sync"),
+    ("FF 01 00 04 20 00 26", "checksum"),
+    ("FF 01 00 06 20 00 27", "opposite"),  # left and right at once
+    ("FF 01 00 08 00 40 49", "speed"),  # tilt speed 0x40 > 0x3F
+    ("FF 01 10 00 00 00 11", "reserved"),
+    ("FF 00 00 00 00 00 00", "address"),
+])
+def test_pelco_d_rejects(frame, why):
+    with pytest.raises(pelco_d.FrameError, match=why):
+        pelco_d.decode(H(frame))
+
+
+def test_pelco_d_stream_resynchronises_after_junk():
+    good = pelco_d.encode(Move(pan=0.5), 1)
+    out = pelco_d.Decoder().feed(b"\x13\x37" + H("FF 01 00 04 20 00 26") + good + good[:3])
+    moves = [r for _, r, e in out if e is None]
+    errors = [e for _, r, e in out if e is not None]
+    assert moves == [(1, pelco_d.decode(good)[1])]
+    assert len(errors) >= 3  # two junk bytes and the bad checksum
+    d = pelco_d.Decoder()  # half a frame waits for its rest
+    d.feed(good[:3])
+    assert d.feed(good[3:]) == [(good, (1, Move(pan=quantize(0.5, 63) / 63)), None)]
+
+
+@pytest.mark.parametrize("msg", ["81 01 06 01 00 01 02 03 FF", "81 01 06 01 19 01 02 03 FF", "81 01 06 01 01 01 04 03 FF",
+                                 "81 01 04 07 45 FF", "81 09 04 47 FF", "90 01 04 07 00 FF"])
+def test_visca_rejects(msg):
+    with pytest.raises(visca.FrameError):
+        visca.decode(H(msg))
+
+
+@pytest.mark.parametrize("line", [b"M 10 20\n", b"M 101 0 0\n", b"X\n", b"M 1 2 3"])
+def test_ascii_rejects(line):
+    with pytest.raises(ascii.FrameError):
+        ascii.decode(line)
+
+
+rates = st.floats(-1, 1, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(rates, rates, rates, st.sampled_from(sorted(PROTOCOLS)))
+def test_decode_of_encode_is_the_quantized_move(p, t, z, protocol):
+    codec = PROTOCOLS[protocol]
+    move = Move(p, t, z)
+    want = Move(*(quantize(v, codec.TOP[a]) / codec.TOP[a] for v, a in zip(move.rates(), codec.TOP)))
+    decoded = [r for _, r, e in codec.Decoder().feed(codec.encode(move, 1 if codec is not ascii else 0))]
+    assert all(r is not None for r in decoded)
+    assert decoded[-1][1] == want
+
+
+# ---------------------------------------------------------------- the head is never left moving
+def make_head(transport=None, **kw):
+    kw.setdefault("watchdog_s", 5.0)
+    return PanTiltHead(pelco_d, transport or MemoryTransport(), address=1, **kw)
+
+
+STOP_BYTES = pelco_d.encode(STOP, 1)
+
+
+def test_enter_stops_first_and_exception_leaves_a_stop():
+    head = make_head()
+    with pytest.raises(RuntimeError, match="boom"):
+        with head:
+            assert head.transport.writes == [STOP_BYTES]  # a known state before anything else
+            head.move(Move(pan=1))
+            time.sleep(0.1)
+            raise RuntimeError("boom")
+    writes = head.transport.writes
+    assert pelco_d.encode(Move(pan=1), 1) in writes  # it did move ...
+    assert writes[-1] == STOP_BYTES and not head.transport.is_open  # ... and the last word was a stop
+
+
+def test_ctrl_c_inside_move_leaves_a_stop():
+    head = make_head()
+    with pytest.raises(KeyboardInterrupt):
+        with head:
+            head.move(Move(tilt=0.5))
+            time.sleep(0.1)
+            raise KeyboardInterrupt
+    assert head.transport.writes[-1] == STOP_BYTES
+
+
+def test_watchdog_stops_a_stalled_loop():
+    head = make_head(watchdog_s=0.15)
+    with head:
+        head.move(Move(pan=0.5))
+        time.sleep(0.5)  # the loop stalls
+        assert head.transport.writes[-1] == STOP_BYTES and head.watchdog_stops == 1
+        head.move(Move(pan=0.5))  # and it goes on when the loop does
+        time.sleep(0.05)
+        assert head.transport.writes[-1] == pelco_d.encode(Move(pan=0.5), 1)
+
+
+def test_rate_limit_and_no_repeats():
+    head = make_head(rate_hz=10, keepalive_s=10)
+    with head:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:
+            head.move(Move(pan=float(np.random.uniform(0.2, 1))))  # a new command every few microseconds
+        n_moving = len(head.transport.writes) - 1
+        head.move(Move(pan=0.3))
+        time.sleep(0.15)
+        before = len(head.transport.writes)
+        for _ in range(50):
+            head.move(Move(pan=0.3))  # the same command again and again
+        time.sleep(0.3)
+        repeats = len(head.transport.writes) - before
+    assert 3 <= n_moving <= 7, n_moving  # 10 a second for 0.5 s, not thousands
+    assert repeats == 0
+
+
+def test_keepalive_repeats_for_heads_that_need_refreshing():
+    head = make_head(keepalive_s=0.1, watchdog_s=10)
+    with head:
+        head.move(Move(pan=0.5))
+        time.sleep(0.55)
+    sent = head.transport.writes.count(pelco_d.encode(Move(pan=0.5), 1))
+    assert 4 <= sent <= 7, sent
+
+
+def test_stop_is_idempotent():
+    head = make_head()
+    with head:
+        head.stop()
+        head.stop()
+    assert set(head.transport.writes) == {STOP_BYTES}
+
+
+def test_unplugged_then_back_reconnects():
+    t = MemoryTransport()
+    head = make_head(t, reconnect_s=2.0, warn=lambda m: None)
+    with head:
+        t.fail_writes, t.fail_opens = 1, 2  # the adapter drops out; it takes three tries to open it again
+        head.move(Move(pan=0.7))
+        time.sleep(0.3)
+        head.move(Move(pan=0.7))
+    assert t.opened == 2  # opened again, on the third try
+    assert pelco_d.encode(Move(pan=0.7), 1) in t.writes and t.writes[-1] == STOP_BYTES
+
+
+def test_unplugged_for_good_raises_one_clear_error():
+    t = MemoryTransport()
+    head = make_head(t, reconnect_s=0.3)
+    with pytest.raises(DeviceError, match="lost the head"):
+        with head:
+            t.fail_writes, t.fail_opens = -1, -1
+            head.move(Move(pan=0.7))
+            time.sleep(0.8)
+            head.move(Move(pan=0.7))
+
+
+def test_soft_limit_holds_an_axis():
+    warned = []
+    head = make_head(limits={"pan": (-0.05, 0.05)}, warn=warned.append, rate_hz=50, keepalive_s=0.02)
+    with head:
+        for _ in range(30):
+            head.move(Move(pan=1.0))  # 0.9 views/s nominal: the limit is reached in about 60 ms
+            time.sleep(0.01)
+        assert head.position["pan"] < 0.15
+        head.move(Move(pan=-1.0))  # the other way is free
+        time.sleep(0.05)
+    assert any("soft limit" in w for w in warned)
+    assert pelco_d.encode(Move(pan=-1.0), 1) in head.transport.writes
+
+
+# ---------------------------------------------------------------- profiles and the mapping
+def test_profile_maps_to_the_simulator_motion(tmp_path):
+    fit = AxisFit(gain=2.0, dead_band=0.1)
+    for rate in (0.2, 0.5, 0.9):
+        assert fit.motion(fit.rate_for(fit.motion(rate))) == pytest.approx(fit.motion(rate))
+    prof = Profile("pelco-d", {"pan": fit, "tilt": AxisFit(gain=0.2, sign=-1)})
+    out = prof.apply(Move(1 / 3, 1 / 3, 1.0))
+    assert out.pan == pytest.approx(0.1 + NOMINAL["pan"] / 3 / 2.0)  # slow pan: 0.3 view/s on a head twice as fast
+    assert out.tilt == pytest.approx(-1.0)  # a reversed, slow head: full speed the other way (clipped)
+    assert out.zoom == 1.0  # not calibrated: nominal
+    prof.save(tmp_path / "p.json")
+    back = Profile.load(tmp_path / "p.json")
+    assert back.axes["pan"].gain == 2.0 and back.axes["tilt"].sign == -1
+    (tmp_path / "bad.json").write_text(json.dumps({"version": 1, "protocol": "x", "axes": {"pan": {"gain": -1}}}))
+    with pytest.raises(DeviceError, match="not a device profile"):
+        Profile.load(tmp_path / "bad.json")
+    assert Mapping(None, 0.5, invert_pan=True)(Move(1, 1, 1)) == Move(-0.5, 0.5, 0.5)
+
+
+# ---------------------------------------------------------------- serial errors people meet
+def test_serial_errors_say_what_to_do(tmp_path):
+    with pytest.raises(DeviceError, match="no such serial device"):
+        SerialTransport(str(tmp_path / "ttyUSB9"), 2400).open()
+    assert "dialout" in explain_open_error("/dev/ttyUSB0", OSError(errno.EACCES, "Permission denied"))
+    assert "busy" in explain_open_error("/dev/ttyUSB0", OSError(errno.EBUSY, "Device or resource busy"))
+
+
+# ---------------------------------------------------------------- the HIL rig, in process, over a real pty and HTTP
+@pytest.fixture
+def rig():
+    from ease_cli.track.devices.server import HilServer
+
+    servers = []
+
+    def start(protocol="pelco-d", **kw):
+        srv = HilServer("ease/Room-L0-v0", protocol, **kw).start()
+        result = {}
+        thread = threading.Thread(target=lambda: result.update(srv.run()), daemon=True)
+        thread.start()
+        servers.append((srv, thread))
+        return srv, thread, result
+
+    yield start
+    for srv, thread in servers:
+        srv.stopping.set()
+        thread.join(timeout=5)
+
+
+@pytest.mark.parametrize("protocol", sorted(PROTOCOLS))
+def test_rig_decodes_a_real_serial_line(rig, protocol):
+    from ease_cli.track.devices import open_head
+    from ease_cli.track.devices.camera import Camera
+
+    srv, thread, result = rig(protocol, steps=40)
+    with Camera(srv.url, timeout_s=3) as cam, open_head(srv.pty_path, protocol) as head:
+        first = cam.read()
+        for k in range(30):
+            head.move(from_action(4 if k < 15 else 7))  # pan right fast, then tilt down slow
+            frame = cam.read()
+    thread.join(timeout=10)
+    assert first.shape == (84, 84, 3) and frame.shape == (84, 84, 3)
+    assert result["frames_bad"] == 0 and result["frames_ok"] >= 3
+    assert result["last_is_stop"] and result["ended_by"] == "the controller closed the port"
+    assert result["steps"] >= 25  # the world ran while the head moved it
+
+
+def test_rig_rejects_bad_frames_and_other_addresses(rig):
+    import os
+
+    srv, thread, result = rig("pelco-d", steps=5)
+    fd = os.open(srv.pty_path, os.O_RDWR | os.O_NOCTTY)
+    os.write(fd, H("FF 01 00 04 20 00 26") + pelco_d.encode(Move(pan=1), 3) + STOP_BYTES)
+    time.sleep(0.3)
+    os.close(fd)
+    thread.join(timeout=10)
+    assert result["frames_bad"] >= 1 and result["frames_other_address"] == 1 and result["frames_ok"] == 1
+    assert "checksum" in " ".join(b["why"] for b in result["bad"])
+
+
+def test_file_camera_plays_and_ends(tmp_path):
+    from ease_cli.synthetic import make_video
+    from ease_cli.track.devices.camera import Camera
+
+    path = tmp_path / "c.mp4"
+    make_video(path, scenes=(6, 6), size=(64, 48))
+    with Camera(str(path), timeout_s=2) as cam:
+        frames = []
+        while (f := cam.read()) is not None:
+            frames.append(f)
+    assert 10 <= len(frames) <= 12 and frames[0].shape == (48, 64, 3)
+
+
+def test_a_dead_stream_url_is_one_clear_error():
+    from ease_cli.track.devices.camera import Camera
+
+    with pytest.raises(DeviceError, match="camera"):
+        Camera("http://127.0.0.1:9/stream.mjpg", timeout_s=1).open()
