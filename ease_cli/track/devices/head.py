@@ -18,7 +18,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from ...errors import DeviceError
+from ...errors import DeviceError, DeviceLost
 from .commands import AXES, STOP, Move
 from .profile import Mapping
 
@@ -150,7 +150,7 @@ class PanTiltHead:
             self.sent_count += 1
 
     def _reconnect(self, error: DeviceError) -> None:
-        self.warn(f"{self.name}: {error}; trying to reconnect for {self.reconnect_s:g} s")
+        self.warn(f"{error}; trying to reconnect for {self.reconnect_s:g} s")
         deadline = time.monotonic() + self.reconnect_s
         while True:
             self.transport.close()
@@ -162,5 +162,5 @@ class PanTiltHead:
                 if time.monotonic() >= deadline:
                     break
                 time.sleep(0.25)
-        self._failed = DeviceError(f"{self.name}: lost the head ({error}); no reconnect within {self.reconnect_s:g} s")
+        self._failed = DeviceLost(f"lost the head ({error}); no reconnect within {self.reconnect_s:g} s")
         raise self._failed
