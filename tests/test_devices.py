@@ -319,3 +319,68 @@ def test_a_dead_stream_url_is_one_clear_error():
 
     with pytest.raises(DeviceError, match="camera"):
         Camera("http://127.0.0.1:9/stream.mjpg", timeout_s=1).open()
+
+
+# ---------------------------------------------------------------- the live environment and the camera's counters
+class FrameList:
+    def __init__(self, frames):
+        self.frames = list(frames)
+
+    def read(self):
+        return self.frames.pop(0) if self.frames else None
+
+
+def test_live_env_views_the_centre_square_and_drives_the_head():
+    from ease_cli.track.devices.live import LiveEnv, box_to_view
+
+    frames = [np.full((120, 160, 3), k, np.uint8) for k in range(3)]
+    frames[0][:, :20] = 255  # left of the centre square (columns 20..139): cropped away
+    head = make_head()
+    with head:
+        env = LiveEnv(FrameList(frames), head, size=84)
+        obs, info = env.reset()
+        assert obs.shape == (84, 84, 3) and info == {} and obs.max() == 0
+        obs, reward, terminated, truncated, _ = env.step(3)  # pan right slow
+        time.sleep(0.1)
+        assert head.transport.writes[-1] == pelco_d.encode(Move(pan=1 / 3), 1)
+        env.step(np.array([0.0, 0.5, 0.0]))  # continuous: tilt + is down, as in the simulator
+        time.sleep(0.1)
+        assert head.transport.writes[-1] == pelco_d.encode(Move(tilt=-0.5), 1)
+        _, _, _, truncated, _ = env.step(0)  # the source ended
+        assert truncated
+    assert box_to_view((20, 0, 120, 120), (120, 160), 84) == (0.0, 0.0, 84.0, 84.0)
+
+
+def test_camera_counts_dropped_frames_and_warns_once(tmp_path):
+    from ease_cli.synthetic import make_video
+    from ease_cli.track.devices.camera import Camera
+
+    path = tmp_path / "fast.mp4"
+    make_video(path, scenes=(20, 20), size=(64, 48), fps=50.0)
+    warnings = []
+    with Camera(str(path), timeout_s=2, warn=warnings.append) as cam:
+        seen = 0
+        while cam.read() is not None:
+            seen += 1
+            time.sleep(0.06)  # a loop slower than the camera
+    st = cam.stats()
+    assert st["frames"] == 40 and st["dropped"] >= 15 and seen + st["dropped"] == st["frames"], (seen, st)
+    assert len([w for w in warnings if "dropped" in w]) == 1
+
+
+def test_device_run_writes_keyframes_and_a_recording(tmp_path):
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(20, 20), size=(128, 96))
+    out, rec = tmp_path / "run", tmp_path / "run.mp4"
+    res = CliRunner().invoke(cli, ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", str(video), "--policy", "random",
+                                   "--encoder", "tiny", "--out", str(out), "--record", str(rec)])
+    assert res.exit_code == 0, res.output
+    boundaries = [json.loads(ln) for ln in res.stdout.splitlines() if ln.startswith("{")]
+    assert all("boundary" in b for b in boundaries)
+    assert (out / "index.html").is_file() and list((out / "keyframes").glob("*.jpg"))
+    assert rec.is_file() and rec.stat().st_size > 1000

@@ -147,3 +147,16 @@ def test_dry_run_logs_the_bytes_and_ends_on_a_stop(tmp_path):
     sent = [ln.split(": ", 1)[1] for ln in done.stderr.splitlines() if ln.startswith("dry run -> /dev/ttyUSB7")]
     assert sent[0] == "FF 01 00 00 00 00 01" and sent[-1] == "FF 01 00 00 00 00 01" and len(set(sent)) > 2, sent
     assert "camera: 20 frames" in done.stderr, done.stderr  # every frame of the file, at its own rate
+
+
+@pytest.mark.slow
+def test_head_unplugged_mid_run_is_one_clear_line_and_exit_1(rig):
+    r = rig()
+    proc = subprocess.Popen([*EASE, "track", "--device", r.pty, "--camera", r.camera, "--policy", "random", "--no-events",
+                             "--camera-timeout", "10"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    time.sleep(4.0)
+    r.proc.kill()  # the port (and the stream) vanish, as when the USB adapter is pulled
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err
+    errors = [ln for ln in err.splitlines() if ln.startswith("ease: error: ")]
+    assert len(errors) == 1 and "Traceback" not in err, err

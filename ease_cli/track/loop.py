@@ -64,6 +64,11 @@ class Step:
         return self.frame, self.state.features, self.result
 
 
+def _action(a):
+    """A discrete action as an int; a continuous one (pan, tilt, zoom rates) as a float array."""
+    return int(a) if np.ndim(a) == 0 else np.asarray(a, dtype=np.float64)
+
+
 def run_loop(env, policy: Policy, perception: Perception | None, *, seed: int | None = None, steps: int | None = None,
              fps: float = 25.0, stop: threading.Event | None = None, truth: bool = True) -> Iterator[Step]:
     """Run one episode, yielding each step as it happens.
@@ -84,7 +89,7 @@ def run_loop(env, policy: Policy, perception: Perception | None, *, seed: int | 
         if t == 0:
             policy.reset(state, seed=seed)
         last = terminated or truncated or (steps is not None and t + 1 >= steps) or (stop is not None and stop.is_set())
-        action = None if last else int(policy.act(state))
+        action = None if last else _action(policy.act(state))
         step = Step(t, Frame(t, t / fps, np.ascontiguousarray(obs[..., ::-1])), state, res, action, reward, terminated, truncated,
                     dict(getattr(policy, "report", {}) or {}))
         yield step

@@ -135,7 +135,10 @@ def calibrate(camera, head, codec, cfg: CalibrationConfig | None = None,
             points.append((round(sent, 4), round(speed, 5)))
             if on_move:
                 on_move(axis, sent, speed)
-        moving = [(r, m) for r, m in points if m > MOVING[axis] * 25]
+        # the line is fitted where the head clearly moves: a point below the dead band (motion 0,
+        # not the line's negative value) or one lost in noise would flatten it
+        top_speed = max((m for _, m in points), default=0.0)
+        moving = [(r, m) for r, m in points if m > max(MOVING[axis] * 25, 0.1 * top_speed)]
         if not moving:
             notes.append(f"{axis}: no motion seen at any rate; left at the nominal mapping")
             continue

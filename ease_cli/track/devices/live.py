@@ -1,8 +1,9 @@
 """A camera and a head with the simulator's ``reset`` / ``step`` shape, so ``run_loop`` drives either.
 
 The policy sees what it saw in training: a square view of ``size`` px, RGB -- the camera's
-centre square, resized.  Each ``step(action)`` sends the action's move to the head and
-returns the next camera frame.  There is no reward and no truth: ``info`` is empty.
+centre square, resized.  Each ``step(action)`` sends the action's move to the head -- a
+discrete action of ``env.DISCRETE``, or a continuous (pan, tilt, zoom) rate triple as the
+simulator's ``continuous=True`` takes it -- and returns the next camera frame.  There is no reward and no truth: ``info`` is empty.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from gymnasium import spaces
 
 from ..env import DISCRETE
 from .camera import Camera
-from .commands import from_action
+from .commands import Move, from_action
 from .head import PanTiltHead
 
 
@@ -55,7 +56,12 @@ class LiveEnv:
         return self._view(self.frame), {}
 
     def step(self, action):
-        self.head.move(from_action(action))
+        if np.ndim(action) == 0:
+            move = from_action(int(action))
+        else:  # continuous: the simulator's Box(-1, 1, (3,)) of pan, tilt (+ down) and zoom rates
+            pan, tilt, zoom = np.asarray(action, dtype=np.float64)
+            move = Move(pan, -tilt, zoom)
+        self.head.move(move)
         frame = self.camera.read()
         self.t += 1
         if frame is None:  # a FILE camera ended
