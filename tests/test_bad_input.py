@@ -25,6 +25,9 @@ def files(tmp_path_factory):
     torch.save({"a": 1}, d / "junk.pt")
     torch.save({"model": {}, "optimizer": {}, "config": {}}, d / "train.state")
     (d / "folder").mkdir()
+    (d / "vids").mkdir()
+    make_video(d / "vids" / "w.mp4", scenes=(8,), size=(64, 48))
+    (d / "missing.list").write_text("vids/w.mp4\nvids/gone.mp4\n")
     return d
 
 
@@ -103,6 +106,16 @@ def cases(d):
         "track calibrate: not a .json output": ["track", "calibrate", "--device", "x", "--camera", v, "-o", str(d / "p.txt")],
         "track calibrate: bad rates": ["track", "calibrate", "--device", "x", "--camera", v, "-o", str(d / "p.json"), "--rates", "0,2"],
         "sim serve: unknown env": ["sim", "serve", "Moon"],
+        "segment batch: an empty folder": ["segment", str(d / "folder"), "-o", str(d / "out"), *TINY],
+        "segment batch: a list naming missing files": ["segment", "--from-list", str(d / "missing.list"), "-o", str(d / "out"), *TINY],
+        "segment batch: output folder nowhere": ["segment", str(d / "vids"), "-o", f"{nowhere}/out", *TINY],
+        "segment batch: output a file": ["segment", str(d / "vids"), "-o", str(d / "one.csv"), *TINY],
+        "segment batch: no output": ["segment", str(d / "vids"), *TINY],
+        "segment batch: curve": ["segment", str(d / "vids"), "-o", str(d / "out"), "--curve", str(d / "c.csv"), *TINY],
+        "segment: no videos at all": ["segment", *TINY],
+        "segment batch: a glob matching nothing": ["segment", str(d / "*.mkv"), "-o", str(d / "out"), *TINY],
+        "summarize batch: an empty folder": ["summarize", str(d / "folder"), "-o", str(d / "sum"), *TINY],
+        "features batch: output a file": ["features", str(d / "vids"), "-o", str(d / "f.npy"), *TINY],
     }
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
+from .batch import batch_options, need_videos, run_batch_command, wants_batch
 from .common import LOG, InputError, add_verbosity_options, env_id, fail, handle_errors, interactive, progress, quiet, say  # noqa: F401  (tests import them from here)
 
 # ---------------------------------------------------------------- shared options
@@ -168,8 +169,8 @@ def cli(ctx, config_path):
 
 
 @cli.command()
-@click.argument("videos", nargs=-1, required=True)
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write segments to OUT.csv or OUT.json.")
+@click.argument("videos", nargs=-1)
+@click.option("-o", "--output", type=click.Path(), help="Write segments to OUT.csv or OUT.json (a batch: a folder).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object per video on stdout.")
 @click.option("--curve", type=click.Path(dir_okay=False), help="Write per-frame signals to FILE.csv.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Draw the signals and boundaries to FILE.png.")
@@ -180,8 +181,9 @@ def cli(ctx, config_path):
 @click.option("--export-dir", type=click.Path(file_okay=False), default=None,
               help="Folder for --export files, named after each video [beside -o, else the current folder].")
 @perception_options
+@batch_options
 @handle_errors
-def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **kw):
+def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, recursive, from_list, workers, ray_address, force, **kw):
     """Find event boundaries; one row per segment.
 
     \b
@@ -191,7 +193,18 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, **
       ease segment edit.mp4 --level coarse             shot cuts only
       ease segment a.mp4 b.mp4 --json | jq .events     every boundary of every level
       ease segment film.mp4 --export edl,otio          cut lists for an editor
+      ease segment archive/ -r -o results/             a batch: one CSV + JSON per video, resumable
     """
+    need_videos(videos, from_list)
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force):
+        extra = [flag for flag, v in (("--curve", curve), ("--plot", plot), ("--gt", truth), ("--export", exports)) if v]
+        if extra:
+            raise InputError(f"{', '.join(extra)}: not in a batch (a folder, glob, list or batch option); run such videos alone")
+        from dataclasses import asdict
+
+        run_batch_command("segment", videos, output, asdict(make_config(kw)), recursive=recursive, from_list=from_list,
+                          workers=workers, ray_address=ray_address, force=force, as_json=as_json)
+        return
     from ..core.pipeline import Perceiver
     from ..io.exports import write_exports
     from ..io.outputs import (
@@ -364,7 +377,7 @@ def split(video, out_dir, ext, **kw):
 
 
 @cli.command()
-@click.argument("videos", nargs=-1, required=True)
+@click.argument("videos", nargs=-1)
 @click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Folder for keyframes, summary.csv, contact sheet and index.html (several videos: one subfolder each "
                    "and one index.html over all).")
@@ -372,8 +385,9 @@ def split(video, out_dir, ext, **kw):
 @click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
               help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
 @perception_options
+@batch_options
 @handle_errors
-def summarize(videos, out_dir, blur_faces, n_keyframes, **kw):
+def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, workers, ray_address, force, **kw):
     """Keep one keyframe per event, its best-predicted frame, and nothing else.
 
     The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
@@ -384,8 +398,16 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, **kw):
       ease summarize ward.mp4 --out ward/ --blur-faces --level medium
       ease summarize talk.mp4 --out talk/ -n 3         three keyframes per segment
       ease summarize day1/*.mp4 --out days/            one index over all the videos
+      ease summarize archive/ -r --out summaries/      a batch: resumable, on every core
     """
-    from dataclasses import replace
+    from dataclasses import asdict, replace
+
+    need_videos(videos, from_list)
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force):
+        run_batch_command("summarize", videos, out_dir, asdict(replace(make_config(kw), keyframes=n_keyframes)),
+                          options={"blur_faces": blur_faces}, recursive=recursive, from_list=from_list, workers=workers,
+                          ray_address=ray_address, force=force)
+        return
 
     from ..core.pipeline import Perceiver
     from ..io.outputs import SummaryWriter, prepare_folder, write_collection_index
@@ -417,8 +439,8 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, **kw):
 
 
 @cli.command()
-@click.argument("video")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="feats.npy: (T, 320, 7, 7) float32.")
+@click.argument("videos", nargs=-1)
+@click.option("-o", "--output", required=True, type=click.Path(), help="feats.npy: (T, 320, 7, 7) float32 (a batch: a folder).")
 @click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
 @click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
@@ -426,8 +448,9 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, **kw):
               help="Encoder weights file (needed for b0).")
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
               help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
+@batch_options
 @handle_errors
-def features(video, output, fps, encoder, weights, precision):
+def features(videos, output, fps, encoder, weights, precision, recursive, from_list, workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
     Also writes OUT.frames.csv: row, frame, time.
@@ -435,7 +458,14 @@ def features(video, output, fps, encoder, weights, precision):
     \b
     Example:
       ease features talk.mp4 -o talk.npy --fps 5
+      ease features archive/ -r -o feats/ --fps 5      a batch: feats/<video>.npy each
     """
+    need_videos(videos, from_list)
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
+        run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps},
+                          recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
+        return
+    video = videos[0]
     from ..core.encoder import FEATURE_SHAPE, Encoder
     from ..core.pipeline import encode_batches
     from ..io.outputs import FeatureFile, StreamingCSV

@@ -1,0 +1,101 @@
+"""Which videos a command runs over: files, folders (``--recursive``), globs and ``--from-list``.
+
+Each video gets a *name*: its path relative to the folder (or the glob's fixed part) it was
+found under, without the extension -- ``day1/cam2`` for ``archive/day1/cam2.mp4`` found under
+``archive/`` -- so outputs of an archive keep its layout and never collide.  Files that are
+not videos (by extension) are skipped and counted; a named file that does not exist, an
+empty folder and two videos with the same name are errors.
+"""
+
+from __future__ import annotations
+
+import glob
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import EaseError
+
+VIDEO_EXTENSIONS = frozenset({".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg", ".wmv", ".flv", ".ts",
+                              ".mts", ".m2ts", ".3gp", ".ogv", ".mjpeg", ".mjpg", ".y4m", ".dv", ".mxf"})
+
+
+class InputsError(EaseError):
+    """No videos, or inputs that cannot be told apart."""
+
+
+@dataclass(frozen=True)
+class VideoInput:
+    path: Path  # as given or found (absolute)
+    name: str  # relative name without extension, with / between folders
+
+
+@dataclass
+class Inputs:
+    videos: list[VideoInput]
+    skipped: int  # files that are not videos
+
+    def __len__(self):
+        return len(self.videos)
+
+
+def _is_glob(text: str) -> bool:
+    return any(c in text for c in "*?[")
+
+
+def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False, from_list: str | None = None) -> Inputs:
+    found: list[VideoInput] = []
+    skipped = 0
+    entries = list(items)
+    if from_list:
+        try:
+            lines = Path(from_list).read_text().splitlines()
+        except OSError as e:
+            raise InputsError(f"{from_list}: {e.strerror or e}") from None
+        listed = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+        base = Path(from_list).parent
+        missing = [p for p in listed if not (base / p if not Path(p).is_absolute() else Path(p)).is_file()]
+        if missing:
+            raise InputsError(f"{from_list}: {len(missing)} listed file(s) do not exist, the first {missing[0]!r}")
+        for p in listed:
+            path = base / p if not Path(p).is_absolute() else Path(p)
+            found.append(VideoInput(path.resolve(), Path(p).with_suffix("").as_posix().lstrip("/")))
+    for item in entries:
+        path = Path(item)
+        if path.is_dir():
+            pattern = "**/*" if recursive else "*"
+            files = sorted(p for p in path.glob(pattern) if p.is_file())
+            videos = [p for p in files if p.suffix.lower() in VIDEO_EXTENSIONS]
+            skipped += len(files) - len(videos)
+            if not videos:
+                raise InputsError(f"{item}: no videos in this folder" + ("" if recursive else " (--recursive looks in its subfolders)"))
+            found += [VideoInput(p.resolve(), p.relative_to(path).with_suffix("").as_posix()) for p in videos]
+        elif path.is_file():
+            found.append(VideoInput(path.resolve(), path.stem))  # named by hand: kept whatever its extension
+        elif _is_glob(item):
+            matches = sorted(Path(m) for m in glob.glob(item, recursive=True) if Path(m).is_file())
+            videos = [p for p in matches if p.suffix.lower() in VIDEO_EXTENSIONS]
+            skipped += len(matches) - len(videos)
+            if not videos:
+                raise InputsError(f"{item}: matches no video")
+            root = Path(item.split("*")[0].split("?")[0].split("[")[0] or ".")
+            root = root if root.is_dir() else root.parent
+            found += [VideoInput(p.resolve(), _relative(p, root)) for p in videos]
+        else:
+            raise InputsError(f"{item}: no such file or folder")
+    if not found:
+        raise InputsError("no videos to process")
+    seen: dict[str, Path] = {}
+    for v in found:
+        if v.name.lower() in seen and seen[v.name.lower()] != v.path:
+            raise InputsError(f"two videos would write the same outputs ({seen[v.name.lower()]} and {v.path}): "
+                              f"give their folder instead, so each is named by its path")
+        seen[v.name.lower()] = v.path
+    unique = list({v.path: v for v in found}.values())  # the same file named twice runs once
+    return Inputs(unique, skipped)
+
+
+def _relative(p: Path, root: Path) -> str:
+    try:
+        return p.resolve().relative_to(root.resolve()).with_suffix("").as_posix()
+    except ValueError:
+        return p.stem

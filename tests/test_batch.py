@@ -1,0 +1,163 @@
+"""Batches over folders: outputs identical to single runs, a bad file reported and the rest done,
+resume after a kill, the manifest's skip rules, Ray, and the input rules."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ease_cli.cli import cli
+from ease_cli.io.inputs import InputsError, expand_inputs
+from ease_cli.synthetic import make_video
+
+TINY = ["--encoder", "tiny"]
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    d = tmp_path_factory.mktemp("archive")
+    make_video(d / "a.mp4", scenes=(12, 14), size=(96, 72), seed=1)
+    make_video(d / "b.avi", scenes=(10, 10, 10), size=(96, 72), seed=2)
+    (d / "day2").mkdir()
+    make_video(d / "day2" / "c.mp4", scenes=(16, 12), size=(96, 72), seed=3)
+    (d / "broken.mp4").write_text("not a video\n")
+    (d / "notes.txt").write_text("not a video either\n")
+    return d
+
+
+def rows(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def manifest(out):
+    return [json.loads(ln) for ln in (Path(out) / "manifest.jsonl").read_text().splitlines()]
+
+
+def test_inputs_folders_globs_lists_and_names(archive, tmp_path):
+    flat = expand_inputs([str(archive)])
+    assert sorted(v.name for v in flat.videos) == ["a", "b", "broken"] and flat.skipped == 1
+    deep = expand_inputs([str(archive)], recursive=True)
+    assert sorted(v.name for v in deep.videos) == ["a", "b", "broken", "day2/c"]
+    globbed = expand_inputs([str(archive / "**" / "*.mp4")])
+    assert sorted(v.name for v in globbed.videos) == ["a", "broken", "day2/c"]
+    listing = archive / "list.txt"
+    listing.write_text("# two of them\na.mp4\n\nday2/c.mp4\n")
+    assert [v.name for v in expand_inputs([], from_list=str(listing)).videos] == ["a", "day2/c"]
+    listing.unlink()
+    (tmp_path / "x").mkdir()
+    (tmp_path / "y").mkdir()
+    for sub in ("x", "y"):
+        (tmp_path / sub / "same.mp4").write_bytes(b"")
+    with pytest.raises(InputsError, match="same outputs"):
+        expand_inputs([str(tmp_path / "x" / "same.mp4"), str(tmp_path / "y" / "same.mp4")])
+    with pytest.raises(InputsError, match="no videos"):
+        expand_inputs([str(_empty(tmp_path))])
+
+
+def _empty(tmp_path):
+    d = tmp_path / "empty"
+    d.mkdir()
+    return d
+
+
+def test_segment_batch_matches_single_runs_and_reports_the_bad_file(archive, tmp_path):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(cli, ["segment", str(archive), "-r", "-o", str(out), "--workers", "2", *TINY])
+    assert res.exit_code == 1, res.output  # one video failed: the others are done
+    assert "1 failed" in res.output and "1 non-video file skipped" in res.output
+    recs = {Path(r["video"]).name: r for r in manifest(out)}
+    assert recs["broken.mp4"]["status"] == "failed" and recs["broken.mp4"]["error"]
+    assert {n for n, r in recs.items() if r["status"] == "done"} == {"a.mp4", "b.avi", "c.mp4"}
+    assert os.getpid() not in {r["worker"] for r in recs.values()}  # done in the worker processes
+    for video, name in ((archive / "a.mp4", "a"), (archive / "b.avi", "b"), (archive / "day2" / "c.mp4", "day2/c")):
+        alone = tmp_path / f"{name.replace('/', '_')}.csv"
+        single = CliRunner().invoke(cli, ["segment", str(video), "-o", str(alone), *TINY])
+        assert single.exit_code == 0, single.output
+        assert rows(out / f"{name}.csv") == rows(alone)  # same boundaries, same rows
+        assert json.loads((out / f"{name}.json").read_text())["boundaries"] == [int(r["start_frame"]) for r in rows(alone)][1:]
+    assert not list(out.rglob(".*partial*"))  # nothing half-written left behind
+
+
+def test_rerun_skips_done_retries_failed_and_redoes_changed(archive, tmp_path):
+    out = tmp_path / "out"
+    args = ["segment", str(archive), "-o", str(out), "--workers", "1", *TINY]
+    first = CliRunner().invoke(cli, args)
+    assert first.exit_code == 1
+    second = CliRunner().invoke(cli, args)
+    assert "2 of 3 videos already done" in second.output, second.output
+    lines = manifest(out)
+    assert [Path(r["video"]).name for r in lines].count("broken.mp4") == 2  # the failed one was tried again
+    assert [Path(r["video"]).name for r in lines].count("a.mp4") == 1  # the done one was not
+    os.utime(archive / "a.mp4", ns=(time.time_ns(), time.time_ns()))  # changed since
+    (out / "b.csv").unlink()  # an output gone
+    CliRunner().invoke(cli, args)
+    names = [Path(r["video"]).name for r in manifest(out)]
+    assert names.count("a.mp4") == 2 and names.count("b.avi") == 2
+    forced = CliRunner().invoke(cli, [*args, "--force"])
+    assert "already done" not in forced.output and len(manifest(out)) == len(lines) + 3 + 3
+
+
+def test_kill_and_resume_keeps_what_was_done(tmp_path):
+    src = tmp_path / "clips"
+    src.mkdir()
+    for k in range(4):
+        make_video(src / f"v{k}.mp4", scenes=(60, 60), size=(160, 120), seed=k)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "ease_cli", "segment", str(src), "-o", str(out), "--workers", "1", *TINY]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not ((out / "manifest.jsonl").is_file() and (out / "manifest.jsonl").read_text().count("\n") >= 1):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # killed hard, half-way
+    proc.wait()
+    first = manifest(out)
+    assert 1 <= len(first) < 4
+    kept = {r["video"]: (out / r["outputs"][0]).read_bytes() for r in first}
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    final = manifest(out)
+    assert len(final) == 4  # nothing redone, nothing lost
+    assert {r["video"] for r in final} == {str(p.resolve()) for p in src.glob("*.mp4")}
+    for video, data in kept.items():
+        name = Path(video).stem
+        assert (out / f"{name}.csv").read_bytes() == data
+
+
+def test_summarize_and_features_batches(archive, tmp_path):
+    out = tmp_path / "sum"
+    res = CliRunner().invoke(cli, ["summarize", str(archive / "a.mp4"), str(archive / "b.avi"), "--workers", "2", "-o", str(out), *TINY])
+    assert res.exit_code == 0, res.output
+    assert (out / "a" / "index.html").is_file() and (out / "b" / "index.html").is_file()
+    index = (out / "index.html").read_text()
+    assert "a/index.html" in index and "b/index.html" in index
+    feats = tmp_path / "feats"
+    res = CliRunner().invoke(cli, ["features", str(archive / "a.mp4"), str(archive / "day2" / "c.mp4"), "-o", str(feats), *TINY])
+    assert res.exit_code == 0, res.output
+    alone = tmp_path / "a.npy"
+    assert CliRunner().invoke(cli, ["features", str(archive / "a.mp4"), "-o", str(alone), *TINY]).exit_code == 0
+    np.testing.assert_allclose(np.load(feats / "a.npy"), np.load(alone), atol=1e-5)
+    assert np.load(feats / "c.npy").shape[0] == 28
+
+
+def test_ray_batch_on_a_local_instance(archive, tmp_path):
+    ray = pytest.importorskip("ray", reason="Ray is an optional extra (pip install -e '.[ray]')")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+    try:
+        out = tmp_path / "ray"
+        res = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "--ray", "-o", str(out), *TINY])
+        assert res.exit_code == 0, res.output
+        alone = tmp_path / "a.csv"
+        assert CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "-o", str(alone), *TINY]).exit_code == 0
+        assert rows(out / "a.csv") == rows(alone)
+        assert {r["status"] for r in manifest(out)} == {"done"}
+    finally:
+        ray.shutdown()
