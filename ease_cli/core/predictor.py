@@ -8,6 +8,8 @@ online at every frame.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -107,6 +109,22 @@ def load_default_predictor() -> EventPredictor:
 
 # ------------------------------------------------------------------ online learning
 
+PIN_ONE_THREAD = True  # False: the predictor uses torch's thread count (benchmarks/threads.py compares)
+
+
+@contextmanager
+def one_thread():
+    n = torch.get_num_threads()
+    if n == 1 or not PIN_ONE_THREAD:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
+
+
 class OnlinePredictor:
     """Watches a stream of feature maps, predicts each next one, and learns as it goes.
 
@@ -125,8 +143,14 @@ class OnlinePredictor:
         self.f_prev = None
 
     def observe(self, f: torch.Tensor):
-        """f: (1, C, H, W). Returns (L_E, per-location error map) for this frame, or None for the first."""
-        res = self.observe_batch(f)
+        """f: (1, C, H, W). Returns (L_E, per-location error map) for this frame, or None for the first.
+
+        One stream runs on one thread: the LSTM's sums then come out the same to the last bit
+        whatever torch's thread count, and online learning cannot drift apart over a video
+        (on 2 threads against 1 it did by 1e-7 a step, enough to move a boundary at a
+        threshold's edge); the encoder, where the time goes, keeps every thread."""
+        with one_thread():
+            res = self.observe_batch(f)
         return None if res is None else (float(res[0][0]), res[1][0])
 
     def restart_streams(self, streams: torch.Tensor, f: torch.Tensor) -> None:
