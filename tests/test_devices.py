@@ -93,7 +93,7 @@ def test_ascii_rejects(line):
         ascii.decode(line)
 
 
-rates = st.floats(-1, 1, allow_nan=False)
+rates = st.floats(-1, 1, allow_nan=False, allow_subnormal=False)  # the predictor flushes denormals process-wide
 
 
 @settings(max_examples=300, deadline=None)

@@ -115,7 +115,7 @@ def test_stream_lost_mid_run_stops_the_head_and_exits_1(rig):
 
 @pytest.mark.slow
 def test_calibration_finds_the_head_and_its_profile_beats_none(rig, tmp_path):
-    head = ["--head-gain", "2.5", "--head-dead-band", "0.15", "--head-delay", "2"]
+    head = ["--head-gain", "4", "--head-dead-band", "0.2", "--head-delay", "2"]
     r = rig(*head, "--steps", "100000")
     prof_path = tmp_path / "head.json"
     done = subprocess.run([*EASE, "track", "calibrate", "--device", r.pty, "--camera", r.camera, "-o", str(prof_path),
@@ -123,9 +123,9 @@ def test_calibration_finds_the_head_and_its_profile_beats_none(rig, tmp_path):
     assert done.returncode == 0, done.stderr
     r.report()
     axes = json.loads(prof_path.read_text())["axes"]
-    for axis in ("pan", "tilt"):  # truth: 2.5 x the simulator's 0.9 views/s, dead band 0.15, 2 steps + inertia late
-        assert axes[axis]["gain"] == pytest.approx(2.25, rel=0.2), axes[axis]
-        assert axes[axis]["dead_band"] == pytest.approx(0.15, abs=0.05), axes[axis]
+    for axis in ("pan", "tilt"):  # truth: 4 x the simulator's 0.9 views/s, dead band 0.2, 2 steps + inertia late
+        assert axes[axis]["gain"] == pytest.approx(3.6, rel=0.2), axes[axis]
+        assert axes[axis]["dead_band"] == pytest.approx(0.2, abs=0.05), axes[axis]
         assert 0.04 <= axes[axis]["latency_s"] <= 0.4 and axes[axis]["sign"] == 1
     rewards = {}
     for name, extra in (("without", []), ("with", ["--profile", str(prof_path)])):
@@ -133,7 +133,7 @@ def test_calibration_finds_the_head_and_its_profile_beats_none(rig, tmp_path):
         done = track(r, "--policy", "greedy", "--no-events", "--steps", "250", *extra)
         assert done.returncode == 0, done.stderr
         rewards[name] = r.report()["reward"]
-    assert rewards["with"] > rewards["without"] + 50, rewards
+    assert rewards["with"] > rewards["without"] + 100, rewards  # measured: about 160 against -220 (lost by step 40)
 
 
 def test_dry_run_logs_the_bytes_and_ends_on_a_stop(tmp_path):

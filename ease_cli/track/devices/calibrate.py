@@ -3,11 +3,13 @@
 For each axis and each rate, the head is driven one way for ``move_s`` and back, and the
 image motion between consecutive frames is measured: the background's translation by
 phase correlation for pan and tilt, its change of scale by phase correlation of log-polar
-images for zoom.  The steady motion (the second half of each move) against the rate is
-fitted with one line per axis, motion = gain x (rate - dead_band), as PTZ auto-trackers
-do; the latency is the time from the first command to the first frame that shows motion.
-Both directions are driven and the faster taken, so a head that starts against one end
-stop still measures.  The result is a :class:`Profile`.
+images for zoom.  The steady motion against the rate (a high percentile over the last 60%
+of each move: acceleration and end stops only ever slow a head) is fitted with one line per
+axis, motion = gain x (rate - dead_band), as PTZ auto-trackers do; the latency is the time
+from the first command to the first frame that shows motion.
+Both directions are driven: at speed the faster one counts (an end stop only slows a
+move), slowly half their difference (a bias both share, someone walking through the view,
+cancels).  The result is a :class:`Profile`.
 
 Units: pan and tilt in view sides per second (+ pan: the view moves right; + tilt: up),
 zoom in log-scale per second (+: in) -- the units of ``profile.NOMINAL``.
@@ -95,9 +97,16 @@ def _read(camera) -> np.ndarray:
 
 
 def measure(samples: list[tuple[float, float]], move_s: float) -> tuple[float, float | None]:
-    """(steady motion per second over the move's second half, latency: the first time it moved)."""
-    steady = [m for t, m in samples if t >= move_s / 2]
-    motion = float(np.median(steady)) if steady else 0.0
+    """(steady motion per second, latency: the first time it moved).
+
+    Steady: the 90th percentile of the motion along the move over its last 60%.  A head
+    accelerates after its latency, and one that reaches an end stop halts before the move
+    ends: both only ever lower the speed seen, so a high percentile is the better reading."""
+    late = [m for t, m in samples if t >= 0.4 * move_s]
+    if not late:
+        return 0.0, None
+    direction = 1.0 if np.median(late) >= 0 else -1.0
+    motion = direction * float(np.percentile([direction * m for m in late], 90))
     threshold = max(0.2 * abs(motion), 0.05)
     moved = [t for t, m in samples if abs(m) > threshold and np.sign(m) == np.sign(motion)]
     return motion, (moved[0] if moved and abs(motion) > 0.05 else None)
@@ -125,9 +134,9 @@ def calibrate(camera, head, codec, cfg: CalibrationConfig | None = None,
                 found.append((abs(motion), direction * motion, latency))  # signed along the command
                 _drive(camera, head, None, cfg.settle_s, axis)
             (m_fwd, s_fwd, lat_fwd), (m_back, s_back, lat_back) = found
-            if min(m_fwd, m_back) < 0.25 * max(m_fwd, m_back) and max(m_fwd, m_back) > 0.3:
-                speed, signed, latency = max(found)  # one direction ran into an end stop: the other one counts
-            else:  # half the difference: a bias both share (someone walking through the view) cancels
+            if max(m_fwd, m_back) > 0.5:  # fast: an end stop is the error, and it only slows: the faster direction counts
+                speed, signed, latency = max(found)
+            else:  # slow: someone walking through the view is the error; in half the difference it cancels
                 speed, signed, latency = abs(s_fwd + s_back) / 2, s_fwd + s_back, lat_fwd if lat_fwd is not None else lat_back
             if latency is not None:
                 latencies.append(latency)
