@@ -8,8 +8,8 @@ then renamed, so a killed run leaves no half file under a final name -- and retu
 plain dict; only the parent writes the manifest.
 
 The manifest, ``out_dir/manifest.jsonl``, has one line per finished attempt: the video's
-path, size and modification time, the settings' key, status (done, or failed with its one
-line), the outputs, frames and seconds.  A video whose last line says done, with
+path, size and modification time, the settings' key, status (done; failed, with its one
+line; partial: begun when the run was interrupted), the outputs, frames and seconds.  A video whose last line says done, with
 the same size, time and settings and its outputs still there, is skipped on the next run;
 everything else -- failed, interrupted, changed, never started -- is run again (``force``
 redoes all).
@@ -268,19 +268,22 @@ def _pool_task(spec: BatchSpec, video: VideoInput) -> dict:
     return process_video(spec, video, on_frames=lambda n: _queue.put(n) if _queue is not None else None)
 
 
-def _serial(spec, todo, workers, on_frames, address) -> Iterator[dict]:
+def _serial(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict]:
     import torch
 
     old = torch.get_num_threads()
     torch.set_num_threads(spec.threads)
     try:
         for video in todo:
-            yield process_video(spec, video, on_frames)
+            inflight.add(video)
+            rec = process_video(spec, video, on_frames)
+            inflight.discard(video)
+            yield rec
     finally:
         torch.set_num_threads(old)
 
 
-def _process(spec, todo, workers, on_frames, address) -> Iterator[dict]:
+def _process(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict]:
     import multiprocessing as mp
     import queue as queue_mod
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -293,6 +296,8 @@ def _process(spec, todo, workers, on_frames, address) -> Iterator[dict]:
     try:
         while pending:
             done, _ = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            inflight.clear()
+            inflight.update(v for f, v in pending.items() if f.running() and f not in done)
             while True:
                 try:
                     on_frames(frames.get_nowait())
@@ -313,7 +318,7 @@ def _process(spec, todo, workers, on_frames, address) -> Iterator[dict]:
         pool.shutdown(wait=clean, cancel_futures=True)
 
 
-def _ray(spec, todo, workers, on_frames, address) -> Iterator[dict]:
+def _ray(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict]:
     try:
         import ray
     except ImportError:
@@ -388,8 +393,9 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
         executor = "serial"  # a pool of one would only add its start-up
     started = time.perf_counter()
     finished: set[str] = set()
+    inflight: set = set()  # videos being worked on now, for the manifest if the run is interrupted
     try:
-        for rec in EXECUTORS[executor](spec, todo, max(1, workers), on_frames, address):
+        for rec in EXECUTORS[executor](spec, todo, max(1, workers), on_frames, address, inflight):
             manifest.append(rec)
             finished.add(rec["video"])
             result.records.append(rec)
@@ -402,7 +408,10 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
             if on_record:
                 on_record(rec)
     except KeyboardInterrupt:
-        result.partial = sum(str(v.path) not in finished for v in todo)  # not in the manifest: a re-run does them
+        for v in sorted(inflight, key=lambda v: v.name):  # begun, not finished: a re-run does them again
+            manifest.append({"video": str(v.path), "name": v.name, "task": spec.task, "settings": key, "status": "partial",
+                             "error": "interrupted"})
+        result.partial = sum(str(v.path) not in finished for v in todo)
         raise
     finally:
         result.seconds = time.perf_counter() - started

@@ -161,3 +161,32 @@ def test_ray_batch_on_a_local_instance(archive, tmp_path):
         assert {r["status"] for r in manifest(out)} == {"done"}
     finally:
         ray.shutdown()
+
+
+def test_ctrl_c_marks_the_video_in_flight_partial_and_a_rerun_finishes(archive, tmp_path, monkeypatch):
+    import ease_cli.batch as batch
+
+    real = batch.RUNNERS["segment"]
+    calls = {"n": 0}
+
+    def interrupted_second(spec, video, on_frames):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(spec, video, on_frames)
+
+    monkeypatch.setitem(batch.RUNNERS, "segment", interrupted_second)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "--workers", "1", "-o", str(out), *TINY])
+    assert res.exit_code == 130 and "run the same command again" in res.output
+    assert [r["status"] for r in manifest(out)] == ["done", "partial"]
+    monkeypatch.setitem(batch.RUNNERS, "segment", real)
+    again = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "--workers", "1", "-o", str(out), *TINY])
+    assert again.exit_code == 0 and "1 of 2 videos already done" in again.output
+    assert [r["status"] for r in manifest(out)] == ["done", "partial", "done"]
+
+
+def test_ray_missing_says_how_to_install(archive, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails, as where it is not installed
+    res = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "--ray", "-o", str(tmp_path / "o"), *TINY])
+    assert res.exit_code == 2 and "pip install" in res.output
