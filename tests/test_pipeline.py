@@ -182,3 +182,35 @@ def test_thumbnail_cuts_find_one_frame_spikes_and_skip_glitches_and_motion():
     assert run(small) == []
     end = steady[:12] + [60.0] + [3.0] * 2  # decided at the end of the stream too
     assert run(end) == [12]
+
+
+def test_a_long_run_keeps_no_per_frame_signals_unless_a_plot_asks(tmp_path, monkeypatch):
+    """Memory flat in length: the live FrameSignal objects do not grow with the frames seen
+    (a camera stream never ends).  Counted, not timed."""
+    import gc
+
+    from click.testing import CliRunner
+
+    import ease_cli.core.pipeline as pipeline
+    from ease_cli.cli import cli
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "long.mp4"
+    make_video(video, scenes=(300, 300, 300), size=(64, 48))
+    counts = {}
+    real = pipeline.encode_batches
+
+    def counting(encoder, frames, batch):
+        for b, feats in real(encoder, frames, batch):
+            index = b[0].index
+            if index in (200, 840):
+                counts[index] = sum(isinstance(o, pipeline.FrameSignal) for o in gc.get_objects())
+            yield b, feats
+
+    monkeypatch.setattr(pipeline, "encode_batches", counting)
+    res = CliRunner().invoke(cli, ["segment", str(video), "-o", str(tmp_path / "s.csv"), "--curve", str(tmp_path / "c.csv"),
+                                   "--encoder", "tiny"])
+    assert res.exit_code == 0, res.output
+    assert set(counts) == {200, 840}
+    assert counts[840] - counts[200] < 50, counts  # 640 more frames seen, no more signals kept
+    assert sum(1 for _ in open(tmp_path / "c.csv")) == 901  # every frame's signals went to disk instead

@@ -267,7 +267,8 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
             done = []  # rows of the segments closed so far, kept for -o OUT.json if interrupted
 
             def on_signal(sig, name=Path(v).name, signals=signals):
-                signals.append(sig)
+                if plot:  # only a plot needs every frame's signals at the end; --curve streams them to disk
+                    signals.append(sig)
                 if curvew:
                     curvew.write({"video": name} | sig.row())
 
@@ -289,8 +290,8 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                     jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})
                 if output and done:
                     kept.append(f"{output} ({len(done)} segments, frames 0-{done[-1]['end_frame']})")
-                if curvew and signals:
-                    kept.append(f"{curve} ({len(signals)} frames)")
+                if curvew and curvew.rows:
+                    kept.append(f"{curve} ({curvew.rows} frames)")
                 if plot and signals:
                     kept.append(draw_plot(signals, src.name, v, " (interrupted)"))
                 if exports and done:

@@ -97,6 +97,7 @@ class StreamingCSV:
         self.path = check_writable_file(path)
         self.columns = columns
         self.fh = None
+        self.rows = 0  # written so far
 
     def write(self, row: dict):
         if self.fh is None:
@@ -105,6 +106,7 @@ class StreamingCSV:
             self.writer.writeheader()
         self.writer.writerow({k: _num(v) if v is not None else "" for k, v in row.items()})
         self.fh.flush()
+        self.rows += 1
 
     def close(self):
         if self.fh is not None and not self.fh.closed:
