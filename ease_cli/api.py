@@ -99,17 +99,21 @@ def open_source(source, fps: float | None = None, rate: float = 25.0):
 
 
 def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, keep_keyframes: bool = False,
-            keep_signals: bool = True, on_signal: Callable[[FrameSignal], None] | None = None,
+            keep_signals: bool = True, keep_segments: bool = True, on_signal: Callable[[FrameSignal], None] | None = None,
             on_segment: Callable[[Segment], None] | None = None, **options) -> Result:
     """Segment one video; see the module docstring.  ``perceiver`` reuses a loaded model
     (its config wins over ``options``); ``on_signal`` / ``on_segment`` see each frame's
     signals and each segment as they are final (streaming); ``keep_keyframes`` keeps each
-    segment's keyframe image for ``on_segment``."""
+    segment's keyframe image for ``on_segment``.  ``keep_signals=False`` /
+    ``keep_segments=False``: the Result leaves them out (empty ``signals``; empty
+    ``segments``, ``boundaries`` and ``events``), so memory stays flat on an endless stream
+    whose segments go to ``on_segment`` only."""
     perceiver = perceiver or Perceiver(config(**options))
     fps = perceiver.cfg.fps
     src = source if hasattr(source, "__iter__") and hasattr(source, "fps") and hasattr(source, "close") else open_source(source, fps, rate)
     run_rate = min(fps, src.fps) if fps else src.fps
     rows, inner, signals = [], [], []
+    count, last = 0, None
 
     def signal(sig):
         if keep_signals:
@@ -119,13 +123,15 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
 
     try:
         for seg in perceiver.run(src, src.name, run_rate, keep_keyframes=keep_keyframes, on_signal=signal):
-            rows.append(seg.row())
-            inner.extend(seg.inner)
+            count, last = count + 1, seg.row()
+            if keep_segments:
+                rows.append(last)
+                inner.extend(seg.inner)
             if on_segment:
                 on_segment(seg)
     finally:
         src.close()
-    if not rows:
+    if not count:
         raise VideoError(f"{getattr(src, 'path', src.name)}: no decodable frames")
-    rec = video_record(src.name, src.fps, src.total_frames or rows[-1]["end_frame"] + 1, rows, inner)
+    rec = video_record(src.name, src.fps, src.total_frames or last["end_frame"] + 1, rows, inner)
     return Result(rec["video"], rec["fps"], rec["frames"], rows, rec["boundaries"], rec["events"], signals)

@@ -39,3 +39,16 @@ def test_options_are_checked():
         ease.config(min_length="2.5")
     with pytest.raises(VideoError, match="uint8 BGR"):
         ease.segment([np.zeros((8, 8), np.float32)], encoder="tiny")
+
+
+def test_keep_segments_false_streams_them_and_keeps_none(tmp_path):
+    import ease_cli as ease
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(15, 15, 15), size=(96, 72))
+    seen = []
+    full = ease.segment(str(video), encoder="tiny")
+    lean = ease.segment(str(video), encoder="tiny", keep_segments=False, on_segment=lambda s: seen.append(s.row()))
+    assert lean.segments == [] and lean.boundaries == [] and lean.frames == full.frames == 45
+    assert seen == full.segments  # every segment still reached the caller, as it closed

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import click
@@ -112,7 +113,7 @@ def open_video(path: str, fps):
     return VideoSource(path, fps=fps)
 
 
-def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None):
+def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None, keep_segments=True):
     """Run the core over one opened video (``ease_cli.api.segment``) with a progress bar; returns its Result."""
     from ..api import segment as segment_video
 
@@ -130,7 +131,7 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
         signal.last = -1
         signal.count = 0
         result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
-                               on_segment=on_segment)
+                               on_segment=on_segment, keep_segments=keep_segments)
     took = time.perf_counter() - started
     precision = getattr(perceiver.encoder, "precision", "?")
     LOG.info(f"{src.name}: {result.frames} frames, {signal.count} processed in {took:.1f} s ({signal.count / max(took, 1e-9):.0f} "
@@ -261,10 +262,12 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         plot_curve(signals, target, title=name + note, truth=sorted(true_frames.get(name, true_frames.get("", set()))))
         return target
 
+    whole = bool(jsonw or as_json or exports)  # outputs that need every segment at the end; the rest stream
     try:
         for v in videos:
             signals = []
-            done = []  # rows of the segments closed so far, kept for -o OUT.json if interrupted
+            done = []  # rows of the segments closed so far, kept for -o OUT.json if interrupted (only then)
+            seen = {"n": 0, "last": None, "head": [], "tail": deque(maxlen=20)}  # what the table shows: first and last 20
 
             def on_signal(sig, name=Path(v).name, signals=signals):
                 if plot:  # only a plot needs every frame's signals at the end; --curve streams them to disk
@@ -274,22 +277,26 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
 
             inner = []  # finer boundaries inside the segments: listed in JSON as events
 
-            def on_segment(seg, done=done, inner=inner):
-                done.append(seg.row())
-                inner.extend(seg.inner)
+            def on_segment(seg, done=done, inner=inner, seen=seen):
+                row = seg.row()
+                seen["n"], seen["last"] = seen["n"] + 1, row
+                if whole:
+                    done.append(row)
+                    inner.extend(seg.inner)
+                (seen["head"] if len(seen["head"]) < 20 else seen["tail"]).append(row)
                 if writer:
-                    writer.write(done[-1])
+                    writer.write(row)
 
             src = open_video(v, kw["fps"])
             try:
-                result = run_video(perceiver, src, interactive(), on_signal=on_signal, on_segment=on_segment)
+                result = run_video(perceiver, src, interactive(), on_signal=on_signal, on_segment=on_segment, keep_segments=whole)
             except KeyboardInterrupt:
                 # Every requested output is written from what was computed, and the message says where.
                 kept = []
                 if jsonw and done:
                     jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})
-                if output and done:
-                    kept.append(f"{output} ({len(done)} segments, frames 0-{done[-1]['end_frame']})")
+                if output and seen["n"]:
+                    kept.append(f"{output} ({seen['n']} segments, frames 0-{seen['last']['end_frame']})")
                 if curvew and curvew.rows:
                     kept.append(f"{curve} ({curvew.rows} frames)")
                 if plot and signals:
@@ -303,7 +310,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 jsonw.add(rec)
             if as_json:
                 click.echo(json.dumps(rec))
-            table_rows.append(rec)
+            table_rows.append(rec if whole else rec | {"segments": seen["head"] + list(seen["tail"]), "count": seen["n"]})
             if plot:
                 draw_plot(signals, src.name, v)
             if exports:
@@ -323,7 +330,7 @@ def _print_segments(records, output):
 
     console = Console()
     for rec in records:
-        t = Table(title=f"{rec['video']}: {len(rec['segments'])} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps",
+        t = Table(title=f"{rec['video']}: {rec.get('count', len(rec['segments']))} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps",
                   box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 1), collapse_padding=True)
         # fits an 80-column terminal (9 columns, the widest 12 characters); the CSV / JSON have every column
         cols = {"segment": "#", "start_timecode": "start", "end_timecode": "end", "start_frame": "first", "end_frame": "last",
