@@ -86,16 +86,17 @@ def test_segments_are_handed_out_within_the_declared_delay(clip):
     path, _ = clip
     p = Perceiver(PerceptionConfig(encoder="tiny"))
     src = VideoSource(str(path))
-    seen = []
+    seen = []  # the index of each frame through the encoder (decoding runs ahead on its own thread)
+    encode = p.encoder.encode
 
-    def frames():
-        for f in src:
-            seen.append(f.index)
-            yield f
+    def counting(x):
+        seen.append(len(seen))
+        return encode(x)
 
-    p.cfg.batch = 1  # no encoder batching, so "frames seen" is "frames processed"
+    p.encoder.encode = counting
+    p.cfg.batch = 1  # no encoder batching, so each call is one frame
     lags = []
-    for seg in p.run(frames(), "clip.mp4", src.fps):
+    for seg in p.run(src, "clip.mp4", src.fps):
         if not seg.partial and seg.end_frame < seen[-1]:
             lags.append(seen[-1] - seg.end_frame)
     from ease_cli.core.boundaries import DEFAULTS

@@ -130,12 +130,19 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
 
         signal.last = -1
         signal.count = 0
+        segments = {"n": 0}
+
+        def segment(seg):
+            segments["n"] += 1
+            if on_segment:
+                on_segment(seg)
+
         result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
-                               on_segment=on_segment, keep_segments=keep_segments)
+                               on_segment=segment, keep_segments=keep_segments)
     took = time.perf_counter() - started
     precision = getattr(perceiver.encoder, "precision", "?")
     LOG.info(f"{src.name}: {result.frames} frames, {signal.count} processed in {took:.1f} s ({signal.count / max(took, 1e-9):.0f} "
-             f"frames/s, encoder in {precision}); {len(result.segments)} segments")
+             f"frames/s, encoder in {precision}); {segments['n']} segments")
     return result
 
 

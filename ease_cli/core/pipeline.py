@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import copy
 import math
+import queue
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -374,9 +376,51 @@ class Perceiver:
 
 
 def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
-    """(frames, features) for every ``n`` frames: one encoder call per batch."""
-    for batch in _batched(frames, n):
-        yield batch, encoder([f.image for f in batch])
+    """(frames, features) for every ``n`` frames: one encoder call per batch.
+
+    Decoding and resizing (``preprocess``) run on a thread of their own, one batch ahead,
+    while this thread runs the encoder and whatever consumes the features (the online
+    predictor): OpenCV and torch release the GIL, so the two overlap on two cores."""
+    if not hasattr(encoder, "encode"):  # a plain callable on frames (tests)
+        for batch in _batched(frames, n):
+            yield batch, encoder([f.image for f in batch])
+        return
+    from .encoder import preprocess
+
+    ahead: queue.Queue = queue.Queue(maxsize=2)
+    stop = threading.Event()
+    done = object()
+
+    def produce():
+        try:
+            for batch in _batched(frames, n):
+                item = (batch, preprocess([f.image for f in batch]))
+                while not stop.is_set():
+                    try:
+                        ahead.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            ahead.put(done)
+        except BaseException as e:  # noqa: BLE001  a decoding error reaches the consumer, as if raised here
+            ahead.put(e)
+
+    worker = threading.Thread(target=produce, name="decode", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = ahead.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            batch, x = item
+            yield batch, encoder.encode(x)
+    finally:
+        stop.set()
+        worker.join(timeout=5.0)  # it ends within one frame's decode: the source is safe to close after this
 
 
 def _batched(it: Iterable, n: int):
