@@ -1,7 +1,7 @@
 """Speed and memory of default `ease segment` on 640x360, 25 fps footage.
 
     python benchmarks/fetch.py && python benchmarks/dataset.py
-    python benchmarks/speed.py [--long-minutes 10]
+    python benchmarks/speed.py [--long-minutes 10] [--variants] [--against REV]
 
 Builds 1-minute and 10-minute videos by looping the benchmark's real clips, then in
 one run times (a) a plain OpenCV decode of each file and (b) `ease segment` on it as a
@@ -54,13 +54,17 @@ def decode_time(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t, n
 
 
-def run_ease(path: Path, extra: list[str]) -> dict:
+def run_ease(path: Path, extra: list[str], source: Path | None = None) -> dict:
+    """``ease segment`` as its own process; ``source``: another checkout of ease to run instead (--against)."""
+    import os
+
     import psutil
 
-    out = OUT / f"speed_{path.stem}.csv"
+    out = OUT / f"speed_{path.stem}{'_' + source.name if source else ''}.csv"
     cmd = [sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), *extra]
+    env = {**os.environ, "PYTHONPATH": str(source)} if source else None
     t = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=str(source) if source else None)
     proc = psutil.Process(p.pid)
     peak = 0
     samples = []
@@ -85,13 +89,30 @@ def run_ease(path: Path, extra: list[str]) -> dict:
     wall = time.perf_counter() - t
     if p.returncode:
         raise SystemExit(f"ease failed: {err.decode()[-500:]}")
-    return {"wall_s": wall, "peak_rss_mb": peak / 2**20, "cmd": " ".join(["ease", "segment", path.name, *extra])}
+    return {"wall_s": wall, "peak_rss_mb": peak / 2**20, "cmd": " ".join(["ease", "segment", path.name, *extra]),
+            "boundaries": _boundaries(out)}
+
+
+def _boundaries(csv_path: Path) -> list[int]:
+    import csv
+
+    with open(csv_path, newline="") as fh:
+        return [int(r["start_frame"]) for r in csv.DictReader(fh)][1:]
+
+
+def checkout(rev: str) -> Path:
+    """A read-only checkout of ``rev`` (git worktree) under benchmarks/out/, to time against."""
+    path = OUT / f"rev-{rev}"
+    if not path.is_dir():
+        subprocess.run(["git", "worktree", "add", "--detach", str(path), rev], check=True, cwd=HERE.parent, capture_output=True)
+    return path
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--long-minutes", type=float, default=10.0)
     ap.add_argument("--variants", action="store_true", help="also time fp32, and half-rate sampling, on the 1-minute file")
+    ap.add_argument("--against", metavar="REV", help="also time git revision REV on the 1-minute file, alternating, twice each")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
     short = make_long(1.0, OUT / "speed_1min.mp4")
@@ -112,6 +133,17 @@ def main():
         res["runs"].append(row)
         print(f"{row['cmd']:48s} {n:6d} frames  decode {row['decode_fps']:7.0f} fps | ease {row['ease_fps']:6.1f} fps "
               f"= {row['realtime_factor']:.2f}x real time, {row['ease_over_decode']:.1f}x decode time | peak {row['peak_rss_mb']:.0f} MB")
+    if args.against:
+        other = checkout(args.against)
+        pairs = []
+        for _ in range(2):
+            dt, n = decode_time(short)
+            new, old = run_ease(short, []), run_ease(short, [], other)
+            pairs.append((dt, new["wall_s"], old["wall_s"]))
+            same = new["boundaries"] == old["boundaries"]
+            print(f"1 min, decode {dt:.2f} s: this checkout {new['wall_s']:.1f} s ({new['wall_s'] / dt:.1f}x decode), "
+                  f"{args.against} {old['wall_s']:.1f} s ({old['wall_s'] / dt:.1f}x decode); same boundaries: {same}", flush=True)
+        res["against"] = {"rev": args.against, "pairs": pairs}
     a, b = res["runs"][0], res["runs"][1]
     res["memory_growth"] = b["peak_rss_mb"] / a["peak_rss_mb"] - 1
     print(f"peak memory {a['peak_rss_mb']:.0f} MB (1 min) vs {b['peak_rss_mb']:.0f} MB ({args.long_minutes:g} min): {100 * res['memory_growth']:+.1f}%")

@@ -375,13 +375,16 @@ class Perceiver:
             raise
 
 
+PREFETCH = True  # decode and resize on their own thread (benchmarks/prefetch.py compares)
+
+
 def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
     """(frames, features) for every ``n`` frames: one encoder call per batch.
 
     Decoding and resizing (``preprocess``) run on a thread of their own, one batch ahead,
     while this thread runs the encoder and whatever consumes the features (the online
     predictor): OpenCV and torch release the GIL, so the two overlap on two cores."""
-    if not hasattr(encoder, "encode"):  # a plain callable on frames (tests)
+    if not hasattr(encoder, "encode") or not PREFETCH:  # a plain callable on frames (tests), or asked not to
         for batch in _batched(frames, n):
             yield batch, encoder([f.image for f in batch])
         return
