@@ -56,7 +56,7 @@ class Variant:
     std: tuple[float, float, float]
 
 
-# ReLU6 in place: the same numbers with one tensor fewer per layer (measured: encoder alone, bf16, batch 4, +25%)
+# ReLU6 in place: the same numbers with one tensor fewer per layer (benchmarks/encoder_relu.py: within noise here)
 LITE0 = Variant("lite0", partial(nn.ReLU6, inplace=True), False, True, 1e-3, (0.498, 0.498, 0.498), (0.502, 0.502, 0.502))
 B0 = Variant("b0", nn.SiLU, True, False, 1e-5, (0.485, 0.456, 0.406), (0.229, 0.224, 0.225))
 
