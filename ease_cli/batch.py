@@ -108,14 +108,19 @@ def commit(partial: Path, final: Path) -> None:
 _cache: dict = {}
 
 
+def _cached(spec: BatchSpec, build):
+    """The worker's one model for these settings, built on its first video."""
+    key = spec.key()  # the task is part of the key
+    if key not in _cache:
+        _cache.clear()
+        _cache[key] = build()
+    return _cache[key]
+
+
 def _perceiver(spec: BatchSpec):
     from .core.pipeline import Perceiver, PerceptionConfig
 
-    key = ("perceiver", spec.key())
-    if key not in _cache:
-        _cache.clear()
-        _cache[key] = Perceiver(PerceptionConfig(**spec.config))
-    return _cache[key]
+    return _cached(spec, lambda: Perceiver(PerceptionConfig(**spec.config)))
 
 
 def _segment(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str], int, dict]:
@@ -165,36 +170,24 @@ def _summarize(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str]
 def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str], int, dict]:
     from .core.encoder import FEATURE_SHAPE, Encoder
     from .core.pipeline import encode_batches
-    from .io.outputs import FeatureFile, StreamingCSV
+    from .io.outputs import write_features
     from .io.video import VideoError, VideoSource
 
     cfg = spec.config
-    key = ("encoder", spec.key())
-    if key not in _cache:
-        _cache.clear()
-        _cache[key] = Encoder(cfg["encoder"], cfg.get("weights"), cfg.get("precision", "fp32"))
-    enc = _cache[key]
+    encoder = _cached(spec, lambda: Encoder(cfg["encoder"], cfg.get("weights"), cfg.get("precision", "fp32")))
     npy, frames_csv = Path(spec.out_dir) / f"{video.name}.npy", Path(spec.out_dir) / f"{video.name}.frames.csv"
     npy.parent.mkdir(parents=True, exist_ok=True)
     src = VideoSource(str(video.path), fps=cfg.get("fps"))
-    out = FeatureFile(partial_path(npy), FEATURE_SHAPE)
-    index = StreamingCSV(partial_path(frames_csv), ["row", "frame", "time"])
     try:
-        for batch, feats in encode_batches(enc, src, 8):
-            first = out.count
-            out.write(feats.numpy())
-            for k, f in enumerate(batch):
-                index.write({"row": first + k, "frame": f.index, "time": round(f.time, 4)})
-            on_frames(len(batch))
+        rows = write_features(encode_batches(encoder, src, 8), partial_path(npy), partial_path(frames_csv), FEATURE_SHAPE,
+                              on_frames)
     finally:
-        out.close()
-        index.close()
         src.close()
-    if out.count == 0:
+    if rows == 0:
         raise VideoError(f"{video.path}: no decodable frames")
     commit(partial_path(npy), npy)
     commit(partial_path(frames_csv), frames_csv)
-    return [f"{video.name}.npy", f"{video.name}.frames.csv"], out.count, {}
+    return [f"{video.name}.npy", f"{video.name}.frames.csv"], rows, {}
 
 
 RUNNERS = {"segment": _segment, "summarize": _summarize, "features": _features}

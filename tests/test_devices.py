@@ -11,8 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ease_cli.errors import DeviceError
-from ease_cli.track.devices import PROTOCOLS, STOP, Mapping, MemoryTransport, Move, PanTiltHead, Profile, ascii, from_action
-from ease_cli.track.devices import pelco_d, visca
+from ease_cli.track.devices import PROTOCOLS, STOP, Mapping, MemoryTransport, Move, PanTiltHead, Profile, ascii, from_action, pelco_d, visca
 from ease_cli.track.devices.commands import quantize
 from ease_cli.track.devices.profile import NOMINAL, AxisFit
 from ease_cli.track.devices.transport import SerialTransport, explain_open_error

@@ -12,7 +12,7 @@ import click
 
 from .. import __version__
 from .batch import batch_options, need_videos, run_batch_command, wants_batch
-from .common import LOG, InputError, add_verbosity_options, env_id, fail, handle_errors, interactive, progress, quiet, say  # noqa: F401  (tests import them from here)
+from .common import LOG, InputError, add_verbosity_options, apply_options, env_id, fail, handle_errors, interactive, progress, quiet, say  # noqa: F401  (tests import them from here)
 
 # ---------------------------------------------------------------- shared options
 
@@ -85,9 +85,7 @@ def perception_options(fn):
         click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
         click.option("--lr", type=click.FloatRange(0, None), default=1e-3, show_default=True, help="Online learning rate."),
     ]
-    for o in reversed(opts):
-        fn = o(fn)
-    return fn
+    return apply_options(fn, opts)
 
 
 def make_config(kw):
@@ -483,28 +481,20 @@ def features(videos, output, fps, encoder, weights, precision, recursive, from_l
     video = videos[0]
     from ..core.encoder import FEATURE_SHAPE, Encoder
     from ..core.pipeline import encode_batches
-    from ..io.outputs import FeatureFile, StreamingCSV
+    from ..io.outputs import write_features
 
     src = open_video(video, fps)
     enc = Encoder(encoder, weights, precision)
     output_format(output, ("npy",))
-    out = FeatureFile(output, FEATURE_SHAPE)
-    index = StreamingCSV(Path(output).with_suffix(".frames.csv"), ["row", "frame", "time"])
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
-            for batch, feats in encode_batches(enc, src, 8):
-                first_row = out.count
-                out.write(feats.numpy())
-                for k, f in enumerate(batch):
-                    index.write({"row": first_row + k, "frame": f.index, "time": round(f.time, 4)})
-                advance(len(batch))
+            rows = write_features(encode_batches(enc, src, 8), output, Path(output).with_suffix(".frames.csv"), FEATURE_SHAPE,
+                                  advance)
     finally:
-        out.close()
-        index.close()
         src.close()
-    if out.count == 0:
+    if rows == 0:
         raise InputError(f"{video}: no decodable frames")
-    say(f"{out.count} x {FEATURE_SHAPE} features written to {output}")
+    say(f"{rows} x {FEATURE_SHAPE} features written to {output}")
 
 
 @cli.command()

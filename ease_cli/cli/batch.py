@@ -7,7 +7,7 @@ import os
 
 import click
 
-from .common import LOG, InputError, interactive, progress, quiet, say
+from .common import LOG, InputError, apply_options, interactive, progress, quiet, say
 
 
 def batch_options(fn):
@@ -22,9 +22,7 @@ def batch_options(fn):
                           "HOST:PORT joins that cluster (outputs must be on storage every node sees)."),
         click.option("--force", is_flag=True, help="Redo the videos the batch manifest says are done."),
     ]
-    for opt in reversed(opts):
-        fn = opt(fn)
-    return fn
+    return apply_options(fn, opts)
 
 
 def need_videos(videos, from_list) -> None:

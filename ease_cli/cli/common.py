@@ -53,6 +53,13 @@ def handle_errors(fn):
     return wrapper
 
 
+def apply_options(fn, opts):
+    """Decorate ``fn`` with click options ``opts``, the first listed shown first in --help."""
+    for opt in reversed(opts):
+        fn = opt(fn)
+    return fn
+
+
 # ---------------------------------------------------------------- how much to say: -q / -v on every command
 
 LOG = logging.getLogger("ease")  # the core and io warn through it; -v adds its info lines

@@ -11,7 +11,7 @@ from contextlib import contextmanager
 
 import click
 
-from .common import LOG, InputError, env_id, handle_errors, quiet, say
+from .common import LOG, InputError, apply_options, env_id, handle_errors, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
 
@@ -53,9 +53,7 @@ def head_options(fn):
         click.option("--camera-timeout", type=click.FloatRange(0.1, None), default=5.0, show_default=True,
                      help="Seconds without a frame before the stream counts as lost (the head stops, exit 1)."),
     ]
-    for opt in reversed(opts):
-        fn = opt(fn)
-    return fn
+    return apply_options(fn, opts)
 
 
 def motion_options(fn):
@@ -74,9 +72,7 @@ def motion_options(fn):
         click.option("--tilt-range", callback=_range, metavar="LOW:HIGH", help="Soft tilt limits in views from the start (dead-reckoned)."),
         click.option("--box", callback=_box, metavar="X,Y,W,H", help="The target's box in the first camera frame (OpenCV tracker policies)."),
     ]
-    for opt in reversed(opts):
-        fn = opt(fn)
-    return fn
+    return apply_options(fn, opts)
 
 
 @contextmanager

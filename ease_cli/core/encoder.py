@@ -17,8 +17,8 @@ mapping; nothing is ever downloaded.
 from __future__ import annotations
 
 import math
-from functools import partial
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np

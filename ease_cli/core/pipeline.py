@@ -384,7 +384,7 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
     Decoding and resizing (``preprocess``) run on a thread of their own, one batch ahead,
     while this thread runs the encoder and whatever consumes the features (the online
     predictor): OpenCV and torch release the GIL, so the two overlap on two cores."""
-    if not hasattr(encoder, "encode") or not PREFETCH:  # a plain callable on frames (tests), or asked not to
+    if not hasattr(encoder, "encode") or not PREFETCH:  # an encoder that is only a callable on frames, or asked not to
         for batch in _batched(frames, n):
             yield batch, encoder([f.image for f in batch])
         return

@@ -9,7 +9,6 @@ online at every frame.
 from __future__ import annotations
 
 from contextlib import contextmanager
-
 from dataclasses import asdict, dataclass
 from pathlib import Path
 

@@ -456,3 +456,24 @@ class FeatureFile:
         if not self.fh.closed:
             self._header()
             self.fh.close()
+
+
+def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape: tuple[int, ...],
+                   on_batch=lambda n: None) -> int:
+    """Stream (frames, features) batches (``core.pipeline.encode_batches``) of feature maps of
+    ``shape`` into a .npy and its row -> frame, time index CSV (`ease features`, alone and in
+    a batch); -> rows written."""
+    out = FeatureFile(npy_path, shape)
+    index = StreamingCSV(frames_path, ["row", "frame", "time"])
+    try:
+        for batch, feats in batches:
+            first = out.count
+            out.write(feats.numpy())
+            for k, f in enumerate(batch):
+                index.write({"row": first + k, "frame": f.index, "time": round(f.time, 4)})
+            on_batch(len(batch))
+    finally:
+        out.close()
+        index.close()
+    return out.count
+

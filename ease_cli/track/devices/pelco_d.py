@@ -9,7 +9,7 @@ Zoom has no speed in Pelco-D: on or off.  Pure functions, no I/O.
 
 from __future__ import annotations
 
-from .commands import Move, STOP, quantize
+from .commands import STOP, Move, quantize
 
 NAME = "pelco-d"
 BAUD = 2400

@@ -26,7 +26,6 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import cv2
 import gymnasium as gym
-import numpy as np
 
 from ..env import LOST_LIMIT
 from . import codec_for
@@ -113,7 +112,7 @@ def _handler(frames: _Frames):
             try:
                 while True:
                     with frames.cond:
-                        frames.cond.wait_for(lambda: frames.seq > seen or frames.cut or frames.closing, timeout=1.0)
+                        frames.cond.wait_for(lambda s=seen: frames.seq > s or frames.cut or frames.closing, timeout=1.0)
                         if frames.cut or frames.closing:
                             return
                         if frames.seq == seen:
