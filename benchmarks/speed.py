@@ -93,6 +93,20 @@ def run_ease(path: Path, extra: list[str], source: Path | None = None) -> dict:
             "boundaries": _boundaries(out)}
 
 
+def run_scenedetect(path: Path) -> float | None:
+    """Wall seconds of PySceneDetect's `detect-content` on the file, as its own process (start-up included)."""
+    try:
+        import scenedetect  # noqa: F401
+    except ImportError:
+        return None
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "scenedetect", "-q", "-i", str(path), "detect-content"], capture_output=True)
+    if p.returncode:
+        print(f"PySceneDetect failed: {p.stderr.decode()[-300:]}", file=sys.stderr)
+        return None
+    return time.perf_counter() - t
+
+
 def _boundaries(csv_path: Path) -> list[int]:
     import csv
 
@@ -111,7 +125,7 @@ def checkout(rev: str) -> Path:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--long-minutes", type=float, default=10.0)
-    ap.add_argument("--variants", action="store_true", help="also time fp32, and half-rate sampling, on the 1-minute file")
+    ap.add_argument("--variants", action="store_true", help="also time --exact (every frame, fp32) and fp32 alone on the 1-minute file")
     ap.add_argument("--against", metavar="REV", help="also time git revision REV on the 1-minute file, alternating, twice each")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
@@ -121,7 +135,7 @@ def main():
     print("CPU:", res["cpu"])
     runs = [(short, []), (long, [])]
     if args.variants:
-        runs += [(short, ["--precision", "fp32"]), (short, ["--fps", "12.5"])]
+        runs += [(short, ["--exact"]), (short, ["--precision", "fp32"])]
     for path, extra in runs:
         dt, n = decode_time(path)
         r = run_ease(path, extra)
@@ -130,7 +144,12 @@ def main():
             "video": path.name, "frames": n, "duration_s": duration, "decode_s": dt, "decode_fps": n / dt,
             **r, "ease_fps": n / r["wall_s"], "realtime_factor": duration / r["wall_s"], "ease_over_decode": r["wall_s"] / dt,
         }
+        if not extra:  # PySceneDetect on the same file in the same run
+            row["scenedetect_s"] = run_scenedetect(path)
         res["runs"].append(row)
+        if row.get("scenedetect_s"):
+            print(f"{'scenedetect detect-content ' + path.name:48s} {row['scenedetect_s']:.1f} s "
+                  f"({row['scenedetect_s'] / dt:.1f}x decode time); ease / scenedetect {r['wall_s'] / row['scenedetect_s']:.2f}")
         print(f"{row['cmd']:48s} {n:6d} frames  decode {row['decode_fps']:7.0f} fps | ease {row['ease_fps']:6.1f} fps "
               f"= {row['realtime_factor']:.2f}x real time, {row['ease_over_decode']:.1f}x decode time | peak {row['peak_rss_mb']:.0f} MB")
     if args.against:

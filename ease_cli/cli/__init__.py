@@ -57,6 +57,10 @@ def _parse_min_length(ctx, param, value: str) -> tuple[float, str]:
         raise click.BadParameter(str(e).split(": ", 1)[1]) from None
 
 
+DEVICE_OPTION = click.option("--device", default="auto", show_default=True, metavar="auto|cpu|cuda|mps",
+                             help="Where the encoder runs; auto picks a GPU when torch sees one.")
+
+
 def perception_options(fn):
     opts = [
         click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
@@ -81,6 +85,9 @@ def perception_options(fn):
         click.option("--no-adapt", is_flag=True, help="Do not learn online while watching."),
         click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="auto", show_default=True,
                      help="Encoder arithmetic; auto picks bf16 on CPUs with AMX/AVX512-BF16."),
+        DEVICE_OPTION,
+        click.option("--exact", is_flag=True, help="The reference path: every frame through the encoder in fp32 "
+                     "(slower; what the fast default is measured against)."),
         click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
         click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
         click.option("--lr", type=click.FloatRange(0, None), default=1e-3, show_default=True, help="Online learning rate."),
@@ -94,9 +101,13 @@ def make_config(kw):
     predictor = kw["predictor"] or ("untrained (starts as persistence)" if kw["encoder"] == "tiny" else "shipped")
     LOG.info(f"encoder {kw['encoder']}, predictor {predictor}"
              f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
+    if kw["exact"]:
+        if kw["fps"] is not None or kw["precision"] == "bf16":
+            raise InputError("--exact processes every frame in fp32: leave out --fps and --precision bf16")
+        kw = {**kw, "precision": "fp32"}
     try:
         return config(
-            encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
+            device=kw["device"], encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
             adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
             threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
             min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
@@ -461,9 +472,10 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
               help="Encoder weights file (needed for b0).")
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
               help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
+@DEVICE_OPTION
 @batch_options
 @handle_errors
-def features(videos, output, fps, encoder, weights, precision, recursive, from_list, workers, ray_address, force):
+def features(videos, output, fps, encoder, weights, precision, device, recursive, from_list, workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
     Also writes OUT.frames.csv: row, frame, time.
@@ -475,7 +487,8 @@ def features(videos, output, fps, encoder, weights, precision, recursive, from_l
     """
     need_videos(videos, from_list)
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
-        run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps},
+        run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
+                                                       "device": device},
                           recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
         return
     video = videos[0]
@@ -483,8 +496,8 @@ def features(videos, output, fps, encoder, weights, precision, recursive, from_l
     from ..core.pipeline import encode_batches
     from ..io.outputs import write_features
 
+    enc = Encoder(encoder, weights, precision, device)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
-    enc = Encoder(encoder, weights, precision)
     output_format(output, ("npy",))
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:

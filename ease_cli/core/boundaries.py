@@ -448,6 +448,40 @@ class ThumbnailCuts:
         return out
 
 
+def exact_frame(intervals: list[tuple], before: tuple | None = None, min_jump: float = 0.5) -> tuple[int, float, int] | None:
+    """Where, between samples, a boundary found at a sampled frame really is.
+
+    A sampled run sees a change at the first processed frame after it, or a sample or two
+    later (a freeze lowers the error only once whole intervals are frozen).  ``intervals``
+    are io.video.Frame.changes of the marked sample and of the samples just before it,
+    oldest first: (index, time, change) of every original frame; ``before``: the frame just
+    before them, if known (a change into the first one needs it).  The boundary is the
+    frame where the level of the thumbnail change moves most (motion starts or stops, the
+    picture freezes or resumes): the split of the frames into a before and an after that
+    maximises |mean after - mean before| * sqrt(n_before * n_after / n), the classic
+    single change-point statistic, which a codec's alternating small and large changes do
+    not fool the way the largest one-frame jump is fooled.  Returns (index, time, which
+    interval), or None when the best split moves the mean by less than ``min_jump`` grey
+    levels (nothing to place it by: it stays on the sample)."""
+    frames = ([(before, -1)] if before else []) + [(c, k) for k, changes in enumerate(intervals) for c in changes]
+    values = np.array([c[2] for c, _k in frames], dtype=float)
+    n = len(values)
+    if n < 2:
+        return None
+    csum = np.cumsum(values)
+    best, at = -1.0, None
+    for i in range(1, n):
+        mean_before, mean_after = csum[i - 1] / i, (csum[-1] - csum[i - 1]) / (n - i)
+        jump = abs(mean_after - mean_before)
+        stat = jump * math.sqrt(i * (n - i) / n)
+        if jump >= min_jump and stat >= best:  # the later of equal splits: the nearer to the sample the detector chose
+            best, at = stat, i
+    if at is None:
+        return None
+    (index, time, _change), k = frames[at]
+    return index, time, k
+
+
 def make_detector(mode: str = "entropy", window: int | None = None, threshold: float | None = None, min_gap: int = 4) -> BoundaryDetector:
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}: choose {', '.join(MODES)}")

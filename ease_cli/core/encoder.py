@@ -300,31 +300,58 @@ def fuse_for_inference(model: nn.Module) -> nn.Module:
     return model
 
 
-class Encoder:
-    """Callable wrapper: frames -> features, in inference mode, with optional bf16 autocast."""
+DEVICES = ("auto", "cpu", "cuda", "mps")
 
-    def __init__(self, name: str = "lite0", weights=None, precision: str = "auto"):
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``auto``: a CUDA GPU when torch sees one, else Apple's MPS, else the CPU.  Asking for a
+    device torch cannot use is one clear EncoderError (the CLI's exit 2), never a late failure."""
+    if name not in DEVICES:
+        raise EncoderError(f"unknown device {name!r}: choose {', '.join(DEVICES)}")
+    mps = getattr(torch.backends, "mps", None)
+    has_mps = bool(mps and mps.is_available())
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "mps" if has_mps else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise EncoderError("--device cuda: torch sees no CUDA GPU here (a CPU-only torch build, or no driver); use --device cpu")
+    if name == "mps" and not has_mps:
+        raise EncoderError("--device mps: torch sees no Apple MPS device here; use --device cpu")
+    return torch.device(name)
+
+
+class Encoder:
+    """Callable wrapper: frames -> features, in inference mode, with optional bf16 autocast.
+
+    The encoder runs on ``device``; its features come back to the CPU, where the online
+    predictor learns (one small step per frame: a GPU round trip per frame would cost more
+    than the step)."""
+
+    def __init__(self, name: str = "lite0", weights=None, precision: str = "auto", device: str = "auto"):
         self.name = name
+        self.device = resolve_device(device)
         self.model = build_encoder(name, weights)
         if precision == "auto":
-            precision = "bf16" if bf16_is_fast() else "fp32"
+            if self.device.type == "cuda":
+                precision = "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+            else:
+                precision = "bf16" if self.device.type == "cpu" and bf16_is_fast() else "fp32"
         if precision not in ("fp32", "bf16"):
             raise EncoderError(f"unknown precision {precision!r}: choose auto, fp32 or bf16")
         self.precision = precision
         # oneDNN's depthwise and 1x1 convolutions are faster on NHWC (measured ~1.35x in bf16)
-        self.model = fuse_for_inference(self.model).to(memory_format=torch.channels_last)
+        self.model = fuse_for_inference(self.model).to(self.device, memory_format=torch.channels_last)
 
     def __call__(self, frames_bgr: list[np.ndarray]) -> torch.Tensor:
         return self.encode(preprocess(frames_bgr))
 
     @torch.no_grad()  # not inference_mode: the online predictor back-propagates into these tensors' consumers
     def encode(self, x: torch.Tensor) -> torch.Tensor:
-        """Features of frames already preprocessed (``preprocess``): lets decoding and resizing run elsewhere."""
-        x = x.contiguous(memory_format=torch.channels_last)
+        """Features (on the CPU) of frames already preprocessed (``preprocess``): lets decoding and resizing run elsewhere."""
+        x = x.to(self.device, non_blocking=True).contiguous(memory_format=torch.channels_last)
         if self.precision == "bf16":
-            with torch.autocast("cpu", dtype=torch.bfloat16):
-                return self.model(x).float().contiguous()
-        return self.model(x).contiguous()
+            with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                return self.model(x).float().cpu().contiguous()
+        return self.model(x).cpu().contiguous()
 
 
 def bf16_is_fast() -> bool:

@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .boundaries import LEVELS, BoundaryStream, LevelDetector, ThumbnailCuts, TransientFilter, boundary_kind, make_detector, spatial_spread
-from .encoder import Encoder
+from .boundaries import (LEVELS, BoundaryStream, LevelDetector, ThumbnailCuts, TransientFilter, boundary_kind, exact_frame, make_detector,
+                         spatial_spread)
+from .encoder import DEVICES, Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframes
 
@@ -29,6 +30,7 @@ class PerceptionConfig:
     encoder: str = "lite0"
     weights: str | None = None
     precision: str = "auto"  # auto | fp32 | bf16
+    device: str = "auto"  # of the encoder: auto (a GPU when torch sees one) | cpu | cuda | mps
     predictor: str | None = None  # checkpoint path; None: the one shipped in the package
     adapt: bool = True  # learn online while watching
     lr: float = 1e-3
@@ -62,6 +64,8 @@ class PerceptionConfig:
 
         if self.mode not in MODES:
             bad(f"mode {self.mode!r}: choose {', '.join(MODES)}")
+        if self.device not in DEVICES:
+            bad(f"device {self.device!r}: choose {', '.join(DEVICES)}")
         if self.level not in LEVELS:
             bad(f"level {self.level!r}: choose {', '.join(LEVELS)}")
         kinds = ("cut", "drop", "rise")
@@ -93,6 +97,7 @@ class FrameSignal:
     kind: str = ""  # cut | drop | rise, set when the boundary is finalized
     changes: tuple = field(default=(), repr=False)  # io.video.Frame.changes: the original frames up to this one (sampled runs)
     forced_kind: str = ""  # "cut" when boundaries.ThumbnailCuts found a cut among ``changes``
+    start: tuple | None = field(default=None, repr=False)  # sampled runs: (index, time) of the exact frame a boundary here starts on
 
     def row(self) -> dict:
         """The columns of `ease segment --curve` (less ``video``) and of the API's ``signals``."""
@@ -191,7 +196,7 @@ class Perceiver:
     def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None):
         self.cfg = cfg or PerceptionConfig()
         torch.manual_seed(self.cfg.seed)
-        self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision)
+        self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device)
         if self.cfg.predictor:
             self.initial_predictor = load_predictor(self.cfg.predictor)[0]
         elif self.cfg.encoder == "tiny":
@@ -257,7 +262,8 @@ class Perceiver:
         stream = BoundaryStream(detector, TransientFilter(lookahead=self.cfg.transient) if self.cfg.transient > 0 else None)
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         gap = max(1, int(round(self.cfg.action_gap * rate)))
-        actions = LevelDetector(window=max(2, int(round(self.cfg.action_window * rate))), threshold=self.cfg.action_threshold,
+        window = max(2, int(round(self.cfg.action_window * rate)))
+        actions = LevelDetector(window=window, threshold=self.cfg.action_threshold * sampled_scale(window, self.cfg.action_window, native_fps),
                                 min_gap=gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
@@ -269,6 +275,7 @@ class Perceiver:
         number = 0
         position = -1  # processed frames so far - 1
         recent: deque = deque(maxlen=8)  # errors of the last finalized frames: the level before a boundary
+        last_changes: tuple = ()  # of the last finalized frame (sampled runs): what place() measures the first jump from
 
         def too_short(start: tuple[int, float]) -> bool:
             """Would a boundary at ``start`` close a segment shorter than ``min_length``?  Then it stays an inner event."""
@@ -276,7 +283,7 @@ class Perceiver:
             return so_far < self.cfg.min_length
 
         def finalize(sig: FrameSignal, image):
-            nonlocal seg, number
+            nonlocal seg, number, last_changes
             closed = None
             if seg is None:
                 sig.is_boundary, sig.level = False, ""
@@ -287,7 +294,7 @@ class Perceiver:
                 before = float(np.median(recent)) if recent else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread)
-                start = (sig.index, sig.time)
+                start = sig.start or (sig.index, sig.time)
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
@@ -303,12 +310,31 @@ class Perceiver:
                     sig.is_boundary = False
             if math.isfinite(sig.error):
                 recent.append(sig.error)
+            last_changes = () if sig.is_boundary else sig.changes
             seg.add(sig, image if keep_keyframes else None)
             if on_signal:
                 on_signal(sig)
             return closed
 
-        def mark(positions, level):
+        def place(k: int) -> int:
+            """Sampled runs: move a boundary marked on pending[k] to the sample whose interval holds
+            its exact frame (boundaries.exact_frame), and pin that frame as the segment's start."""
+            if not pending[k][0].changes or not PLACE_BETWEEN_SAMPLES:
+                return k
+            first = k
+            while first > 0 and k - first < PLACE_REACH and not pending[first - 1][0].is_boundary:
+                first -= 1  # back over samples that open no segment already
+            # the frame before them, unless it is a boundary's (a cut's spike falling back is no new boundary)
+            before = (() if pending[first - 1][0].is_boundary else pending[first - 1][0].changes) if first > 0 else last_changes
+            hit = exact_frame([pending[j][0].changes for j in range(first, k + 1)], before[-1] if before else None)
+            if hit is None:
+                return k
+            index, time, which = hit
+            k = first + which
+            pending[k][0].start = (index, time)
+            return k
+
+        def mark(positions, level, exact=True):
             first_pos = position - len(pending) + 1
             for p in positions:
                 k = p - first_pos
@@ -318,13 +344,20 @@ class Perceiver:
                 if level == "fine":
                     if sig.is_boundary or any(abs(p - q) <= gap for q in coarser):
                         continue
-                    sig.strength = actions.strengths.get(p - 1, float("nan"))
+                    strength = actions.strengths.get(p - 1, float("nan"))
                 else:
+                    strength = detector.strengths.get(p - 1, float("nan"))  # the score that fired it
+                if exact:
+                    k = place(k)
+                    p, sig = first_pos + k, pending[k][0]
+                    if level == "fine" and sig.is_boundary:
+                        continue
+                if level != "fine":
                     coarser.append(p)
-                    sig.strength = detector.strengths.get(p - 1, float("nan"))  # the score that fired it
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
                         if other.level == "fine" and abs(first_pos + j - p) <= gap:
-                            other.is_boundary, other.level = False, ""
+                            other.is_boundary, other.level, other.start = False, "", None
+                sig.strength = strength
                 sig.is_boundary, sig.level = True, level
 
         def mark_cuts(frames):
@@ -336,7 +369,7 @@ class Perceiver:
                 if j is not None and first_pos + j > 0:  # the video's first frame starts a segment anyway
                     pending[j][0].forced_kind = "cut"
                     hits.append(first_pos + j)
-            mark(hits, "medium")
+            mark(hits, "medium", exact=False)  # a cut starts on the frame that changed most (finalize)
 
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
@@ -375,6 +408,22 @@ class Perceiver:
             raise
 
 
+SCALE_SAMPLED_THRESHOLD = True  # benchmarks/fast_path.py compares
+
+
+def sampled_scale(window: int, seconds: float, native_fps: float | None) -> float:
+    """A sampled run's action threshold, relative to the full-rate one: the level-change score
+    is a difference of two window means in standard deviations, whose spread under noise
+    grows as 1/sqrt(window); fewer samples per window would fire more often on the same
+    footage.  Scaling by sqrt(full-rate window / sampled window) keeps the full-rate false-alarm rate."""
+    if not SCALE_SAMPLED_THRESHOLD or not native_fps:
+        return 1.0
+    full = max(2, int(round(seconds * native_fps)))
+    return math.sqrt(full / window) if full > window else 1.0
+
+
+PLACE_REACH = 2  # samples back from the marked one that place() searches
+PLACE_BETWEEN_SAMPLES = True  # sampled runs: boundaries on their exact frame (benchmarks/fast_path.py compares)
 PREFETCH = True  # decode and resize on their own thread (benchmarks/prefetch.py compares)
 
 

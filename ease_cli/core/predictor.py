@@ -124,6 +124,22 @@ def one_thread():
         torch.set_num_threads(n)
 
 
+FUSED_ADAM = True  # False: torch's per-tensor Adam (benchmarks/fast_path.py compares)
+
+
+def make_adam(params, lr: float) -> torch.optim.Adam:
+    """Adam in one fused kernel where torch has it for the device: the same update rule with
+    one pass over the weights instead of a dozen small ops per tensor (the online step is
+    mostly such overhead: 0.75 of its 4.4 ms here, measured)."""
+    params = list(params)
+    if FUSED_ADAM:
+        try:
+            return torch.optim.Adam(params, lr=lr, fused=True)
+        except (RuntimeError, TypeError, ValueError):  # a torch or a device without the fused kernel
+            pass
+    return torch.optim.Adam(params, lr=lr)
+
+
 class OnlinePredictor:
     """Watches a stream of feature maps, predicts each next one, and learns as it goes.
 
@@ -137,7 +153,7 @@ class OnlinePredictor:
         torch.set_flush_denormal(True)
         self.model = model
         self.lam, self.tau, self.adapt = lam, tau, adapt
-        self.opt = torch.optim.Adam(model.parameters(), lr=lr) if adapt else None
+        self.opt = make_adam(model.parameters(), lr) if adapt else None
         self.state = None
         self.f_prev = None
 

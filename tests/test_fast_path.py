@@ -1,0 +1,105 @@
+"""The fast path (some frames through the encoder, boundaries placed on their exact frame
+from every frame's thumbnail change) against the exact path (every frame, fp32)."""
+
+import pytest
+import torch
+
+from ease_cli import api
+from ease_cli.core import pipeline, predictor
+from ease_cli.core.boundaries import exact_frame
+from ease_cli.core.encoder import Encoder, EncoderError, resolve_device
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig
+from ease_cli.synthetic import make_video
+
+
+def changes(values, start=0):
+    return tuple((start + i, (start + i) / 25, float(v)) for i, v in enumerate(values))
+
+
+def test_exact_frame_finds_where_the_change_level_moves():
+    # motion, then a freeze from frame 3: the first still frame
+    assert exact_frame([changes([2.4, 2.5, 2.3]), changes([0.0, 0.0, 0.1], 3)])[:1] == (3,)
+    # a still picture, then motion from frame 4, over the codec's alternating small and large changes
+    hit = exact_frame([changes([0.0, 0.0, 0.0]), changes([0.0, 2.4, 0.4, 2.6], 3)])
+    assert hit[0] == 4 and hit[2] == 1  # frame 4, in the second interval
+    # nothing moves by half a grey level: stays on the sample
+    assert exact_frame([changes([1.0, 1.1, 0.9, 1.0])]) is None
+    # the frame before the intervals counts for the change into the first one, and is never chosen
+    assert exact_frame([changes([0.0, 0.0, 0.0], 1)], before=(0, 0.0, 3.0))[0] == 1
+    assert exact_frame([changes([3.0, 3.0], 1)], before=(0, 0.0, 0.0))[0] == 1
+
+
+@pytest.fixture(scope="module")
+def freeze_clip(tmp_path_factory):
+    path = tmp_path_factory.mktemp("fast") / "clip.mp4"
+    truth = make_video(path, scenes=(30, 30, 30), freeze=(45, 15), size=(160, 120), seed=3)
+    return path, truth
+
+
+def _events(path, **options):
+    res = api.segment(path, perceiver=Perceiver(PerceptionConfig(encoder="lite0", level="medium", **options)), keep_signals=False)
+    return sorted(e["frame"] for e in res.events)
+
+
+@pytest.mark.parametrize("fps", [12.5, 8.0])
+def test_sampled_runs_find_the_exact_paths_boundaries_within_one_frame(freeze_clip, fps):
+    """Two cuts and a freeze (start and end): every boundary of the exact path, on its frame or the next."""
+    path, truth = freeze_clip
+    exact = _events(path, fps=None, precision="fp32")
+    fast = _events(path, fps=fps)
+    assert len(exact) == len(truth.boundaries)
+    assert len(fast) == len(exact), (exact, fast)
+    assert all(abs(a - b) <= 1 for a, b in zip(exact, fast)), (exact, fast)
+    assert all(abs(a - b) <= 1 for a, b in zip(truth.boundaries, fast)), (truth.boundaries, fast)
+
+
+def test_without_placement_sampled_boundaries_stay_on_the_samples(freeze_clip, monkeypatch):
+    """What the placement adds: off, the freeze starts on a processed frame, not on 45."""
+    path, _ = freeze_clip
+    monkeypatch.setattr(pipeline, "PLACE_BETWEEN_SAMPLES", False)
+    off = _events(path, fps=8.0)
+    monkeypatch.setattr(pipeline, "PLACE_BETWEEN_SAMPLES", True)
+    on = _events(path, fps=8.0)
+    assert 45 in on and 45 not in off, (on, off)
+
+
+def test_sampled_action_threshold_keeps_the_full_rate_false_alarm_rate():
+    assert pipeline.sampled_scale(12, 0.48, 25.0) == 1.0  # every frame of a 25 fps video
+    assert pipeline.sampled_scale(4, 0.48, 25.0) == pytest.approx(3 ** 0.5)  # 8 fps: a third of the samples
+    assert pipeline.sampled_scale(4, 0.48, None) == 1.0  # no native rate known: as configured
+
+
+def test_fused_adam_takes_the_same_steps():
+    fs = torch.randn(40, 1, 320, 7, 7)
+    runs = []
+    for fused in (False, True):
+        predictor.FUSED_ADAM = fused
+        try:
+            torch.manual_seed(0)
+            online = predictor.OnlinePredictor(predictor.EventPredictor())
+            runs.append(torch.tensor([r[0] for r in (online.observe(f) for f in fs) if r is not None]))
+        finally:
+            predictor.FUSED_ADAM = True
+    assert torch.allclose(runs[0], runs[1], rtol=1e-5, atol=1e-8)
+
+
+def test_device_names():
+    assert resolve_device("cpu").type == "cpu"
+    assert resolve_device("auto").type in ("cpu", "cuda", "mps")
+    with pytest.raises(EncoderError, match="unknown device"):
+        resolve_device("gpu")
+    with pytest.raises(ValueError, match="device 'tpu'"):
+        PerceptionConfig(device="tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(EncoderError, match="no CUDA GPU"):
+            resolve_device("cuda")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_the_encoder_on_a_gpu_gives_the_cpus_features():
+    x = torch.rand(4, 3, 224, 224)
+    cpu = Encoder("lite0", precision="fp32", device="cpu").encode(x)
+    gpu = Encoder("lite0", precision="fp32", device="cuda").encode(x)
+    assert gpu.device.type == "cpu"  # features come back for the online predictor
+    cos = torch.nn.functional.cosine_similarity(cpu.flatten(1), gpu.flatten(1)).min()
+    assert cos > 0.999
