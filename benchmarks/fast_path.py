@@ -40,8 +40,8 @@ from event_clips import RAW, REAL_TEST, REAL_TUNING, sim_clips  # noqa: E402
 from quality import TEST, TUNING, cpu_info  # noqa: E402
 
 from ease_cli import api  # noqa: E402
-from ease_cli.core.boundaries import LEVELS  # noqa: E402
 from ease_cli.core import pipeline, predictor  # noqa: E402
+from ease_cli.core.boundaries import LEVELS  # noqa: E402
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
 from ease_cli.metrics import RELAXED, STRICT, match_count  # noqa: E402
 

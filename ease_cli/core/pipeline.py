@@ -18,8 +18,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .boundaries import (LEVELS, BoundaryStream, LevelDetector, ThumbnailCuts, TransientFilter, boundary_kind, exact_frame, make_detector,
-                         spatial_spread)
+from .boundaries import (
+    LEVELS,
+    BoundaryStream,
+    LevelDetector,
+    ThumbnailCuts,
+    TransientFilter,
+    boundary_kind,
+    exact_frame,
+    make_detector,
+    spatial_spread,
+)
 from .encoder import DEVICES, Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframes
