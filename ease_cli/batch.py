@@ -174,7 +174,7 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
     from .io.video import VideoError, VideoSource
 
     cfg = spec.config
-    encoder = _cached(spec, lambda: Encoder(cfg["encoder"], cfg.get("weights"), cfg.get("precision", "fp32"), cfg.get("device", "auto")))
+    encoder = _cached(spec, lambda: Encoder(cfg["encoder"], cfg.get("weights"), cfg.get("precision", "fp32"), cfg.get("device", "auto"), cfg.get("runtime", "auto")))
     npy, frames_csv = Path(spec.out_dir) / f"{video.name}.npy", Path(spec.out_dir) / f"{video.name}.frames.csv"
     npy.parent.mkdir(parents=True, exist_ok=True)
     src = VideoSource(str(video.path), fps=cfg.get("fps"))

@@ -61,6 +61,10 @@ DEVICE_OPTION = click.option("--device", default="auto", show_default=True, meta
                              help="Where the encoder runs; auto picks a GPU when torch sees one.")
 
 
+RUNTIME_OPTION = click.option("--runtime", type=click.Choice(["auto", "torch", "openvino"]), default="auto", show_default=True,
+                              help="The encoder's runtime on a CPU: auto uses OpenVINO where it is installed, else torch.")
+
+
 def perception_options(fn):
     opts = [
         click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
@@ -86,7 +90,8 @@ def perception_options(fn):
         click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="auto", show_default=True,
                      help="Encoder arithmetic; auto picks bf16 on CPUs with AMX/AVX512-BF16."),
         DEVICE_OPTION,
-        click.option("--exact", is_flag=True, help="The reference path: every frame through the encoder in fp32 "
+        RUNTIME_OPTION,
+        click.option("--exact", is_flag=True, help="The reference path: every frame through eager torch's encoder in fp32 "
                      "(slower; what the fast default is measured against)."),
         click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
         click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
@@ -102,12 +107,12 @@ def make_config(kw):
     LOG.info(f"encoder {kw['encoder']}, predictor {predictor}"
              f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
     if kw["exact"]:
-        if kw["fps"] is not None or kw["precision"] == "bf16":
-            raise InputError("--exact processes every frame in fp32: leave out --fps and --precision bf16")
-        kw = {**kw, "precision": "fp32"}
+        if kw["fps"] is not None or kw["precision"] == "bf16" or kw["runtime"] == "openvino":
+            raise InputError("--exact processes every frame with torch in fp32: leave out --fps, --precision bf16 and --runtime openvino")
+        kw = {**kw, "precision": "fp32", "runtime": "torch"}
     try:
         return config(
-            device=kw["device"], encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
+            device=kw["device"], runtime=kw["runtime"], encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
             adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
             threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
             min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
@@ -473,9 +478,10 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
               help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
 @DEVICE_OPTION
+@RUNTIME_OPTION
 @batch_options
 @handle_errors
-def features(videos, output, fps, encoder, weights, precision, device, recursive, from_list, workers, ray_address, force):
+def features(videos, output, fps, encoder, weights, precision, device, runtime, recursive, from_list, workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
     Also writes OUT.frames.csv: row, frame, time.
@@ -488,7 +494,7 @@ def features(videos, output, fps, encoder, weights, precision, device, recursive
     need_videos(videos, from_list)
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
         run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
-                                                       "device": device},
+                                                       "device": device, "runtime": runtime},
                           recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
         return
     video = videos[0]
@@ -496,7 +502,7 @@ def features(videos, output, fps, encoder, weights, precision, device, recursive
     from ..core.pipeline import encode_batches
     from ..io.outputs import write_features
 
-    enc = Encoder(encoder, weights, precision, device)  # a bad --device fails before the video is opened
+    enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
     output_format(output, ("npy",))
     try:

@@ -277,16 +277,24 @@ def build_encoder(name: str = "lite0", weights: str | Path | None = None) -> nn.
     return model.eval()
 
 
-def preprocess(frames_bgr: list[np.ndarray]) -> torch.Tensor:
-    """BGR uint8 frames (any size) -> (B, 3, 224, 224) RGB float in [0, 1].
+def resized_rgb(frames_bgr: list[np.ndarray]) -> np.ndarray:
+    """BGR uint8 frames (any size) -> (B, 224, 224, 3) RGB uint8.
 
-    The whole frame is resized (no centre crop) so that events at the edges still count.
-    """
+    The whole frame is resized (no centre crop) so that events at the edges still count."""
     import cv2
 
-    batch = np.stack([cv2.resize(f, (INPUT_SIZE, INPUT_SIZE), interpolation=cv2.INTER_AREA) for f in frames_bgr])
-    t = torch.from_numpy(batch[..., ::-1].copy()).permute(0, 3, 1, 2)
-    return t.float().div_(255.0)
+    return np.stack([cv2.cvtColor(cv2.resize(f, (INPUT_SIZE, INPUT_SIZE), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+                     for f in frames_bgr])
+
+
+def preprocess(frames_bgr: list[np.ndarray]) -> torch.Tensor:
+    """BGR uint8 frames (any size) -> (B, 3, 224, 224) RGB float in [0, 1]."""
+    return to_float(resized_rgb(frames_bgr))
+
+
+def to_float(rgb: np.ndarray) -> torch.Tensor:
+    """(B, 224, 224, 3) RGB uint8 -> (B, 3, 224, 224) float in [0, 1]."""
+    return torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div_(255.0)
 
 
 def fuse_for_inference(model: nn.Module) -> nn.Module:
@@ -319,16 +327,23 @@ def resolve_device(name: str = "auto") -> torch.device:
     return torch.device(name)
 
 
+RUNTIMES = ("auto", "torch", "openvino")
+
+
 class Encoder:
-    """Callable wrapper: frames -> features, in inference mode, with optional bf16 autocast.
+    """Callable wrapper: frames -> features, in inference mode, with optional bf16 arithmetic.
 
     The encoder runs on ``device``; its features come back to the CPU, where the online
     predictor learns (one small step per frame: a GPU round trip per frame would cost more
-    than the step)."""
+    than the step).  ``runtime``: on a CPU, ``auto`` runs the ImageNet encoders through
+    OpenVINO where it is installed (the same network and weights, compiled for this CPU:
+    measured 2.2x torch in fp32 and 3x in bf16 here, docs/benchmarks.md), else eager torch."""
 
-    def __init__(self, name: str = "lite0", weights=None, precision: str = "auto", device: str = "auto"):
+    def __init__(self, name: str = "lite0", weights=None, precision: str = "auto", device: str = "auto", runtime: str = "auto"):
         self.name = name
         self.device = resolve_device(device)
+        if runtime not in RUNTIMES:
+            raise EncoderError(f"unknown runtime {runtime!r}: choose {', '.join(RUNTIMES)}")
         self.model = build_encoder(name, weights)
         if precision == "auto":
             if self.device.type == "cuda":
@@ -340,13 +355,28 @@ class Encoder:
         self.precision = precision
         # oneDNN's depthwise and 1x1 convolutions are faster on NHWC (measured ~1.35x in bf16)
         self.model = fuse_for_inference(self.model).to(self.device, memory_format=torch.channels_last)
+        self.compiled = None
+        wants_ov = runtime == "openvino" or (runtime == "auto" and name != "tiny" and self.device.type == "cpu")
+        if wants_ov:
+            from . import openvino_runtime
+
+            self.compiled = openvino_runtime.compile_encoder(self.model, name, precision, weights, required=runtime == "openvino")
+        self.runtime = "openvino" if self.compiled is not None else "torch"
 
     def __call__(self, frames_bgr: list[np.ndarray]) -> torch.Tensor:
-        return self.encode(preprocess(frames_bgr))
+        return self.encode(self.prepare(frames_bgr))
+
+    def prepare(self, frames_bgr: list[np.ndarray]):
+        """What ``encode`` takes, from BGR frames: lets decoding and resizing run on another thread.
+        The compiled encoder takes the resized uint8 pixels and converts them itself (one fused pass)."""
+        rgb = resized_rgb(frames_bgr)
+        return rgb if self.compiled is not None else to_float(rgb)
 
     @torch.no_grad()  # not inference_mode: the online predictor back-propagates into these tensors' consumers
-    def encode(self, x: torch.Tensor) -> torch.Tensor:
-        """Features (on the CPU) of frames already preprocessed (``preprocess``): lets decoding and resizing run elsewhere."""
+    def encode(self, x) -> torch.Tensor:
+        """Features (on the CPU) of frames from ``prepare`` (or ``preprocess``: float, (B, 3, 224, 224) in [0, 1])."""
+        if self.compiled is not None:
+            return self.compiled(x)
         x = x.to(self.device, non_blocking=True).contiguous(memory_format=torch.channels_last)
         if self.precision == "bf16":
             with torch.autocast(self.device.type, dtype=torch.bfloat16):

@@ -29,7 +29,7 @@ from .boundaries import (
     make_detector,
     spatial_spread,
 )
-from .encoder import DEVICES, Encoder
+from .encoder import DEVICES, RUNTIMES, Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
 from .summary import RunningKeyframes
 
@@ -40,6 +40,7 @@ class PerceptionConfig:
     weights: str | None = None
     precision: str = "auto"  # auto | fp32 | bf16
     device: str = "auto"  # of the encoder: auto (a GPU when torch sees one) | cpu | cuda | mps
+    runtime: str = "auto"  # of the encoder on a CPU: auto (OpenVINO where installed) | torch | openvino
     predictor: str | None = None  # checkpoint path; None: the one shipped in the package
     adapt: bool = True  # learn online while watching
     lr: float = 1e-3
@@ -75,6 +76,8 @@ class PerceptionConfig:
             bad(f"mode {self.mode!r}: choose {', '.join(MODES)}")
         if self.device not in DEVICES:
             bad(f"device {self.device!r}: choose {', '.join(DEVICES)}")
+        if self.runtime not in RUNTIMES:
+            bad(f"runtime {self.runtime!r}: choose {', '.join(RUNTIMES)}")
         if self.level not in LEVELS:
             bad(f"level {self.level!r}: choose {', '.join(LEVELS)}")
         kinds = ("cut", "drop", "rise")
@@ -205,7 +208,7 @@ class Perceiver:
     def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None):
         self.cfg = cfg or PerceptionConfig()
         torch.manual_seed(self.cfg.seed)
-        self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device)
+        self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device, self.cfg.runtime)
         if self.cfg.predictor:
             self.initial_predictor = load_predictor(self.cfg.predictor)[0]
         elif self.cfg.encoder == "tiny":
@@ -439,15 +442,13 @@ PREFETCH = True  # decode and resize on their own thread (benchmarks/prefetch.py
 def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
     """(frames, features) for every ``n`` frames: one encoder call per batch.
 
-    Decoding and resizing (``preprocess``) run on a thread of their own, one batch ahead,
+    Decoding and resizing (``encoder.prepare``) run on a thread of their own, one batch ahead,
     while this thread runs the encoder and whatever consumes the features (the online
     predictor): OpenCV and torch release the GIL, so the two overlap on two cores."""
-    if not hasattr(encoder, "encode") or not PREFETCH:  # an encoder that is only a callable on frames, or asked not to
+    if not hasattr(encoder, "prepare") or not PREFETCH:  # an encoder that is only a callable on frames, or asked not to
         for batch in _batched(frames, n):
             yield batch, encoder([f.image for f in batch])
         return
-    from .encoder import preprocess
-
     ahead: queue.Queue = queue.Queue(maxsize=2)
     stop = threading.Event()
     done = object()
@@ -455,7 +456,7 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
     def produce():
         try:
             for batch in _batched(frames, n):
-                item = (batch, preprocess([f.image for f in batch]))
+                item = (batch, encoder.prepare([f.image for f in batch]))
                 while not stop.is_set():
                     try:
                         ahead.put(item, timeout=0.1)
