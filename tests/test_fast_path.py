@@ -103,3 +103,43 @@ def test_the_encoder_on_a_gpu_gives_the_cpus_features():
     assert gpu.device.type == "cpu"  # features come back for the online predictor
     cos = torch.nn.functional.cosine_similarity(cpu.flatten(1), gpu.flatten(1)).min()
     assert cos > 0.999
+
+
+@pytest.fixture(scope="module")
+def frames():
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    base = rng.integers(0, 255, (90, 120, 3), dtype=np.uint8)
+    return [np.roll(base, 3 * k, axis=1) for k in range(4)]
+
+
+def test_openvino_runtime_gives_torchs_features(frames, tmp_path, monkeypatch):
+    pytest.importorskip("openvino")
+    monkeypatch.setenv("EASE_CACHE", str(tmp_path))
+    ov = Encoder("lite0", precision="fp32")
+    assert ov.runtime == "openvino"
+    assert list(tmp_path.glob("lite0-*.xml")), "the converted model is kept for the next run"
+    ref = Encoder("lite0", precision="fp32", runtime="torch")
+    assert ref.runtime == "torch"
+    a, b = ov(frames), ref(frames)
+    assert a.shape == b.shape == (4, 320, 7, 7) and a.dtype == torch.float32
+    assert torch.nn.functional.cosine_similarity(a.flatten(1), b.flatten(1)).min() > 0.9999
+    again = Encoder("lite0", precision="fp32")  # read from the cache this time
+    assert torch.allclose(again(frames), a, rtol=1e-4, atol=1e-4)
+
+
+def test_without_openvino_the_encoder_is_eager_torch(frames, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "openvino", None)  # import openvino now raises ImportError
+    assert Encoder("lite0").runtime == "torch"
+    with pytest.raises(EncoderError, match="OpenVINO is not installed"):
+        Encoder("lite0", runtime="openvino")
+
+
+def test_an_unwritable_cache_still_compiles(frames, monkeypatch):
+    pytest.importorskip("openvino")
+    monkeypatch.setenv("EASE_CACHE", "/proc/ease-cache")
+    enc = Encoder("lite0")
+    assert enc.runtime == "openvino" and enc(frames[:1]).shape == (1, 320, 7, 7)

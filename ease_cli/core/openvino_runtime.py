@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +83,8 @@ def compile_encoder(model: torch.nn.Module, name: str, precision: str, weights, 
         else:
             LOG.info(f"compiling the {name} encoder for this CPU with OpenVINO (once; kept in {folder})")
             example = torch.zeros(1, 3, INPUT_SIZE, INPUT_SIZE)
-            with torch.no_grad():
+            with torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the tracer's notes on the TF-"SAME" padding arithmetic: shapes are fixed here
                 converted = ov.convert_model(model, example_input=example, input=[(-1, 3, INPUT_SIZE, INPUT_SIZE)])
             try:
                 folder.mkdir(parents=True, exist_ok=True)
