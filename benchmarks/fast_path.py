@@ -45,7 +45,7 @@ from ease_cli.core.boundaries import LEVELS  # noqa: E402
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
 from ease_cli.metrics import RELAXED, STRICT, match_count  # noqa: E402
 
-DEFAULT_VARIANTS = ["exact=precision:fp32,fps:none", "default="]
+DEFAULT_VARIANTS = ["exact=precision:fp32,runtime:torch,fps:none", "default="]
 
 
 def truth_csv(path: Path) -> dict[str, list[int]]:

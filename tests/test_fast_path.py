@@ -24,9 +24,15 @@ def test_exact_frame_finds_where_the_change_level_moves():
     assert hit[0] == 4 and hit[2] == 1  # frame 4, in the second interval
     # nothing moves by half a grey level: stays on the sample
     assert exact_frame([changes([1.0, 1.1, 0.9, 1.0])]) is None
+    # the best split decides, and only then the half grey level: here it moves the mean by 0.48, so no
+    # placement, though the split before the lone last frame moves it by 0.83 (one noisy frame is no level change)
+    assert exact_frame([changes([1.0] * 6, 1), changes([1.38] * 5 + [2.0], 7)]) is None
+    # frame 0's change is made up (nothing before it): steady motion from frame 1 on is no change into it
+    assert exact_frame([changes([0.0, 3.0, 3.0, 3.1])]) is None
+    assert exact_frame([changes([0.0, 3.0, 3.0, 0.0, 0.0])])[0] == 3
     # the frame before the intervals counts for the change into the first one, and is never chosen
-    assert exact_frame([changes([0.0, 0.0, 0.0], 1)], before=(0, 0.0, 3.0))[0] == 1
-    assert exact_frame([changes([3.0, 3.0], 1)], before=(0, 0.0, 0.0))[0] == 1
+    assert exact_frame([changes([0.0, 0.0, 0.0], 6)], before=(5, 0.2, 3.0))[0] == 6
+    assert exact_frame([changes([3.0, 3.0], 6)], before=(5, 0.2, 0.0))[0] == 6
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +51,7 @@ def _events(path, **options):
 def test_sampled_runs_find_the_exact_paths_boundaries_within_one_frame(freeze_clip, fps):
     """Two cuts and a freeze (start and end): every boundary of the exact path, on its frame or the next."""
     path, truth = freeze_clip
-    exact = _events(path, fps=None, precision="fp32")
+    exact = _events(path, fps=None, precision="fp32", runtime="torch")
     fast = _events(path, fps=fps)
     assert len(exact) == len(truth.boundaries)
     assert len(fast) == len(exact), (exact, fast)
@@ -77,6 +83,7 @@ def test_fused_adam_takes_the_same_steps():
         try:
             torch.manual_seed(0)
             online = predictor.OnlinePredictor(predictor.EventPredictor())
+            assert bool(online.opt.defaults.get("fused")) is fused  # the kernel asked for is the one used
             runs.append(torch.tensor([r[0] for r in (online.observe(f) for f in fs) if r is not None]))
         finally:
             predictor.FUSED_ADAM = True
@@ -125,8 +132,22 @@ def test_openvino_runtime_gives_torchs_features(frames, tmp_path, monkeypatch):
     a, b = ov(frames), ref(frames)
     assert a.shape == b.shape == (4, 320, 7, 7) and a.dtype == torch.float32
     assert torch.nn.functional.cosine_similarity(a.flatten(1), b.flatten(1)).min() > 0.9999
+    import openvino
+
+    def no_conversion(*a, **k):
+        raise AssertionError("converted again: the cache was not read")
+
+    monkeypatch.setattr(openvino, "convert_model", no_conversion)
     again = Encoder("lite0", precision="fp32")  # read from the cache this time
+    assert again.runtime == "openvino"
     assert torch.allclose(again(frames), a, rtol=1e-4, atol=1e-4)
+    # a damaged cache entry is dropped and converted again
+    monkeypatch.undo()
+    monkeypatch.setenv("EASE_CACHE", str(tmp_path))
+    next(tmp_path.glob("lite0-*.bin")).write_bytes(b"broken")
+    repaired = Encoder("lite0", precision="fp32")
+    assert repaired.runtime == "openvino" and torch.allclose(repaired(frames), a, rtol=1e-4, atol=1e-4)
+    assert next(tmp_path.glob("lite0-*.bin")).stat().st_size > 1000
 
 
 def test_without_openvino_the_encoder_is_eager_torch(frames, monkeypatch):
@@ -138,8 +159,12 @@ def test_without_openvino_the_encoder_is_eager_torch(frames, monkeypatch):
         Encoder("lite0", runtime="openvino")
 
 
-def test_an_unwritable_cache_still_compiles(frames, monkeypatch):
+@pytest.mark.parametrize("folder", ["/proc/ease-cache", "/proc/sys"])  # cannot be made; exists but takes no file
+def test_an_unwritable_cache_still_compiles(frames, monkeypatch, folder):
     pytest.importorskip("openvino")
-    monkeypatch.setenv("EASE_CACHE", "/proc/ease-cache")
+    if not __import__("os").path.isdir("/proc/sys"):
+        pytest.skip("needs Linux's /proc")
+    monkeypatch.setenv("EASE_CACHE", folder)
     enc = Encoder("lite0")
     assert enc.runtime == "openvino" and enc(frames[:1]).shape == (1, 320, 7, 7)
+    assert enc.model.blocks[0].depthwise[0].weight.is_contiguous(memory_format=torch.channels_last)  # torch's copy untouched

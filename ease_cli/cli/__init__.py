@@ -57,8 +57,17 @@ def _parse_min_length(ctx, param, value: str) -> tuple[float, str]:
         raise click.BadParameter(str(e).split(": ", 1)[1]) from None
 
 
-DEVICE_OPTION = click.option("--device", default="auto", show_default=True, metavar="auto|cpu|cuda|mps",
+DEVICE_OPTION = click.option("--device", type=click.Choice(["auto", "cpu", "cuda", "mps"]), default="auto", show_default=True,
                              help="Where the encoder runs; auto picks a GPU when torch sees one.")
+
+
+def check_device(device: str, runtime: str = "auto") -> None:
+    """A device torch cannot use, or OpenVINO off the CPU: one line and exit 2 now, not one failure per video of a batch."""
+    from ..core.encoder import resolve_device
+
+    kind = resolve_device(device).type
+    if runtime == "openvino" and kind != "cpu":
+        raise InputError(f"--runtime openvino compiles the encoder for the CPU: use --device cpu (not {kind})")
 
 
 RUNTIME_OPTION = click.option("--runtime", type=click.Choice(["auto", "torch", "openvino"]), default="auto", show_default=True,
@@ -110,6 +119,7 @@ def make_config(kw):
         if kw["fps"] is not None or kw["precision"] == "bf16" or kw["runtime"] == "openvino":
             raise InputError("--exact processes every frame with torch in fp32: leave out --fps, --precision bf16 and --runtime openvino")
         kw = {**kw, "precision": "fp32", "runtime": "torch"}
+    check_device(kw["device"], kw["runtime"])
     try:
         return config(
             device=kw["device"], runtime=kw["runtime"], encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
@@ -492,6 +502,7 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
       ease features archive/ -r -o feats/ --fps 5      a batch: feats/<video>.npy each
     """
     need_videos(videos, from_list)
+    check_device(device, runtime)
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
         run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
                                                        "device": device, "runtime": runtime},

@@ -463,20 +463,21 @@ def exact_frame(intervals: list[tuple], before: tuple | None = None, min_jump: f
     not fool the way the largest one-frame jump is fooled.  Returns (index, time, which
     interval), or None when the best split moves the mean by less than ``min_jump`` grey
     levels (nothing to place it by: it stays on the sample)."""
-    frames = ([(before, -1)] if before else []) + [(c, k) for k, changes in enumerate(intervals) for c in changes]
+    # frame 0's change is a made-up 0 (nothing before it), and it never starts a boundary
+    frames = [(c, k) for c, k in ([(before, -1)] if before else []) + [(c, k) for k, ch in enumerate(intervals) for c in ch] if c[0] > 0]
     values = np.array([c[2] for c, _k in frames], dtype=float)
     n = len(values)
     if n < 2:
         return None
     csum = np.cumsum(values)
-    best, at = -1.0, None
+    best, at, at_jump = -1.0, None, 0.0
     for i in range(1, n):
         mean_before, mean_after = csum[i - 1] / i, (csum[-1] - csum[i - 1]) / (n - i)
         jump = abs(mean_after - mean_before)
         stat = jump * math.sqrt(i * (n - i) / n)
-        if jump >= min_jump and stat >= best:  # the later of equal splits: the nearer to the sample the detector chose
-            best, at = stat, i
-    if at is None:
+        if stat >= best:  # the later of equal splits: the nearer to the sample the detector chose
+            best, at, at_jump = stat, i, jump
+    if at is None or at_jump < min_jump:  # the best split, and only then: is it a change at all?
         return None
     (index, time, _change), k = frames[at]
     return index, time, k

@@ -355,9 +355,13 @@ class Encoder:
         self.precision = precision
         # oneDNN's depthwise and 1x1 convolutions are faster on NHWC (measured ~1.35x in bf16)
         self.model = fuse_for_inference(self.model).to(self.device, memory_format=torch.channels_last)
+        if self.device.type == "cuda" and precision == "fp32":  # fp32 means fp32: no TF32 in cuDNN's convolutions
+            torch.backends.cudnn.allow_tf32 = False
+            torch.backends.cuda.matmul.allow_tf32 = False
         self.compiled = None
-        wants_ov = runtime == "openvino" or (runtime == "auto" and name != "tiny" and self.device.type == "cpu")
-        if wants_ov:
+        if runtime == "openvino" and self.device.type != "cpu":
+            raise EncoderError(f"--runtime openvino compiles the encoder for the CPU: use --device cpu (not {self.device.type})")
+        if runtime == "openvino" or (runtime == "auto" and name != "tiny" and self.device.type == "cpu"):
             from . import openvino_runtime
 
             self.compiled = openvino_runtime.compile_encoder(self.model, name, precision, weights, required=runtime == "openvino")

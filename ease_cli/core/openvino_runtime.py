@@ -10,6 +10,7 @@ one clear EncoderError.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import logging
 import os
@@ -22,6 +23,7 @@ import torch
 from .encoder import INPUT_SIZE, EncoderError
 
 LOG = logging.getLogger("ease")
+GRAPH_VERSION = 1  # raise when encoder.py's network changes: the cache key then misses every older graph
 
 
 def cache_dir() -> Path:
@@ -65,6 +67,33 @@ def _uint8_input(ov, converted):
     return ppp.build()
 
 
+def _message(e: Exception) -> str:
+    """The first line of an OpenVINO error that says something (its first lines are often a C++ source location)."""
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip() and not ln.strip().startswith("Exception from")]
+    return f"{e.__class__.__name__}: {lines[0][:160]}" if lines else e.__class__.__name__
+
+
+def _convert(ov, model: torch.nn.Module):
+    example = torch.zeros(1, 3, INPUT_SIZE, INPUT_SIZE)
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the tracer's notes on the TF-"SAME" padding arithmetic: shapes are fixed here
+        return ov.convert_model(model, example_input=example, input=[(-1, 3, INPUT_SIZE, INPUT_SIZE)])
+
+
+def _save(ov, converted, xml: Path) -> None:
+    """Keep the converted model for later runs; a folder that cannot take it only costs the next run a conversion."""
+    tmp = xml.with_name(f"{xml.stem}.{os.getpid()}.tmp.xml")
+    try:
+        xml.parent.mkdir(parents=True, exist_ok=True)
+        ov.save_model(converted, str(tmp), compress_to_fp16=False)
+        tmp.with_suffix(".bin").replace(xml.with_suffix(".bin"))
+        tmp.replace(xml)  # the .xml last: a reader never finds an .xml without its .bin
+    except Exception as e:  # noqa: BLE001  OSError from the folder, RuntimeError from OpenVINO's writer
+        for leftover in (tmp, tmp.with_suffix(".bin")):
+            leftover.unlink(missing_ok=True)
+        LOG.info(f"cannot keep the compiled encoder in {xml.parent} ({_message(e)}); it is converted again next run")
+
+
 def compile_encoder(model: torch.nn.Module, name: str, precision: str, weights, required: bool = False) -> CompiledEncoder | None:
     try:
         import openvino as ov
@@ -72,35 +101,31 @@ def compile_encoder(model: torch.nn.Module, name: str, precision: str, weights, 
         if required:
             raise EncoderError("--runtime openvino: OpenVINO is not installed (pip install openvino)") from None
         return None
+    from .. import __version__
+
+    # a copy: the torch model stays as the Encoder keeps it (channels-last) for a fallback
+    model = copy.deepcopy(model).cpu().to(memory_format=torch.contiguous_format).float().eval()
+    config = {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32", "PERFORMANCE_HINT": "LATENCY",
+              "INFERENCE_NUM_THREADS": torch.get_num_threads()}
     try:
-        model = model.to(memory_format=torch.contiguous_format).float().eval()
-        key = f"{name}-{_digest(model)}-ov{ov.__version__.split('-')[0]}"
-        folder = cache_dir()
-        xml = folder / f"{key}.xml"
         core = ov.Core()
+        xml = cache_dir() / f"{name}-{_digest(model)}-g{GRAPH_VERSION}-ease{__version__}-ov{ov.__version__.split('-')[0]}.xml"
+        compiled = None
         if xml.is_file():
-            converted = core.read_model(str(xml))
-        else:
-            LOG.info(f"compiling the {name} encoder for this CPU with OpenVINO (once; kept in {folder})")
-            example = torch.zeros(1, 3, INPUT_SIZE, INPUT_SIZE)
-            with torch.no_grad(), warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the tracer's notes on the TF-"SAME" padding arithmetic: shapes are fixed here
-                converted = ov.convert_model(model, example_input=example, input=[(-1, 3, INPUT_SIZE, INPUT_SIZE)])
             try:
-                folder.mkdir(parents=True, exist_ok=True)
-                tmp = folder / f"{key}.{os.getpid()}.tmp.xml"
-                ov.save_model(converted, str(tmp), compress_to_fp16=False)
-                tmp.with_suffix(".bin").replace(xml.with_suffix(".bin"))
-                tmp.replace(xml)  # the .xml last: a half-written pair is never read
-            except OSError as e:
-                LOG.info(f"cannot keep the compiled encoder in {folder} ({e.strerror}); it is converted again next run")
-        config = {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32", "PERFORMANCE_HINT": "LATENCY",
-                  "INFERENCE_NUM_THREADS": int(os.environ.get("EASE_OV_THREADS", torch.get_num_threads()))}
-        return CompiledEncoder(core.compile_model(_uint8_input(ov, converted), "CPU", config))
-    except EncoderError:
-        raise
+                compiled = core.compile_model(_uint8_input(ov, core.read_model(str(xml))), "CPU", config)
+            except Exception as e:  # noqa: BLE001  a damaged cache entry: drop it and convert again
+                LOG.info(f"the cached encoder {xml.name} cannot be read ({_message(e)}); converting it again")
+                for stale in (xml, xml.with_suffix(".bin")):
+                    stale.unlink(missing_ok=True)
+        if compiled is None:
+            LOG.info(f"compiling the {name} encoder for this CPU with OpenVINO (once; kept in {xml.parent})")
+            converted = _convert(ov, model)
+            _save(ov, converted, xml)
+            compiled = core.compile_model(_uint8_input(ov, converted), "CPU", config)
+        return CompiledEncoder(compiled)
     except Exception as e:  # noqa: BLE001  an OpenVINO that cannot take this model or this CPU: eager torch instead
         if required:
-            raise EncoderError(f"--runtime openvino: cannot compile the encoder ({e.__class__.__name__}: {str(e).splitlines()[0][:120]})") from None
-        LOG.warning(f"OpenVINO could not compile the encoder ({e.__class__.__name__}); using eager torch")
+            raise EncoderError(f"--runtime openvino: cannot compile the encoder ({_message(e)})") from None
+        LOG.warning(f"OpenVINO could not compile the encoder ({_message(e)}); using eager torch")
         return None

@@ -280,7 +280,8 @@ class Perceiver:
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
         split_rank = LEVELS.index(self.cfg.level)
-        hold = max(stream.delay, action_stream.delay) + 1  # a boundary can still be marked this many frames back
+        # a boundary can still be marked this many frames back, and place() may move it PLACE_REACH samples further
+        hold = max(stream.delay, action_stream.delay) + 1 + PLACE_REACH
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         seg: _OpenSegment | None = None
@@ -331,8 +332,8 @@ class Perceiver:
         def place(k: int) -> int:
             """Sampled runs: move a boundary marked on pending[k] to the sample whose interval holds
             its exact frame (boundaries.exact_frame), and pin that frame as the segment's start."""
-            if not pending[k][0].changes or not PLACE_BETWEEN_SAMPLES:
-                return k
+            if not pending[k][0].changes or not PLACE_BETWEEN_SAMPLES or pending[k][0].is_boundary:
+                return k  # not a sampled run, or the sample opens a segment already (a cut ThumbnailCuts placed)
             first = k
             while first > 0 and k - first < PLACE_REACH and not pending[first - 1][0].is_boundary:
                 first -= 1  # back over samples that open no segment already
@@ -362,7 +363,9 @@ class Perceiver:
                 if exact:
                     k = place(k)
                     p, sig = first_pos + k, pending[k][0]
-                    if level == "fine" and sig.is_boundary:
+                    if level == "fine" and any(abs(p - q) <= gap for q in [*coarser, *(first_pos + j for j, (o, _i) in enumerate(pending)
+                                                                                     if o.is_boundary and o.level == "fine")]):
+                        sig.start = None  # moved too near another boundary: the fine one is dropped, as the detector's gap asks
                         continue
                 if level != "fine":
                     coarser.append(p)
