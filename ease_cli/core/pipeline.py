@@ -38,7 +38,7 @@ from .summary import RunningKeyframes
 class PerceptionConfig:
     encoder: str = "lite0"
     weights: str | None = None
-    precision: str = "auto"  # auto | fp32 | bf16
+    precision: str = "fp32"  # fp32 | bf16 | auto (bf16 where the CPU has it): bf16 is faster and costs action boundaries (benchmarks.md)
     device: str = "auto"  # of the encoder: auto (a GPU when torch sees one) | cpu | cuda | mps
     runtime: str = "auto"  # of the encoder on a CPU: auto (OpenVINO where installed) | torch | openvino
     predictor: str | None = None  # checkpoint path; None: the one shipped in the package
@@ -280,8 +280,9 @@ class Perceiver:
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
         split_rank = LEVELS.index(self.cfg.level)
-        # a boundary can still be marked this many frames back, and place() may move it PLACE_REACH samples further
-        hold = max(stream.delay, action_stream.delay) + 1 + PLACE_REACH
+        # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
+        sampled = bool(native_fps) and rate < native_fps * 0.999
+        hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         seg: _OpenSegment | None = None
