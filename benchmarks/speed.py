@@ -54,14 +54,14 @@ def decode_time(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t, n
 
 
-def run_ease(path: Path, extra: list[str], source: Path | None = None) -> dict:
-    """``ease segment`` as its own process; ``source``: another checkout of ease to run instead (--against)."""
+def run_ease(path: Path, extra: list[str], source: Path | None = None, command: str = "segment") -> dict:
+    """``ease segment`` (or ``ease features``) as its own process; ``source``: another checkout of ease to run instead (--against)."""
     import os
 
     import psutil
 
-    out = OUT / f"speed_{path.stem}{'_' + source.name if source else ''}.csv"
-    cmd = [sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), *extra]
+    out = OUT / f"{command}_{path.stem}{'_' + source.name if source else ''}.{'csv' if command == 'segment' else 'npy'}"
+    cmd = [sys.executable, "-m", "ease_cli", command, str(path), "-o", str(out), *extra]
     env = {**os.environ, "PYTHONPATH": str(source)} if source else None
     t = time.perf_counter()
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=str(source) if source else None)
@@ -89,8 +89,8 @@ def run_ease(path: Path, extra: list[str], source: Path | None = None) -> dict:
     wall = time.perf_counter() - t
     if p.returncode:
         raise SystemExit(f"ease failed: {err.decode()[-500:]}")
-    return {"wall_s": wall, "peak_rss_mb": peak / 2**20, "cmd": " ".join(["ease", "segment", path.name, *extra]),
-            "boundaries": _boundaries(out)}
+    return {"wall_s": wall, "peak_rss_mb": peak / 2**20, "cmd": " ".join(["ease", command, path.name, *extra]),
+            "boundaries": _boundaries(out) if command == "segment" else None}
 
 
 def run_scenedetect(path: Path) -> float | None:
@@ -125,7 +125,7 @@ def checkout(rev: str) -> Path:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--long-minutes", type=float, default=10.0)
-    ap.add_argument("--variants", action="store_true", help="also time --exact (every frame, fp32) and fp32 alone on the 1-minute file")
+    ap.add_argument("--variants", action="store_true", help="also time --exact (every frame, eager torch, fp32), --runtime torch, --precision bf16 and --fps 12.5 on the 1-minute file")
     ap.add_argument("--against", metavar="REV", help="also time git revision REV on the 1-minute file, alternating, twice each")
     args = ap.parse_args()
     OUT.mkdir(exist_ok=True)
@@ -135,16 +135,19 @@ def main():
     print("CPU:", res["cpu"])
     runs = [(short, []), (long, [])]
     if args.variants:
-        runs += [(short, ["--exact"]), (short, ["--precision", "fp32"])]
+        runs += [(short, ["--exact"]), (short, ["--runtime", "torch"]), (short, ["--precision", "bf16"]), (short, ["--fps", "12.5"])]
+    if args.variants:  # `ease features` gets the encoder's speed-up too
+        runs += [(short, ["features"]), (short, ["features", "--runtime", "torch"])]
     for path, extra in runs:
         dt, n = decode_time(path)
-        r = run_ease(path, extra)
+        command, extra = (extra[0], extra[1:]) if extra[:1] == ["features"] else ("segment", extra)
+        r = run_ease(path, extra, command=command)
         duration = n / dataset.FPS
         row = {
             "video": path.name, "frames": n, "duration_s": duration, "decode_s": dt, "decode_fps": n / dt,
             **r, "ease_fps": n / r["wall_s"], "realtime_factor": duration / r["wall_s"], "ease_over_decode": r["wall_s"] / dt,
         }
-        if not extra:  # PySceneDetect on the same file in the same run
+        if not extra and command == "segment":  # PySceneDetect on the same file in the same run
             row["scenedetect_s"] = run_scenedetect(path)
         res["runs"].append(row)
         if row.get("scenedetect_s"):

@@ -168,3 +168,19 @@ def test_an_unwritable_cache_still_compiles(frames, monkeypatch, folder):
     enc = Encoder("lite0")
     assert enc.runtime == "openvino" and enc(frames[:1]).shape == (1, 320, 7, 7)
     assert enc.model.blocks[0].depthwise[0].weight.is_contiguous(memory_format=torch.channels_last)  # torch's copy untouched
+
+
+def test_overlapped_encoding_gives_the_same_features_in_order(freeze_clip, monkeypatch):
+    """The compiled encoder works on the next batch while the consumer reads this one: same features, same order."""
+    pytest.importorskip("openvino")
+    from ease_cli.io.video import VideoSource
+
+    path, _ = freeze_clip
+    enc = Encoder("lite0")
+    runs = {}
+    for overlap in (True, False):
+        monkeypatch.setattr(pipeline, "OVERLAP", overlap)
+        with VideoSource(str(path)) as src:
+            runs[overlap] = [(f.index, feat) for batch, feats in pipeline.encode_batches(enc, src, 4) for f, feat in zip(batch, feats)]
+    assert [i for i, _ in runs[True]] == [i for i, _ in runs[False]] == list(range(105))
+    assert all(torch.allclose(a, b, atol=1e-5) for (_, a), (_, b) in zip(runs[True], runs[False]))

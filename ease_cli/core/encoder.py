@@ -376,6 +376,14 @@ class Encoder:
         rgb = resized_rgb(frames_bgr)
         return rgb if self.compiled is not None else to_float(rgb)
 
+    def submit(self, x):
+        """Start encoding ``x``; calling the result gives the features.  Asynchronous with the
+        compiled encoder (the caller works while it runs), at once with eager torch."""
+        if self.compiled is not None:
+            return self.compiled.submit(x)
+        features = self.encode(x)
+        return lambda: features
+
     @torch.no_grad()  # not inference_mode: the online predictor back-propagates into these tensors' consumers
     def encode(self, x) -> torch.Tensor:
         """Features (on the CPU) of frames from ``prepare`` (or ``preprocess``: float, (B, 3, 224, 224) in [0, 1])."""

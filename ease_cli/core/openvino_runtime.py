@@ -47,13 +47,30 @@ class CompiledEncoder:
     A float (B, 3, 224, 224) tensor in [0, 1] (encoder.preprocess) is taken too, and turned back."""
 
     def __init__(self, compiled):
-        self.request = compiled.create_infer_request()
+        self.requests = [compiled.create_infer_request() for _ in range(2)]  # two: one runs while the other is read
+        self.turn = 0
 
-    def __call__(self, x) -> torch.Tensor:
+    @staticmethod
+    def _pixels(x) -> np.ndarray:
         if isinstance(x, torch.Tensor):
             x = x.mul(255.0).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).numpy()
-        out = self.request.infer({0: np.ascontiguousarray(x)})
-        return torch.from_numpy(np.array(out[0], dtype=np.float32, copy=True))
+        return np.ascontiguousarray(x)
+
+    def __call__(self, x) -> torch.Tensor:
+        return self.submit(x)()
+
+    def submit(self, x):
+        """Start the encoder on ``x`` in OpenVINO's threads and return at once; calling the result
+        waits for the features.  Lets the online predictor learn from one batch while the next
+        is encoded (at most two batches in flight)."""
+        request = self.requests[self.turn]
+        self.turn ^= 1
+        request.start_async({0: self._pixels(x)})
+
+        def result() -> torch.Tensor:
+            request.wait()
+            return torch.from_numpy(np.array(request.get_output_tensor(0).data, dtype=np.float32, copy=True))
+        return result
 
 
 def _uint8_input(ov, converted):

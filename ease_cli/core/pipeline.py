@@ -441,6 +441,7 @@ def sampled_scale(window: int, seconds: float, native_fps: float | None) -> floa
 PLACE_REACH = 2  # samples back from the marked one that place() searches
 PLACE_BETWEEN_SAMPLES = True  # sampled runs: boundaries on their exact frame (benchmarks/fast_path.py compares)
 PREFETCH = True  # decode and resize on their own thread (benchmarks/prefetch.py compares)
+OVERLAP = True  # the compiled encoder works on the next batch while the predictor learns (benchmarks/overlap.py compares)
 
 
 def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
@@ -475,15 +476,24 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
 
     worker = threading.Thread(target=produce, name="decode", daemon=True)
     worker.start()
+    in_flight = None  # (frames, features to come) of the batch the encoder is working on
     try:
         while True:
             item = ahead.get()
             if item is done:
-                return
+                break
             if isinstance(item, BaseException):
                 raise item
             batch, x = item
-            yield batch, encoder.encode(x)
+            if not OVERLAP:
+                yield batch, encoder.encode(x)
+                continue
+            started = (batch, encoder.submit(x))  # the next batch encodes while the consumer learns from this one
+            if in_flight is not None:
+                yield in_flight[0], in_flight[1]()
+            in_flight = started
+        if in_flight is not None:
+            yield in_flight[0], in_flight[1]()
     finally:
         stop.set()
         worker.join(timeout=5.0)  # it ends within one frame's decode: the source is safe to close after this
