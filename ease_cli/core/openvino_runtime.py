@@ -23,6 +23,7 @@ import torch
 from .encoder import INPUT_SIZE, EncoderError
 
 LOG = logging.getLogger("ease")
+THREADS: int | None = None  # OpenVINO's threads; None: torch's thread count
 GRAPH_VERSION = 1  # raise when encoder.py's network changes: the cache key then misses every older graph
 
 
@@ -123,7 +124,7 @@ def compile_encoder(model: torch.nn.Module, name: str, precision: str, weights, 
     # a copy: the torch model stays as the Encoder keeps it (channels-last) for a fallback
     model = copy.deepcopy(model).cpu().to(memory_format=torch.contiguous_format).float().eval()
     config = {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32", "PERFORMANCE_HINT": "LATENCY",
-              "INFERENCE_NUM_THREADS": torch.get_num_threads()}
+              "INFERENCE_NUM_THREADS": THREADS or torch.get_num_threads()}
     try:
         core = ov.Core()
         xml = cache_dir() / f"{name}-{_digest(model)}-g{GRAPH_VERSION}-ease{__version__}-ov{ov.__version__.split('-')[0]}.xml"
