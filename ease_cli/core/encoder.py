@@ -337,7 +337,7 @@ class Encoder:
     predictor learns (one small step per frame: a GPU round trip per frame would cost more
     than the step).  ``runtime``: on a CPU, ``auto`` runs the ImageNet encoders through
     OpenVINO where it is installed (the same network and weights, compiled for this CPU:
-    measured 2.2x torch in fp32 and 3x in bf16 here, docs/benchmarks.md), else eager torch."""
+    measured 2.4x torch in fp32 here, docs/benchmarks.md), else eager torch."""
 
     def __init__(self, name: str = "lite0", weights=None, precision: str = "auto", device: str = "auto", runtime: str = "auto"):
         self.name = name
