@@ -218,11 +218,13 @@ def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
 
 @pytest.mark.slow
 def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
-    # 2,048 steps of the real training loop on the tiny encoder, then the greedy Q-policy
+    # 4,096 steps of the real training loop on the tiny encoder, then the greedy Q-policy
     # against random actions on held-out seeds: mean intrinsic reward per step (Eq. 3).
+    # 2,048 steps were at the edge: with the fp32 encoder, seeds 0 / 1 / 2 gave -0.644 / -0.536 /
+    # -0.565 against random's -0.625 (bf16 features had given -0.531 on seed 0).
     # u_t is read with "peak": the tiny encoder's alpha is nearly flat, and "follow" then
     # stays at the centre whatever the camera does (nothing to learn from).
-    cfg = DQNConfig(total_steps=2048, num_envs=4, align_steps=256, buffer_size=4096, encoder="tiny", checkpoint_every=10**9,
+    cfg = DQNConfig(total_steps=4096, num_envs=4, align_steps=256, buffer_size=4096, encoder="tiny", checkpoint_every=10**9,
                     log_every=512, target_every=256, hidden=16, reduce=4, size=64, eps_fraction=0.5, lr=1e-3, train_every=1,
                     location="peak", seed=0)
     out = tmp_path / "short.pt"
@@ -238,7 +240,7 @@ def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
 
     learned = DQNPolicy(out, encoder="tiny")
     trained_return, random_return = per_step(learned, learned.predictor), per_step(make_policy("random"))
-    assert trained_return > random_return + 0.03, (trained_return, random_return)  # measured: -0.531 against -0.625
+    assert trained_return > random_return + 0.03, (trained_return, random_return)  # measured: -0.557 against -0.625
 
 
 def test_bad_policy_files(tmp_path, trained):

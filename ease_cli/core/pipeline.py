@@ -476,6 +476,9 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
 
     worker = threading.Thread(target=produce, name="decode", daemon=True)
     worker.start()
+    # only an encoder that works asynchronously (the compiled one) gains from running a batch ahead;
+    # it hands each batch's features out one batch later, so segments close up to ``n`` frames later too
+    overlap = OVERLAP and getattr(encoder, "compiled", None) is not None
     in_flight = None  # (frames, features to come) of the batch the encoder is working on
     try:
         while True:
@@ -485,7 +488,7 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
             if isinstance(item, BaseException):
                 raise item
             batch, x = item
-            if not OVERLAP:
+            if not overlap:
                 yield batch, encoder.encode(x)
                 continue
             started = (batch, encoder.submit(x))  # the next batch encodes while the consumer learns from this one
