@@ -97,8 +97,8 @@ def perception_options(fn):
         click.option("--predictor", type=click.Path(dir_okay=False), default=None, help="Initial predictor from `ease train` [shipped one]."),
         click.option("--no-adapt", is_flag=True, help="Do not learn online while watching."),
         click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
-                     help="Encoder arithmetic: bf16 (auto: bf16 on CPUs with AMX/AVX512-BF16) is about 2x faster and "
-                          "costs 1-3 points of F1 on action boundaries (docs/benchmarks.md)."),
+                     help="Encoder arithmetic: bf16 (auto: bf16 on CPUs with AMX/AVX512-BF16) is faster (1.3x end to end "
+                          "here) and costs 1-3 points of F1 on action boundaries (docs/benchmarks.md)."),
         DEVICE_OPTION,
         RUNTIME_OPTION,
         click.option("--exact", is_flag=True, help="The reference path: every frame through eager torch's encoder in fp32 "
