@@ -28,13 +28,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
 import dataset  # noqa: E402
+from actions import f1  # noqa: E402  micro F1 over videos, mean over the tolerances, as `ease score`
 from event_clips import OUT as CLIPS  # noqa: E402
 from event_clips import RAW, REAL_TEST, REAL_TUNING, sim_clips  # noqa: E402
 from quality import TEST, TUNING, cpu_info  # noqa: E402
@@ -43,7 +42,7 @@ from ease_cli import api  # noqa: E402
 from ease_cli.core import pipeline, predictor  # noqa: E402
 from ease_cli.core.boundaries import LEVELS  # noqa: E402
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
-from ease_cli.metrics import RELAXED, STRICT, match_count  # noqa: E402
+from ease_cli.metrics import RELAXED, STRICT  # noqa: E402
 
 DEFAULT_VARIANTS = ["exact=precision:fp32,runtime:torch,fps:none", "default="]
 
@@ -69,19 +68,6 @@ def videos(split: str) -> dict[str, list[tuple[Path, list[int]]]]:
         "real": [(RAW / n, sorted(real.get(n, []))) for n in (REAL_TUNING if split == "tuning" else REAL_TEST)],
     }
     return {k: v for k, v in sets.items() if v}
-
-
-def f1(pairs, tolerances) -> float:
-    """Micro F1 over videos, averaged over the tolerances (seconds), as `ease score`."""
-    out = []
-    for tol in tolerances:
-        m = p = t = 0
-        for pred, truth in pairs:
-            m += match_count(pred, truth, tol)
-            p, t = p + len(pred), t + len(truth)
-        P, R = (m / p if p else 0.0), (m / t if t else 0.0)
-        out.append(2 * P * R / (P + R) if P + R else 0.0)
-    return float(np.mean(out))
 
 
 def parse_variant(text: str) -> tuple[str, dict]:

@@ -63,11 +63,9 @@ DEVICE_OPTION = click.option("--device", type=click.Choice(["auto", "cpu", "cuda
 
 def check_device(device: str, runtime: str = "auto") -> None:
     """A device torch cannot use, or OpenVINO off the CPU: one line and exit 2 now, not one failure per video of a batch."""
-    from ..core.encoder import resolve_device
+    from ..core.encoder import placement
 
-    kind = resolve_device(device).type
-    if runtime == "openvino" and kind != "cpu":
-        raise InputError(f"--runtime openvino compiles the encoder for the CPU: use --device cpu (not {kind})")
+    placement(device, runtime)
 
 
 RUNTIME_OPTION = click.option("--runtime", type=click.Choice(["auto", "torch", "openvino"]), default="auto", show_default=True,

@@ -330,6 +330,17 @@ def resolve_device(name: str = "auto") -> torch.device:
 RUNTIMES = ("auto", "torch", "openvino")
 
 
+def placement(device: str = "auto", runtime: str = "auto") -> torch.device:
+    """The device the encoder will run on, once ``runtime`` is known to run there: OpenVINO
+    compiles for the CPU only.  One EncoderError (the CLI's exit 2) for anything impossible."""
+    if runtime not in RUNTIMES:
+        raise EncoderError(f"unknown runtime {runtime!r}: choose {', '.join(RUNTIMES)}")
+    where = resolve_device(device)
+    if runtime == "openvino" and where.type != "cpu":
+        raise EncoderError(f"--runtime openvino compiles the encoder for the CPU: use --device cpu (not {where.type})")
+    return where
+
+
 class Encoder:
     """Callable wrapper: frames -> features, in inference mode, with optional bf16 arithmetic.
 
@@ -341,9 +352,7 @@ class Encoder:
 
     def __init__(self, name: str = "lite0", weights=None, precision: str = "auto", device: str = "auto", runtime: str = "auto"):
         self.name = name
-        self.device = resolve_device(device)
-        if runtime not in RUNTIMES:
-            raise EncoderError(f"unknown runtime {runtime!r}: choose {', '.join(RUNTIMES)}")
+        self.device = placement(device, runtime)
         self.model = build_encoder(name, weights)
         if precision == "auto":
             if self.device.type == "cuda":
@@ -359,8 +368,6 @@ class Encoder:
             torch.backends.cudnn.allow_tf32 = False
             torch.backends.cuda.matmul.allow_tf32 = False
         self.compiled = None
-        if runtime == "openvino" and self.device.type != "cpu":
-            raise EncoderError(f"--runtime openvino compiles the encoder for the CPU: use --device cpu (not {self.device.type})")
         if runtime == "openvino" or (runtime == "auto" and name != "tiny" and self.device.type == "cpu"):
             from . import openvino_runtime
 
@@ -375,14 +382,6 @@ class Encoder:
         The compiled encoder takes the resized uint8 pixels and converts them itself (one fused pass)."""
         rgb = resized_rgb(frames_bgr)
         return rgb if self.compiled is not None else to_float(rgb)
-
-    def submit(self, x):
-        """Start encoding ``x``; calling the result gives the features.  Asynchronous with the
-        compiled encoder (the caller works while it runs), at once with eager torch."""
-        if self.compiled is not None:
-            return self.compiled.submit(x)
-        features = self.encode(x)
-        return lambda: features
 
     @torch.no_grad()  # not inference_mode: the online predictor back-propagates into these tensors' consumers
     def encode(self, x) -> torch.Tensor:

@@ -440,8 +440,8 @@ def sampled_scale(window: int, seconds: float, native_fps: float | None) -> floa
 
 PLACE_REACH = 2  # samples back from the marked one that place() searches
 PLACE_BETWEEN_SAMPLES = True  # sampled runs: boundaries on their exact frame (benchmarks/fast_path.py compares)
-PREFETCH = True  # decode and resize on their own thread (benchmarks/prefetch.py compares)
-OVERLAP = True  # the compiled encoder works on the next batch while the predictor learns (benchmarks/overlap.py compares)
+PREFETCH = True  # decode and resize on their own thread (benchmarks/flag.py compares)
+OVERLAP = True  # the compiled encoder works on the next batch while the predictor learns (benchmarks/flag.py compares)
 
 
 def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
@@ -491,7 +491,7 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
             if not overlap:
                 yield batch, encoder.encode(x)
                 continue
-            started = (batch, encoder.submit(x))  # the next batch encodes while the consumer learns from this one
+            started = (batch, encoder.compiled.submit(x))  # the next batch encodes while the consumer learns from this one
             if in_flight is not None:
                 yield in_flight[0], in_flight[1]()
             in_flight = started
