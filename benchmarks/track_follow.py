@@ -1,12 +1,15 @@
 """How should u_t be read for the greedy controller (and so for the intrinsic reward)?
 
-    python benchmarks/track_follow.py [--envs Room-L0,City-L0,UrbanCity-L0] [--seeds 8] [--sigmas 0.3,0.6]
+    python benchmarks/track_follow.py [--envs Room-L0,City-L0,UrbanCity-L0] [--seeds 8]
+                                      [--readings peak,follow:0.3,follow:0.6,keep:40]
 
 Runs `greedy` (a PID onto u_t; no learning, no truth) in closed loop with the Lite0 encoder
 and the shipped predictor adapting online, on tuning seeds 1000+ (500-step cap), with u_t
-read as ``peak`` (the arg-max neighbourhood) and as ``follow`` (alpha times a Gaussian of
-the distance to u_{t-1}) for each sigma.  Prints AR (mean summed reward), AL (mean length)
-and SR (share reaching 500 steps) per env and reading.
+read each way of ``--readings``: ``peak`` (the arg-max neighbourhood), ``follow:SIGMA``
+(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT`` (``follow`` at its
+default sigma with the likeness to the first frame's centre added, at that weight).
+Prints AR (mean summed reward), AL (mean length) and SR (share reaching 500 steps) per
+env and reading.
 """
 
 from __future__ import annotations
@@ -31,23 +34,27 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--envs", default="Room-L0,City-L0,UrbanCity-L0")
     ap.add_argument("--seeds", type=int, default=8)
-    ap.add_argument("--sigmas", default="0.3,0.6")
+    ap.add_argument("--readings", default="peak,follow:0.3,follow:0.6,keep:40")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(platform.processor() or platform.machine(), file=sys.stderr)
     perception = Perception(Perceiver(PerceptionConfig()))
-    readings = [("peak", None)] + [("follow", float(s)) for s in args.sigmas.split(",")]
+    readings = [(r.partition(":")[0], r.partition(":")[2]) for r in args.readings.split(",")]
+    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT
     for env_name in args.envs.split(","):
-        for how, sigma in readings:
-            if sigma is not None:
-                intrinsic.FOLLOW_SIGMA = sigma
+        for how, value in readings:
+            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT = defaults
+            if value and how == "follow":
+                intrinsic.FOLLOW_SIGMA = float(value)
+            if value and how == "keep":
+                intrinsic.KEEP_WEIGHT = float(value)
             ar, al = [], []
             for seed in range(1000, 1000 + args.seeds):
                 steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how), perception, seed=seed, truth=False))
                 ar.append(sum(s.reward for s in steps))
                 al.append(len(steps) - 1)
             ar, al = np.array(ar), np.array(al)
-            label = how if sigma is None else f"follow sigma {sigma:g}"
+            label = f"{how} {value}".strip()
             print(f"{env_name:13s} {label:18s} AR {ar.mean():6.1f} ± {ar.std():5.1f}  AL {al.mean():5.0f}  SR {np.mean(al >= 500):.2f}",
                   flush=True)
 

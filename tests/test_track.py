@@ -15,7 +15,7 @@ from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.errors import PolicyError
 from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, td_loss, train_dqn
 from ease_cli.track.evaluate import event_scores, run_episode, tiles, truth_of
-from ease_cli.track.intrinsic import FOLLOW_SIGMA, Locator, intrinsic_reward, uncertainty_location
+from ease_cli.track.intrinsic import FOLLOW_SIGMA, KEEP_WEIGHT, Locator, intrinsic_reward, likeness, uncertainty_location
 from ease_cli.track.loop import Perception, run_loop
 from ease_cli.track.policies import make_policy
 from ease_cli.track.policies.learned import DQNPolicy
@@ -76,6 +76,34 @@ def test_follow_keeps_to_the_surprise_it_was_following():
     assert loc.u == (0.0, 0.0)
     with pytest.raises(ValueError):
         Locator("nope")
+
+
+def test_keep_prefers_the_surprise_on_what_the_camera_started_on():
+    c = lambda k: (k + 0.5) / 7 * 2 - 1  # noqa: E731 -- cell centre, view-normalised
+    # features: the thing at the centre looks like channel 0, a distractor like channel 1
+    f = np.zeros((4, 7, 7), np.float32)
+    f[1] = 1.0
+    f[0, 3, 3], f[1, 3, 3] = 1.0, 0.0
+    like = likeness(f, f[:, 3, 3])
+    assert like[3, 3] == pytest.approx(1.0) and like[0, 0] == pytest.approx(0.0, abs=1e-6)
+    loc = Locator("keep")
+    assert loc.needs_features and not Locator("follow").needs_features
+    assert loc(one_hot(3, 3), f) == pytest.approx((0.0, 0.0))  # the first frame sets the template (its centre cell)
+    # the thing moves one cell right and a distractor is ten times more surprising one cell further:
+    # follow goes to the distractor (its Gaussian weight there is exp(-(4/7)^2 / 0.18) = 0.16 > 0.1), keep does not
+    g = np.zeros_like(f)
+    g[1] = 1.0
+    g[0, 3, 4], g[1, 3, 4] = 1.0, 0.0
+    a = one_hot(3, 4) * (1 / 11) + one_hot(3, 5) * (10 / 11)
+    assert uncertainty_location(a, "follow", prev=(0.0, 0.0))[0] == pytest.approx(c(5), abs=0.03)
+    assert loc(a, g)[0] == pytest.approx(c(4), abs=0.1)
+    # by hand: score = log alpha - d^2 / (2 sigma^2) + KEEP_WEIGHT * likeness, arg-max at (3, 4)
+    score = lambda alpha, d, lk: math.log(alpha) - d**2 / (2 * FOLLOW_SIGMA**2) + KEEP_WEIGHT * lk  # noqa: E731
+    assert score(1 / 11, c(4), 1.0) > score(10 / 11, c(5), 0.0)
+    with pytest.raises(ValueError):
+        Locator("keep")(one_hot(3, 3))  # keep needs the features
+    loc.reset()
+    assert loc.template is None and loc.u == (0.0, 0.0)
 
 
 # ---------------------------------------------------------------- DQN pieces

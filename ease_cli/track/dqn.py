@@ -52,7 +52,7 @@ from ..core.energy import uncertainty
 from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import PolicyError
-from .intrinsic import Locator
+from .intrinsic import DEFAULT_LOCATION, Locator
 from .policies.base import State
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
@@ -80,7 +80,7 @@ class DQNConfig:
     eps_fraction: float = 0.4  # share of stage 2 over which epsilon decays linearly
     ext_coef: float = 1.0  # weight of the simulator's reward (hybrid, extrinsic)
     int_coef: float = 1.0  # weight of the intrinsic reward (intrinsic, hybrid)
-    location: str = "follow"  # how u_t is read off alpha (track/intrinsic.py)
+    location: str = DEFAULT_LOCATION  # how u_t is read off alpha (track/intrinsic.py)
     guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
     follow: bool = False  # one more action: "follow the surprise" (the greedy controller's move on u_t); the rest stay primitive
     encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
@@ -217,8 +217,8 @@ class BatchPerception:
 
 # ------------------------------------------------------------------ training
 
-def _reward(cfg: DQNConfig, locate: Locator, alpha: np.ndarray, r_ext: float) -> tuple[float, float]:
-    r_int = locate.reward(alpha)
+def _reward(cfg: DQNConfig, locate: Locator, alpha: np.ndarray, feats, r_ext: float) -> tuple[float, float]:
+    r_int = locate.reward(alpha, feats if locate.needs_features else None)
     mix = {"intrinsic": cfg.int_coef * r_int, "hybrid": cfg.int_coef * r_int + cfg.ext_coef * r_ext,
            "extrinsic": cfg.ext_coef * r_ext}[cfg.reward]
     return mix, r_int
@@ -294,7 +294,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             with torch.no_grad():
                 q, new_q_state = q_net(feats, alpha, q_state)
             greedy = q.argmax(dim=1).numpy()
-            guided = np.array([g.act(State(0, None, alpha=alpha[k].numpy())) for k, g in enumerate(guides)])
+            guided = np.array([g.act(State(0, None, feats[k], alpha[k].numpy())) for k, g in enumerate(guides)])
             explore = rng.random(cfg.num_envs) < eps
             random_actions = rng.integers(0, choices, cfg.num_envs)
             exploratory = np.where(rng.random(cfg.num_envs) < cfg.guide, guided, random_actions)
@@ -312,7 +312,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             # -- store (rewards from alpha of the frame the action led to)
             rewards = np.zeros(cfg.num_envs)
             for k in range(cfg.num_envs):
-                rewards[k], r_int = _reward(cfg, locators[k], next_alpha[k].numpy(), r_ext[k])
+                rewards[k], r_int = _reward(cfg, locators[k], next_alpha[k].numpy(), next_feats[k], r_ext[k])
                 returns[k] += (rewards[k], r_int)
                 ext_returns[k] += r_ext[k]
                 lengths[k] += 1

@@ -9,10 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
-LOCATIONS = ("centroid", "argmax", "peak", "follow")
+LOCATIONS = ("centroid", "argmax", "peak", "follow", "keep")
+# the reading used by greedy, the intrinsic reward of new policies and the recordings
+# (chosen with the greedy controller on tuning seeds; docs/tracking.md)
+DEFAULT_LOCATION = "keep"
 # ``follow``: how far from u_{t-1} a surprise may lie and still be the one followed
 # (view-normalised).  Chosen on tuning seeds 1000-1007 with the greedy controller (docs/tracking.md).
 FOLLOW_SIGMA = 0.3
+# ``keep``: the weight, in units of log alpha, of a cell's likeness (cosine of its feature
+# vector) to what the camera looked at when the episode began.
+KEEP_WEIGHT = 40.0
 
 
 def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -32,7 +38,15 @@ def _around(a: np.ndarray, gx: np.ndarray, gy: np.ndarray, i: int, j: int) -> tu
     return float((wgt * gx[sl]).sum() / s), float((wgt * gy[sl]).sum() / s)
 
 
-def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0)) -> tuple[float, float]:
+def likeness(features: np.ndarray, template: np.ndarray) -> np.ndarray:
+    """Cosine of every cell's feature vector (C x h x w) to ``template`` (C,): an h x w map."""
+    f = np.asarray(features, dtype=np.float32)
+    norms = np.linalg.norm(f, axis=0) * np.linalg.norm(template) + 1e-6
+    return np.einsum("c,chw->hw", template.astype(np.float32), f) / norms
+
+
+def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0),
+                         like: np.ndarray | None = None) -> tuple[float, float]:
     """u_t from alpha (h x w, sums to 1), view-normalised (x, y).
 
     * ``centroid``: the alpha-weighted mean of the cell centres.
@@ -43,6 +57,9 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float
       (``FOLLOW_SIGMA``) of its distance to ``prev`` = u_{t-1}: the surprise the camera has
       been following, not one that flares up elsewhere (another walker) unless it is far
       stronger.  Use :class:`Locator` to carry ``prev`` from step to step.
+    * ``keep``: ``follow`` with the likeness map ``like`` (h x w, cosines) added to log
+      alpha with weight ``KEEP_WEIGHT``: the surprise on the thing the camera has been
+      following.  :class:`Locator` keeps the feature vector it likens cells to.
     """
     a = np.asarray(alpha, dtype=np.float64)
     h, w = a.shape
@@ -50,9 +67,15 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float
     if how == "centroid":
         s = a.sum()
         return (float((a * gx).sum() / s), float((a * gy).sum() / s)) if s > 0 else (0.0, 0.0)
-    if how == "follow":
-        near = a * np.exp(-((gx - prev[0]) ** 2 + (gy - prev[1]) ** 2) / (2 * FOLLOW_SIGMA**2))
-        i, j = np.unravel_index(int(np.argmax(near)), a.shape)
+    if how in ("follow", "keep"):
+        score = np.log(a + 1e-30) - ((gx - prev[0]) ** 2 + (gy - prev[1]) ** 2) / (2 * FOLLOW_SIGMA**2)
+        if how == "keep":
+            if like is None:
+                raise ValueError("u_t 'keep' needs the likeness map of the features")
+            score = score + KEEP_WEIGHT * np.asarray(like, dtype=np.float64)
+        i, j = np.unravel_index(int(np.argmax(score)), a.shape)
+        if how == "keep":  # the sub-cell mean, too, over the cells that look like the followed thing
+            a = a * np.exp(KEEP_WEIGHT * (like - np.max(like)))
         return _around(a, gx, gy, i, j)
     i, j = np.unravel_index(int(np.argmax(a)), a.shape)
     if how == "argmax":
@@ -63,27 +86,41 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float
 
 
 class Locator:
-    """u_t step by step over one episode: carries u_{t-1} for ``follow`` (the others ignore it).
+    """u_t step by step over one episode: carries u_{t-1} for ``follow`` and ``keep``, and
+    for ``keep`` the feature vector of the centre cell of the first frame it is given.
 
     An episode starts with u = c_t = (0, 0): the camera starts on what it is to follow.
     """
 
-    def __init__(self, how: str = "follow"):
+    def __init__(self, how: str = DEFAULT_LOCATION):
         if how not in LOCATIONS:
             raise ValueError(f"unknown uncertainty location {how!r}: choose {', '.join(LOCATIONS)}")
         self.how = how
-        self.u = (0.0, 0.0)
+        self.reset()
+
+    @property
+    def needs_features(self) -> bool:
+        return self.how == "keep"
 
     def reset(self) -> None:
         self.u = (0.0, 0.0)
+        self.template: np.ndarray | None = None
 
-    def __call__(self, alpha: np.ndarray) -> tuple[float, float]:
-        self.u = uncertainty_location(alpha, self.how, self.u)
+    def __call__(self, alpha: np.ndarray, features=None) -> tuple[float, float]:
+        like = None
+        if self.how == "keep":
+            if features is None:
+                raise ValueError("u_t 'keep' needs the features f_t")
+            f = np.asarray(features, dtype=np.float32)
+            if self.template is None:
+                self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()
+            like = likeness(f, self.template)
+        self.u = uncertainty_location(alpha, self.how, self.u, like)
         return self.u
 
-    def reward(self, alpha: np.ndarray) -> float:
+    def reward(self, alpha: np.ndarray, features=None) -> float:
         """r_t = -||c_t - u_t|| for this step's alpha (and moves u on)."""
-        return -float(np.hypot(*self(alpha)))
+        return -float(np.hypot(*self(alpha, features)))
 
 
 def intrinsic_reward(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0)) -> float:

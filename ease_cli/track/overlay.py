@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import EaseError
 from .env import ACTION_NAMES
-from .intrinsic import Locator
+from .intrinsic import DEFAULT_LOCATION, Locator
 
 
 def agent_view(obs_rgb: np.ndarray, alpha: np.ndarray | None, u: tuple[float, float] | None, side: int = 336) -> np.ndarray:
@@ -32,7 +32,7 @@ class RunRecorder:
     """Writes ``path`` (mp4): agent view | the whole scene with the view rectangle and the target
     (on real hardware, ``env`` is None: the agent's view alone)."""
 
-    def __init__(self, path: str | Path, side: int = 336, fps: float = 25.0, location: str = "follow"):
+    def __init__(self, path: str | Path, side: int = 336, fps: float = 25.0, location: str = DEFAULT_LOCATION):
         self.path, self.side, self.fps = Path(path), side, fps
         self.locate = Locator(location)
         self.writer = None
@@ -41,7 +41,7 @@ class RunRecorder:
     def add(self, step, env, episode: str = "") -> None:
         if step.t == 0:
             self.locate.reset()
-        u = self.locate(step.state.alpha) if step.state.alpha is not None else None
+        u = self.locate(step.state.alpha, step.state.features) if step.state.alpha is not None else None
         view = agent_view(step.state.image, step.state.alpha, u, self.side)
         if env is not None:  # the simulator: the whole scene beside the view
             over = env.overview()[..., ::-1]

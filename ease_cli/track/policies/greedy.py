@@ -22,7 +22,7 @@ peak on up to half the frames; seeds 1000-1009) the return moved < 1.5% between 
 
 from __future__ import annotations
 
-from ..intrinsic import Locator
+from ..intrinsic import DEFAULT_LOCATION, Locator
 from .base import State
 from .pid import PID, STAY, PIDConfig, to_action
 
@@ -32,7 +32,7 @@ class GreedyPolicy:
     needs_truth = False
     needs_perception = True
 
-    def __init__(self, cfg: PIDConfig | None = None, how: str = "follow", smooth: float = 1.0):
+    def __init__(self, cfg: PIDConfig | None = None, how: str = DEFAULT_LOCATION, smooth: float = 1.0):
         if not 0 < smooth <= 1:
             raise ValueError("smooth must be in (0, 1]")
         self.cfg = cfg or PIDConfig(kd=0.0)  # no derivative: u_t jumps between cells
@@ -52,7 +52,7 @@ class GreedyPolicy:
     def act(self, state: State) -> int:
         if state.alpha is None:
             return STAY
-        ux, uy = self.locate(state.alpha)
+        ux, uy = self.locate(state.alpha, state.features if self.locate.needs_features else None)
         if self.u is not None:
             k = self.smooth
             ux, uy = k * ux + (1 - k) * self.u[0], k * uy + (1 - k) * self.u[1]

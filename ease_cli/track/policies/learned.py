@@ -52,7 +52,7 @@ class DQNPolicy:
         self.state = new
         choice = int(q.argmax(dim=1))
         # the controller runs every step, as in training, so its PID and u_t memory stay the same
-        follow = self.guide.act(State(state.step, None, alpha=alpha)) if self.guide is not None else None
+        follow = self.guide.act(State(state.step, None, state.features, alpha)) if self.guide is not None else None
         return follow if choice == self.n_actions and follow is not None else choice
 
 
