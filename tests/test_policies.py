@@ -144,7 +144,7 @@ def blob(i, j, n=7, sigma=0.8):
     ((3, 4), "pan_right_slow"), ((2, 3), "tilt_up_slow"), ((3, 3), "stay"),
 ])
 def test_greedy_pans_toward_the_blob(cell, expected):
-    p = make_policy("greedy")
+    p = make_policy("greedy", how="follow")  # alpha alone: the features-free reading
     img = np.zeros((84, 84, 3), np.uint8)
     p.reset(State(0, img))
     assert p.act(State(0, img)) == A["stay"]  # no alpha on the first step
@@ -152,14 +152,14 @@ def test_greedy_pans_toward_the_blob(cell, expected):
 
 
 def test_greedy_smooths_u():
-    p = make_policy("greedy", smooth=0.5)
+    p = make_policy("greedy", how="follow", smooth=0.5)
     img = np.zeros((84, 84, 3), np.uint8)
     p.reset(State(0, img))
     for t in range(1, 6):  # settled on the centre
         assert p.act(State(t, img, alpha=blob(3, 3))) == A["stay"]
     # one frame's jump to the right edge moves u only half-way: slow, not fast
     assert ACTION_NAMES[p.act(State(6, img, alpha=blob(3, 6)))] == "pan_right_slow"
-    assert ACTION_NAMES[make_policy("greedy", smooth=1.0).act(State(6, img, alpha=blob(3, 6)))] == "pan_right_fast"
+    assert ACTION_NAMES[make_policy("greedy", how="follow", smooth=1.0).act(State(6, img, alpha=blob(3, 6)))] == "pan_right_fast"
 
 
 # ---------------------------------------------------------------- trackers
