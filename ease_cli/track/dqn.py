@@ -218,7 +218,7 @@ class BatchPerception:
 # ------------------------------------------------------------------ training
 
 def _reward(cfg: DQNConfig, locate: Locator, alpha: np.ndarray, feats, r_ext: float) -> tuple[float, float]:
-    r_int = locate.reward(alpha, feats if locate.needs_features else None)
+    r_int = locate.reward(alpha, feats)
     mix = {"intrinsic": cfg.int_coef * r_int, "hybrid": cfg.int_coef * r_int + cfg.ext_coef * r_ext,
            "extrinsic": cfg.ext_coef * r_ext}[cfg.reward]
     return mix, r_int

@@ -68,14 +68,15 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float
         s = a.sum()
         return (float((a * gx).sum() / s), float((a * gy).sum() / s)) if s > 0 else (0.0, 0.0)
     if how in ("follow", "keep"):
-        score = np.log(a + 1e-30) - ((gx - prev[0]) ** 2 + (gy - prev[1]) ** 2) / (2 * FOLLOW_SIGMA**2)
+        log_a = np.log(a + 1e-30)
         if how == "keep":
             if like is None:
                 raise ValueError("u_t 'keep' needs the likeness map of the features")
-            score = score + KEEP_WEIGHT * np.asarray(like, dtype=np.float64)
+            boost = KEEP_WEIGHT * (np.asarray(like, dtype=np.float64) - np.max(like))
+            log_a = log_a + boost
+            a = a * np.exp(boost)  # the sub-cell mean, too, over the cells that look like the followed thing
+        score = log_a - ((gx - prev[0]) ** 2 + (gy - prev[1]) ** 2) / (2 * FOLLOW_SIGMA**2)
         i, j = np.unravel_index(int(np.argmax(score)), a.shape)
-        if how == "keep":  # the sub-cell mean, too, over the cells that look like the followed thing
-            a = a * np.exp(KEEP_WEIGHT * (like - np.max(like)))
         return _around(a, gx, gy, i, j)
     i, j = np.unravel_index(int(np.argmax(a)), a.shape)
     if how == "argmax":

@@ -52,7 +52,7 @@ class GreedyPolicy:
     def act(self, state: State) -> int:
         if state.alpha is None:
             return STAY
-        ux, uy = self.locate(state.alpha, state.features if self.locate.needs_features else None)
+        ux, uy = self.locate(state.alpha, state.features)
         if self.u is not None:
             k = self.smooth
             ux, uy = k * ux + (1 - k) * self.u[0], k * uy + (1 - k) * self.u[1]
