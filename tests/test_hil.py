@@ -115,7 +115,8 @@ def test_stream_lost_mid_run_stops_the_head_and_exits_1(rig):
 
 @pytest.mark.slow
 def test_calibration_finds_the_head_and_its_profile_beats_none(rig, tmp_path):
-    head = ["--head-gain", "4", "--head-dead-band", "0.2", "--head-delay", "2"]
+    # a head unlike the simulator's: 4 x its speed, a dead band, late, and mounted so that it pans the other way
+    head = ["--head-gain", "4", "--head-dead-band", "0.2", "--head-delay", "2", "--head-reversed-pan"]
     r = rig(*head, "--steps", "100000")
     prof_path = tmp_path / "head.json"
     done = subprocess.run([*EASE, "track", "calibrate", "--device", r.pty, "--camera", r.camera, "-o", str(prof_path),
@@ -123,19 +124,21 @@ def test_calibration_finds_the_head_and_its_profile_beats_none(rig, tmp_path):
     assert done.returncode == 0, done.stderr
     r.report()
     axes = json.loads(prof_path.read_text())["axes"]
-    # truth: 4 x the simulator's 0.9 views/s, dead band 0.2, 2 steps + inertia late.  Measured on an idle machine:
-    # within 5% and 0.03; on a loaded one the rig's 25 steps/s slip and the readings with them, hence the margins
-    for axis in ("pan", "tilt"):
-        assert axes[axis]["gain"] == pytest.approx(3.6, rel=0.25), axes[axis]
-        assert axes[axis]["dead_band"] == pytest.approx(0.2, abs=0.1), axes[axis]
-        assert 0.04 <= axes[axis]["latency_s"] <= 0.4 and axes[axis]["sign"] == 1
+    # truth: 4 x the simulator's 0.9 views/s, dead band 0.2, 2 steps + inertia late.  Measured idle and with both
+    # cores busy (the rig's 25 steps/s slip on a loaded machine): gain 3.30-3.60, dead band 0.15-0.21
+    for axis, sign in (("pan", -1), ("tilt", 1)):
+        assert axes[axis]["gain"] == pytest.approx(3.6, rel=0.15), axes[axis]
+        assert axes[axis]["dead_band"] == pytest.approx(0.2, abs=0.08), axes[axis]
+        assert 0.04 <= axes[axis]["latency_s"] <= 0.4 and axes[axis]["sign"] == sign, axes[axis]
     reports = {}
     for name, extra in (("without", []), ("with", ["--profile", str(prof_path)])):
         r = rig(*head, "--seed", "10000", "--steps", "250")
         done = track(r, "--policy", "greedy", "--no-events", "--steps", "250", *extra)
         assert done.returncode == 0, done.stderr
         reports[name] = r.report()
-    # measured on an idle machine: AR about 160 against -220 (lost by step 40); on a loaded one 171 against 92
+    # without it every pan correction pushes the target further out: measured lost at step 29-30, AR -193 to -206
+    # against 178-183 and in view throughout with it
+    assert not reports["without"]["success"] and reports["with"]["success"], reports
     assert reports["with"]["reward"] > reports["without"]["reward"], reports
     assert reports["with"]["in_view"] >= 0.9, reports["with"]
 

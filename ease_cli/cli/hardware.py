@@ -264,6 +264,7 @@ def track_calibrate(device, camera, protocol, baud, address, dry_run, camera_tim
 @click.option("--head-dead-band", type=click.FloatRange(0, 0.9), default=0.0, show_default=True,
               help="Command rates below this do not move the head.")
 @click.option("--head-delay", type=click.IntRange(0, 100), default=0, show_default=True, help="Steps before a command takes effect.")
+@click.option("--head-reversed-pan", is_flag=True, help="The head pans against the command (mounted upside down, swapped wires).")
 @click.option("--port", type=click.IntRange(0, 65535), default=0, show_default=True, help="HTTP port of the MJPEG stream [0: any free one].")
 @click.option("--stream-steps", type=click.IntRange(1, None), default=None,
               help="Cut the video stream after this many steps (to test camera loss).")
@@ -271,7 +272,8 @@ def track_calibrate(device, camera, protocol, baud, address, dry_run, camera_tim
               help="After the episode, wait this long for the controller to close the port.")
 @click.option("--report", type=click.Path(dir_okay=False), help="Also write the final report (JSON) to this file.")
 @handle_errors
-def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_dead_band, head_delay, port, stream_steps, linger, report):
+def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_dead_band, head_delay, head_reversed_pan, port, stream_steps,
+              linger, report):
     """Pose as hardware: a serial pan/tilt head on a pseudo-terminal and its camera as MJPEG over HTTP.
 
     Prints one JSON line with the port (`pty`), the stream (`camera`) and the target's first
@@ -289,7 +291,7 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
     if report:
         check_writable_file(report)
     server = HilServer(env_id(env), protocol, seed=seed, fps=fps, size=size, steps=steps, address=address, port=port,
-                       head=SimHead(head_gain, head_dead_band, head_delay), stream_steps=stream_steps, linger_s=linger)
+                       head=SimHead(head_gain, head_dead_band, head_delay, head_reversed_pan), stream_steps=stream_steps, linger_s=linger)
     server.start()
     click.echo(json.dumps(server.banner()))
     sys.stdout.flush()

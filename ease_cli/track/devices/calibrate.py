@@ -3,10 +3,10 @@
 For each axis and each rate, the head is driven one way for ``move_s`` and back, and the
 image motion between consecutive frames is measured: the background's translation by
 phase correlation for pan and tilt, its change of scale by phase correlation of log-polar
-images for zoom.  The steady motion against the rate (a high percentile over the last 60%
-of each move: acceleration and end stops only ever slow a head) is fitted with one line per
-axis, motion = gain x (rate - dead_band), as PTZ auto-trackers do; the latency is the time
-from the first command to the first frame that shows motion.
+images for zoom.  The steady motion against the rate (the fastest stretch of a few frames
+over the last 60% of each move, as displacement over time: acceleration and end stops only
+ever slow a head, and a stretch cancels the jitter of when each frame arrived) is fitted
+with one line per axis, motion = gain x (rate - dead_band), as PTZ auto-trackers do; the latency is the time from the first command to the first frame that shows motion.
 Both directions are driven: at speed the faster one counts (an end stop only slows a
 move), slowly half their difference (a bias both share, someone walking through the view,
 cancels).  The result is a :class:`Profile`.
@@ -30,6 +30,7 @@ from .commands import AXES, STOP, Move, quantize
 from .profile import AxisFit, Profile
 
 MOVING = {"pan": 0.002, "tilt": 0.002, "zoom": 0.002}  # per-frame motion that counts as moving (view sides / log-scale)
+WINDOW = 4  # frame intervals per stretch of a move read as its speed (measure)
 
 
 @dataclass
@@ -67,8 +68,9 @@ def _window(w: int, h: int) -> np.ndarray:
     return _windows[(w, h)]
 
 
-def _drive(camera, head, move: Move | None, seconds: float, axis: str) -> list[tuple[float, float]]:
-    """Hold ``move`` (None: stopped) for ``seconds``; -> [(seconds since the first command, motion per second)]."""
+def _drive(camera, head, move: Move | None, seconds: float, axis: str) -> list[tuple[float, float, float]]:
+    """Hold ``move`` (None: stopped) for ``seconds``; -> [(seconds since the first command, displacement, interval)]
+    per frame: the view's motion since the frame before and the seconds between the two."""
     out = []
     prev = _gray(_read(camera))
     prev_t = camera.last_time
@@ -80,8 +82,7 @@ def _drive(camera, head, move: Move | None, seconds: float, axis: str) -> list[t
         if move is not None:
             head.move(move)  # keep the watchdog fed
         cur, t = _gray(frame), camera.last_time
-        dt = max(t - prev_t, 1e-3)
-        out.append((t - t0, frame_motion(prev, cur, axis) / dt))
+        out.append((t - t0, frame_motion(prev, cur, axis), max(t - prev_t, 1e-3)))
         prev, prev_t = cur, t
     if move is None:
         return out
@@ -96,19 +97,24 @@ def _read(camera) -> np.ndarray:
     return frame
 
 
-def measure(samples: list[tuple[float, float]], move_s: float) -> tuple[float, float | None]:
+def measure(samples: list[tuple[float, float, float]], move_s: float) -> tuple[float, float | None]:
     """(steady motion per second, latency: the first time it moved).
 
-    Steady: the 90th percentile of the motion along the move over its last 60%.  A head
-    accelerates after its latency, and one that reaches an end stop halts before the move
-    ends: both only ever lower the speed seen, so a high percentile is the better reading."""
-    late = [m for t, m in samples if t >= 0.4 * move_s]
+    Steady: the fastest stretch of WINDOW frame intervals over the last 60% of the move,
+    as displacement over time.  A head accelerates after its latency and one that reaches
+    an end stop halts before the move ends: both only ever lower the speed seen, so the
+    fastest stretch is the reading.  A stretch, not one frame: a frame that arrives late
+    (a loaded machine, a busy network) carries its motion over to the next one, and only
+    their sum is right."""
+    late = [(m, dt) for t, m, dt in samples if t >= 0.4 * move_s]
     if not late:
         return 0.0, None
-    direction = 1.0 if np.median(late) >= 0 else -1.0
-    motion = direction * float(np.percentile([direction * m for m in late], 90))
+    direction = 1.0 if np.median([m for m, _ in late]) >= 0 else -1.0
+    k = min(WINDOW, len(late))
+    motion = direction * max(direction * sum(m for m, _ in late[i:i + k]) / sum(dt for _, dt in late[i:i + k])
+                             for i in range(len(late) - k + 1))
     threshold = max(0.2 * abs(motion), 0.05)
-    moved = [t for t, m in samples if abs(m) > threshold and np.sign(m) == np.sign(motion)]
+    moved = [t for t, m, dt in samples if abs(m / dt) > threshold and np.sign(m) == np.sign(motion)]
     return motion, (moved[0] if moved and abs(motion) > 0.05 else None)
 
 

@@ -7,7 +7,7 @@ camera's view as MJPEG over HTTP on 127.0.0.1.  ``ease track --device PTY --came
 then runs exactly as on real hardware.
 
 The simulated head can be made unlike the simulator's own (``SimHead``: a gain on its
-speed, a dead band, a delay in steps), which is what calibration has to find out.  The
+speed, a dead band, a delay in steps, a reversed pan), which is what calibration has to find out.  The
 world waits for its first command and its first viewer, runs ``steps`` steps in real time
 at ``fps``, then holds still; the rig ends when the controller closes the port (or after
 ``linger_s``, or on SIGTERM / Ctrl-C) and reports what it saw as one JSON object.
@@ -37,16 +37,18 @@ STREAM_PATH = "/stream.mjpg"
 @dataclass
 class SimHead:
     """How the simulated head answers a command rate r: it moves at gain x (|r| - dead_band) of the
-    simulator's top speed (nothing below the dead band), ``delay`` steps after the command arrives."""
+    simulator's top speed (nothing below the dead band), ``delay`` steps after the command arrives;
+    ``reversed_pan``: it pans against the command (a head mounted upside down, swapped motor wires)."""
 
     gain: float = 1.0
     dead_band: float = 0.0
     delay: int = 0
+    reversed_pan: bool = False
 
     def action(self, move: Move) -> list[float]:
         """The simulator's continuous action (pan, tilt down, zoom) the head's motors make of ``move``."""
         pan, tilt, zoom = (math.copysign(self.gain * max(0.0, abs(r) - self.dead_band), r) for r in move.rates())
-        return [pan, -tilt, zoom]
+        return [-pan if self.reversed_pan else pan, -tilt, zoom]
 
 
 @dataclass
