@@ -1,13 +1,14 @@
 """How should u_t be read for the greedy controller (and so for the intrinsic reward)?
 
     python benchmarks/track_follow.py [--envs Room-L0,City-L0,UrbanCity-L0] [--seeds 8]
-                                      [--readings peak,follow:0.3,follow:0.6,keep:40]
+                                      [--readings peak,follow:0.3,follow:0.6,keep:40,keep:40:0.02]
 
 Runs `greedy` (a PID onto u_t; no learning, no truth) in closed loop with the Lite0 encoder
 and the shipped predictor adapting online, on tuning seeds 1000+ (500-step cap), with u_t
 read each way of ``--readings``: ``peak`` (the arg-max neighbourhood), ``follow:SIGMA``
-(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT`` (``follow`` at its
-default sigma with the likeness to the first frame's centre added, at that weight).
+(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT[:ADAPT]`` (``follow`` at its
+default sigma with the likeness to the first frame's centre added, at that weight; the
+template following the followed cell's look at rate ADAPT per step).
 Prints AR (mean summed reward), AL (mean length) and SR (share reaching 500 steps) per
 env and reading.
 """
@@ -40,14 +41,17 @@ def main():
     print(platform.processor() or platform.machine(), file=sys.stderr)
     perception = Perception(Perceiver(PerceptionConfig()))
     readings = [(r.partition(":")[0], r.partition(":")[2]) for r in args.readings.split(",")]
-    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT
+    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT
     for env_name in args.envs.split(","):
         for how, value in readings:
-            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT = defaults
+            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT = defaults
             if value and how == "follow":
                 intrinsic.FOLLOW_SIGMA = float(value)
             if value and how == "keep":
-                intrinsic.KEEP_WEIGHT = float(value)
+                weight, _, adapt = value.partition(":")
+                intrinsic.KEEP_WEIGHT = float(weight)
+                if adapt:
+                    intrinsic.KEEP_ADAPT = float(adapt)
             ar, al = [], []
             for seed in range(1000, 1000 + args.seeds):
                 steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how), perception, seed=seed, truth=False))

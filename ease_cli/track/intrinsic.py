@@ -19,6 +19,11 @@ FOLLOW_SIGMA = 0.3
 # ``keep``: the weight, in units of log alpha, of a cell's likeness (cosine of its feature
 # vector) to what the camera looked at when the episode began.
 KEEP_WEIGHT = 40.0
+# ``keep``: how fast the template follows the look of the cell it is on (an exponential moving
+# average, per step), and only while that cell still looks like it (cosine >= KEEP_GATE):
+# a walker that turns or sits changes its features.  0: the first frame's look for ever.
+KEEP_ADAPT = 0.0
+KEEP_GATE = 0.8
 
 
 def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +122,12 @@ class Locator:
                 self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()
             like = likeness(f, self.template)
         self.u = uncertainty_location(alpha, self.how, self.u, like)
+        if like is not None and KEEP_ADAPT > 0:
+            h, w = like.shape
+            i = min(h - 1, max(0, int((self.u[1] + 1) / 2 * h)))
+            j = min(w - 1, max(0, int((self.u[0] + 1) / 2 * w)))
+            if like[i, j] >= KEEP_GATE:
+                self.template = (1 - KEEP_ADAPT) * self.template + KEEP_ADAPT * f[:, i, j]
         return self.u
 
     def reward(self, alpha: np.ndarray, features=None) -> float:
