@@ -413,3 +413,13 @@ def test_the_follow_choice_is_the_greedy_controllers_move(tiny, tmp_path):
         expected = greedy.act(s.state if s.state.alpha is not None else type(s.state)(s.t, None, alpha=np.full((7, 7), 1 / 49)))
         if s.action is not None:
             assert s.action == expected
+
+
+def test_recordings_draw_u_t_as_the_policy_reads_it():
+    from ease_cli.track.intrinsic import DEFAULT_LOCATION, reading_of
+    from ease_cli.track.policies.learned import load_learned
+
+    hybrid = load_learned("hybrid")
+    assert reading_of(hybrid) == hybrid.cfg.location == "follow"  # trained before `keep` became the default
+    assert reading_of(make_policy("greedy")) == DEFAULT_LOCATION
+    assert reading_of(object()) == DEFAULT_LOCATION  # a policy that reads no u_t (oracle, trackers)

@@ -122,6 +122,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
     from ..track.devices import Mapping, Profile
     from ..track.devices.live import LiveEnv, box_to_view
+    from ..track.intrinsic import reading_of
     from ..track.loop import Perception, run_loop
     from ..track.overlay import RunRecorder
     from .track import build_perceiver, build_policy
@@ -146,7 +147,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
     initial = getattr(pol, "predictor", None) if predictor is None else None
     perception = Perception(perceiver, initial) if perceiver is not None else None
-    recorder = RunRecorder(record) if record else None
+    recorder = RunRecorder(record, location=reading_of(pol)) if record else None
     writer = SummaryWriter(Path(out_dir), f"{camera} via {device}") if out_dir else None
     size = 84
     counts = {"steps": 0, "boundaries": 0}

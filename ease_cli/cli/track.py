@@ -79,6 +79,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
 
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
     from ..track.evaluate import run_episode, summarize
+    from ..track.intrinsic import reading_of
     from ..track.overlay import RunRecorder
 
     if not sim_env:
@@ -92,7 +93,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     events = not no_events
     perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
     initial = getattr(pol, "predictor", None) if predictor is None else None
-    recorder = RunRecorder(record) if record else None
+    recorder = RunRecorder(record, location=reading_of(pol)) if record else None
     results = []
     try:
         with progress(f"{policy} on {eid}", episodes * steps, interactive()) as advance:

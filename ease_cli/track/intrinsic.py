@@ -135,6 +135,12 @@ class Locator:
         return -float(np.hypot(*self(alpha, features)))
 
 
+def reading_of(policy) -> str:
+    """How ``policy`` reads u_t (its ``location``), or the default for policies that read none."""
+    how = getattr(policy, "location", None)
+    return how if how in LOCATIONS else DEFAULT_LOCATION
+
+
 def intrinsic_reward(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0)) -> float:
     """r_t = -||c_t - u_t|| with c_t = (0, 0), the view's centre."""
     ux, uy = uncertainty_location(alpha, how, prev)

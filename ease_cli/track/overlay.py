@@ -30,7 +30,8 @@ def agent_view(obs_rgb: np.ndarray, alpha: np.ndarray | None, u: tuple[float, fl
 
 class RunRecorder:
     """Writes ``path`` (mp4): agent view | the whole scene with the view rectangle and the target
-    (on real hardware, ``env`` is None: the agent's view alone)."""
+    (on real hardware, ``env`` is None: the agent's view alone).  u_t is drawn as ``location``
+    reads it: pass the policy's own reading (``reading_of``) so the picture shows what it steers by."""
 
     def __init__(self, path: str | Path, side: int = 336, fps: float = 25.0, location: str = DEFAULT_LOCATION):
         self.path, self.side, self.fps = Path(path), side, fps

@@ -43,6 +43,10 @@ class GreedyPolicy:
         self.tilt = PID(c.kp, c.ki, c.kd, c.i_limit)
         self.u: tuple[float, float] | None = None
 
+    @property
+    def location(self) -> str:
+        return self.how
+
     def reset(self, state: State, seed: int | None = None) -> None:
         self.pan.reset()
         self.tilt.reset()

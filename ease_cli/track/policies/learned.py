@@ -34,6 +34,7 @@ class DQNPolicy:
         # a policy trained with the "follow" choice resolves it with the same controller as in training
         self.guide = GreedyPolicy(how=self.cfg.location) if self.cfg.follow else None
         self.name = name or self.path.stem
+        self.location = self.cfg.location  # how it reads u_t (its reward and its guide): what --record draws
         self.report: dict = {}
         self.state = None
 
