@@ -6,9 +6,10 @@
 Runs `greedy` (a PID onto u_t; no learning, no truth) in closed loop with the Lite0 encoder
 and the shipped predictor adapting online, on tuning seeds 1000+ (500-step cap), with u_t
 read each way of ``--readings``: ``peak`` (the arg-max neighbourhood), ``follow:SIGMA``
-(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT[:ADAPT]`` (``follow`` at its
-default sigma with the likeness to the first frame's centre added, at that weight; the
-template following the followed cell's look at rate ADAPT per step).
+(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT[:ADAPT[:STEP]]`` (``follow`` at
+its default sigma with the likeness to the first frame's centre added, at that weight; the
+template following the followed cell's look at rate ADAPT per step; u_t moving at most STEP
+per step).
 Prints AR (mean summed reward), AL (mean length) and SR (share reaching 500 steps) per
 env and reading.
 """
@@ -41,17 +42,19 @@ def main():
     print(platform.processor() or platform.machine(), file=sys.stderr)
     perception = Perception(Perceiver(PerceptionConfig()))
     readings = [(r.partition(":")[0], r.partition(":")[2]) for r in args.readings.split(",")]
-    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT
+    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP
     for env_name in args.envs.split(","):
         for how, value in readings:
-            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT = defaults
+            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP = defaults
             if value and how == "follow":
                 intrinsic.FOLLOW_SIGMA = float(value)
             if value and how == "keep":
-                weight, _, adapt = value.partition(":")
+                weight, adapt, max_step = (value.split(":") + ["", ""])[:3]
                 intrinsic.KEEP_WEIGHT = float(weight)
                 if adapt:
                     intrinsic.KEEP_ADAPT = float(adapt)
+                if max_step:
+                    intrinsic.KEEP_MAX_STEP = float(max_step)
             ar, al = [], []
             for seed in range(1000, 1000 + args.seeds):
                 steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how), perception, seed=seed, truth=False))

@@ -351,13 +351,12 @@ def test_exports_edl_otio_and_ffmpeg_cuts_tile_the_video(clip, tmp_path):
 def test_progress_goes_to_stderr_so_piped_json_stays_clean(clip, monkeypatch):
     import sys
 
-    import ease_cli.cli as cli_pkg
-    from ease_cli.cli import common
+    from ease_cli.cli import common, perceive
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     monkeypatch.setattr(sys.stdout, "isatty", lambda: False, raising=False)
     assert common.interactive()  # stdout piped (`--json | jq`), stderr a terminal: progress is shown
-    monkeypatch.setattr(cli_pkg, "interactive", lambda: True)
+    monkeypatch.setattr(perceive, "interactive", lambda: True)
     path, truth = clip
     r = CliRunner().invoke(cli, ["segment", str(path), "--json", *TINY], catch_exceptions=False)
     assert r.exit_code == 0

@@ -6,6 +6,7 @@ import functools
 import logging
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 
 import click
 
@@ -166,3 +167,12 @@ def env_id(name: str) -> str:
             return by_lower[candidate.lower()]
     names = sorted({e.split("/")[1].rsplit("-", 2)[0] for e in ENV_IDS})
     raise InputError(f"unknown environment {name!r}: choose {', '.join(names)}, with a level -L0 .. -L4 (see `ease sim list`)")
+
+
+def output_format(path: str, known: tuple[str, ...]) -> str:
+    """The format named by an output file's extension; an unknown one is an error, never a silent default."""
+    ext = Path(path).suffix.lower().lstrip(".")
+    if ext not in known:
+        raise InputError(f"{path}: unknown output format {('.' + ext) if ext else '(no extension)'}; use " +
+                         " or ".join(f".{k}" for k in known))
+    return ext

@@ -222,7 +222,7 @@ def track_calibrate(device, camera, protocol, baud, address, dry_run, camera_tim
     from ..track.devices import codec_for
     from ..track.devices.calibrate import CalibrationConfig, calibrate
     from ..track.devices.commands import AXES
-    from . import output_format
+    from .common import output_format
 
     if dry_run:
         raise InputError("calibration watches the head move: --dry-run moves nothing")

@@ -187,7 +187,7 @@ def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
 
     from ..io.outputs import check_writable_file
     from ..track.dqn import DQNConfig, checkpoint_path, train_dqn, write_learning_curve
-    from . import output_format
+    from .common import output_format
 
     output_format(output, ("pt", "pth"))
     check_writable_file(output)
@@ -273,7 +273,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     """
     from ..io.outputs import check_writable_file
     from ..track.evaluate import run_episode, summarize
-    from . import output_format
+    from .common import output_format
 
     json_out = None
     if output:

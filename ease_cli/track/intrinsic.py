@@ -24,6 +24,8 @@ KEEP_WEIGHT = 40.0
 # a walker that turns or sits changes its features.  0: the first frame's look for ever.
 KEEP_ADAPT = 0.0
 KEEP_GATE = 0.8
+# ``keep``: the farthest u_t may move in one step (view-normalised); None: anywhere.
+KEEP_MAX_STEP: float | None = None
 
 
 def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -121,7 +123,13 @@ class Locator:
             if self.template is None:
                 self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()
             like = likeness(f, self.template)
-        self.u = uncertainty_location(alpha, self.how, self.u, like)
+        prev = self.u
+        self.u = uncertainty_location(alpha, self.how, prev, like)
+        if like is not None and KEEP_MAX_STEP is not None:
+            dx, dy = self.u[0] - prev[0], self.u[1] - prev[1]
+            d = float(np.hypot(dx, dy))
+            if d > KEEP_MAX_STEP:
+                self.u = (prev[0] + dx * KEEP_MAX_STEP / d, prev[1] + dy * KEEP_MAX_STEP / d)
         if like is not None and KEEP_ADAPT > 0:
             h, w = like.shape
             i = min(h - 1, max(0, int((self.u[1] + 1) / 2 * h)))

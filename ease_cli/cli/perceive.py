@@ -1,0 +1,490 @@
+"""`ease segment`, `split`, `summarize`, `features`: the perception commands, and the options they share."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import deque
+from pathlib import Path
+
+import click
+
+from .batch import batch_options, need_videos, run_batch_command, wants_batch
+from .common import LOG, InputError, apply_options, handle_errors, interactive, output_format, progress, quiet, say
+
+# ---------------------------------------------------------------- shared options
+
+def _parse_kinds(ctx, param, value):
+    from ..core.boundaries import BOUNDARY_KINDS
+
+    kinds = tuple(k.strip() for k in value.split(",") if k.strip())
+    bad = [k for k in kinds if k not in BOUNDARY_KINDS]
+    if bad or not kinds:
+        raise click.BadParameter(f"{value!r}: choose from {', '.join(BOUNDARY_KINDS)}, comma-separated")
+    return kinds
+
+
+def _parse_exports(ctx, param, values) -> tuple[str, ...]:
+    from ..io.exports import EXPORTS
+
+    out = []
+    for v in values:
+        for fmt in (x.strip().lower() for x in v.split(",") if x.strip()):
+            if fmt not in EXPORTS:
+                raise click.BadParameter(f"{fmt!r}: choose from {', '.join(EXPORTS)}")
+            if fmt not in out:
+                out.append(fmt)
+    return tuple(out)
+
+
+def _parse_min_length(ctx, param, value: str) -> tuple[float, str]:
+    from ..api import parse_min_length
+
+    try:
+        return parse_min_length(value)
+    except ValueError as e:
+        raise click.BadParameter(str(e).split(": ", 1)[1]) from None
+
+
+DEVICE_OPTION = click.option("--device", type=click.Choice(["auto", "cpu", "cuda", "mps"]), default="auto", show_default=True,
+                             help="Where the encoder runs; auto picks a GPU when torch sees one.")
+
+
+def check_device(device: str, runtime: str = "auto") -> None:
+    """A device torch cannot use, or OpenVINO off the CPU: one line and exit 2 now, not one failure per video of a batch."""
+    from ..core.encoder import placement
+
+    placement(device, runtime)
+
+
+RUNTIME_OPTION = click.option("--runtime", type=click.Choice(["auto", "torch", "openvino"]), default="auto", show_default=True,
+                              help="The encoder's runtime on a CPU: auto uses OpenVINO where it is installed, else torch.")
+
+
+def perception_options(fn):
+    opts = [
+        click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
+                     help="Boundary detector: entropy window (Eq. 4-5) or error gating."),
+        click.option("--window", type=click.IntRange(2, 1000), default=None, help="Window N in processed frames [mode default]."),
+        click.option("--threshold", type=float, default=None, help="Detector sensitivity: lower finds more boundaries [mode default]."),
+        click.option("--min-gap", type=click.FloatRange(0, None), default=0.3, show_default=True, help="Seconds between two boundaries."),
+        click.option("--kinds", default="cut,drop,rise", show_default=True, callback=_parse_kinds,
+                     help="Which boundaries split segments: cut (a new view), drop (motion stops, a freeze), "
+                          "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
+        click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default="fine", show_default=True,
+                     help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
+                          "Eq. 4-5), fine (+ actions inside a shot). Finer ones are still listed in JSON."),
+        click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
+        click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
+                     help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
+                          "that after the last one does not split (it stays in the JSON events)."),
+        click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
+                     help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests)."),
+        click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
+        click.option("--predictor", type=click.Path(dir_okay=False), default=None, help="Initial predictor from `ease train` [shipped one]."),
+        click.option("--no-adapt", is_flag=True, help="Do not learn online while watching."),
+        click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
+                     help="Encoder arithmetic: bf16 (auto: bf16 on CPUs with AMX/AVX512-BF16) is faster (1.3x end to end "
+                          "here) and costs 1-3 points of F1 on action boundaries (docs/benchmarks.md)."),
+        DEVICE_OPTION,
+        RUNTIME_OPTION,
+        click.option("--exact", is_flag=True, help="The reference path: every frame through eager torch's encoder in fp32 "
+                     "(slower; what the fast default is measured against)."),
+        click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
+        click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
+        click.option("--lr", type=click.FloatRange(0, None), default=1e-3, show_default=True, help="Online learning rate."),
+    ]
+    return apply_options(fn, opts)
+
+
+def make_config(kw):
+    from ..api import config
+
+    predictor = kw["predictor"] or ("untrained (starts as persistence)" if kw["encoder"] == "tiny" else "shipped")
+    LOG.info(f"encoder {kw['encoder']}, predictor {predictor}"
+             f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
+    if kw["exact"]:
+        if kw["fps"] is not None or kw["precision"] == "bf16" or kw["runtime"] == "openvino":
+            raise InputError("--exact processes every frame with torch in fp32: leave out --fps, --precision bf16 and --runtime openvino")
+        kw = {**kw, "precision": "fp32", "runtime": "torch"}
+    check_device(kw["device"], kw["runtime"])
+    try:
+        return config(
+            device=kw["device"], runtime=kw["runtime"], encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
+            adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
+            threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
+            min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
+        )
+    except ValueError as e:
+        raise InputError(str(e)) from None
+
+
+def open_video(path: str, fps):
+    from ..io.video import VideoSource
+
+    return VideoSource(path, fps=fps)
+
+
+def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None, keep_segments=True):
+    """Run the core over one opened video (``ease_cli.api.segment``) with a progress bar; returns its Result."""
+    from ..api import segment as segment_video
+
+    with progress(src.name, src.claimed_frames, show_progress) as advance:
+        started = time.perf_counter()
+
+        def signal(sig):
+            signal.count += 1
+            fps_now = signal.count / max(1e-9, time.perf_counter() - started)
+            advance(max(1, sig.index - signal.last), rate=f"{fps_now:.0f} frames/s")
+            signal.last = sig.index
+            if on_signal:
+                on_signal(sig)
+
+        signal.last = -1
+        signal.count = 0
+        segments = {"n": 0}
+
+        def segment(seg):
+            segments["n"] += 1
+            if on_segment:
+                on_segment(seg)
+
+        result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
+                               on_segment=segment, keep_segments=keep_segments)
+    took = time.perf_counter() - started
+    precision = getattr(perceiver.encoder, "precision", "?")
+    LOG.info(f"{src.name}: {result.frames} frames, {signal.count} processed in {took:.1f} s ({signal.count / max(took, 1e-9):.0f} "
+             f"frames/s, encoder in {precision}); {segments['n']} segments")
+    return result
+
+
+
+# ---------------------------------------------------------------- commands
+
+@click.command()
+@click.argument("videos", nargs=-1)
+@click.option("-o", "--output", type=click.Path(), help="Write segments to OUT.csv or OUT.json (a batch: a folder).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object per video on stdout.")
+@click.option("--curve", type=click.Path(dir_okay=False), help="Write per-frame signals to FILE.csv.")
+@click.option("--plot", type=click.Path(dir_okay=False), help="Draw the signals and boundaries to FILE.png.")
+@click.option("--gt", "truth", type=click.Path(dir_okay=False), help="Annotations CSV whose boundaries --plot draws beside ours.")
+@click.option("--export", "exports", multiple=True, callback=_parse_exports, metavar="FMT",
+              help="Also write each video's segments as edl (CMX 3600), otio (OpenTimelineIO) or ffmpeg-cuts "
+                   "(times for ffmpeg -segment_times); repeatable or comma-separated.")
+@click.option("--export-dir", type=click.Path(file_okay=False), default=None,
+              help="Folder for --export files, named after each video [beside -o, else the current folder].")
+@perception_options
+@batch_options
+@handle_errors
+def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, recursive, from_list, workers, ray_address, force, **kw):
+    """Find event boundaries; one row per segment.
+
+    \b
+    Examples:
+      ease segment talk.mp4                            a table on the terminal
+      ease segment talk.mp4 -o events.csv --plot p.png
+      ease segment edit.mp4 --level coarse             shot cuts only
+      ease segment a.mp4 b.mp4 --json | jq .events     every boundary of every level
+      ease segment film.mp4 --export edl,otio          cut lists for an editor
+      ease segment archive/ -r -o results/             a batch: one CSV + JSON per video, resumable
+    """
+    need_videos(videos, from_list)
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force):
+        extra = [flag for flag, v in (("--curve", curve), ("--plot", plot), ("--gt", truth), ("--export", exports)) if v]
+        if extra:
+            raise InputError(f"{', '.join(extra)}: not in a batch (a folder, glob, list or batch option); run such videos alone")
+        from dataclasses import asdict
+
+        run_batch_command("segment", videos, output, asdict(make_config(kw)), recursive=recursive, from_list=from_list,
+                          workers=workers, ray_address=ray_address, force=force, as_json=as_json)
+        return
+    from ..core.pipeline import Perceiver
+    from ..io.exports import write_exports
+    from ..io.outputs import (
+        CURVE_COLUMNS,
+        SEGMENT_COLUMNS,
+        JSONResults,
+        StreamingCSV,
+        check_plot_file,
+        check_writable_file,
+        plot_curve,
+        prepare_folder,
+        video_record,
+    )
+
+    kind = output_format(output, ("csv", "json")) if output else None
+    if curve:
+        output_format(curve, ("csv",))
+    for path in (output, curve):
+        if path:
+            check_writable_file(path)
+    if plot:
+        check_plot_file(plot)
+    if export_dir and not exports:
+        raise InputError("--export-dir without --export: say which formats (--export edl,otio,ffmpeg-cuts)")
+    if truth and not plot:
+        raise InputError("--gt draws the true boundaries on --plot: give --plot FILE.png too (to score, use `ease score`)")
+    stems = [Path(v).name.lower() for v in videos]
+    if len(set(stems)) < len(stems):
+        raise InputError("two videos share a file name (" + next(s for s in stems if stems.count(s) > 1) + "): their rows and "
+                         "files could not be told apart; segment them apart")
+    if exports:
+        export_dir = prepare_folder(export_dir or (Path(output).parent if output else "."))
+    true_frames = {}
+    if truth:
+        from ..io.annotations import read_events_csv
+
+        for (name, _ann), ev in read_events_csv(truth).items():
+            true_frames.setdefault(name, set()).update(int(f) for f in ev.frames)
+    for v in videos:  # fail fast on a bad input before spending minutes on the good ones
+        open_video(v, kw["fps"]).close()
+    perceiver = Perceiver(make_config(kw))
+    writer = jsonw = curvew = None
+    if kind == "json":
+        jsonw = JSONResults(output)
+    elif kind == "csv":
+        writer = StreamingCSV(output, SEGMENT_COLUMNS)
+    if curve:
+        curvew = StreamingCSV(curve, CURVE_COLUMNS)
+    table_rows = []
+
+    def draw_plot(signals, name, video, note=""):
+        """--plot for one video (FILE_<video>.png when there are several), true boundaries beside ours; returns its path."""
+        target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))
+        plot_curve(signals, target, title=name + note, truth=sorted(true_frames.get(name, true_frames.get("", set()))))
+        return target
+
+    whole = bool(jsonw or as_json or exports)  # outputs that need every segment at the end; the rest stream
+    try:
+        for v in videos:
+            signals = []
+            done = []  # rows of the segments closed so far, kept for -o OUT.json if interrupted (only then)
+            seen = {"n": 0, "last": None, "head": [], "tail": deque(maxlen=20)}  # what the table shows: first and last 20
+
+            def on_signal(sig, name=Path(v).name, signals=signals):
+                if plot:  # only a plot needs every frame's signals at the end; --curve streams them to disk
+                    signals.append(sig)
+                if curvew:
+                    curvew.write({"video": name} | sig.row())
+
+            inner = []  # finer boundaries inside the segments: listed in JSON as events
+
+            def on_segment(seg, done=done, inner=inner, seen=seen):
+                row = seg.row()
+                seen["n"], seen["last"] = seen["n"] + 1, row
+                if whole:
+                    done.append(row)
+                    inner.extend(seg.inner)
+                (seen["head"] if len(seen["head"]) < 20 else seen["tail"]).append(row)
+                if writer:
+                    writer.write(row)
+
+            src = open_video(v, kw["fps"])
+            try:
+                result = run_video(perceiver, src, interactive(), on_signal=on_signal, on_segment=on_segment, keep_segments=whole)
+            except KeyboardInterrupt:
+                # Every requested output is written from what was computed, and the message says where.
+                kept = []
+                if jsonw and done:
+                    jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})
+                if output and seen["n"]:
+                    kept.append(f"{output} ({seen['n']} segments, frames 0-{seen['last']['end_frame']})")
+                if curvew and curvew.rows:
+                    kept.append(f"{curve} ({curvew.rows} frames)")
+                if plot and signals:
+                    kept.append(draw_plot(signals, src.name, v, " (interrupted)"))
+                if exports and done:
+                    rec = video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner)
+                    kept += [str(p) for p in write_exports(rec, v, exports, export_dir)]
+                raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
+            rec = result.to_json()
+            if jsonw:
+                jsonw.add(rec)
+            if as_json:
+                click.echo(json.dumps(rec))
+            table_rows.append(rec if whole else rec | {"segments": seen["head"] + list(seen["tail"]), "count": seen["n"]})
+            if plot:
+                draw_plot(signals, src.name, v)
+            if exports:
+                write_exports(rec, v, exports, export_dir)
+    finally:
+        for w in (writer, curvew):
+            if w:
+                w.close()
+    if not as_json and not quiet():
+        _print_segments(table_rows, output)
+
+
+def _print_segments(records, output):
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    for rec in records:
+        t = Table(title=f"{rec['video']}: {rec.get('count', len(rec['segments']))} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps",
+                  box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 1), collapse_padding=True)
+        # fits an 80-column terminal (9 columns, the widest 12 characters); the CSV / JSON have every column
+        cols = {"segment": "#", "start_timecode": "start", "end_timecode": "end", "start_frame": "first", "end_frame": "last",
+                "frames": "frames", "keyframe": "key", "kind": "kind", "level": "level"}
+        for c in cols.values():
+            t.add_column(c, justify="right", no_wrap=True, min_width=len("coarse") if c == "level" else None)
+        shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
+        for s in shown:
+            t.add_row(*(str(s[c]) if s.get(c) is not None else "" for c in cols))
+        console.print(t)
+    if output:
+        console.print(f"segments written to [bold]{output}[/bold]")
+
+
+@click.command()
+@click.argument("video")
+@click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for the clips, VIDEO-001.mp4, VIDEO-002.mp4, ..., and segments.csv.")
+@click.option("--format", "ext", type=click.Choice(["mp4", "avi"]), default="mp4", show_default=True,
+              help="Container of the clips (OpenCV re-encodes: mp4v in mp4, MJPG in avi).")
+@perception_options
+@handle_errors
+def split(video, out_dir, ext, **kw):
+    """Cut a video into one clip per segment.
+
+    Segments as `ease segment` finds them (same options); every frame lands in exactly
+    one clip.  OpenCV re-encodes the clips; the command for lossless cuts with ffmpeg is
+    printed at the end.
+
+    \b
+    Examples:
+      ease split lecture.mp4 -o clips/
+      ease split film.mp4 -o shots/ --level coarse --min-length 1s
+    """
+    from ..core.pipeline import Perceiver
+    from ..io.clips import lossless_hint, write_clips
+    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, prepare_folder
+
+    src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
+    folder = prepare_folder(out_dir)
+    result = run_video(Perceiver(make_config(kw)), src, interactive())
+    rows = result.segments
+    total = result.frames
+    with progress(f"{src.name}: writing clips", total, interactive()) as advance:
+        paths = write_clips(video, rows, folder, "." + ext, on_frame=lambda: advance(1))
+    table = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS + ["clip"])
+    for row, path in zip(rows, paths):
+        table.write(row | {"clip": path.name})
+    table.close()
+    say(f"{len(paths)} clips in {out_dir}/ (segments.csv lists them)")
+    say(lossless_hint(video, rows))
+
+
+@click.command()
+@click.argument("videos", nargs=-1)
+@click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for keyframes, summary.csv, contact sheet and index.html (several videos: one subfolder each "
+                   "and one index.html over all).")
+@click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
+@click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
+              help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
+@perception_options
+@batch_options
+@handle_errors
+def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, workers, ray_address, force, **kw):
+    """Keep one keyframe per event, its best-predicted frame, and nothing else.
+
+    The keyframe of each segment is its frame with the lowest prediction error (Eq. 6).
+
+    \b
+    Examples:
+      ease summarize talk.mp4 --out keyframes/
+      ease summarize ward.mp4 --out ward/ --blur-faces --level medium
+      ease summarize talk.mp4 --out talk/ -n 3         three keyframes per segment
+      ease summarize day1/*.mp4 --out days/            one index over all the videos
+      ease summarize archive/ -r --out summaries/      a batch: resumable, on every core
+    """
+    from dataclasses import asdict, replace
+
+    need_videos(videos, from_list)
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force):
+        run_batch_command("summarize", videos, out_dir, asdict(replace(make_config(kw), keyframes=n_keyframes)),
+                          options={"blur_faces": blur_faces}, recursive=recursive, from_list=from_list, workers=workers,
+                          ray_address=ray_address, force=force)
+        return
+
+    from ..core.pipeline import Perceiver
+    from ..io.outputs import SummaryWriter, prepare_folder, write_collection_index
+
+    for v in videos:  # a bad input fails before any folder is made or any minute is spent
+        open_video(v, kw["fps"]).close()
+    stems = [Path(v).stem for v in videos]
+    if len(set(stems)) < len(stems):
+        raise InputError("two videos share a name (" + next(s for s in stems if stems.count(s) > 1) + "): summarize them apart")
+    perceiver = Perceiver(replace(make_config(kw), keyframes=n_keyframes))
+    done = []
+    for v in videos:
+        folder = Path(out_dir) if len(videos) == 1 else Path(out_dir) / Path(v).stem
+        src = open_video(v, kw["fps"])
+        writer = SummaryWriter(folder, src.name, blur_faces=blur_faces)
+        try:
+            result = run_video(perceiver, src, interactive(), keep_keyframes=True, on_signal=writer.add_signal, on_segment=writer.add)
+        finally:
+            writer.close()
+            if len(videos) > 1 and writer.entries:  # the index over all stays current, even if interrupted
+                done.append((src.name, folder.name, writer))
+                write_collection_index(prepare_folder(out_dir), done)
+        msg = f"{len(writer.entries)} keyframes of {len(result.segments)} segments in {folder}/ (open {folder}/index.html)"
+        if blur_faces:
+            msg += f"; {writer.faces} faces blurred"
+        say(msg)
+    if len(videos) > 1:
+        say(f"{len(videos)} videos: open {out_dir}/index.html")
+
+
+@click.command()
+@click.argument("videos", nargs=-1)
+@click.option("-o", "--output", required=True, type=click.Path(), help="feats.npy: (T, 320, 7, 7) float32 (a batch: a folder).")
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
+@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
+@click.option("--weights", type=click.Path(dir_okay=False), default=None,
+              help="Encoder weights file (needed for b0).")
+@click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
+              help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
+@DEVICE_OPTION
+@RUNTIME_OPTION
+@batch_options
+@handle_errors
+def features(videos, output, fps, encoder, weights, precision, device, runtime, recursive, from_list, workers, ray_address, force):
+    """Write encoder features f_t, (T, 320, 7, 7), for research use.
+
+    Also writes OUT.frames.csv: row, frame, time.
+
+    \b
+    Example:
+      ease features talk.mp4 -o talk.npy --fps 5
+      ease features archive/ -r -o feats/ --fps 5      a batch: feats/<video>.npy each
+    """
+    need_videos(videos, from_list)
+    check_device(device, runtime)
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
+        run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
+                                                       "device": device, "runtime": runtime},
+                          recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
+        return
+    video = videos[0]
+    from ..core.encoder import FEATURE_SHAPE, Encoder
+    from ..core.pipeline import encode_batches
+    from ..io.outputs import write_features
+
+    enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
+    src = open_video(video, fps)
+    output_format(output, ("npy",))
+    try:
+        with progress(src.name, src.claimed_frames, interactive()) as advance:
+            rows = write_features(encode_batches(enc, src, 8), output, Path(output).with_suffix(".frames.csv"), FEATURE_SHAPE,
+                                  advance)
+    finally:
+        src.close()
+    if rows == 0:
+        raise InputError(f"{video}: no decodable frames")
+    say(f"{rows} x {FEATURE_SHAPE} features written to {output}")
+
+

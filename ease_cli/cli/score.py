@@ -1,0 +1,45 @@
+"""`ease score`: boundaries and segments against annotations."""
+
+from __future__ import annotations
+
+import click
+
+from .common import handle_errors, output_format
+
+
+@click.command()
+@click.argument("pred", type=click.Path())
+@click.option("--gt", required=True, type=click.Path(), help="Annotations CSV.")
+@click.option("--tolerance", default=None, help="Extra window: frames (5f) or seconds (0.5s).")
+@click.option("--gebd", is_flag=True, help="Also report Kinetics-GEBD relative thresholds (0.05..0.5 of video length).")
+@click.option("--sweep", is_flag=True, help="Print F1 against tolerance.")
+@click.option("--sweep-plot", type=click.Path(dir_okay=False), help="Plot the sweep to FILE.png.")
+@click.option("--missing", type=click.Choice(["zero", "skip"]), default="zero", show_default=True,
+              help="Videos in only one of the files: score as nothing found (zero) or leave out (skip).")
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="OUT.csv: per-video rows (as --csv); OUT.json: the whole report (as --json prints it).")
+@click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default=None,
+              help="Score only boundaries of this level or coarser (from `ease segment` JSON events or CSV level column).")
+@handle_errors
+def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, output, level):
+    """Score boundaries and segments against annotations: precision, recall, F1, MoF, IoU.
+
+    Strict and relaxed tolerance windows by default, micro and macro over videos.
+
+    \b
+    Examples:
+      ease score events.csv --gt truth.csv
+      ease score events.json --gt truth.csv --level coarse --tolerance 0.5s --json
+    """
+    from ..scoring import run_score
+
+    json_out = None
+    if output:
+        kind = output_format(output, ("csv", "json"))
+        csv_out, json_out = (output, None) if kind == "csv" else (csv_out, output)
+    run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level, json_out)
+
+

@@ -1,0 +1,105 @@
+"""`ease sim`: the built-in PanCrop simulator (list, render, play; serve lives with the hardware)."""
+
+from __future__ import annotations
+
+import click
+
+from .common import env_id, handle_errors, interactive, progress, say
+from .hardware import sim_serve
+
+
+@click.group()
+def sim():
+    """The built-in PanCrop simulator: a pan/tilt/zoom camera over a 2-D scene.
+
+    \b
+    Examples:
+      ease sim list
+      ease sim render City-L2 -o city.mp4 --steps 250
+    """
+
+
+@sim.command("list")
+def sim_list():
+    """Name the environments and their levels.
+
+    \b
+    Example:
+      ease sim list
+    """
+    from ..track import ENV_IDS
+    from ..track.world import LAYOUTS, LEVELS
+
+    for name, lay in LAYOUTS.items():
+        click.echo(f"{name:10s} {'outdoor' if lay.outdoor else 'indoor '}  props {lay.props:2d}, distractors {lay.distractors}"
+                   f" ({lay.lookalikes} dressed like the target)")
+    for i, lev in enumerate(LEVELS):
+        click.echo(f"L{i}: appearance {'random' if lev.appearance else 'fixed '}, lighting {'drifts' if lev.lighting else 'fixed '}, "
+                   f"textures {'random' if lev.textures else 'layout'}, target speed x{lev.motion:g}, noise {lev.noise:g}")
+    click.echo("ids: " + ", ".join(ENV_IDS))
+
+
+@sim.command("render")
+@click.argument("env")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Scene and script seed: the same seed renders the same clip.")
+@click.option("--steps", type=click.IntRange(2, None), default=500, show_default=True,
+              help="Frames to render (25 per second).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="clip.mp4 (truth goes to clip.gt.csv)")
+@click.option("--camera", type=click.Choice(["fixed", "scripted", "follow"]), default="follow", show_default=True,
+              help="fixed: never moves; scripted: pans on a schedule; follow: keeps the target in view (from the truth).")
+@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True,
+              help="View side in pixels.")
+@click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
+@handle_errors
+def sim_render(env, seed, steps, output, camera, size, scene):
+    """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`.
+
+    ENV: Room, City or UrbanCity, with a level L0-L4 (Room = Room-L0; see `ease sim list`).
+
+    \b
+    Example:
+      ease sim render City-L2 --seed 3 -o city.mp4 && ease segment city.mp4 -o s.csv && ease score s.csv --gt city.gt.csv
+    """
+    from ..io.outputs import check_video_file
+    from ..track.recording import render_clip
+
+    check_video_file(output)
+    with progress("rendering", steps - 1, interactive()) as advance:
+        truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
+    say(f"{output}: {steps} frames; true boundaries in {truth}")
+
+
+@sim.command("play")
+@click.argument("env")
+@click.option("--policy", type=click.Choice(["random", "scripted"]), default="scripted", show_default=True,
+              help="Who moves the camera: random actions or the scripted follower.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="The agent's view beside the whole scene, as a video (.mp4 or .avi).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Episode seed.")
+@click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
+              help="Steps to play (25 per second).")
+@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True,
+              help="View side in pixels.")
+@click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
+@handle_errors
+def sim_play(env, policy, output, seed, steps, size, scene):
+    """Record what the agent sees beside an overview of the scene (view, target, reward).
+
+    \b
+    Example:
+      ease sim play UrbanCity --policy random -o run.mp4
+    """
+    from ..io.outputs import check_video_file
+    from ..track.recording import play
+
+    check_video_file(output)
+    with progress("playing", steps, interactive()) as advance:
+        stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
+    end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
+    say(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
+
+
+
+sim.add_command(sim_serve)

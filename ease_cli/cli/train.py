@@ -1,0 +1,93 @@
+"""`ease train`: the predictor trained with the free-energy loss (Eq. 1) on videos or feature files."""
+
+from __future__ import annotations
+
+import click
+
+from ..io.features import load_training_features
+from .common import InputError, handle_errors, interactive, output_format, progress, say
+
+
+@click.command()
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="predictor.pt")
+@click.option("--epochs", type=click.IntRange(1, None), default=20, show_default=True,
+              help="Passes over the training frames.")
+@click.option("--seq-len", type=click.IntRange(2, None), default=16, show_default=True, help="Truncated BPTT length in frames.")
+@click.option("--batch", type=click.IntRange(1, None), default=8, show_default=True,
+              help="Sequences per optimiser step.")
+@click.option("--lr", type=click.FloatRange(0, None, min_open=True), default=1e-3, show_default=True,
+              help="Adam learning rate.")
+@click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1.")
+@click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2.")
+@click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True,
+              help="Channels of the predictor's ConvLSTM state.")
+@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None,
+              help="Train on about this many frames per second of each video [all].")
+@click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
+              help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
+@click.option("--weights", type=click.Path(dir_okay=False), default=None,
+              help="Encoder weights file (needed for b0).")
+@click.option("--resume", is_flag=True, help="Continue from OUTPUT's checkpoint if it exists.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of initialisation, shuffling and the held-out split.")
+@handle_errors
+def train(inputs, output, **kw):
+    """Train the predictor with the free-energy loss on videos or feature .npy files.
+
+    The loss is Eq. 1 of the paper: global prediction error plus lambda times the
+    uncertainty-weighted error.  The last 10% of each input is held out, and the run
+    says whether the predictor beats the persistence predictor there.
+
+    \b
+    Examples:
+      ease train clip1.mp4 clip2.mp4 -o predictor.pt --epochs 30
+      ease train clip1.mp4 -o predictor.pt --epochs 60 --resume   after Ctrl-C
+      ease segment talk.mp4 --predictor predictor.pt
+    """
+    from ..core.train import TrainConfig, completed_epochs, train_predictor
+
+    cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
+                      tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
+    from ..io.outputs import check_writable_file
+
+    output_format(output, ("pt", "pth"))
+    check_writable_file(output)
+    feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
+                                   progress=lambda name, total: progress(name, total, interactive()))
+    from ..io.outputs import write_loss_curve
+
+    done = completed_epochs(output) if kw["resume"] else 0
+    try:
+        with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
+            try:
+                result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss, held, pers: advance(
+                    1, rate=f"epoch {e}: loss {loss:.4g}, held out {held:.4g} (persistence {pers:.4g})"),
+                    log=lambda m: click.echo(m, err=True))
+            except ValueError as e:
+                raise InputError(str(e)) from None
+    except KeyboardInterrupt as e:
+        res = getattr(e, "result", None)
+        msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted"
+        if res and res["losses"]:  # the curves of the epochs that finished are kept too
+            msg += f"; loss curve in {write_loss_curve(res['losses'], output, res['heldout'], res['persistence'])}"
+        raise KeyboardInterrupt(msg) from None
+
+    curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence"])
+    say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
+               f"over {len(result['losses'])} epochs; curve in {curve}")
+    say(_verdict(result["heldout"], result["persistence"], cfg.holdout))
+
+
+def _verdict(heldout: list[float], persistence: float, share: float) -> str:
+    """One plain sentence: does the trained predictor beat f_hat = f_t on frames it never saw?"""
+    import math
+
+    if not heldout or not math.isfinite(heldout[-1]) or not math.isfinite(persistence):
+        return "no held-out frames (inputs too short): cannot say whether the predictor beats persistence"
+    gain = 1 - heldout[-1] / persistence
+    where = f"on the held-out last {share:.0%} of each input"
+    if gain > 0:
+        return f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: the predictor beats it by {gain:.1%}"
+    return (f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: the predictor does NOT beat "
+            f"persistence ({-gain:.1%} worse)")
