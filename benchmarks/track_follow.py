@@ -9,7 +9,8 @@ read each way of ``--readings``: ``peak`` (the arg-max neighbourhood), ``follow:
 (alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT[:ADAPT[:STEP]]`` (``follow`` at
 its default sigma with the likeness to the first frame's centre added, at that weight; the
 template following the followed cell's look at rate ADAPT per step; u_t moving at most STEP
-per step).
+per step); ``keepraw:...`` as ``keep``, likening the raw cells (each frame's mean cell left in,
+as before KEEP_CENTRED).
 Prints AR (mean summed reward), AL (mean length) and SR (share reaching 500 steps) per
 env and reading.
 """
@@ -42,12 +43,15 @@ def main():
     print(platform.processor() or platform.machine(), file=sys.stderr)
     perception = Perception(Perceiver(PerceptionConfig()))
     readings = [(r.partition(":")[0], r.partition(":")[2]) for r in args.readings.split(",")]
-    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP
+    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP, intrinsic.KEEP_CENTRED
     for env_name in args.envs.split(","):
-        for how, value in readings:
-            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP = defaults
+        for name, value in readings:
+            how = name
+            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP, intrinsic.KEEP_CENTRED = defaults
             if value and how == "follow":
                 intrinsic.FOLLOW_SIGMA = float(value)
+            if how == "keepraw":  # keep, likening the raw cells (each frame's mean cell left in)
+                how, intrinsic.KEEP_CENTRED = "keep", False
             if value and how == "keep":
                 weight, adapt, max_step = (value.split(":") + ["", ""])[:3]
                 intrinsic.KEEP_WEIGHT = float(weight)
@@ -61,7 +65,7 @@ def main():
                 ar.append(sum(s.reward for s in steps))
                 al.append(len(steps) - 1)
             ar, al = np.array(ar), np.array(al)
-            label = f"{how} {value}".strip()
+            label = f"{name} {value}".strip()
             print(f"{env_name:13s} {label:18s} AR {ar.mean():6.1f} ± {ar.std():5.1f}  AL {al.mean():5.0f}  SR {np.mean(al >= 500):.2f}",
                   flush=True)
 

@@ -106,6 +106,29 @@ def test_keep_prefers_the_surprise_on_what_the_camera_started_on():
     assert loc.template is None and loc.u == (0.0, 0.0)
 
 
+
+def test_keep_likens_cells_without_what_the_whole_view_shares(monkeypatch):
+    from ease_cli.track import intrinsic
+
+    # every cell shares a strong common component (channel 2: lighting, ground); the target looks like channel 0,
+    # a distractor ten times more surprising two cells away like channel 1
+    f = np.zeros((4, 7, 7), np.float32)
+    f[2] = 10.0
+    f[0, 3, 3] = 1.0
+    g = np.zeros_like(f)
+    g[2] = 10.0
+    g[0, 3, 4], g[1, 3, 5] = 1.0, 1.0
+    a = one_hot(3, 4) * (1 / 11) + one_hot(3, 5) * (10 / 11)
+    cell = lambda k: (k + 0.5) / 7 * 2 - 1  # noqa: E731
+    # the raw cosine of the distractor to the template is 100/101: the shared part hides the difference
+    assert likeness(g, f[:, 3, 3])[3, 5] == pytest.approx(100 / 101, abs=1e-4)
+    for centred, winner in ((False, 5), (True, 4)):
+        monkeypatch.setattr(intrinsic, "KEEP_CENTRED", centred)
+        loc = Locator("keep")
+        loc(one_hot(3, 3), f)
+        assert loc(a, g)[0] == pytest.approx(cell(winner), abs=0.1), centred
+
+
 # ---------------------------------------------------------------- DQN pieces
 
 class FixedQ(torch.nn.Module):

@@ -26,6 +26,10 @@ KEEP_ADAPT = 0.0
 KEEP_GATE = 0.8
 # ``keep``: the farthest u_t may move in one step (view-normalised); None: anywhere.
 KEEP_MAX_STEP: float | None = None
+# ``keep``: liken cells after taking away each frame's mean cell -- what the whole view shares
+# (light, ground) makes every raw cosine near 1 and hides what tells the target from the rest.
+# Chosen on tuning seeds 1000-1015 with the greedy controller (docs/tracking.md).
+KEEP_CENTRED = True
 
 
 def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -66,7 +70,8 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float
       stronger.  Use :class:`Locator` to carry ``prev`` from step to step.
     * ``keep``: ``follow`` with the likeness map ``like`` (h x w, cosines) added to log
       alpha with weight ``KEEP_WEIGHT``: the surprise on the thing the camera has been
-      following.  :class:`Locator` keeps the feature vector it likens cells to.
+      following.  :class:`Locator` keeps the feature vector it likens cells to (each
+      frame's mean cell taken away first, ``KEEP_CENTRED``).
     """
     a = np.asarray(alpha, dtype=np.float64)
     h, w = a.shape
@@ -95,7 +100,8 @@ def uncertainty_location(alpha: np.ndarray, how: str = "peak", prev: tuple[float
 
 class Locator:
     """u_t step by step over one episode: carries u_{t-1} for ``follow`` and ``keep``, and
-    for ``keep`` the feature vector of the centre cell of the first frame it is given.
+    for ``keep`` the feature vector of the centre cell of the first frame it is given
+    (less that frame's mean cell).
 
     An episode starts with u = c_t = (0, 0): the camera starts on what it is to follow.
     """
@@ -120,6 +126,8 @@ class Locator:
             if features is None:
                 raise ValueError("u_t 'keep' needs the features f_t")
             f = np.asarray(features, dtype=np.float32)
+            if KEEP_CENTRED:
+                f = f - f.mean(axis=(1, 2), keepdims=True)
             if self.template is None:
                 self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()
             like = likeness(f, self.template)
