@@ -553,3 +553,10 @@ def test_threads_sets_torch_and_opencv_threads(clip):
     finally:
         torch.set_num_threads(before)
         cv2.setNumThreads(before_cv)
+
+
+def test_the_cli_starts_without_numpy_or_torch():
+    # `ease --help`, `ease sim list` and every usage error answer before the heavy libraries load
+    code = "import sys, ease_cli.cli; print(sorted(m for m in ('numpy', 'torch', 'cv2') if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr

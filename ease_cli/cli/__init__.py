@@ -1,8 +1,9 @@
 """`ease`: thin click commands that parse options, call the core and write outputs.
 
-One module per command group; option parsing and error handling shared in ``common``:
-``perceive`` (segment, split, summarize, features), ``train``, ``score``, ``sim``,
-``track`` (and ``hardware``: the serial head, calibration, the rig), ``batch``, ``config``.
+One module per command group: ``perceive`` (segment, split, summarize, features and the
+perception options they share), ``train``, ``score``, ``sim``, ``track`` (and ``hardware``:
+the serial head, calibration, the rig), ``batch``, ``config``; error handling, progress
+and the output-format check in ``common``.  This module: the group, ``demo``, ``main()``.
 """
 
 from __future__ import annotations
@@ -13,20 +14,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from .common import (  # noqa: F401  (tests import them from here)
-    LOG,
-    InputError,
-    add_verbosity_options,
-    apply_options,
-    env_id,
-    fail,
-    handle_errors,
-    interactive,
-    output_format,
-    progress,
-    quiet,
-    say,
-)
+from .common import add_verbosity_options, fail, handle_errors
 from .perceive import features, segment, split, summarize
 from .score import score
 from .sim import sim
@@ -81,10 +69,10 @@ def demo(out_dir, encoder):
     run_demo(out_dir, encoder)
 
 
-
 for command in (segment, split, summarize, features, train, score, sim, track):
     cli.add_command(command)
 add_verbosity_options(cli)  # -q / -v on every command
+
 
 def main():
     """Entry point: click usage errors become one line on stderr and exit 2."""

@@ -158,7 +158,6 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
     return result
 
 
-
 # ---------------------------------------------------------------- commands
 
 @click.command()
@@ -486,5 +485,3 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     if rows == 0:
         raise InputError(f"{video}: no decodable frames")
     say(f"{rows} x {FEATURE_SHAPE} features written to {output}")
-
-

@@ -41,5 +41,3 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
         kind = output_format(output, ("csv", "json"))
         csv_out, json_out = (output, None) if kind == "csv" else (csv_out, output)
     run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level, json_out)
-
-

@@ -101,5 +101,4 @@ def sim_play(env, policy, output, seed, steps, size, scene):
     say(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 
 
-
 sim.add_command(sim_serve)

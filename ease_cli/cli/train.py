@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import click
 
-from ..io.features import load_training_features
 from .common import InputError, handle_errors, interactive, output_format, progress, say
 
 
@@ -53,6 +52,8 @@ def train(inputs, output, **kw):
 
     output_format(output, ("pt", "pth"))
     check_writable_file(output)
+    from ..io.features import load_training_features
+
     feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
                                    progress=lambda name, total: progress(name, total, interactive()))
     from ..io.outputs import write_loss_curve

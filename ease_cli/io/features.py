@@ -19,7 +19,7 @@ class FeatureInputError(EaseError):
 
 
 def load_training_features(paths, encoder: str = "lite0", weights: str | None = None, fps: float | None = None,
-                           progress: Callable[[str, int], AbstractContextManager] | None = None) -> list[np.ndarray]:
+                           progress: Callable[[str, int | None], AbstractContextManager] | None = None) -> list[np.ndarray]:
     """One (T, 320, 7, 7) float16 array per input.  ``progress(name, total)`` gives a context whose
     value is called with the frames done, for the encoding of each video."""
     from ..core.encoder import FEATURE_SHAPE, Encoder
