@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import env_id, handle_errors, interactive, progress, say
+from .common import apply_options, env_id, handle_errors, interactive, progress, say
 from .hardware import sim_serve
 
 
@@ -39,6 +39,14 @@ def sim_list():
     click.echo("ids: " + ", ".join(ENV_IDS))
 
 
+def view_options(fn):
+    """--size and --scene: what render and play draw the world with."""
+    return apply_options(fn, [
+        click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True, help="View side in pixels."),
+        click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop."),
+    ])
+
+
 @sim.command("render")
 @click.argument("env")
 @click.option("--seed", type=int, default=0, show_default=True,
@@ -48,9 +56,7 @@ def sim_list():
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="clip.mp4 (truth goes to clip.gt.csv)")
 @click.option("--camera", type=click.Choice(["fixed", "scripted", "follow"]), default="follow", show_default=True,
               help="fixed: never moves; scripted: pans on a schedule; follow: keeps the target in view (from the truth).")
-@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True,
-              help="View side in pixels.")
-@click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
+@view_options
 @handle_errors
 def sim_render(env, seed, steps, output, camera, size, scene):
     """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`.
@@ -80,9 +86,7 @@ def sim_render(env, seed, steps, output, camera, size, scene):
               help="Episode seed.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
               help="Steps to play (25 per second).")
-@click.option("--size", type=click.IntRange(32, 1024), default=224, show_default=True,
-              help="View side in pixels.")
-@click.option("--scene", type=click.Path(dir_okay=False, exists=True), help="Your own image or video as the backdrop.")
+@view_options
 @handle_errors
 def sim_play(env, policy, output, seed, steps, size, scene):
     """Record what the agent sees beside an overview of the scene (view, target, reward).

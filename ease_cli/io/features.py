@@ -6,7 +6,7 @@ Kept in half precision: training holds every frame's features at once.
 from __future__ import annotations
 
 from collections.abc import Callable
-from contextlib import AbstractContextManager
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -43,15 +43,12 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
         src = VideoSource(path, fps=fps)
         enc = enc or Encoder(encoder, weights, "auto")
         chunks = []
+        shown = progress(f"encoding {src.name}", src.claimed_frames) if progress else nullcontext(lambda n: None)
         try:
-            if progress is None:
-                for _batch, feats in encode_batches(enc, src, 8):
+            with shown as advance:
+                for batch, feats in encode_batches(enc, src, 8):
                     chunks.append(feats.numpy().astype(np.float16))
-            else:
-                with progress(f"encoding {src.name}", src.claimed_frames) as advance:
-                    for batch, feats in encode_batches(enc, src, 8):
-                        chunks.append(feats.numpy().astype(np.float16))
-                        advance(len(batch))
+                    advance(len(batch))
         finally:
             src.close()
         out.append(np.concatenate(chunks))
