@@ -1,16 +1,14 @@
 """How should u_t be read for the greedy controller (and so for the intrinsic reward)?
 
     python benchmarks/track_follow.py [--envs Room-L0,City-L0,UrbanCity-L0] [--seeds 8]
-                                      [--readings peak,follow:0.3,follow:0.6,keep:40,keep:40:0.02]
+                                      [--readings peak,follow:0.3,follow:0.6,keep:40,keepraw:40]
 
 Runs `greedy` (a PID onto u_t; no learning, no truth) in closed loop with the Lite0 encoder
 and the shipped predictor adapting online, on tuning seeds 1000+ (500-step cap), with u_t
 read each way of ``--readings``: ``peak`` (the arg-max neighbourhood), ``follow:SIGMA``
-(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT[:ADAPT[:STEP]]`` (``follow`` at
-its default sigma with the likeness to the first frame's centre added, at that weight; the
-template following the followed cell's look at rate ADAPT per step; u_t moving at most STEP
-per step); ``keepraw:...`` as ``keep``, likening the raw cells (each frame's mean cell left in,
-as before KEEP_CENTRED).
+(alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT`` (``follow`` at its default
+sigma with the likeness to the first frame's centre added, at that weight); ``keepraw:WEIGHT``
+as ``keep``, likening the raw cells (each frame's mean cell left in, as before KEEP_CENTRED).
 Prints AR (mean summed reward), AL (mean length) and SR (share reaching 500 steps) per
 env and reading.
 """
@@ -43,22 +41,17 @@ def main():
     print(platform.processor() or platform.machine(), file=sys.stderr)
     perception = Perception(Perceiver(PerceptionConfig()))
     readings = [(r.partition(":")[0], r.partition(":")[2]) for r in args.readings.split(",")]
-    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP, intrinsic.KEEP_CENTRED
+    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_CENTRED
     for env_name in args.envs.split(","):
         for name, value in readings:
             how = name
-            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_ADAPT, intrinsic.KEEP_MAX_STEP, intrinsic.KEEP_CENTRED = defaults
+            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_CENTRED = defaults
             if value and how == "follow":
                 intrinsic.FOLLOW_SIGMA = float(value)
             if how == "keepraw":  # keep, likening the raw cells (each frame's mean cell left in)
                 how, intrinsic.KEEP_CENTRED = "keep", False
             if value and how == "keep":
-                weight, adapt, max_step = (value.split(":") + ["", ""])[:3]
-                intrinsic.KEEP_WEIGHT = float(weight)
-                if adapt:
-                    intrinsic.KEEP_ADAPT = float(adapt)
-                if max_step:
-                    intrinsic.KEEP_MAX_STEP = float(max_step)
+                intrinsic.KEEP_WEIGHT = float(value)
             ar, al = [], []
             for seed in range(1000, 1000 + args.seeds):
                 steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how), perception, seed=seed, truth=False))

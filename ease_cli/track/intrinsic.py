@@ -19,13 +19,6 @@ FOLLOW_SIGMA = 0.3
 # ``keep``: the weight, in units of log alpha, of a cell's likeness (cosine of its feature
 # vector) to what the camera looked at when the episode began.
 KEEP_WEIGHT = 40.0
-# ``keep``: how fast the template follows the look of the cell it is on (an exponential moving
-# average, per step), and only while that cell still looks like it (cosine >= KEEP_GATE):
-# a walker that turns or sits changes its features.  0: the first frame's look for ever.
-KEEP_ADAPT = 0.0
-KEEP_GATE = 0.8
-# ``keep``: the farthest u_t may move in one step (view-normalised); None: anywhere.
-KEEP_MAX_STEP: float | None = None
 # ``keep``: liken cells after taking away each frame's mean cell -- what the whole view shares
 # (light, ground) makes every raw cosine near 1 and hides what tells the target from the rest.
 # Chosen on tuning seeds 1000-1015 with the greedy controller (docs/tracking.md).
@@ -131,19 +124,7 @@ class Locator:
             if self.template is None:
                 self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()
             like = likeness(f, self.template)
-        prev = self.u
-        self.u = uncertainty_location(alpha, self.how, prev, like)
-        if like is not None and KEEP_MAX_STEP is not None:
-            dx, dy = self.u[0] - prev[0], self.u[1] - prev[1]
-            d = float(np.hypot(dx, dy))
-            if d > KEEP_MAX_STEP:
-                self.u = (prev[0] + dx * KEEP_MAX_STEP / d, prev[1] + dy * KEEP_MAX_STEP / d)
-        if like is not None and KEEP_ADAPT > 0:
-            h, w = like.shape
-            i = min(h - 1, max(0, int((self.u[1] + 1) / 2 * h)))
-            j = min(w - 1, max(0, int((self.u[0] + 1) / 2 * w)))
-            if like[i, j] >= KEEP_GATE:
-                self.template = (1 - KEEP_ADAPT) * self.template + KEEP_ADAPT * f[:, i, j]
+        self.u = uncertainty_location(alpha, self.how, self.u, like)
         return self.u
 
     def reward(self, alpha: np.ndarray, features=None) -> float:
