@@ -1,6 +1,9 @@
 """The fast path (some frames through the encoder, boundaries placed on their exact frame
 from every frame's thumbnail change) against the exact path (every frame, fp32)."""
 
+import subprocess
+import sys
+
 import pytest
 import torch
 
@@ -88,6 +91,43 @@ def test_fused_adam_takes_the_same_steps():
         finally:
             predictor.FUSED_ADAM = True
     assert torch.allclose(runs[0], runs[1], rtol=1e-5, atol=1e-8)
+
+
+def test_online_adam_is_torchs_fused_adam_to_the_bit():
+    fs = torch.randn(30, 1, 320, 7, 7)
+    runs = []
+    for make in (lambda p: torch.optim.Adam(p, lr=1e-3, fused=True), lambda p: predictor.OnlineAdam(p, 1e-3)):
+        torch.manual_seed(0)
+        model = predictor.EventPredictor()
+        torch.nn.init.normal_(model.out.weight, std=0.01)  # not the persistence start: every weight gets a gradient
+        online = predictor.OnlinePredictor(model)
+        online.opt = make(list(model.parameters()))
+        errors = [r[0] for r in (online.observe(f) for f in fs) if r is not None]
+        runs.append((errors, [p.detach().clone() for p in model.parameters()], online.opt.state_dict()))
+    assert runs[0][0] == runs[1][0]
+    assert all(torch.equal(a, b) for a, b in zip(runs[0][1], runs[1][1]))
+    # the state moves between the two: a checkpoint of either resumes in the other
+    theirs, ours = runs[0][2], runs[1][2]
+    assert set(theirs["state"]) == set(ours["state"])
+    for i, s in theirs["state"].items():
+        assert all(torch.equal(s[k], ours["state"][i][k]) for k in ("step", "exp_avg", "exp_avg_sq"))
+    model = predictor.EventPredictor()
+    resumed = predictor.OnlineAdam(list(model.parameters()), 1e-3)
+    resumed.load_state_dict(theirs)
+    assert torch.equal(resumed.exp_avg_sq[2], theirs["state"][2]["exp_avg_sq"]) and float(resumed.steps[0]) == 29
+    torch.optim.Adam(list(model.parameters()), lr=1e-3, fused=True).load_state_dict(ours)
+    with pytest.raises(ValueError, match="another set of parameters"):
+        resumed.load_state_dict({"state": {}, "param_groups": [{"lr": 1e-3, "params": [0]}]})
+
+
+def test_the_online_step_does_not_load_torch_compiler():
+    # torch.optim's first call imports torch._dynamo: 1.5 s of every run's start-up
+    code = ("import sys, torch; from ease_cli.core import predictor; "
+            "on = predictor.OnlinePredictor(predictor.EventPredictor()); "
+            "[on.observe(torch.rand(1, 320, 7, 7)) for _ in range(3)]; "
+            "print(type(on.opt).__name__, 'torch._dynamo' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.split() == ["OnlineAdam", "False"], done.stdout + done.stderr
 
 
 def test_device_names():

@@ -127,16 +127,80 @@ def one_thread():
 FUSED_ADAM = True  # False: torch's per-tensor Adam (benchmarks/fast_path.py compares)
 
 
-def make_adam(params, lr: float) -> torch.optim.Adam:
-    """Adam in one fused kernel where torch has it for the device: the same update rule with
-    one pass over the weights instead of a dozen small ops per tensor (the online step is
-    mostly such overhead: 0.75 of its 4.4 ms here, measured)."""
-    params = list(params)
-    if FUSED_ADAM:
+class OnlineAdam:
+    """Adam with torch's fused kernel, called directly: torch.optim.Adam(fused=True)'s arithmetic
+    (a test checks the steps are bitwise equal) without the torch.optim machinery around it.
+
+    Why not torch.optim.Adam itself: its first call imports torch._dynamo, which took 1.5 s of
+    every run's start-up here (a 1-minute video takes 20 s), and each step pays Python
+    bookkeeping that the one small update per frame does not need (measured in
+    docs/benchmarks.md).  Its state_dict is torch.optim.Adam's, so checkpoints move between the two."""
+
+    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        self.params = [p for p in params if p.requires_grad]
+        self.lr, self.betas, self.eps = float(lr), betas, eps
+        self.exp_avg = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
+        self.exp_avg_sq = [torch.zeros_like(p, memory_format=torch.preserve_format) for p in self.params]
+        self.steps = [torch.tensor(0.0, device=p.device) for p in self.params]
+        self.defaults = {"lr": self.lr, "betas": betas, "eps": eps, "fused": True}
+
+    @staticmethod
+    def available(params) -> bool:
+        """Whether torch has the fused kernel for these parameters (CPU from torch 2.4, CUDA): one trial step on copies."""
+        if not hasattr(torch, "_fused_adam_"):
+            return False
         try:
-            return torch.optim.Adam(params, lr=lr, fused=True)
-        except (RuntimeError, TypeError, ValueError):  # a torch or a device without the fused kernel
-            pass
+            p = [torch.zeros(1, device=q.device, dtype=q.dtype) for q in params[:1]]
+            torch._fused_adam_(p, [torch.zeros_like(x) for x in p], [torch.zeros_like(x) for x in p], [torch.zeros_like(x) for x in p],
+                               [], [torch.ones((), device=x.device) for x in p], lr=1e-3, beta1=0.9, beta2=0.999,
+                               weight_decay=0.0, eps=1e-8, amsgrad=False, maximize=False)
+            return True
+        except (RuntimeError, NotImplementedError, TypeError):
+            return False
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        for p in self.params:
+            p.grad = None
+
+    def step(self) -> None:
+        live = [i for i, p in enumerate(self.params) if p.grad is not None]  # as torch.optim skips parameters without a gradient
+        if not live:
+            return
+        steps = [self.steps[i] for i in live]
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_([self.params[i] for i in live], [self.params[i].grad for i in live], [self.exp_avg[i] for i in live],
+                           [self.exp_avg_sq[i] for i in live], [], steps, lr=self.lr, beta1=self.betas[0], beta2=self.betas[1],
+                           weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
+
+    def state_dict(self) -> dict:
+        state = {i: {"step": self.steps[i].clone(), "exp_avg": self.exp_avg[i].clone(), "exp_avg_sq": self.exp_avg_sq[i].clone()}
+                 for i in range(len(self.params)) if float(self.steps[i]) > 0}
+        group = {"lr": self.lr, "betas": self.betas, "eps": self.eps, "weight_decay": 0.0, "amsgrad": False, "maximize": False,
+                 "foreach": None, "capturable": False, "differentiable": False, "fused": True, "decoupled_weight_decay": False,
+                 "params": list(range(len(self.params)))}
+        return {"state": state, "param_groups": [group]}
+
+    def load_state_dict(self, sd: dict) -> None:
+        group = sd["param_groups"][0]
+        if len(sd["param_groups"]) != 1 or len(group["params"]) != len(self.params):
+            raise ValueError("the optimizer state is for another set of parameters")
+        self.lr = float(group["lr"])
+        for i, key in enumerate(group["params"]):
+            saved = sd["state"].get(key)
+            if saved is None:
+                continue
+            self.steps[i] = saved["step"].detach().to(torch.float32).reshape(()).clone()
+            self.exp_avg[i] = saved["exp_avg"].detach().to(self.params[i]).clone()
+            self.exp_avg_sq[i] = saved["exp_avg_sq"].detach().to(self.params[i]).clone()
+
+
+def make_adam(params, lr: float):
+    """Adam in one fused kernel where torch has it for the device (OnlineAdam): the same update
+    rule with one pass over the weights instead of a dozen small ops per tensor (the online step
+    is mostly such overhead: 0.75 of its 4.4 ms here, measured); else torch's per-tensor Adam."""
+    params = list(params)
+    if FUSED_ADAM and OnlineAdam.available(params):
+        return OnlineAdam(params, lr)
     return torch.optim.Adam(params, lr=lr)
 
 
