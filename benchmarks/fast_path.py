@@ -13,6 +13,12 @@ boundaries between samples — is measured as a user would get it.  Sets:
 * ``sim``      -- the simulator action clips of event_clips.py (truth: what the camera sees);
 * ``real``     -- real single-shot action clips (annotations/real_actions.csv).
 
+Besides PerceptionConfig fields, a variant may set ``fused:0`` (torch's per-tensor Adam),
+``place:0`` (sampled boundaries left on their samples), ``scale:0`` (the full-rate action
+threshold in sampled runs) and ``jitter:SEED`` (the shipped predictor's weights moved by a
+relative 1e-6 before the run: several seeds show how far rounding alone moves each score,
+the noise floor a variant's difference is read against).
+
 Splits are the ones the other benchmarks fixed (quality.TUNING / TEST, event_clips seeds
 and REAL_TUNING / REAL_TEST): choose on ``tuning``, report on ``test``.  Scored as
 `ease score` does: strict and relaxed F1 (micro over videos, mean over the paper's
@@ -27,6 +33,8 @@ import json
 import sys
 import time
 from pathlib import Path
+
+import torch
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
@@ -87,7 +95,13 @@ def run(cfg: dict, items) -> tuple[dict, float]:
     pipeline.PLACE_BETWEEN_SAMPLES = bool(cfg.pop("place", 1))  # place:0 leaves boundaries on the samples
     pipeline.SCALE_SAMPLED_THRESHOLD = bool(cfg.pop("scale", 1))  # scale:0 keeps the full-rate action threshold
     predictor.FUSED_ADAM = bool(cfg.pop("fused", 1))
+    jitter = cfg.pop("jitter", None)
     per = Perceiver(PerceptionConfig(**cfg))
+    if jitter is not None:  # the noise floor: the shipped predictor's weights moved by a relative 1e-6, as rounding would
+        g = torch.Generator().manual_seed(int(jitter))
+        with torch.no_grad():
+            for p in per.initial_predictor.parameters():
+                p.mul_(1 + 1e-6 * torch.randn(p.shape, generator=g))
     pairs, spent = {lv: [] for lv in LEVELS}, 0.0
     for path, truth in items:
         t = time.perf_counter()
