@@ -366,7 +366,8 @@ class BatchResult:
 def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, executor: str = "process",
               address: str | None = None, force: bool = False, on_record: Callable[[dict], None] | None = None,
               on_frames: Callable[[int], None] = lambda n: None,
-              on_plan: Callable[[int, int], None] = lambda todo, skipped: None) -> BatchResult:
+              on_plan: Callable[[int, int], None] = lambda todo, skipped: None,
+              on_skipped: Callable[[VideoInput], None] | None = None) -> BatchResult:
     """Run the batch; the manifest is written as each video finishes.  KeyboardInterrupt marks the
     videos in flight as partial and re-raises (a re-run goes on from there)."""
     if spec.task not in RUNNERS:
@@ -379,6 +380,8 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
     for v in videos:
         if not force and manifest.is_current(v, key):
             result.skipped += 1
+            if on_skipped:
+                on_skipped(v)
         else:
             todo.append(v)
     on_plan(len(todo), result.skipped)

@@ -28,6 +28,7 @@ def files(tmp_path_factory):
     (d / "vids").mkdir()
     make_video(d / "vids" / "w.mp4", scenes=(8,), size=(64, 48))
     (d / "missing.list").write_text("vids/w.mp4\nvids/gone.mp4\n")
+    (d / "binary.list").write_bytes(b"\xff\xfe\x00v\x00i\x00d")
     return d
 
 
@@ -116,6 +117,7 @@ def cases(d):
         "sim serve: unknown env": ["sim", "serve", "Moon"],
         "segment batch: an empty folder": ["segment", str(d / "folder"), "-o", str(d / "out"), *TINY],
         "segment batch: a list naming missing files": ["segment", "--from-list", str(d / "missing.list"), "-o", str(d / "out"), *TINY],
+        "segment batch: a list that is not text": ["segment", "--from-list", str(d / "binary.list"), "-o", str(d / "out"), *TINY],
         "segment batch: output folder nowhere": ["segment", str(d / "vids"), "-o", f"{nowhere}/out", *TINY],
         "segment batch: output a file": ["segment", str(d / "vids"), "-o", str(d / "one.csv"), *TINY],
         "segment batch: no output": ["segment", str(d / "vids"), *TINY],

@@ -106,6 +106,18 @@ def test_rerun_skips_done_retries_failed_and_redoes_changed(archive, tmp_path):
     assert "already done" not in forced.output and len(manifest(out)) == len(lines) + 3 + 3
 
 
+def test_a_resumed_json_batch_prints_only_json_and_every_video(archive, tmp_path):
+    out = tmp_path / "out"
+    args = ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "-o", str(out), "--workers", "1", "--json", *TINY]
+    first = CliRunner().invoke(cli, args)
+    assert first.exit_code == 0, first.output
+    again = CliRunner().invoke(cli, args)
+    assert again.exit_code == 0 and "already done" in again.stderr
+    objects = [json.loads(line) for line in again.stdout.splitlines()]  # nothing but JSON on stdout
+    assert sorted(Path(o["video"]).name for o in objects) == ["a.mp4", "b.avi"]
+    assert objects == [json.loads(line) for line in first.stdout.splitlines()]
+
+
 def test_kill_and_resume_keeps_what_was_done(tmp_path):
     src = tmp_path / "clips"
     src.mkdir()

@@ -70,13 +70,17 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
 
     def on_plan(todo, skipped):
         if skipped:
-            say(f"{skipped} of {len(found)} videos already done and unchanged (--force redoes them)")
+            say(f"{skipped} of {len(found)} videos already done and unchanged (--force redoes them)", err=as_json)
 
     def on_frames(n):
         frames_done["n"] += n
         if state["advance"]:
             rate = frames_done["n"] / max(time.perf_counter() - started, 1e-9)
             state["advance"](0, rate=f"{rate:.0f} frames/s")
+
+    def on_skipped(v):  # a resumed run's JSON stream still holds every video, the ones done before included
+        if as_json and task == "segment":
+            click.echo(Path(out_dir, f"{v.name}.json").read_text().strip())
 
     def on_record(rec):
         if state["advance"]:
@@ -91,7 +95,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
             state["advance"] = advance
             result = run_batch(spec, found.videos, workers=workers, executor=executor, address=ray_address, force=force,
                                on_record=on_record, on_frames=on_frames,
-                               on_plan=lambda todo, skipped: (advance(skipped), on_plan(todo, skipped)))
+                               on_plan=lambda todo, skipped: (advance(skipped), on_plan(todo, skipped)), on_skipped=on_skipped)
     except KeyboardInterrupt:
         raise KeyboardInterrupt(f"ease: interrupted; the videos finished so far are kept ({Path(out_dir) / MANIFEST}); "
                                 f"run the same command again to go on") from None

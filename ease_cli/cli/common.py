@@ -120,10 +120,10 @@ def quiet() -> bool:
     return _state["verbosity"] < 0
 
 
-def say(message: str) -> None:
-    """A status line for a person (not data): on stdout, unless -q."""
+def say(message: str, err: bool = False) -> None:
+    """A status line for a person (not data): on stdout (stderr with ``err``: when stdout carries JSON), unless -q."""
     if not quiet():
-        click.echo(message)
+        click.echo(message, err=err)
 
 
 def interactive() -> bool:

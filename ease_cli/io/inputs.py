@@ -48,9 +48,11 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
     entries = list(items)
     if from_list:
         try:
-            lines = Path(from_list).read_text().splitlines()
+            lines = Path(from_list).read_text(encoding="utf-8").splitlines()
         except OSError as e:
             raise InputsError(f"{from_list}: {e.strerror or e}") from None
+        except UnicodeDecodeError:
+            raise InputsError(f"{from_list}: not a text list of video paths (one per line, UTF-8)") from None
         listed = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
         base = Path(from_list).parent
         missing = [p for p in listed if not (base / p if not Path(p).is_absolute() else Path(p)).is_file()]
