@@ -81,6 +81,10 @@ def cases(d):
         "score: broken JSON prediction": ["score", str(d / "broken.json"), "--gt", gt],
         "score: garbage truth": ["score", str(d / "pred.csv"), "--gt", str(d / "garbage.csv")],
         "score: csv nowhere": ["score", str(d / "pred.csv"), "--gt", gt, "--csv", f"{nowhere}/a.csv"],
+        "score: output over the truth": ["score", str(d / "pred.csv"), "--gt", gt, "-o", gt],
+        "score: csv over the prediction": ["score", str(d / "pred.csv"), "--gt", gt, "--csv", str(d / "pred.csv")],
+        "segment: curve and output one file": ["segment", v, "-o", str(d / "same.csv"), "--curve", str(d / "same.csv"), *TINY],
+        "segment: output over the truth": ["segment", v, "-o", gt, "--gt", gt, "--plot", str(d / "p.png"), *TINY],
         "score: sweep plot nowhere": ["score", str(d / "pred.csv"), "--gt", gt, "--sweep-plot", f"{nowhere}/s.png"],
         "score: level on a plain list": ["score", str(d / "pred.csv"), "--gt", gt, "--level", "coarse"],
         "demo: out nowhere": ["demo", "--out", nowhere, "--encoder", "tiny"],
@@ -141,3 +145,15 @@ def test_bad_input_is_one_line_and_exit_2(name, files, monkeypatch, capsys):
     assert e.value.code == 2, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("ease: error: ") and "Traceback" not in err, err
+
+
+def test_an_output_never_overwrites_an_input(files, monkeypatch, capsys):
+    gt, pred = files / "v.gt.csv", files / "pred.csv"
+    before = gt.read_bytes(), pred.read_bytes()
+    for args in (["score", str(pred), "--gt", str(gt), "-o", str(gt)], ["score", str(pred), "--gt", str(gt), "--csv", str(pred)]):
+        monkeypatch.setattr(sys, "argv", ["ease", *args])
+        with pytest.raises(SystemExit) as e:
+            main()
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and "the same file as the input" in err, err
+    assert (gt.read_bytes(), pred.read_bytes()) == before

@@ -560,3 +560,24 @@ def test_the_cli_starts_without_numpy_or_torch():
     code = "import sys, ease_cli.cli; print(sorted(m for m in ('numpy', 'torch', 'cv2') if m in sys.modules))"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
+def test_summary_pages_link_files_whose_names_bend_urls(tmp_path):
+    from urllib.parse import unquote
+
+    from ease_cli.synthetic import make_video
+
+    odd, plain = tmp_path / "café #1.mp4", tmp_path / "plain.mp4"
+    make_video(odd, scenes=(20, 20), size=(64, 48))
+    make_video(plain, scenes=(20,), size=(64, 48))
+    out = tmp_path / "sum"
+    r = run(["summarize", str(odd), str(plain), "--out", str(out), *TINY])
+    assert r.exit_code == 0, r.output
+    import re
+
+    links = re.findall(r'(?:href|src)="([^"]+)"', (out / "index.html").read_text())
+    assert any("%23" in link for link in links), links  # '#' is escaped: not read as a fragment
+    for link in links:
+        assert "#" not in link and " " not in link and (out / unquote(link)).is_file(), link
+    inner = re.findall(r'(?:href|src)="([^"]+)"', (out / "café #1" / "index.html").read_text())
+    assert inner and all((out / "café #1" / unquote(link)).is_file() for link in inner), inner

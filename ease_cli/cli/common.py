@@ -120,6 +120,24 @@ def quiet() -> bool:
     return _state["verbosity"] < 0
 
 
+def distinct_files(outputs: dict, inputs: dict | None = None) -> None:
+    """Refuse (InputError) an output file that is an input or another output: writing it would
+    destroy the input, or two outputs would write into one file.  ``outputs`` and ``inputs``:
+    {option name: path or None}."""
+    seen: dict = {}
+    for name, path in (inputs or {}).items():
+        if path:
+            seen.setdefault(Path(path).resolve(), ("input", name))
+    for name, path in outputs.items():
+        if not path:
+            continue
+        key = Path(path).resolve()
+        if key in seen:
+            role, other = seen[key]
+            raise InputError(f"{name} {path}: the same file as the {role} {other}; give another path")
+        seen[key] = ("output", name)
+
+
 def say(message: str, err: bool = False) -> None:
     """A status line for a person (not data): on stdout (stderr with ``err``: when stdout carries JSON), unless -q."""
     if not quiet():

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from .batch import batch_options, need_videos, run_batch_command, wants_batch
-from .common import LOG, InputError, apply_options, handle_errors, interactive, output_format, progress, quiet, say
+from .common import LOG, InputError, apply_options, distinct_files, handle_errors, interactive, output_format, progress, quiet, say
 
 # ---------------------------------------------------------------- shared options
 
@@ -212,6 +212,8 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     )
 
     kind = output_format(output, ("csv", "json")) if output else None
+    distinct_files({"-o": output, "--curve": curve, "--plot": plot},
+                   {"--gt": truth, **{f"video {v}": v for v in videos if not str(v).isdigit()}})
     if curve:
         output_format(curve, ("csv",))
     for path in (output, curve):

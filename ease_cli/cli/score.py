@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import handle_errors, output_format
+from .common import distinct_files, handle_errors, output_format
 
 
 @click.command()
@@ -36,6 +36,7 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
     """
     from ..scoring import run_score
 
+    distinct_files({"-o": output, "--csv": csv_out, "--sweep-plot": sweep_plot}, {"PRED": pred, "--gt": gt})
     json_out = None
     if output:
         kind = output_format(output, ("csv", "json"))

@@ -12,6 +12,7 @@ import json
 import math
 import os
 from pathlib import Path
+from urllib.parse import quote
 
 import cv2
 import numpy as np
@@ -320,7 +321,7 @@ class SummaryWriter:
 
     def _write_index(self) -> None:
         def card(e):
-            return (f'<figure><a href="{html.escape(e["file"])}"><img src="{html.escape(e["file"])}" loading="lazy" '
+            return (f'<figure><a href="{_href(e["file"])}"><img src="{_href(e["file"])}" loading="lazy" '
                     f'alt="keyframe {e["keyframe"]} of segment {e["segment"]}"></a>'
                     f'<figcaption>segment {e["segment"]}: frames {e["start_frame"]}&ndash;{e["end_frame"]} '
                     f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}</figcaption></figure>')
@@ -365,16 +366,21 @@ and the segments inside those (actions, at the finest level asked for).</p>
             cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
 
 
+def _href(path: str) -> str:
+    """A relative file path as a link target: '#', '?', '%' and spaces in a video's name would otherwise end or bend the URL."""
+    return html.escape(quote(path, safe="/"))
+
+
 def write_collection_index(folder: Path, summaries: list[tuple[str, str, SummaryWriter]]) -> Path:
     """``folder/index.html`` over several videos' summaries: (video name, subfolder, its SummaryWriter)."""
     rows = []
     for video, sub, w in summaries:
         first = w.entries[0]["file"] if w.entries else ""
         sheet = f"{sub}/contact_sheet.jpg" if (folder / sub / "contact_sheet.jpg").exists() else f"{sub}/{first}"
-        rows.append(f'<section><h2><a href="{html.escape(sub)}/index.html">{html.escape(video)}</a></h2>'
+        rows.append(f'<section><h2><a href="{_href(sub + "/index.html")}">{html.escape(video)}</a></h2>'
                     f'<p>{_count(_segments(w.entries), "segment")}, {_count(len(w.entries), "keyframe")}'
                     f'{f", {w.faces} faces blurred" if w.blur is not None else ""}</p>'
-                    f'<a href="{html.escape(sub)}/index.html"><img src="{html.escape(sheet)}" alt="keyframes of {html.escape(video)}"></a></section>')
+                    f'<a href="{_href(sub + "/index.html")}"><img src="{_href(sheet)}" alt="keyframes of {html.escape(video)}"></a></section>')
     page = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>ease summaries: {_count(len(summaries), "video")}</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}section{{margin:1.5em 0}}
