@@ -265,7 +265,7 @@ def test_segment_plot_with_truth_overlay(clip, tmp_path):
 def test_ctrl_c_keeps_closed_segments_in_json_output(long_clip, tmp_path):
     path, truth = long_clip
     out, curve = tmp_path / "s.json", tmp_path / "c.csv"
-    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--curve", str(curve)],
+    p = subprocess.Popen([sys.executable, "-m", "ease_cli", "segment", str(path), "-o", str(out), "--curve", str(curve), "--json"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_sigint_default)
     deadline = time.time() + 240
     while time.time() < deadline:
@@ -273,10 +273,12 @@ def test_ctrl_c_keeps_closed_segments_in_json_output(long_clip, tmp_path):
             break
         time.sleep(0.2)
     p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=120)
+    stdout, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     rec = json.loads(out.read_text())
     assert rec["partial"] is True and len(rec["segments"]) >= 2
+    printed = json.loads(stdout.strip().splitlines()[-1])  # --json on stdout keeps the same segments, marked partial
+    assert printed["partial"] is True and printed["segments"] == rec["segments"] and "the JSON on stdout" in err
     assert rec["boundaries"] == [s["start_frame"] for s in rec["segments"][1:]]
     assert rec["segments"][-1]["end_frame"] < truth.frames - 1
 
