@@ -583,3 +583,15 @@ def test_summary_pages_link_files_whose_names_bend_urls(tmp_path):
         assert "#" not in link and " " not in link and (out / unquote(link)).is_file(), link
     inner = re.findall(r'(?:href|src)="([^"]+)"', (out / "café #1" / "index.html").read_text())
     assert inner and all((out / "café #1" / unquote(link)).is_file() for link in inner), inner
+
+
+def test_the_segment_table_says_which_rows_it_leaves_out(capsys):
+    from ease_cli.cli.perceive import _print_segments
+
+    segs = [{"segment": i, "start_timecode": "00:00:00.000", "end_timecode": "00:00:01.000", "start_frame": 10 * i,
+             "end_frame": 10 * i + 9, "frames": 10, "keyframe": 10 * i, "kind": "cut", "level": "coarse"} for i in range(61)]
+    _print_segments([{"video": "v.mp4", "segments": segs[:20] + segs[-20:], "count": 61, "frames": 610, "fps": 25.0}], "out.csv")
+    text = capsys.readouterr().out
+    assert "segments 20-40 are left out here; every one is in out.csv" in text
+    numbers = [line.split()[0] for line in text.splitlines() if line.strip()[:1].isdigit() or line.strip().startswith("…")]
+    assert numbers == [str(i) for i in range(20)] + ["…"] + [str(i) for i in range(41, 61)]

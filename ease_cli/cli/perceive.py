@@ -333,8 +333,13 @@ def _print_segments(records, output):
                 "frames": "frames", "keyframe": "key", "kind": "kind", "level": "level"}
         for c in cols.values():
             t.add_column(c, justify="right", no_wrap=True, min_width=len("coarse") if c == "level" else None)
-        shown = rec["segments"] if len(rec["segments"]) <= 40 else rec["segments"][:20] + rec["segments"][-20:]
-        for s in shown:
+        segs, total = rec["segments"], rec.get("count", len(rec["segments"]))
+        shown = segs if len(segs) <= 40 else segs[:20] + segs[-20:]
+        for i, s in enumerate(shown):
+            if i == 20 and total > 40:  # the middle is left out of the table, not of the outputs
+                t.add_row(*["…"] * len(cols))
+                t.caption = (f"segments 20-{total - 21} are left out here"
+                             + (f"; every one is in {output}" if output else "; -o OUT.csv keeps every one"))
             t.add_row(*(str(s[c]) if s.get(c) is not None else "" for c in cols))
         console.print(t)
     if output:
