@@ -446,3 +446,17 @@ def test_recordings_draw_u_t_as_the_policy_reads_it():
     assert reading_of(hybrid) == hybrid.cfg.location == "follow"  # trained before `keep` became the default
     assert reading_of(make_policy("greedy")) == DEFAULT_LOCATION
     assert reading_of(object()) == DEFAULT_LOCATION  # a policy that reads no u_t (oracle, trackers)
+
+
+def test_the_episode_table_fits_80_columns(monkeypatch, capsys):
+    from types import SimpleNamespace
+
+    from ease_cli.cli.track import _print_episodes
+
+    monkeypatch.setenv("COLUMNS", "80")
+    ep = SimpleNamespace(env="ease/UrbanCity-L0-v0", policy="/some/where/policy_ease.pt", seed=10019, reward=-123.4, length=500,
+                         success=True, boundaries=list(range(12)), scores={"mode1": {"strict_f1": 0.5, "relaxed_f1": 0.75, "mof": 0.6, "iou": 0.4}})
+    _print_episodes([ep], {})
+    text = capsys.readouterr().out
+    assert "…" not in text and "UrbanCity-L0" in text and "policy_ease" in text and "10019" in text and "-123.4" in text
+    assert max(len(line) for line in text.splitlines()) <= 80

@@ -145,16 +145,20 @@ def _fmt(x, digits=3):
 
 
 def _print_episodes(results, summary):
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"{len(results)} episode(s)")
-    for c in ("env", "policy", "seed", "AR", "AL", "500", "boundaries", "strict F1", "relaxed F1", "MoF", "IoU"):
-        t.add_column(c, justify="right")
+    # fits 80 columns (the JSON and --out have every field): SR reached the step cap; F1 strict and relaxed
+    t = Table(title=f"{len(results)} episode(s)", caption="SR reached the step cap; F1, F1 rel: strict and relaxed",
+              box=box.SIMPLE_HEAD, pad_edge=False, padding=0)
+    for c in ("env", "policy", "seed", "AR", "AL", "SR", "bounds", "F1", "F1 rel", "MoF", "IoU"):
+        t.add_column(c, justify="right", no_wrap=True)
     for e in results:
         m = e.scores.get("mode1", {})
-        t.add_row(e.env.split("/")[-1], e.policy, str(e.seed), f"{e.reward:.1f}", str(e.length), "yes" if e.success else "no",
-                  str(len(e.boundaries)), _fmt(m.get("strict_f1")), _fmt(m.get("relaxed_f1")), _fmt(m.get("mof")), _fmt(m.get("iou")))
+        t.add_row(e.env.split("/")[-1].removesuffix("-v0"), Path(e.policy).stem if e.policy.endswith(".pt") else e.policy, str(e.seed),
+                  f"{e.reward:.1f}", str(e.length), "yes" if e.success else "no", str(len(e.boundaries)),
+                  _fmt(m.get("strict_f1"), 2), _fmt(m.get("relaxed_f1"), 2), _fmt(m.get("mof"), 2), _fmt(m.get("iou"), 2))
     if not quiet():
         Console().print(t)
     if len(results) > 1:
