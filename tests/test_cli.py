@@ -595,3 +595,16 @@ def test_the_segment_table_says_which_rows_it_leaves_out(capsys):
     assert "segments 20-40 are left out here; every one is in out.csv" in text
     numbers = [line.split()[0] for line in text.splitlines() if line.strip()[:1].isdigit() or line.strip().startswith("…")]
     assert numbers == [str(i) for i in range(20)] + ["…"] + [str(i) for i in range(41, 61)]
+
+
+def test_a_second_summary_in_the_same_folder_replaces_the_first(clip, tmp_path):
+    path, _ = clip
+    out = tmp_path / "sum"
+    (out / "keyframes").mkdir(parents=True)
+    (out / "keyframes" / "mine.jpg").write_bytes(b"not ease's")  # a file ease did not write stays
+    assert run(["summarize", str(path), "--out", str(out), "-n", "3", *TINY]).exit_code == 0
+    many = len(list((out / "keyframes").iterdir()))
+    assert run(["summarize", str(path), "--out", str(out), *TINY]).exit_code == 0
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    kept = sorted(p.name for p in (out / "keyframes").iterdir())
+    assert kept == sorted(["mine.jpg"] + [r["file"].split("/")[-1] for r in rows]) and len(kept) < many

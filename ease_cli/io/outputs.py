@@ -286,6 +286,7 @@ class SummaryWriter:
     def __init__(self, folder: str | Path, video: str, blur_faces: bool = False):
         self.folder = prepare_folder(folder)
         (self.folder / "keyframes").mkdir(exist_ok=True)
+        self._drop_previous()
         self.video = video
         self.blur = FaceBlur() if blur_faces else None
         self.faces = 0
@@ -295,6 +296,22 @@ class SummaryWriter:
         self.entries: list[dict] = []
         self.thumbs: list[np.ndarray] = []
         self.signals: list = []  # per-frame L_E, for the timeline picture
+
+    def _drop_previous(self) -> None:
+        """A summary written into this folder before is replaced, not mixed with this one: the
+        keyframes its summary.csv lists are removed (only those: nothing else in the folder is touched)."""
+        old = self.folder / "summary.csv"
+        if not old.is_file():
+            return
+        try:
+            with open(old, newline="") as fh:
+                listed = [row.get("file") or "" for row in csv.DictReader(fh)]
+        except (OSError, UnicodeDecodeError, csv.Error):
+            return
+        for name in listed:
+            path = self.folder / name
+            if name.startswith("keyframes/") and path.parent == self.folder / "keyframes" and path.is_file():
+                path.unlink()
 
     def add_signal(self, sig) -> None:
         self.signals.append(sig)
