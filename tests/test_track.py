@@ -460,3 +460,31 @@ def test_the_episode_table_fits_80_columns(monkeypatch, capsys):
     text = capsys.readouterr().out
     assert "…" not in text and "UrbanCity-L0" in text and "policy_ease" in text and "10019" in text and "-123.4" in text
     assert max(len(line) for line in text.splitlines()) <= 80
+
+
+def test_ctrl_c_in_track_eval_says_what_it_kept(tmp_path, monkeypatch, capsys):
+    import sys
+
+    import ease_cli.track.evaluate as evaluate
+    from ease_cli.cli import main
+
+    calls = {"n": 0}
+    real = evaluate.run_episode
+
+    def interrupted_second(*a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(evaluate, "run_episode", interrupted_second)
+    lines = tmp_path / "eps.jsonl"
+    for extra, expected in (([], "nothing kept"), (["--episodes-out", str(lines)], f"kept {lines}")):
+        calls["n"] = 0
+        monkeypatch.setattr(sys, "argv", ["ease", "track", "eval", "--policy", "still", "--envs", "Room", "--episodes", "3",
+                                          "--steps", "5", "--no-events", "--csv", str(tmp_path / "t.csv"), *extra])
+        with pytest.raises(SystemExit) as e:
+            main()
+        err = capsys.readouterr().err
+        assert e.value.code == 130 and expected in err, err
+    assert not (tmp_path / "t.csv").exists() and len(lines.read_text().splitlines()) == 1

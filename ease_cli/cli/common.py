@@ -44,7 +44,7 @@ def handle_errors(fn):
             fail(str(e), getattr(e, "exit_code", 2))
         except KeyboardInterrupt as e:
             # a command that knows what it kept says so (one line); otherwise the general promise
-            click.echo(str(e.args[0]) if e.args else "ease: interrupted; results so far are saved", err=True)
+            click.echo(str(e.args[0]) if e.args else "ease: interrupted", err=True)
             sys.exit(130)
         except BrokenPipeError:
             sys.exit(0)

@@ -117,6 +117,11 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                     click.echo(json.dumps(ep.record()))
                 if out_dir:
                     _write_segments(Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}" / "segments.csv", ep)
+    except KeyboardInterrupt:
+        kept = ([f"{record} (the run so far)"] if record else []) + \
+               ([f"{Path(out_dir) / 'episodes.jsonl'} ({len(results)} finished episodes)"] if out_dir and results else []) + \
+               ([f"the open episode's keyframes in {out_dir}"] if out_dir else [])
+        raise KeyboardInterrupt("ease: interrupted" + ("; kept " + ", ".join(kept) if kept else "")) from None
     finally:
         if recorder:
             recorder.close()
@@ -310,6 +315,13 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                     rows.append(row)
                     if as_json:
                         click.echo(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}))
+    except KeyboardInterrupt:
+        kept = [f"{p} ({len(rows)} finished rows)" for p in (csv_out, json_out) if p and rows]
+        if episodes_out:
+            kept.append(f"{episodes_out} (every finished episode)")
+        raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else
+                                "ease: interrupted; nothing kept: a table row is written when its policy and environment are done "
+                                "(--episodes-out FILE keeps each episode as it ends)") from None
     finally:
         if lines:
             lines.close()

@@ -114,7 +114,8 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 on_epoch(epoch + 1, losses[-1], heldout[-1], persistence)
     except KeyboardInterrupt:
         # the caller says what was kept (one message); it gets the curves of the epochs that finished
-        e = KeyboardInterrupt(f"interrupted; checkpoint after epoch {saved} kept in {output} (continue with --resume)")
+        e = KeyboardInterrupt(f"interrupted; checkpoint after epoch {saved} kept in {output} (continue with --resume)" if saved
+                              else "interrupted before the first epoch ended: nothing was saved")
         e.result = {"losses": losses[:saved], "heldout": heldout[:saved], "persistence": persistence, "model": model}
         raise e from None
     return {"losses": losses, "heldout": heldout, "persistence": persistence, "model": model}
