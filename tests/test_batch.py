@@ -202,3 +202,10 @@ def test_ray_missing_says_how_to_install(archive, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails, as where it is not installed
     res = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "--ray", "-o", str(tmp_path / "o"), *TINY])
     assert res.exit_code == 2 and "pip install" in res.output
+
+
+def test_several_videos_into_a_folder_are_a_batch(archive, tmp_path):
+    out = tmp_path / "res"
+    r = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "-o", f"{out}/", *TINY])
+    assert r.exit_code == 0, r.output
+    assert (out / "a.csv").is_file() and (out / "b.csv").is_file()

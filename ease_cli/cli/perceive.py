@@ -188,7 +188,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
       ease segment archive/ -r -o results/             a batch: one CSV + JSON per video, resumable
     """
     need_videos(videos, from_list)
-    if wants_batch(videos, recursive, from_list, workers, ray_address, force):
+    # -o results/ (or several videos and an existing folder): a batch, one CSV + JSON per video
+    into_folder = bool(output) and (str(output).endswith(("/", "\\")) or (len(videos) > 1 and Path(output).is_dir()))
+    if wants_batch(videos, recursive, from_list, workers, ray_address, force) or into_folder:
         extra = [flag for flag, v in (("--curve", curve), ("--plot", plot), ("--gt", truth), ("--export", exports)) if v]
         if extra:
             raise InputError(f"{', '.join(extra)}: not in a batch (a folder, glob, list or batch option); run such videos alone")
