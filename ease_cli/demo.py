@@ -12,26 +12,33 @@ EXAMPLE_TRUTH = DATA / "example.gt.csv"
 
 
 def run_demo(out_dir: str, encoder: str = "lite0") -> None:
+    import shutil
+
     from .cli import cli
     from .io.outputs import prepare_folder
 
     out = prepare_folder(out_dir)
+    # the clip and its truth go into the folder too, so that every command printed below runs as shown
+    clip, truth = out / EXAMPLE.name, out / EXAMPLE_TRUTH.name
+    for src, dst in ((EXAMPLE, clip), (EXAMPLE_TRUTH, truth)):
+        shutil.copyfile(src, dst)
     seg_csv, plot, curve = out / "segments.csv", out / "signals.png", out / "signals.csv"
-    say(f"1/3 ease segment {EXAMPLE.name} -> {seg_csv}")
     common = ["--encoder", encoder]
-    _invoke(cli, ["segment", str(EXAMPLE), "-o", str(seg_csv), "--plot", str(plot), "--gt", str(EXAMPLE_TRUTH),
-                  "--curve", str(curve), *common])
-    say(f"2/3 ease summarize {EXAMPLE.name} -> {out / 'summary'}/")
-    _invoke(cli, ["summarize", str(EXAMPLE), "--out", str(out / "summary"), *common])
-    say(f"3/3 ease score {seg_csv.name} --gt {EXAMPLE_TRUTH.name}")
-    _invoke(cli, ["score", str(seg_csv), "--gt", str(EXAMPLE_TRUTH)])
-    say(
-        "\nWhere to look:\n"
-        f"  {seg_csv}            one row per detected event\n"
-        f"  {plot}             prediction error and detector score, boundaries in red, truth dashed\n"
-        f"  {out / 'summary' / 'index.html'}  one keyframe per event, in your browser\n"
-        f"Try it on your own footage:  ease segment your_video.mp4 --plot signals.png"
-    )
+    steps = [  # paths as Path: shown relative to the folder, run as they are
+        ["segment", clip, "-o", seg_csv, "--plot", plot, "--gt", truth, "--curve", curve, *common],
+        ["summarize", clip, "--out", out / "summary", *common],
+        ["score", seg_csv, "--gt", truth],
+    ]
+    for k, args in enumerate(steps, 1):
+        shown = " ".join(a.relative_to(out).as_posix() if isinstance(a, Path) else a for a in args if a not in common)
+        say(f"{k}/{len(steps)} (in {out}) ease {shown}")
+        _invoke(cli, [str(a) for a in args])
+    where = [(seg_csv, "one row per detected event"),
+             (plot, "prediction error and detector score, boundaries in red, truth dashed"),
+             (out / "summary" / "index.html", "one keyframe per event, in your browser")]
+    width = max(len(str(p)) for p, _ in where)
+    say("\nWhere to look:\n" + "".join(f"  {str(p):<{width}}  {what}\n" for p, what in where)
+        + "Try it on your own footage:  ease segment your_video.mp4 --plot signals.png")
 
 
 def _invoke(group, args):

@@ -149,6 +149,9 @@ def test_demo_runs(tmp_path):
     assert r.exit_code == 0, r.output
     assert "Where to look" in r.output
     assert (tmp_path / "demo" / "summary" / "index.html").is_file()
+    # the commands it prints run as shown, in that folder: the clip and its truth are there
+    assert "ease score segments.csv --gt example.gt.csv" in r.output
+    assert (tmp_path / "demo" / "example.mp4").is_file() and (tmp_path / "demo" / "example.gt.csv").is_file()
 
 
 @pytest.mark.parametrize("case", ["missing", "empty", "text", "bad-option", "unwritable", "bad-weights"])

@@ -53,7 +53,7 @@ def cli(ctx, config_path):
 
 @cli.command()
 @click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False), default="ease-demo", show_default=True,
-              help="Folder for the demo clip, its segments, plot and keyframes.")
+              help="Folder for a copy of the demo clip and its truth, the segments, plot and keyframes.")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @handle_errors
