@@ -25,6 +25,10 @@ def batch_options(fn):
     return apply_options(fn, opts)
 
 
+def _videos(n: int) -> str:
+    return f"{n} video{'' if n == 1 else 's'}"
+
+
 def need_videos(videos, from_list) -> None:
     if not videos and not from_list:
         raise InputError("say which videos: VIDEO..., a FOLDER, a glob ('clips/*.mp4') or --from-list FILE")
@@ -60,7 +64,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     workers = workers or cores
     threads = max(1, cores // workers) if executor == "process" else 1
     spec = BatchSpec(task, config, str(Path(out_dir).resolve()), options or {}, threads)
-    LOG.info(f"{len(found)} videos, {workers} workers x {threads} torch threads ({executor}); outputs in {out_dir}")
+    LOG.info(f"{_videos(len(found))}, {workers} workers x {threads} torch threads ({executor}); outputs in {out_dir}")
     frames_done = {"n": 0}
     import time
 
@@ -70,7 +74,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
 
     def on_plan(todo, skipped):
         if skipped:
-            say(f"{skipped} of {len(found)} videos already done and unchanged (--force redoes them)", err=as_json)
+            say(f"{skipped} of {_videos(len(found))} already done and unchanged (--force redoes them)", err=as_json)
 
     def on_frames(n):
         frames_done["n"] += n
@@ -86,12 +90,13 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
         if state["advance"]:
             state["advance"](1)
         if rec["status"] != "done":
-            LOG.warning(f"{rec['video']}: {rec.get('error', 'failed')}")
+            error = rec.get("error", "failed")
+            LOG.warning(error if str(error).startswith(str(rec["video"])) else f"{rec['video']}: {error}")  # the path once
         if as_json and rec["status"] == "done" and task == "segment":
             click.echo(Path(out_dir, f"{rec['name']}.json").read_text().strip())
 
     try:
-        with progress(f"{task}: {len(found)} videos", len(found), shown) as advance:
+        with progress(f"{task}: {_videos(len(found))}", len(found), shown) as advance:
             state["advance"] = advance
             result = run_batch(spec, found.videos, workers=workers, executor=executor, address=ray_address, force=force,
                                on_record=on_record, on_frames=on_frames,
@@ -102,8 +107,10 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     took = max(result.seconds, 1e-9)
     parts = [f"{result.done} done"] + ([f"{result.failed} failed"] if result.failed else []) + \
             ([f"{result.skipped} already done"] if result.skipped else [])
-    line = (f"{task}: {len(found)} videos: {', '.join(parts)}; {result.frames:,} frames in {result.seconds:.1f} s "
-            f"({result.frames / took:.0f} frames/s, {result.done / took:.2f} videos/s)")
+    line = f"{task}: {_videos(len(found))}: {', '.join(parts)}"
+    if result.done:  # a re-run with nothing left to do has no rate to report
+        line += (f"; {result.frames:,} frames in {result.seconds:.1f} s "
+                 f"({result.frames / took:.0f} frames/s, {result.done / took:.2f} videos/s)")
     if found.skipped:
         line += f"; {found.skipped} non-video file{'s' if found.skipped != 1 else ''} skipped"
     if not quiet():
@@ -111,7 +118,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     if task == "summarize":
         _write_index(out_dir, spec)
     if result.failed:
-        raise BatchFailed(f"{result.failed} of {len(found)} videos failed (see the warnings above and {Path(out_dir) / MANIFEST})")
+        raise BatchFailed(f"{result.failed} of {_videos(len(found))} failed (see the warnings above and {Path(out_dir) / MANIFEST})")
 
 
 class BatchFailed(InputError):
