@@ -147,3 +147,15 @@ def test_floats_are_rounded_and_csv_columns_keep_a_stable_order(tmp_path):
     header, row = out.read_text().splitlines()
     assert header == "video,true,predicted,strict_f1,strict_precision,strict_recall,relaxed_f1,relaxed_precision,relaxed_recall"
     assert row.split(",")[3] == str(round(4 / 7, 6))
+
+
+def test_truth_from_a_spreadsheet_with_a_byte_order_mark_reads_and_other_encodings_say_so(tmp_path):
+    from ease_cli.io.annotations import AnnotationError, _read_csv
+
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes("\ufeffvideo,frame\na.mp4,10\n".encode())
+    assert _read_csv(bom) == (["video", "frame"], [{"video": "a.mp4", "frame": "10"}])
+    latin = tmp_path / "latin.csv"
+    latin.write_bytes("video,frame\ncaf\xe9.mp4,10\n".encode("latin-1"))
+    with pytest.raises(AnnotationError, match="not UTF-8 text"):
+        _read_csv(latin)

@@ -63,14 +63,14 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
     if not path.is_file():
         raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
     try:
-        with open(path, newline="") as fh:
+        with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a spreadsheet's byte-order mark is not a column name
             reader = csv.DictReader(fh)
             cols = [c.strip() for c in (reader.fieldnames or [])]
             rows = []
             for r in reader:
                 rows.append({(k or "").strip(): v for k, v in r.items()})
     except UnicodeDecodeError:
-        raise AnnotationError(f"{path}: not a text CSV file") from None
+        raise AnnotationError(f"{path}: not UTF-8 text (a binary file, or a CSV saved in another encoding: save it as UTF-8)") from None
     except csv.Error as e:
         raise AnnotationError(f"{path}: malformed CSV: {e}") from None
     if not cols:
