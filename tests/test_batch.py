@@ -209,3 +209,14 @@ def test_several_videos_into_a_folder_are_a_batch(archive, tmp_path):
     r = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "-o", f"{out}/", *TINY])
     assert r.exit_code == 0, r.output
     assert (out / "a.csv").is_file() and (out / "b.csv").is_file()
+
+
+def test_two_videos_differing_only_by_extension_are_named_as_such(archive, tmp_path):
+    from ease_cli.io.inputs import InputsError, expand_inputs
+
+    folder = tmp_path / "clash"
+    folder.mkdir()
+    for name in ("c.mp4", "c.avi"):
+        (folder / name).write_bytes((archive / "a.mp4").read_bytes())
+    with pytest.raises(InputsError, match="differ only in their extension"):
+        expand_inputs([str(folder)])

@@ -89,8 +89,10 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
     seen: dict[str, Path] = {}
     for v in found:
         if v.name.lower() in seen and seen[v.name.lower()] != v.path:
-            raise InputsError(f"two videos would write the same outputs ({seen[v.name.lower()]} and {v.path}): "
-                              f"give their folder instead, so each is named by its path")
+            other = seen[v.name.lower()]
+            hint = ("they differ only in their extension: rename one, or run them into separate -o folders"
+                    if other.parent == v.path.parent else "give their folder instead, so each is named by its path")
+            raise InputsError(f"two videos would write the same outputs ({other} and {v.path}): {hint}")
         seen[v.name.lower()] = v.path
     unique = list({v.path: v for v in found}.values())  # the same file named twice runs once
     return Inputs(unique, skipped)
