@@ -449,11 +449,14 @@ def test_recordings_draw_u_t_as_the_policy_reads_it():
 
 
 def test_the_episode_table_fits_80_columns(monkeypatch, capsys):
+    import importlib
     from types import SimpleNamespace
 
     from ease_cli.cli.track import _print_episodes
 
+    track_cli = importlib.import_module("ease_cli.cli.track")  # the module, not the click group of that name
     monkeypatch.setenv("COLUMNS", "80")
+    monkeypatch.setattr(track_cli, "quiet", lambda: False)  # an earlier in-process -q run may have left it on
     ep = SimpleNamespace(env="ease/UrbanCity-L0-v0", policy="/some/where/policy_ease.pt", seed=10019, reward=-123.4, length=500,
                          success=True, boundaries=list(range(12)), scores={"mode1": {"strict_f1": 0.5, "relaxed_f1": 0.75, "mof": 0.6, "iou": 0.4}})
     _print_episodes([ep], {})
