@@ -220,3 +220,22 @@ def test_two_videos_differing_only_by_extension_are_named_as_such(archive, tmp_p
         (folder / name).write_bytes((archive / "a.mp4").read_bytes())
     with pytest.raises(InputsError, match="differ only in their extension"):
         expand_inputs([str(folder)])
+
+
+def test_names_differing_only_in_case_and_a_list_with_a_byte_order_mark(archive, tmp_path):
+    from ease_cli.io.inputs import InputsError, expand_inputs
+
+    folder = tmp_path / "cases"
+    folder.mkdir()
+    for name in ("Clip.mp4", "clip.mp4"):
+        (folder / name).write_bytes((archive / "a.mp4").read_bytes())
+    with pytest.raises(InputsError, match="differ only in the case of their letters"):
+        expand_inputs([str(folder)])
+    listing = tmp_path / "todo.txt"
+    listing.write_text("\ufeffcases/Clip.mp4\n", encoding="utf-8")
+    assert [v.name for v in expand_inputs([], from_list=str(listing)).videos] == ["cases/Clip"]
+
+
+def test_one_video_into_a_folder_with_a_plot_says_why(archive, tmp_path):
+    r = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "-o", f"{tmp_path}/res/", "--plot", str(tmp_path / "p.png"), *TINY])
+    assert r.exit_code == 2 and "is a folder, which makes a batch; give -o FILE.csv" in r.output, r.output

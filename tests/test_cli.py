@@ -611,3 +611,13 @@ def test_a_second_summary_in_the_same_folder_replaces_the_first(clip, tmp_path):
     rows = list(csv.DictReader(open(out / "summary.csv")))
     kept = sorted(p.name for p in (out / "keyframes").iterdir())
     assert kept == sorted(["mine.jpg"] + [r["file"].split("/")[-1] for r in rows]) and len(kept) < many
+
+
+def test_a_summary_csv_ease_did_not_write_removes_nothing(clip, tmp_path):
+    path, _ = clip
+    out = tmp_path / "sum"
+    (out / "keyframes").mkdir(parents=True)
+    (out / "keyframes" / "photo.jpg").write_bytes(b"theirs")
+    (out / "summary.csv").write_text("file,comment\nkeyframes/photo.jpg,a list of someone else's\n")
+    assert run(["summarize", str(path), "--out", str(out), *TINY]).exit_code == 0
+    assert (out / "keyframes" / "photo.jpg").read_bytes() == b"theirs"

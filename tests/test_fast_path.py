@@ -116,6 +116,19 @@ def test_online_adam_is_torchs_fused_adam_to_the_bit():
     resumed.load_state_dict(theirs)
     assert torch.equal(resumed.exp_avg_sq[2], theirs["state"][2]["exp_avg_sq"]) and float(resumed.steps[0]) == 29
     torch.optim.Adam(list(model.parameters()), lr=1e-3, fused=True).load_state_dict(ours)
+    # and steps taken after the exchange stay the same: a checkpoint resumed in either goes on alike
+    after = []
+    for make in (lambda p: torch.optim.Adam(p, lr=1e-3, fused=True), lambda p: predictor.OnlineAdam(p, 1e-3)):
+        torch.manual_seed(1)
+        m = predictor.EventPredictor()
+        opt = make(list(m.parameters()))
+        opt.load_state_dict(ours if isinstance(opt, torch.optim.Adam) else theirs)
+        for f in fs[:5]:
+            opt.zero_grad(set_to_none=True)
+            m(f)[0].pow(2).mean().backward()
+            opt.step()
+        after.append([p.detach().clone() for p in m.parameters()])
+    assert all(torch.equal(a, b) for a, b in zip(*after))
     with pytest.raises(ValueError, match="another set of parameters"):
         resumed.load_state_dict({"state": {}, "param_groups": [{"lr": 1e-3, "params": [0]}]})
 

@@ -124,18 +124,28 @@ def distinct_files(outputs: dict, inputs: dict | None = None) -> None:
     """Refuse (InputError) an output file that is an input or another output: writing it would
     destroy the input, or two outputs would write into one file.  ``outputs`` and ``inputs``:
     {option name: path or None}."""
-    seen: dict = {}
+    import os
+
+    def same(a: Path, b: Path) -> bool:  # one file by any spelling: case on Windows and macOS, hard links
+        if os.path.normcase(a) == os.path.normcase(b):
+            return True
+        try:
+            return a.exists() and b.exists() and os.path.samefile(a, b)
+        except OSError:
+            return False
+
+    seen: list = []  # (resolved path, role, option)
     for name, path in (inputs or {}).items():
         if path:
-            seen.setdefault(Path(path).resolve(), ("input", name))
+            seen.append((Path(path).resolve(), "input", name))
     for name, path in outputs.items():
         if not path:
             continue
         key = Path(path).resolve()
-        if key in seen:
-            role, other = seen[key]
-            raise InputError(f"{name} {path}: the same file as the {role} {other}; give another path")
-        seen[key] = ("output", name)
+        for other_path, role, other in seen:
+            if same(key, other_path):
+                raise InputError(f"{name} {path}: the same file as the {role} {other}; give another path")
+        seen.append((key, "output", name))
 
 
 def say(message: str, err: bool = False) -> None:

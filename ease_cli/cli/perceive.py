@@ -193,7 +193,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or into_folder:
         extra = [flag for flag, v in (("--curve", curve), ("--plot", plot), ("--gt", truth), ("--export", exports)) if v]
         if extra:
-            raise InputError(f"{', '.join(extra)}: not in a batch (a folder, glob, list or batch option); run such videos alone")
+            why = (f"-o {output} is a folder, which makes a batch; give -o FILE.csv for one video" if into_folder and len(videos) == 1
+                   else "not in a batch (a folder, glob, list or batch option); run such videos alone")
+            raise InputError(f"{', '.join(extra)}: {why}")
         from dataclasses import asdict
 
         run_batch_command("segment", videos, output, asdict(make_config(kw)), recursive=recursive, from_list=from_list,

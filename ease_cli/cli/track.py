@@ -95,6 +95,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     initial = getattr(pol, "predictor", None) if predictor is None else None
     recorder = RunRecorder(record, location=reading_of(pol)) if record else None
     results = []
+    writer = None  # the open episode's summary, if any
     try:
         with progress(f"{policy} on {eid}", episodes * steps, interactive()) as advance:
             for k in range(episodes):
@@ -120,7 +121,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     except KeyboardInterrupt:
         kept = ([f"{record} (the run so far)"] if record else []) + \
                ([f"{Path(out_dir) / 'episodes.jsonl'} ({len(results)} finished episodes)"] if out_dir and results else []) + \
-               ([f"the open episode's keyframes in {out_dir}"] if out_dir else [])
+               ([f"the open episode's keyframes in {writer.folder}"] if out_dir and writer is not None and writer.entries else [])
         raise KeyboardInterrupt("ease: interrupted" + ("; kept " + ", ".join(kept) if kept else "")) from None
     finally:
         if recorder:

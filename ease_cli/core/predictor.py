@@ -181,17 +181,26 @@ class OnlineAdam:
         return {"state": state, "param_groups": [group]}
 
     def load_state_dict(self, sd: dict) -> None:
-        group = sd["param_groups"][0]
-        if len(sd["param_groups"]) != 1 or len(group["params"]) != len(self.params):
+        """As torch.optim.Adam's: the saved moments and steps, on each parameter's device; a
+        parameter the state has nothing for starts afresh."""
+        groups = sd.get("param_groups") or [{}]
+        group = groups[0]
+        if len(groups) != 1 or len(group.get("params", ())) != len(self.params):
             raise ValueError("the optimizer state is for another set of parameters")
+        if group.get("weight_decay", 0.0) or group.get("amsgrad", False) or group.get("maximize", False):
+            raise ValueError("the optimizer state is for an Adam with weight decay, AMSGrad or maximize, which OnlineAdam does not run")
         self.lr = float(group["lr"])
+        self.betas = tuple(group.get("betas", self.betas))
+        self.eps = float(group.get("eps", self.eps))
         for i, key in enumerate(group["params"]):
-            saved = sd["state"].get(key)
+            p, saved = self.params[i], sd["state"].get(key)
             if saved is None:
+                self.steps[i] = torch.tensor(0.0, device=p.device)
+                self.exp_avg[i], self.exp_avg_sq[i] = torch.zeros_like(p), torch.zeros_like(p)
                 continue
-            self.steps[i] = saved["step"].detach().to(torch.float32).reshape(()).clone()
-            self.exp_avg[i] = saved["exp_avg"].detach().to(self.params[i]).clone()
-            self.exp_avg_sq[i] = saved["exp_avg_sq"].detach().to(self.params[i]).clone()
+            self.steps[i] = saved["step"].detach().to(dtype=torch.float32, device=p.device).reshape(()).clone()
+            self.exp_avg[i] = saved["exp_avg"].detach().to(p).clone()
+            self.exp_avg_sq[i] = saved["exp_avg_sq"].detach().to(p).clone()
 
 
 def make_adam(params, lr: float):

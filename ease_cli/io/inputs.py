@@ -48,7 +48,7 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
     entries = list(items)
     if from_list:
         try:
-            lines = Path(from_list).read_text(encoding="utf-8").splitlines()
+            lines = Path(from_list).read_text(encoding="utf-8-sig").splitlines()
         except OSError as e:
             raise InputsError(f"{from_list}: {e.strerror or e}") from None
         except UnicodeDecodeError:
@@ -90,8 +90,11 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
     for v in found:
         if v.name.lower() in seen and seen[v.name.lower()] != v.path:
             other = seen[v.name.lower()]
-            hint = ("they differ only in their extension: rename one, or run them into separate -o folders"
-                    if other.parent == v.path.parent else "give their folder instead, so each is named by its path")
+            if other.parent != v.path.parent:
+                hint = "give their folder instead, so each is named by its path"
+            else:
+                how = "in the case of their letters" if other.suffix == v.path.suffix else "in their extension"
+                hint = f"they differ only {how}: rename one, or run them into separate -o folders"
             raise InputsError(f"two videos would write the same outputs ({other} and {v.path}): {hint}")
         seen[v.name.lower()] = v.path
     unique = list({v.path: v for v in found}.values())  # the same file named twice runs once

@@ -305,7 +305,10 @@ class SummaryWriter:
             return
         try:
             with open(old, newline="") as fh:
-                listed = [row.get("file") or "" for row in csv.DictReader(fh)]
+                reader = csv.DictReader(fh)
+                if not {"segment", "keyframe", "eq6", "file"} <= set(reader.fieldnames or ()):
+                    return  # not a summary ease wrote: nothing is removed
+                listed = [row.get("file") or "" for row in reader]
         except (OSError, UnicodeDecodeError, csv.Error):
             return
         for name in listed:
