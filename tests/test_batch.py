@@ -211,29 +211,25 @@ def test_several_videos_into_a_folder_are_a_batch(archive, tmp_path):
     assert (out / "a.csv").is_file() and (out / "b.csv").is_file()
 
 
-def test_two_videos_differing_only_by_extension_are_named_as_such(archive, tmp_path):
+@pytest.mark.parametrize("names, how", [(("c.mp4", "c.avi"), "in their extension"),
+                                        (("Clip.mp4", "clip.mp4"), "in the case of their letters")])
+def test_two_videos_of_one_folder_whose_outputs_clash_are_told_how(archive, tmp_path, names, how):
     from ease_cli.io.inputs import InputsError, expand_inputs
 
     folder = tmp_path / "clash"
     folder.mkdir()
-    for name in ("c.mp4", "c.avi"):
+    for name in names:
         (folder / name).write_bytes((archive / "a.mp4").read_bytes())
-    with pytest.raises(InputsError, match="differ only in their extension"):
+    with pytest.raises(InputsError, match=f"differ only {how}"):
         expand_inputs([str(folder)])
 
 
-def test_names_differing_only_in_case_and_a_list_with_a_byte_order_mark(archive, tmp_path):
-    from ease_cli.io.inputs import InputsError, expand_inputs
+def test_a_list_with_a_byte_order_mark(archive, tmp_path):
+    from ease_cli.io.inputs import expand_inputs
 
-    folder = tmp_path / "cases"
-    folder.mkdir()
-    for name in ("Clip.mp4", "clip.mp4"):
-        (folder / name).write_bytes((archive / "a.mp4").read_bytes())
-    with pytest.raises(InputsError, match="differ only in the case of their letters"):
-        expand_inputs([str(folder)])
     listing = tmp_path / "todo.txt"
-    listing.write_text("\ufeffcases/Clip.mp4\n", encoding="utf-8")
-    assert [v.name for v in expand_inputs([], from_list=str(listing)).videos] == ["cases/Clip"]
+    listing.write_text(f"\ufeff{archive / 'a.mp4'}\n", encoding="utf-8")
+    assert [v.path for v in expand_inputs([], from_list=str(listing)).videos] == [(archive / "a.mp4").resolve()]
 
 
 def test_one_video_into_a_folder_with_a_plot_says_why(archive, tmp_path):
