@@ -25,10 +25,6 @@ def batch_options(fn):
     return apply_options(fn, opts)
 
 
-def _videos(n: int) -> str:
-    return f"{n} video{'' if n == 1 else 's'}"
-
-
 def need_videos(videos, from_list) -> None:
     if not videos and not from_list:
         raise InputError("say which videos: VIDEO..., a FOLDER, a glob ('clips/*.mp4') or --from-list FILE")
@@ -51,7 +47,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
 
     from ..batch import MANIFEST, BatchSpec, run_batch
     from ..io.inputs import expand_inputs
-    from ..io.outputs import prepare_folder
+    from ..io.outputs import plural, prepare_folder
 
     if not out_dir:
         raise InputError(f"a batch writes each video's outputs into a folder: give -o FOLDER (`ease {task} ... -o results/`)")
@@ -64,7 +60,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     workers = workers or cores
     threads = max(1, cores // workers) if executor == "process" else 1
     spec = BatchSpec(task, config, str(Path(out_dir).resolve()), options or {}, threads)
-    LOG.info(f"{_videos(len(found))}, {workers} workers x {threads} torch threads ({executor}); outputs in {out_dir}")
+    LOG.info(f"{plural(len(found), 'video')}, {workers} workers x {threads} torch threads ({executor}); outputs in {out_dir}")
     frames_done = {"n": 0}
     import time
 
@@ -74,7 +70,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
 
     def on_plan(todo, skipped):
         if skipped:
-            say(f"{skipped} of {_videos(len(found))} already done and unchanged (--force redoes them)", err=as_json)
+            say(f"{skipped} of {plural(len(found), 'video')} already done and unchanged (--force redoes them)", err=as_json)
 
     def on_frames(n):
         frames_done["n"] += n
@@ -82,9 +78,12 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
             rate = frames_done["n"] / max(time.perf_counter() - started, 1e-9)
             state["advance"](0, rate=f"{rate:.0f} frames/s")
 
-    def on_skipped(v):  # a resumed run's JSON stream still holds every video, the ones done before included
+    def echo_json(name):  # --json: the object each video's run stored, one line each
         if as_json and task == "segment":
-            click.echo(Path(out_dir, f"{v.name}.json").read_text().strip())
+            click.echo(Path(out_dir, f"{name}.json").read_text().strip())
+
+    def on_skipped(v):  # a resumed run's JSON stream still holds every video, the ones done before included
+        echo_json(v.name)
 
     def on_record(rec):
         if state["advance"]:
@@ -92,11 +91,11 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
         if rec["status"] != "done":
             error = rec.get("error", "failed")
             LOG.warning(error if str(error).startswith(str(rec["video"])) else f"{rec['video']}: {error}")  # the path once
-        if as_json and rec["status"] == "done" and task == "segment":
-            click.echo(Path(out_dir, f"{rec['name']}.json").read_text().strip())
+        if rec["status"] == "done":
+            echo_json(rec["name"])
 
     try:
-        with progress(f"{task}: {_videos(len(found))}", len(found), shown) as advance:
+        with progress(f"{task}: {plural(len(found), 'video')}", len(found), shown) as advance:
             state["advance"] = advance
             result = run_batch(spec, found.videos, workers=workers, executor=executor, address=ray_address, force=force,
                                on_record=on_record, on_frames=on_frames,
@@ -107,18 +106,18 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     took = max(result.seconds, 1e-9)
     parts = [f"{result.done} done"] + ([f"{result.failed} failed"] if result.failed else []) + \
             ([f"{result.skipped} already done"] if result.skipped else [])
-    line = f"{task}: {_videos(len(found))}: {', '.join(parts)}"
+    line = f"{task}: {plural(len(found), 'video')}: {', '.join(parts)}"
     if result.done:  # a re-run with nothing left to do has no rate to report
         line += (f"; {result.frames:,} frames in {result.seconds:.1f} s "
                  f"({result.frames / took:.0f} frames/s, {result.done / took:.2f} videos/s)")
     if found.skipped:
-        line += f"; {found.skipped} non-video file{'s' if found.skipped != 1 else ''} skipped"
+        line += f"; {plural(found.skipped, 'non-video file')} skipped"
     if not quiet():
         click.echo(line + f"; manifest {Path(out_dir) / MANIFEST}", err=as_json)
     if task == "summarize":
         _write_index(out_dir, spec)
     if result.failed:
-        raise BatchFailed(f"{result.failed} of {_videos(len(found))} failed (see the warnings above and {Path(out_dir) / MANIFEST})")
+        raise BatchFailed(f"{result.failed} of {plural(len(found), 'video')} failed (see the warnings above and {Path(out_dir) / MANIFEST})")
 
 
 class BatchFailed(InputError):

@@ -290,10 +290,11 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
             except KeyboardInterrupt:
                 # Every requested output is written from what was computed, and the message says where.
                 kept = []
-                if jsonw and done:
-                    jsonw.add(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True})
-                if as_json and done:  # stdout gets the segments found so far too, marked partial
-                    click.echo(json.dumps(video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True}))
+                partial = (video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner) | {"partial": True}) if done else None
+                if jsonw and partial:
+                    jsonw.add(partial)
+                if as_json and partial:  # stdout gets the segments found so far too, marked partial
+                    click.echo(json.dumps(partial))
                     kept.append(f"the JSON on stdout ({len(done)} segments, frames 0-{done[-1]['end_frame']})")
                 if output and seen["n"]:
                     kept.append(f"{output} ({seen['n']} segments, frames 0-{seen['last']['end_frame']})")

@@ -355,9 +355,9 @@ class SummaryWriter:
         sections = []
         for i, shot in enumerate(_split_at(self.entries, ("coarse",))):
             events = _split_at(shot, ("coarse", "medium"))
-            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}, {_count(_segments(ev), "segment")}</h3>'
+            inner = "\n".join(f'<h3>event {j + 1}: {span(ev)}, {plural(_segments(ev), "segment")}</h3>'
                                f'<div class="grid">{"".join(card(e) for e in ev)}</div>' for j, ev in enumerate(events))
-            sections.append(f'<section><h2>shot {i + 1}: {span(shot)}, {_count(len(events), "event")}</h2>\n{inner}</section>')
+            sections.append(f'<section><h2>shot {i + 1}: {span(shot)}, {plural(len(events), "event")}</h2>\n{inner}</section>')
         cards = "\n".join(sections)
         n = max((e["part"] for e in self.entries), default=1)
         keyframes = "one keyframe each" if n == 1 else f"up to {n} keyframes each, one per equal part of the segment"
@@ -368,7 +368,7 @@ class SummaryWriter:
 figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
 section{{border-left:3px solid #bbb;padding-left:12px;margin:1em 0}}h3{{font-size:15px;color:#444}}
 img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
-<body><h1>{html.escape(self.video)}</h1><p>{_count(_segments(self.entries), "segment")}, {keyframes} (the frame the predictor
+<body><h1>{html.escape(self.video)}</h1><p>{plural(_segments(self.entries), "segment")}, {keyframes} (the frame the predictor
 found easiest to predict), as a tree: shots (split at shot changes), the events inside each (freezes, large changes),
 and the segments inside those (actions, at the finest level asked for).</p>
 {'<p><img src="timeline.png" style="max-width:100%"></p>' if (self.folder / "timeline.png").exists() else ''}
@@ -398,14 +398,14 @@ def write_collection_index(folder: Path, summaries: list[tuple[str, str, Summary
         first = w.entries[0]["file"] if w.entries else ""
         sheet = f"{sub}/contact_sheet.jpg" if (folder / sub / "contact_sheet.jpg").exists() else f"{sub}/{first}"
         rows.append(f'<section><h2><a href="{_href(sub + "/index.html")}">{html.escape(video)}</a></h2>'
-                    f'<p>{_count(_segments(w.entries), "segment")}, {_count(len(w.entries), "keyframe")}'
+                    f'<p>{plural(_segments(w.entries), "segment")}, {plural(len(w.entries), "keyframe")}'
                     f'{f", {w.faces} faces blurred" if w.blur is not None else ""}</p>'
                     f'<a href="{_href(sub + "/index.html")}"><img src="{_href(sheet)}" alt="keyframes of {html.escape(video)}"></a></section>')
     page = f"""<!doctype html>
-<html><head><meta charset="utf-8"><title>ease summaries: {_count(len(summaries), "video")}</title>
+<html><head><meta charset="utf-8"><title>ease summaries: {plural(len(summaries), "video")}</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}section{{margin:1.5em 0}}
 img{{max-width:100%;border-radius:4px;border:1px solid #ddd}}</style></head>
-<body><h1>{_count(len(summaries), "video")}</h1>
+<body><h1>{plural(len(summaries), "video")}</h1>
 {chr(10).join(rows)}
 </body></html>
 """
@@ -414,7 +414,8 @@ img{{max-width:100%;border-radius:4px;border:1px solid #ddd}}</style></head>
     return path
 
 
-def _count(n: int, noun: str) -> str:
+def plural(n: int, noun: str) -> str:
+    """'1 video', '3 videos'."""
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
