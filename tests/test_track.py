@@ -138,7 +138,7 @@ class FixedQ(torch.nn.Module):
         super().__init__()
         self.q = torch.nn.Parameter(torch.tensor(q, dtype=torch.float32))
 
-    def forward(self, feats, alpha, state):
+    def forward(self, feats, alpha, state, like=None, u=None):
         return self.q.expand(feats.shape[0], -1), state
 
 
@@ -436,6 +436,48 @@ def test_the_follow_choice_is_the_greedy_controllers_move(tiny, tmp_path):
         expected = greedy.act(s.state if s.state.alpha is not None else type(s.state)(s.t, None, alpha=np.full((7, 7), 1 / 49)))
         if s.action is not None:
             assert s.action == expected
+
+
+def test_qnetwork_states_read_what_they_say():
+    feats, alpha, like, u = torch.randn(2, 320, 7, 7), torch.full((2, 7, 7), 1 / 49), torch.rand(2, 7, 7), torch.rand(2, 2)
+    maps = QNetwork(11, hidden=8, reduce=2, state="maps")
+    st = maps.initial_state(2)
+    q, _ = maps(feats, alpha, st, like, u)
+    assert torch.equal(q, maps(torch.randn(2, 320, 7, 7), alpha, st, like, u)[0])  # no raw features in "maps"
+    assert not torch.equal(q, maps(feats, alpha, st, like, u + 1)[0])  # u_t reaches the Q-values
+    assert not torch.equal(q, maps(feats, alpha, st, like + 1, u)[0])  # and the likeness map
+    both = QNetwork(11, hidden=8, reduce=2, state="features+u")
+    q2, _ = both(feats, alpha, st, like, u)
+    assert not torch.equal(q2, both(torch.randn(2, 320, 7, 7), alpha, st, like, u)[0])
+    assert not torch.equal(q2, both(feats, alpha, st, like, u + 1)[0])
+    with pytest.raises(PolicyError, match="unknown state"):
+        DQNConfig(state="pixels")
+    with pytest.raises(PolicyError, match="likeness map"):
+        DQNConfig(state="maps", location="peak")
+
+
+def test_a_policy_reading_u_t_is_fed_the_controllers_u_t(tiny, tmp_path):
+    cfg = DQNConfig(total_steps=64, num_envs=2, align_steps=32, buffer_size=128, encoder="tiny", checkpoint_every=10**9,
+                    log_every=32, target_every=32, hidden=8, reduce=2, size=64, follow=True, state="maps")
+    out = tmp_path / "m.pt"
+    train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
+    replay = torch.load(str(out) + ".replay.pt", weights_only=True)
+    assert replay["u"].abs().sum() > 0 and replay["like"].abs().sum() > 0  # the buffer keeps what the state reads
+    # the next state's u_t of a transition is the state's u_t of the stream's next one (2 streams: 2 rows on);
+    # no episode can end in its first 10 steps (the target must be lost for more than 10)
+    assert torch.equal(replay["next_u"][:18], replay["u"][2:20]) and torch.equal(replay["next_like"][:18], replay["like"][2:20])
+    pol = DQNPolicy(out, encoder="tiny")
+    seen = []
+    forward = pol.q_net.forward
+    pol.q_net.forward = lambda f, a, st, like=None, u=None: seen.append((like, u)) or forward(f, a, st, like, u)
+    steps = list(run_loop(make_env("ease/Room-L0-v0", 64), pol, Perception(tiny, pol.predictor), seed=3, steps=10, truth=False))
+    greedy = make_policy("greedy")
+    for s, (like, u) in zip(steps, seen):
+        if s.t == 0:
+            greedy.reset(s.state)
+        greedy.act(s.state if s.state.alpha is not None else type(s.state)(s.t, None, s.state.features, np.full((7, 7), 1 / 49)))
+        assert u[0].tolist() == pytest.approx(list(greedy.locate.u), abs=1e-6)
+        assert like[0].numpy() == pytest.approx(greedy.locate.like, abs=1e-5)
 
 
 def test_recordings_draw_u_t_as_the_policy_reads_it():

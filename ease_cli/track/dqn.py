@@ -53,11 +53,13 @@ from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import PolicyError
 from .intrinsic import DEFAULT_LOCATION, Locator
-from .policies.base import State
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
 
 REWARDS = ("intrinsic", "hybrid", "extrinsic")
+# what the Q-network reads (the ``state`` field): every reading is a function of f_t and alpha_t
+# (and, through the recurrence, of their past); "u" adds what the reward is computed from
+STATES = ("features", "features+u", "maps")
 FORMAT = "ease-dqn-1"
 RESUMABLE = ("total_steps", "checkpoint_every", "log_every")  # settings a resumed run may change (a longer run)
 
@@ -83,6 +85,10 @@ class DQNConfig:
     location: str = DEFAULT_LOCATION  # how u_t is read off alpha (track/intrinsic.py)
     guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
     follow: bool = False  # one more action: "follow the surprise" (the greedy controller's move on u_t); the rest stay primitive
+    # what the Q-network reads: "features" = f_t and alpha_t (the paper's s_t); "features+u" adds the
+    # likeness map and u_t that the reward is read from (track/intrinsic.py); "maps" = alpha_t, the
+    # likeness map and u_t without the raw f_t channels (what they do not depend on: the scene's look)
+    state: str = "features"
     encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
     size: int = 84  # view side in px
     hidden: int = 256  # LSTM-QVal units (the paper: 1024)
@@ -94,28 +100,44 @@ class DQNConfig:
     def __post_init__(self):
         if self.reward not in REWARDS:
             raise PolicyError(f"unknown reward {self.reward!r}: choose {', '.join(REWARDS)}")
+        if self.state not in STATES:
+            raise PolicyError(f"unknown state {self.state!r}: choose {', '.join(STATES)}")
+        if self.state != "features" and self.location != "keep":
+            raise PolicyError(f"state {self.state!r} reads the likeness map of u_t 'keep', not {self.location!r}")
 
 
 # ------------------------------------------------------------------ network
 
 class QNetwork(nn.Module):
-    """s_t = {f_t (320x7x7), alpha_t (7x7)} and the LSTM state -> (Q for each action, new state)."""
+    """s_t and the LSTM state -> (Q for each action, new state).
 
-    def __init__(self, n_actions: int, channels: int = 320, hidden: int = 256, reduce: int = 32, cells: int = 49):
+    ``state`` = "features": f_t (320x7x7) and alpha_t (7x7); "features+u": also the likeness
+    map (7x7) and u_t (2); "maps": alpha_t, the likeness map and u_t only.
+    """
+
+    def __init__(self, n_actions: int, channels: int = 320, hidden: int = 256, reduce: int = 32, cells: int = 49,
+                 state: str = "features"):
         super().__init__()
-        self.hidden = hidden
-        self.reduce = nn.Conv2d(channels + 1, reduce, 1)
-        self.lstm = nn.LSTMCell(reduce * cells, hidden)  # LSTM-QVal
+        self.hidden, self.state = hidden, state
+        self.uses_features, self.uses_u = state != "maps", state != "features"
+        maps = 1 + int(self.uses_u)  # alpha (+ the likeness map)
+        self.reduce = nn.Conv2d(channels * int(self.uses_features) + maps, reduce, 1)
+        self.lstm = nn.LSTMCell(reduce * cells + 2 * int(self.uses_u), hidden)  # LSTM-QVal
         self.head = nn.Sequential(nn.Linear(hidden, 256), nn.ReLU(), nn.Linear(256, 64), nn.ReLU(), nn.Linear(64, n_actions))
 
     def initial_state(self, batch: int):
         z = torch.zeros(batch, self.hidden)
         return z, z.clone()
 
-    def forward(self, feats, alpha, state):
+    def forward(self, feats, alpha, state, like=None, u=None):
         # alpha sums to 1 over 49 cells: scaled by 49 it is ~1 where the error is average
-        x = torch.cat([feats, alpha.unsqueeze(1) * alpha[0].numel()], dim=1)
-        x = F.relu(self.reduce(x)).flatten(1)
+        parts = [feats] if self.uses_features else []
+        parts.append(alpha.unsqueeze(1) * alpha[0].numel())
+        if self.uses_u:
+            parts.append(like.unsqueeze(1))
+        x = F.relu(self.reduce(torch.cat(parts, dim=1))).flatten(1)
+        if self.uses_u:
+            x = torch.cat([x, u], dim=1)
         h, c = self.lstm(x, state)
         return self.head(h), (h, c)
 
@@ -127,7 +149,10 @@ def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
 # ------------------------------------------------------------------ replay
 
 class ReplayBuffer:
-    """Preallocated: features in fp16, alpha in fp32, recurrent states before and after."""
+    """Preallocated: features in fp16, alpha and the likeness map in fp32, u_t, recurrent states before and after."""
+
+    KEYS = ("feats", "alpha", "like", "u", "state", "action", "reward", "next_feats", "next_alpha", "next_like", "next_u",
+            "next_state", "done")
 
     def __init__(self, size: int, feat_shape=(320, 7, 7), hidden: int = 256):
         self.size, self.n, self.pos = size, 0, 0
@@ -136,38 +161,44 @@ class ReplayBuffer:
         self.next_feats = torch.zeros_like(self.feats)
         self.alpha = torch.zeros(size, h, w)
         self.next_alpha = torch.zeros_like(self.alpha)
+        self.like = torch.zeros(size, h, w)
+        self.next_like = torch.zeros_like(self.like)
+        self.u = torch.zeros(size, 2)
+        self.next_u = torch.zeros_like(self.u)
         self.state = torch.zeros(size, 2, hidden)
         self.next_state = torch.zeros_like(self.state)
         self.action = torch.zeros(size, dtype=torch.long)
         self.reward = torch.zeros(size)
         self.done = torch.zeros(size)
 
-    def add(self, feats, alpha, state, action, reward, next_feats, next_alpha, next_state, done):
-        """Each argument is a batch (one row per simulator)."""
+    def add(self, feats, alpha, state, action, reward, next_feats, next_alpha, next_state, done,
+            like=None, u=None, next_like=None, next_u=None):
+        """Each argument is a batch (one row per simulator); the likeness maps and u_t may be left out (zeros)."""
         for k in range(len(action)):
             i = self.pos
             self.feats[i], self.alpha[i], self.state[i] = feats[k], alpha[k], state[k]
             self.next_feats[i], self.next_alpha[i], self.next_state[i] = next_feats[k], next_alpha[k], next_state[k]
+            for name, value in (("like", like), ("u", u), ("next_like", next_like), ("next_u", next_u)):
+                getattr(self, name)[i] = 0 if value is None else value[k]
             self.action[i], self.reward[i], self.done[i] = int(action[k]), float(reward[k]), float(done[k])
             self.pos = (self.pos + 1) % self.size
             self.n = min(self.n + 1, self.size)
 
     def sample(self, n: int, rng: np.random.Generator) -> dict:
         idx = torch.from_numpy(rng.integers(0, self.n, size=n))
-        return {k: getattr(self, k)[idx] for k in ("feats", "alpha", "state", "action", "reward", "next_feats", "next_alpha",
-                                                     "next_state", "done")}
+        return {k: getattr(self, k)[idx] for k in self.KEYS}
 
     def state_dict(self) -> dict:
         keep = slice(0, self.n)
-        d = {k: getattr(self, k)[keep].clone() for k in ("feats", "next_feats", "alpha", "next_alpha", "state", "next_state",
-                                                          "action", "reward", "done")}
+        d = {k: getattr(self, k)[keep].clone() for k in self.KEYS}
         d["pos"] = torch.tensor(self.pos)
         return d
 
     def load_state_dict(self, d: dict) -> None:
         n = len(d["action"])
-        for k in ("feats", "next_feats", "alpha", "next_alpha", "state", "next_state", "action", "reward", "done"):
-            getattr(self, k)[:n] = d[k]
+        for k in self.KEYS:
+            if k in d:  # a buffer saved before the likeness maps were kept: zeros
+                getattr(self, k)[:n] = d[k]
         self.n, self.pos = n, int(d["pos"])
 
 
@@ -175,10 +206,10 @@ def td_loss(q_net: QNetwork, target_net: QNetwork, b: dict, gamma: float) -> tor
     """Eq. 3: (Q(s_t, a_t) - (r_t + gamma * max_a' Q_target(s_{t+1}, a')))^2, as a Huber loss."""
     with torch.no_grad():
         ns = (b["next_state"][:, 0], b["next_state"][:, 1])
-        q_next, _ = target_net(b["next_feats"].float(), b["next_alpha"], ns)
+        q_next, _ = target_net(b["next_feats"].float(), b["next_alpha"], ns, b.get("next_like"), b.get("next_u"))
         target = b["reward"] + gamma * (1 - b["done"]) * q_next.max(dim=1).values
     s = (b["state"][:, 0], b["state"][:, 1])
-    q, _ = q_net(b["feats"].float(), b["alpha"], s)
+    q, _ = q_net(b["feats"].float(), b["alpha"], s, b.get("like"), b.get("u"))
     q_taken = q.gather(1, b["action"].unsqueeze(1)).squeeze(1)
     return F.smooth_l1_loss(q_taken, target)
 
@@ -217,8 +248,9 @@ class BatchPerception:
 
 # ------------------------------------------------------------------ training
 
-def _reward(cfg: DQNConfig, locate: Locator, alpha: np.ndarray, feats, r_ext: float) -> tuple[float, float]:
-    r_int = locate.reward(alpha, feats)
+def _reward(cfg: DQNConfig, u: tuple[float, float], r_ext: float) -> tuple[float, float]:
+    """(the mixed reward, r_int) for the frame an action led to, whose u_t is ``u``."""
+    r_int = -float(np.hypot(*u))  # Eq. 3: -||c_t - u_t||, c_t = (0, 0)
     mix = {"intrinsic": cfg.int_coef * r_int, "hybrid": cfg.int_coef * r_int + cfg.ext_coef * r_ext,
            "extrinsic": cfg.ext_coef * r_ext}[cfg.reward]
     return mix, r_int
@@ -237,7 +269,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     envs = [make_env(cfg.env, cfg.size) for _ in range(cfg.num_envs)]
     n_actions = int(envs[0].action_space.n)
     choices = n_actions + int(cfg.follow)  # the Q-network's outputs: the camera's actions (+ "follow")
-    q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce)
+    q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state)
     target_net = copy.deepcopy(q_net)
     opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
     buffer = ReplayBuffer(cfg.buffer_size, hidden=cfg.hidden)
@@ -276,8 +308,18 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     feats, alpha, _ = perception(obs, fresh)
     fresh[:] = False
     q_state = q_net.initial_state(cfg.num_envs)
-    guides = [GreedyPolicy(how=cfg.location) for _ in range(cfg.num_envs)]  # truth-free: it reads alpha only
-    locators = [Locator(cfg.location) for _ in range(cfg.num_envs)]  # u_t of each stream, for r_t
+    guides = [GreedyPolicy(how=cfg.location) for _ in range(cfg.num_envs)]  # truth-free: it steers onto u_t
+    # u_t of each stream, read once per frame: the reward r_t, the guide's target and the state's "u"
+    locators = [Locator(cfg.location) for _ in range(cfg.num_envs)]
+    like_now, u_now = torch.zeros(cfg.num_envs, 7, 7), torch.zeros(cfg.num_envs, 2)
+
+    def locate(k, a, f):  # u_t (and the likeness map) of stream k's newest frame
+        u = locators[k](a.numpy(), f)
+        like = locators[k].like
+        return torch.as_tensor(like if like is not None else np.zeros((7, 7)), dtype=torch.float32), torch.tensor(u)
+
+    for k in range(cfg.num_envs):  # the first frame: nothing predicted it (alpha uniform); the template is taken
+        like_now[k], u_now[k] = locate(k, alpha[k], feats[k])
     returns = np.zeros((cfg.num_envs, 2))  # running (mixed, intrinsic) ... per simulator
     ext_returns = np.zeros(cfg.num_envs)
     lengths = np.zeros(cfg.num_envs, int)
@@ -292,9 +334,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             eps = 1.0 if step < cfg.align_steps else linear_schedule(cfg.eps_start, cfg.eps_end, int(cfg.eps_fraction * stage2),
                                                                         step - cfg.align_steps)
             with torch.no_grad():
-                q, new_q_state = q_net(feats, alpha, q_state)
+                q, new_q_state = q_net(feats, alpha, q_state, like_now, u_now)
             greedy = q.argmax(dim=1).numpy()
-            guided = np.array([g.act(State(0, None, feats[k], alpha[k].numpy())) for k, g in enumerate(guides)])
+            guided = np.array([g.steer(locators[k].u) for k, g in enumerate(guides)])
             explore = rng.random(cfg.num_envs) < eps
             random_actions = rng.integers(0, choices, cfg.num_envs)
             exploratory = np.where(rng.random(cfg.num_envs) < cfg.guide, guided, random_actions)
@@ -311,13 +353,15 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             next_feats, next_alpha, _ = perception(next_obs, torch.zeros(cfg.num_envs, dtype=torch.bool))
             # -- store (rewards from alpha of the frame the action led to)
             rewards = np.zeros(cfg.num_envs)
+            next_like, next_u = torch.zeros_like(like_now), torch.zeros_like(u_now)
             for k in range(cfg.num_envs):
-                rewards[k], r_int = _reward(cfg, locators[k], next_alpha[k].numpy(), next_feats[k], r_ext[k])
+                next_like[k], next_u[k] = locate(k, next_alpha[k], next_feats[k])
+                rewards[k], r_int = _reward(cfg, locators[k].u, r_ext[k])
                 returns[k] += (rewards[k], r_int)
                 ext_returns[k] += r_ext[k]
                 lengths[k] += 1
             buffer.add(feats.half(), alpha, torch.stack(q_state, 1), actions, rewards, next_feats.half(), next_alpha,
-                       torch.stack(new_q_state, 1), terminal)
+                       torch.stack(new_q_state, 1), terminal, like=like_now, u=u_now, next_like=next_like, next_u=next_u)
             step += cfg.num_envs
             # -- episodes that ended start anew (the predictor forgets their past)
             q_state = tuple(s.clone() for s in new_q_state)
@@ -331,7 +375,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                     locators[k].reset()
                 next_feats, next_alpha = perception.restart(np.flatnonzero(cut), [next_obs[k] for k in np.flatnonzero(cut)],
                                                             next_feats, next_alpha)
-            feats, alpha = next_feats, next_alpha
+                for k in np.flatnonzero(cut):
+                    next_like[k], next_u[k] = locate(k, next_alpha[k], next_feats[k])
+            feats, alpha, like_now, u_now = next_feats, next_alpha, next_like, next_u
             # -- learn
             n_updates = step // cfg.train_every - (step - cfg.num_envs) // cfg.train_every
             for _ in range(n_updates if step >= cfg.align_steps and buffer.n >= cfg.batch else 0):
@@ -496,7 +542,7 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
     names = {f.name for f in fields(DQNConfig)}
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
-        q_net = QNetwork(int(ck["n_actions"]) + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce)
+        q_net = QNetwork(int(ck["n_actions"]) + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state)
         q_net.load_state_dict(_float(ck["q_net"]))
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(_float(ck["predictor"]))

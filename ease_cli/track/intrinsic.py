@@ -112,6 +112,7 @@ class Locator:
     def reset(self) -> None:
         self.u = (0.0, 0.0)
         self.template: np.ndarray | None = None
+        self.like: np.ndarray | None = None  # ``keep``: the likeness map of the last frame (h x w cosines)
 
     def __call__(self, alpha: np.ndarray, features=None) -> tuple[float, float]:
         like = None
@@ -124,6 +125,7 @@ class Locator:
             if self.template is None:
                 self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()
             like = likeness(f, self.template)
+        self.like = like
         self.u = uncertainty_location(alpha, self.how, self.u, like)
         return self.u
 

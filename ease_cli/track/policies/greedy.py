@@ -56,7 +56,11 @@ class GreedyPolicy:
     def act(self, state: State) -> int:
         if state.alpha is None:
             return STAY
-        ux, uy = self.locate(state.alpha, state.features)
+        return self.steer(self.locate(state.alpha, state.features))
+
+    def steer(self, u: tuple[float, float]) -> int:
+        """The move onto a given u_t (what ``act`` does after reading u_t itself)."""
+        ux, uy = u
         if self.u is not None:
             k = self.smooth
             ux, uy = k * ux + (1 - k) * self.u[0], k * uy + (1 - k) * self.u[1]

@@ -31,8 +31,10 @@ class DQNPolicy:
         self.path = Path(path)
         self.q_net, self.cfg, self.predictor = load_dqn(self.path, n_actions=n_actions, encoder=encoder)
         self.n_actions = n_actions
-        # a policy trained with the "follow" choice resolves it with the same controller as in training
-        self.guide = GreedyPolicy(how=self.cfg.location) if self.cfg.follow else None
+        # a policy trained with the "follow" choice resolves it with the same controller as in training;
+        # a state with u_t reads it off the same controller's locator
+        uses_u = self.cfg.state != "features"
+        self.guide = GreedyPolicy(how=self.cfg.location) if self.cfg.follow or uses_u else None
         self.name = name or self.path.stem
         self.location = self.cfg.location  # how it reads u_t (its reward and its guide): what --record draws
         self.report: dict = {}
@@ -48,13 +50,18 @@ class DQNPolicy:
     def act(self, state: State) -> int:
         alpha = state.alpha if state.alpha is not None else np.full((7, 7), 1 / 49, np.float32)
         feats = state.features.unsqueeze(0).float()
-        q, new = self.q_net(feats, torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0), self.state)
+        # the controller runs every step, as in training, so its PID and u_t memory stay the same
+        follow, like, u = None, None, None
+        if self.guide is not None:
+            follow = self.guide.act(State(state.step, None, state.features, alpha))
+            loc = self.guide.locate
+            like = torch.as_tensor(loc.like if loc.like is not None else np.zeros((7, 7)), dtype=torch.float32).unsqueeze(0)
+            u = torch.tensor([loc.u], dtype=torch.float32)
+        q, new = self.q_net(feats, torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0), self.state, like, u)
         self.report = {"hidden_change": float((new[0] - self.state[0]).norm()), "q_max": float(q.max())}
         self.state = new
         choice = int(q.argmax(dim=1))
-        # the controller runs every step, as in training, so its PID and u_t memory stay the same
-        follow = self.guide.act(State(state.step, None, state.features, alpha)) if self.guide is not None else None
-        return follow if choice == self.n_actions and follow is not None else choice
+        return follow if choice == self.n_actions and self.cfg.follow else choice
 
 
 def load_learned(spec: str, **kw) -> DQNPolicy:
