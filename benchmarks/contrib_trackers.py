@@ -105,9 +105,9 @@ def main():
            "--threads", str(args.threads)]
     out = run(cmd, capture_output=True, text=True, cwd=ROOT).stdout
     rows = [json.loads(line) for line in out.splitlines() if line.strip()]
-    print(f"{'policy':8s} {'env':16s} {'AR':>14s} {'AL':>12s} {'success':>8s}")
+    print(f"{'policy':8s} {'env':13s} {'AR':>14s} {'AL':>12s} {'success':>8s}")
     for r in rows:
-        print(f"{r['policy']:8s} {r['env']:16s} {r['reward_mean']:7.1f} ± {r['reward_std']:5.1f} "
+        print(f"{r['policy']:8s} {r['env'].removeprefix('ease/').removesuffix('-v0'):13s} {r['reward_mean']:7.1f} ± {r['reward_std']:5.1f} "
               f"{r['length_mean']:5.0f} ± {r['length_std']:4.0f} {r['success_rate']:8.0%}")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "contrib_trackers.json").write_text(json.dumps({"opencv": opencv, "args": vars(args) | {"venv": str(args.venv)},
