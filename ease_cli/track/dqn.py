@@ -8,6 +8,9 @@ steers.  The Q-network follows the paper's shape, shrunk for a CPU: a 1x1 convol
 FC 64 -> one Q per action.  With ``follow`` it has one choice more, "follow the surprise":
 the greedy controller's move on u_t (policies/greedy.py), so the DQN starts from the
 mapping that the intrinsic reward alone favours and learns when another move pays more.
+``state`` chooses what it reads besides: "features+u" adds the likeness map and u_t the reward
+is read from, "maps" reads alpha_t, the likeness map and u_t without the raw f_t (neither
+beat the paper's s_t in the measurement of docs/tracking.md).
 
 Reward (the ``reward`` field):
 * ``intrinsic`` -- EASE: r_t = -||c_t - u_t|| (Eq. 3's reward; track/intrinsic.py).  It never
