@@ -55,7 +55,7 @@ from ..core.energy import uncertainty
 from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import PolicyError
-from .intrinsic import DEFAULT_LOCATION, Locator
+from .intrinsic import DEFAULT_LOCATION, Locator, reward_at
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
 
@@ -251,9 +251,16 @@ class BatchPerception:
 
 # ------------------------------------------------------------------ training
 
+def locator_state(loc: Locator) -> tuple[torch.Tensor, torch.Tensor]:
+    """The state's "u" part from a locator that has read the newest frame: (likeness map, u_t);
+    the map is zeros for readings without one.  Training and acting both build it here."""
+    like = loc.like if loc.like is not None else np.zeros((7, 7))
+    return torch.as_tensor(like, dtype=torch.float32), torch.tensor(loc.u, dtype=torch.float32)
+
+
 def _reward(cfg: DQNConfig, u: tuple[float, float], r_ext: float) -> tuple[float, float]:
     """(the mixed reward, r_int) for the frame an action led to, whose u_t is ``u``."""
-    r_int = -float(np.hypot(*u))  # Eq. 3: -||c_t - u_t||, c_t = (0, 0)
+    r_int = reward_at(u)
     mix = {"intrinsic": cfg.int_coef * r_int, "hybrid": cfg.int_coef * r_int + cfg.ext_coef * r_ext,
            "extrinsic": cfg.ext_coef * r_ext}[cfg.reward]
     return mix, r_int
@@ -317,9 +324,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     like_now, u_now = torch.zeros(cfg.num_envs, 7, 7), torch.zeros(cfg.num_envs, 2)
 
     def locate(k, a, f):  # u_t (and the likeness map) of stream k's newest frame
-        u = locators[k](a.numpy(), f)
-        like = locators[k].like
-        return torch.as_tensor(like if like is not None else np.zeros((7, 7)), dtype=torch.float32), torch.tensor(u)
+        locators[k](a.numpy(), f)
+        return locator_state(locators[k])
 
     for k in range(cfg.num_envs):  # the first frame: nothing predicted it (alpha uniform); the template is taken
         like_now[k], u_now[k] = locate(k, alpha[k], feats[k])

@@ -25,6 +25,11 @@ KEEP_WEIGHT = 40.0
 KEEP_CENTRED = True
 
 
+def reward_at(u: tuple[float, float]) -> float:
+    """r_t = -||c_t - u_t|| (Eq. 3) with c_t = (0, 0), the view's centre."""
+    return -float(np.hypot(*u))
+
+
 def cell_centres(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
     """View-normalised (x, y) of the centre of every cell of an h x w map."""
     xs = (np.arange(w) + 0.5) / w * 2 - 1
@@ -131,7 +136,7 @@ class Locator:
 
     def reward(self, alpha: np.ndarray, features=None) -> float:
         """r_t = -||c_t - u_t|| for this step's alpha (and moves u on)."""
-        return -float(np.hypot(*self(alpha, features)))
+        return reward_at(self(alpha, features))
 
 
 def reading_of(policy) -> str:
@@ -142,5 +147,4 @@ def reading_of(policy) -> str:
 
 def intrinsic_reward(alpha: np.ndarray, how: str = "peak", prev: tuple[float, float] = (0.0, 0.0)) -> float:
     """r_t = -||c_t - u_t|| with c_t = (0, 0), the view's centre."""
-    ux, uy = uncertainty_location(alpha, how, prev)
-    return -float(np.hypot(ux, uy))
+    return reward_at(uncertainty_location(alpha, how, prev))

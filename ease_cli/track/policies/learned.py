@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..dqn import load_dqn
+from ..dqn import load_dqn, locator_state
 from .base import State
 from .greedy import GreedyPolicy
 
@@ -54,9 +54,7 @@ class DQNPolicy:
         follow, like, u = None, None, None
         if self.guide is not None:
             follow = self.guide.act(State(state.step, None, state.features, alpha))
-            loc = self.guide.locate
-            like = torch.as_tensor(loc.like if loc.like is not None else np.zeros((7, 7)), dtype=torch.float32).unsqueeze(0)
-            u = torch.tensor([loc.u], dtype=torch.float32)
+            like, u = (x.unsqueeze(0) for x in locator_state(self.guide.locate))
         q, new = self.q_net(feats, torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0), self.state, like, u)
         self.report = {"hidden_change": float((new[0] - self.state[0]).norm()), "q_max": float(q.max())}
         self.state = new
