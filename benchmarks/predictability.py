@@ -7,6 +7,15 @@ On the simulator tuning clips (benchmarks/event_clips.py, seed 0), per clip:
   near 0 or below means the frame-to-frame change is noise nothing can extrapolate;
 * the mean L_E of the shipped predictor, frozen and adapting online (as `ease segment`), as a
   ratio to the persistence predictor's (f_hat = f_t) on the same frames, from frame 50 on.
+
+Then, over the whole tuning split (12 simulator and 2 real clips), whether motion becomes
+predictable at a longer horizon: the signal averaged over the last m frames, s_t, and its
+change over h frames, s_t - s_{t-h}, against the change before, s_{t-h} - s_{t-2h}.  Per
+horizon, for the encoder's features and for the 32x32 grey thumbnails: the correlation of
+the two changes (median and range over clips) and the error of the best constant-velocity
+extrapolation s_hat_t = s_{t-h} + g (s_{t-h} - s_{t-2h}) (g >= 0 fitted per clip, in
+hindsight: a bound on what any linear extrapolator could gain) over persistence's
+(s_hat_t = s_{t-h}).
 """
 
 from __future__ import annotations
@@ -21,7 +30,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
+from actions import load_clips  # noqa: E402
 from event_clips import OUT, sim_clips  # noqa: E402
+from predictor_designs import smoothed  # noqa: E402
 
 from ease_cli.core.predictor import OnlinePredictor, load_default_predictor  # noqa: E402
 
@@ -38,6 +49,32 @@ def online_errors(feats: np.ndarray, adapt: bool) -> np.ndarray:
     return np.array(out)
 
 
+HORIZONS = ((1, 1), (4, 4), (4, 8), (8, 8), (8, 16), (12, 12))  # (m frames averaged, h frames ahead)
+
+
+def extrapolation(x: np.ndarray, m: int, h: int) -> tuple[float, float]:
+    """(correlation of successive h-frame changes of the m-frame average, best constant-velocity error / persistence's)."""
+    s = smoothed(x.astype(np.float32), m)
+    now = (s[2 * h:] - s[h:-h]).reshape(len(s) - 2 * h, -1)[30:]  # the first 30 frames: the averages fill up
+    before = (s[h:-h] - s[:-2 * h]).reshape(len(s) - 2 * h, -1)[30:]
+    dot = float((now * before).sum())
+    gain = max(0.0, dot / float((before ** 2).sum()))
+    return dot / float(np.sqrt((now ** 2).sum() * (before ** 2).sum())), float(((now - gain * before) ** 2).sum() / (now ** 2).sum())
+
+
+def horizon_table() -> None:
+    clips = load_clips("tuning")
+    print(f"\nlonger horizons, tuning split ({len(clips)} clips): correlation of successive changes, median [min, max]; "
+          "best constant-velocity error / persistence's, median")
+    print(f"{'m':>3s} {'h':>3s}  {'features corr':>24s} {'cv/persist':>10s}  {'thumbnails corr':>24s} {'cv/persist':>10s}")
+    for m, h in HORIZONS:
+        row = f"{m:3d} {h:3d}"
+        for key in ("feats", "thumbs"):
+            r = np.array([extrapolation(c[key], m, h) for c in clips])
+            row += f"  {np.median(r[:, 0]):+8.2f} [{r[:, 0].min():+.2f}, {r[:, 0].max():+.2f}] {np.median(r[:, 1]):10.3f}"
+        print(row, flush=True)
+
+
 def main():
     print(f"{'clip':24s} {'lag-1 corr':>10s} {'frozen/persist':>15s} {'adapting/persist':>17s}")
     for name, *_rest, split in sim_clips():
@@ -49,6 +86,7 @@ def main():
         persist = np.r_[np.nan, (d ** 2).mean(axis=1)]
         ratio = {a: np.nanmean(online_errors(feats, a)[50:]) / np.nanmean(persist[50:]) for a in (False, True)}
         print(f"{name:24s} {corr:10.3f} {ratio[False]:15.3f} {ratio[True]:17.3f}", flush=True)
+    horizon_table()
 
 
 if __name__ == "__main__":

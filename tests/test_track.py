@@ -441,6 +441,32 @@ def test_the_follow_choice_is_the_greedy_controllers_move(tiny, tmp_path):
             assert s.action == expected
 
 
+def test_training_can_start_from_another_policy(tiny, tmp_path):
+    small = dict(num_envs=2, buffer_size=128, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,
+                 hidden=8, reduce=2, size=64, follow=True, location="peak")
+    first = tmp_path / "ease.pt"
+    train_dqn(DQNConfig(total_steps=64, align_steps=32, **small), first, perceiver=tiny, log=lambda m: None)
+    q0, _, _ = load_dqn(first)
+    # stage 1 only (no TD update): the Q-network ends as it started -- the init file's, not a fresh one
+    tuned, fresh = tmp_path / "hybrid.pt", tmp_path / "fresh.pt"
+    train_dqn(DQNConfig(reward="hybrid", total_steps=16, align_steps=16, init=str(first), **small), tuned, perceiver=tiny,
+              log=lambda m: None)
+    train_dqn(DQNConfig(reward="hybrid", total_steps=16, align_steps=16, **small), fresh, perceiver=tiny, log=lambda m: None)
+    q1, cfg1, _ = load_dqn(tuned)
+    q2, _, _ = load_dqn(fresh)
+    assert cfg1.init == str(first) and cfg1.reward == "hybrid"
+    for (name, a), b, c in zip(q0.state_dict().items(), q1.state_dict().values(), q2.state_dict().values()):
+        assert torch.equal(a, b), name
+    assert any(not torch.equal(a, c) for a, c in zip(q0.state_dict().values(), q2.state_dict().values()))
+    # settings that do not fit the init file, or no file: one clear error before anything runs
+    with pytest.raises(PolicyError, match="other hidden"):
+        train_dqn(DQNConfig(total_steps=16, align_steps=16, init=str(first), **{**small, "hidden": 16}), tmp_path / "x.pt",
+                  perceiver=tiny, log=lambda m: None)
+    r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--steps", "16", "-o", str(tmp_path / "y.pt"),
+                                 "--init", str(tmp_path / "missing.pt")])
+    assert r.exit_code == 2 and "policy file not found" in r.output and "Traceback" not in r.output
+
+
 def test_qnetwork_states_read_what_they_say():
     feats, alpha, like, u = torch.randn(2, 320, 7, 7), torch.full((2, 7, 7), 1 / 49), torch.rand(2, 7, 7), torch.rand(2, 2)
     maps = QNetwork(11, hidden=8, reduce=2, state="maps")

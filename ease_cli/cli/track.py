@@ -182,11 +182,14 @@ def _print_episodes(results, summary):
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Training seed (episode seeds SEED * 1,000,003 + k).")
 @click.option("--resume", is_flag=True, help="Go on from OUTPUT's checkpoint.")
+@click.option("--init", "init", metavar="POLICY", default=None,
+              help="Start from this policy's Q-network and predictor (a file, or ease / hybrid / supervised: the shipped ones) "
+                   "instead of from scratch, e.g. a hybrid fine-tuned from ease.  Its settings must match this run's.")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE", help="Any DQNConfig field, e.g. --set lr=1e-4 (repeatable).")
 @handle_errors
-def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
+def track_train(sim_env, kind, output, steps, seed, resume, init, encoder, overrides):
     """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning).
 
     \b
@@ -208,6 +211,8 @@ def track_train(sim_env, kind, output, steps, seed, resume, encoder, overrides):
     fields = {"env": env_id(sim_env), "reward": reward, "seed": seed, "encoder": encoder, **_parse_overrides(overrides)}
     if steps is not None:
         fields["total_steps"] = steps
+    if init is not None:
+        fields["init"] = init
     cfg = DQNConfig(**fields)
     shown = interactive()
     with progress(f"training {kind}", cfg.total_steps, shown) as advance:

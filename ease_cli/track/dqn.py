@@ -71,7 +71,7 @@ REWARDS = ("intrinsic", "hybrid", "extrinsic")
 # (and, through the recurrence, of their past); "u" adds what the reward is computed from
 STATES = ("features", "features+u", "maps")
 FORMAT = "ease-dqn-1"
-RESUMABLE = ("total_steps", "checkpoint_every", "log_every")  # settings a resumed run may change (a longer run)
+RESUMABLE = ("total_steps", "checkpoint_every", "log_every", "init")  # settings a resumed run may change (a longer run; init is read only at the start)
 
 
 @dataclass
@@ -106,6 +106,9 @@ class DQNConfig:
     checkpoint_every: int = 10_000  # environment steps
     log_every: int = 1_000  # environment steps per row of the training log
     seed: int = 0
+    # a policy file (or "ease", "hybrid", "supervised": the shipped ones) whose Q-network and adapted
+    # predictor this run starts from instead of from scratch: e.g. hybrid fine-tuned from a trained ease
+    init: str = ""
 
     def __post_init__(self):
         if self.reward not in REWARDS:
@@ -265,6 +268,24 @@ def locator_state(loc: Locator) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.as_tensor(like, dtype=torch.float32), torch.tensor(loc.u, dtype=torch.float32)
 
 
+def start_from(cfg: DQNConfig, n_actions: int, q_net: QNetwork, target_net: QNetwork, perception) -> None:
+    """Load ``cfg.init``'s Q-network (into both networks) and adapted predictor; the rest of the run is new."""
+    from .policies.learned import SHIPPED, shipped_path
+
+    path = shipped_path(cfg.init) if cfg.init in SHIPPED else Path(cfg.init)
+    init_net, init_cfg, predictor = load_dqn(path, n_actions=n_actions, encoder=cfg.encoder)
+    differ = [k for k in ("state", "hidden", "reduce", "follow", "location", "size") if getattr(init_cfg, k) != getattr(cfg, k)]
+    if differ:
+        raise PolicyError(f"--init {cfg.init}: trained with other {', '.join(differ)} "
+                          f"({', '.join(f'{k}={getattr(init_cfg, k)!r}' for k in differ)}); use the same settings")
+    try:
+        perception.online.model.load_state_dict(predictor.state_dict())
+    except RuntimeError:
+        raise PolicyError(f"--init {cfg.init}: its predictor has another shape than this run's") from None
+    q_net.load_state_dict(init_net.state_dict())
+    target_net.load_state_dict(init_net.state_dict())
+
+
 def _reward(cfg: DQNConfig, u: tuple[float, float], r_ext: float) -> tuple[float, float]:
     """(the mixed reward, r_int) for the frame an action led to, whose u_t is ``u``."""
     r_int = reward_at(u)
@@ -293,6 +314,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     step, episodes, updates = 0, 0, 0
     log_rows: list[dict] = []
     streams = None
+    if cfg.init and not resume:  # a resumed run has its own weights
+        start_from(cfg, n_actions, q_net, target_net, perception)
     # -- resume
     if resume:
         ck = _load_checkpoint(checkpoint_path(output))
