@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .cli.common import say
+from .cli.common import say, verbosity_flags
 
 DATA = Path(__file__).resolve().parent / "data"
 EXAMPLE = DATA / "example.mp4"
@@ -32,7 +32,7 @@ def run_demo(out_dir: str, encoder: str = "lite0") -> None:
     for k, args in enumerate(steps, 1):
         shown = " ".join(a.relative_to(out).as_posix() if isinstance(a, Path) else a for a in args if a not in common)
         say(f"{k}/{len(steps)} (in {out}) ease {shown}")
-        _invoke(cli, [str(a) for a in args])
+        _invoke(cli, [str(args[0]), *verbosity_flags()] + [str(a) for a in args[1:]])  # -q / -v reach the steps too
     where = [(seg_csv, "one row per detected event"),
              (plot, "prediction error and detector score, boundaries in red, truth dashed"),
              (out / "summary" / "index.html", "one keyframe per event, in your browser")]

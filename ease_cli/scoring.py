@@ -6,8 +6,10 @@ import csv
 import json
 import logging
 import math
+from pathlib import Path
 
 from .io.annotations import read_events_csv, read_predictions
+from .io.inputs import VIDEO_EXTENSIONS
 from .metrics import GEBD, RELAXED, STRICT, ScoreError, WindowSet, evaluate, parse_tolerance, sweep
 
 
@@ -43,6 +45,21 @@ def load(pred_path, gt_path, level=None):
             if name not in preds:
                 preds[name] = preds.pop(v)
                 preds[name].video = name
+    # A name without its extension matches the one name with it (truth "clip", predictions "clip.mp4").
+    def stem(name):
+        return Path(name).stem.lower() if Path(name).suffix.lower() in VIDEO_EXTENSIONS else name.lower()
+
+    by_stem: dict[str, list[str]] = {}
+    for v in truths:
+        by_stem.setdefault(stem(v), []).append(v)
+    pred_stems = [stem(v) for v in preds]
+    for v in list(preds):
+        names = by_stem.get(stem(v), [])
+        if (v not in truths and len(names) == 1 and names[0] not in preds and pred_stems.count(stem(v)) == 1
+                and "" in (Path(v).suffix, Path(names[0]).suffix)):
+            _warn(f"{v}: scored against the truth's {names[0]} (the same name without its extension)")
+            preds[names[0]] = preds.pop(v)
+            preds[names[0]].video = names[0]
     if preds and truths and not set(preds) & set(truths):
         def few(names):
             names = sorted(names)

@@ -2,6 +2,7 @@
 
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -29,6 +30,7 @@ def files(tmp_path_factory):
     make_video(d / "vids" / "w.mp4", scenes=(8,), size=(64, 48))
     (d / "missing.list").write_text("vids/w.mp4\nvids/gone.mp4\n")
     (d / "binary.list").write_bytes(b"\xff\xfe\x00v\x00i\x00d")
+    np.save(d / "nan.npy", np.full((20, 320, 7, 7), np.nan, np.float32))
     return d
 
 
@@ -119,6 +121,16 @@ def cases(d):
         "track calibrate: not a .json output": ["track", "calibrate", "--device", "x", "--camera", v, "-o", str(d / "p.txt")],
         "track calibrate: bad rates": ["track", "calibrate", "--device", "x", "--camera", v, "-o", str(d / "p.json"), "--rates", "0,2"],
         "sim serve: unknown env": ["sim", "serve", "Moon"],
+        "sim serve: visca address out of range": ["sim", "serve", "Room", "--protocol", "visca", "--address", "9"],
+        "train: NaN features": ["train", str(d / "nan.npy"), "-o", str(d / "nan.pt"), "--epochs", "1"],
+        "track train: no simulators": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "num_envs=0"],
+        "track train: train_every 0": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "train_every=0"],
+        "track train: gamma above 1": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "gamma=5"],
+        "track train: batch above the buffer": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "batch=64",
+                                                "--set", "buffer_size=32"],
+        "track train: unknown env in --set": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "env=Moon"],
+        "track train: init policy missing": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--init",
+                                             str(d / "nope.pt")],
         "segment batch: an empty folder": ["segment", str(d / "folder"), "-o", str(d / "out"), *TINY],
         "segment batch: a list naming missing files": ["segment", "--from-list", str(d / "missing.list"), "-o", str(d / "out"), *TINY],
         "segment batch: a list that is not text": ["segment", "--from-list", str(d / "binary.list"), "-o", str(d / "out"), *TINY],
@@ -157,6 +169,17 @@ def test_an_output_never_overwrites_an_input(files, monkeypatch, capsys):
         err = capsys.readouterr().err
         assert e.value.code == 2 and "the same file as the input" in err, err
     assert (gt.read_bytes(), pred.read_bytes()) == before
+    # the simulator's commands draw over a --scene video: never over that video itself
+    video = files / "v.mp4"
+    before = video.read_bytes()
+    for args in (["sim", "render", "Room", "--steps", "3", "--scene", str(video), "-o", str(video)],
+                 ["sim", "play", "Room", "--steps", "3", "--scene", str(video), "-o", str(video)]):
+        monkeypatch.setattr(sys, "argv", ["ease", *args])
+        with pytest.raises(SystemExit) as e:
+            main()
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and "the same file as the input --scene" in err, err
+    assert video.read_bytes() == before
 
 
 def test_two_opencv_wheels_are_named_in_one_warning(monkeypatch, tmp_path):

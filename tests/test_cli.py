@@ -152,6 +152,9 @@ def test_demo_runs(tmp_path):
     # the commands it prints run as shown, in that folder: the clip and its truth are there
     assert "ease score segments.csv --gt example.gt.csv" in r.output
     assert (tmp_path / "demo" / "example.mp4").is_file() and (tmp_path / "demo" / "example.gt.csv").is_file()
+    # -q reaches the commands it runs: nothing but errors
+    r = run(["demo", "-q", "--out", str(tmp_path / "quiet"), "--encoder", "tiny"])
+    assert r.exit_code == 0 and r.output == "" and (tmp_path / "quiet" / "segments.csv").is_file(), r.output
 
 
 @pytest.mark.parametrize("case", ["missing", "empty", "text", "bad-option", "unwritable", "bad-weights"])
@@ -474,6 +477,36 @@ def test_split_writes_one_clip_per_segment_covering_every_frame(clip, tmp_path):
     counts = [int(cv2.VideoCapture(str(tmp_path / "clips" / row["clip"])).get(cv2.CAP_PROP_FRAME_COUNT)) for row in rows]
     assert counts == [int(row["frames"]) for row in rows] and sum(counts) == truth.frames
     assert "-segment_times 1.200,1.800,2.440,3.000" in r.output  # the ffmpeg command for lossless cuts
+
+
+def test_split_interrupted_keeps_the_segments_and_the_finished_clips(clip, tmp_path, monkeypatch, interrupt_on_call):
+    import ease_cli.io.clips as clips
+
+    path, _ = clip
+    monkeypatch.setattr(clips, "clip_name", interrupt_on_call(clips.clip_name, 3))  # Ctrl-C as the third clip starts
+    r = run(["split", str(path), "-o", str(tmp_path / "c"), *TINY])
+    assert r.exit_code == 130 and "5 segments) and 2 of their clips" in r.output, r.output
+    rows = list(csv.DictReader(open(tmp_path / "c" / "segments.csv")))
+    assert [row["clip"] for row in rows] == ["clip-001.mp4", "clip-002.mp4", "", "", ""]
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["clip-001.mp4", "clip-002.mp4", "segments.csv"]
+    # Ctrl-C while segmenting: the segments closed so far, and no clip
+    import ease_cli.core.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline.Perceiver, "run_observed", _interrupted_after_two_segments(pipeline.Perceiver.run_observed))
+    r = run(["split", str(path), "-o", str(tmp_path / "d"), *TINY])
+    assert r.exit_code == 130 and "(2 segments, frames 0-" in r.output and "no clips cut yet" in r.output, r.output
+    rows = list(csv.DictReader(open(tmp_path / "d" / "segments.csv")))
+    assert len(rows) == 2 and [row["clip"] for row in rows] == ["", ""]
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["segments.csv"]
+
+
+def _interrupted_after_two_segments(run_observed):
+    def wrapped(self, *a, **kw):
+        for n, seg in enumerate(run_observed(self, *a, **kw)):
+            if n == 2:
+                raise KeyboardInterrupt
+            yield seg
+    return wrapped
 
 
 def test_summarize_n_keeps_the_best_frame_of_each_part_and_marks_eq6(clip, tmp_path):

@@ -395,6 +395,29 @@ def test_device_run_writes_keyframes_and_a_recording(tmp_path):
         assert b["time"] == pytest.approx(b["boundary"] / 10.0, abs=1e-3)
 
 
+def test_a_box_outside_the_policys_square_is_refused_in_camera_pixels(tmp_path, caplog):
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+    from ease_cli.cli.hardware import check_box
+    from ease_cli.errors import EaseError
+    from ease_cli.synthetic import make_video
+
+    # a 160x96 frame: the policy sees x 32..128, y 0..96
+    assert check_box((40, 10, 30, 40), (96, 160)) == (40, 10, 30, 40)
+    with pytest.raises(EaseError, match=r"--box 2,10,20,40 is outside .* x 32..128, y 0..96 of the 160x96 camera frame"):
+        check_box((2, 10, 20, 40), (96, 160))
+    with caplog.at_level("WARNING", logger="ease"):
+        check_box((20, 10, 30, 40), (96, 160))
+    assert "partly outside" in caplog.text
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(10,), size=(160, 96), fps=10.0)
+    res = CliRunner().invoke(cli, ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", str(video), "--policy", "mil",
+                                   "--encoder", "tiny", "--box", "2,10,20,40", "--steps", "5"])
+    assert res.exit_code == 2 and "--box 2,10,20,40 is outside what the policy sees" in res.output, res.output
+    assert "Traceback" not in res.output
+
+
 def test_an_address_for_the_ascii_protocol_is_ignored_with_a_warning(caplog):
     from ease_cli.track.devices import open_head
 
@@ -405,3 +428,30 @@ def test_an_address_for_the_ascii_protocol_is_ignored_with_a_warning(caplog):
     with caplog.at_level("WARNING", logger="ease"):
         open_head("/dev/ttyUSB7", "pelco-d", address=5, dry_run=True, say=lambda m: None)
     assert caplog.text == ""
+
+
+def test_sim_serve_interrupted_prints_its_report_and_exits_130(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    import ease_cli.track.devices.server as server
+    from ease_cli.cli import cli
+
+    class Interrupted:  # the server's own loop catches Ctrl-C and reports it
+        def __init__(self, *a, **kw):
+            pass
+
+        def start(self):
+            pass
+
+        def banner(self):
+            return {"pty": "/dev/pts/9"}
+
+        def run(self):
+            return {"ended_by": "interrupted", "steps": 12}
+
+    monkeypatch.setattr(server, "HilServer", Interrupted)
+    report = tmp_path / "r.json"
+    res = CliRunner().invoke(cli, ["sim", "serve", "Room", "--report", str(report)])
+    assert res.exit_code == 130, res.output
+    assert '"ended_by": "interrupted"' in res.stdout and '"ended_by": "interrupted"' in report.read_text()
+    assert "ease: interrupted; the report above and in" in res.output

@@ -164,5 +164,11 @@ def test_an_unknown_level_in_a_prediction_file_is_an_error(tmp_path):
                                              {"start_frame": 50, "end_frame": 99, "start_time": 2.0}]}))
     gt = tmp_path / "gt.csv"
     gt.write_text("video,frame\na.mp4,50\n")
-    r = CliRunner().invoke(cli, ["score", str(pred), "--gt", str(gt), "--level", "coarse"])
-    assert r.exit_code == 2 and "unknown level 'huge'" in r.output
+    for extra in (["--level", "coarse"], []):  # with or without --level: the file is not what it claims
+        r = CliRunner().invoke(cli, ["score", str(pred), "--gt", str(gt), *extra])
+        assert r.exit_code == 2 and "unknown level 'huge'" in r.output, r.output
+    table = tmp_path / "p.csv"  # the same in an `ease segment` CSV
+    table.write_text("video,segment,start_frame,end_frame,level\na.mp4,0,0,49,\na.mp4,1,50,99,superfine\n")
+    for extra in (["--level", "fine"], []):
+        r = CliRunner().invoke(cli, ["score", str(table), "--gt", str(gt), *extra])
+        assert r.exit_code == 2 and "row 3, column 'level': unknown level 'superfine'" in r.output, r.output

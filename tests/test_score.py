@@ -146,6 +146,11 @@ def test_no_video_in_common_is_an_error_and_case_is_forgiven(tmp_path):
     r = score(tmp_path, "video,frame\nA.MP4,30\n", "video,frame\na.mp4,30\n")
     assert r.exit_code == 0, r.output
     assert report(r)["strict"]["micro"]["f1"] == 1.0
+    for pred, truth in (("clip.mp4", "clip"), ("clip", "clip.mp4")):  # a name without its extension: the one with it
+        r = score(tmp_path, f"video,frame\n{pred},30\n", f"video,frame\n{truth},30\n")
+        assert report(r)["strict"]["micro"]["f1"] == 1.0 and "the same name without its extension" in r.stderr
+    r = score(tmp_path, "video,frame\nclip.mp4,30\nclip.avi,30\n", "video,frame\nclip,30\n")  # two candidates: no guess
+    assert r.exit_code == 2 and "no video is in both files" in r.output
 
 
 def test_floats_are_rounded_and_csv_columns_keep_a_stable_order(tmp_path):
@@ -169,3 +174,11 @@ def test_truth_from_a_spreadsheet_with_a_byte_order_mark_reads_and_other_encodin
     latin.write_bytes("video,frame\ncaf\xe9.mp4,10\n".encode("latin-1"))
     with pytest.raises(AnnotationError, match="not UTF-8 text"):
         _read_csv(latin)
+
+
+def test_overlapping_truth_segments_are_scored_with_a_warning(tmp_path):
+    r = score(tmp_path, "video,frame\na.mp4,50\n", "video,start_frame,end_frame,label\na.mp4,0,60,x\na.mp4,40,139,y\n",
+              "--fps", "25")
+    rep = report(r)
+    assert "row 3: segment 40-139 overlaps the one before it (0-60, row 2)" in r.stderr
+    assert rep["strict"]["micro"]["f1"] > 0  # scored as given: the boundary is the second segment's start, 40

@@ -555,6 +555,29 @@ def test_ctrl_c_in_track_eval_says_what_it_kept(tmp_path, monkeypatch, capsys, i
     assert not (tmp_path / "t.csv").exists() and len(lines.read_text().splitlines()) == 1
 
 
+def test_ctrl_c_in_track_keeps_the_open_episodes_segments(tmp_path, monkeypatch, capsys, interrupt_on_call):
+    import csv
+    import sys
+
+    import ease_cli.io.outputs as outputs
+    from ease_cli.cli import main
+
+    args = ["ease", "track", "--sim", "Room", "--policy", "random", "--encoder", "tiny", "--steps", "150", "-q"]
+    monkeypatch.setattr(sys, "argv", args + ["--out", str(tmp_path / "whole")])
+    main()
+    assert capsys.readouterr().err == ""  # -q: nothing but errors
+    whole = list(csv.DictReader(open(tmp_path / "whole" / "Room-L0-v0-seed10000" / "segments.csv")))
+    assert len(whole) >= 3
+    monkeypatch.setattr(outputs.SummaryWriter, "add", interrupt_on_call(outputs.SummaryWriter.add, 3))  # at the third segment
+    monkeypatch.setattr(sys, "argv", args + ["--out", str(tmp_path / "cut")])
+    with pytest.raises(SystemExit) as e:
+        main()
+    err = capsys.readouterr().err
+    assert e.value.code == 130 and "the open episode's segments (3) and keyframes" in err, err
+    cut = list(csv.DictReader(open(tmp_path / "cut" / "Room-L0-v0-seed10000" / "segments.csv")))
+    assert cut == whole[:3]
+
+
 def test_train_status_says_when_no_episode_has_finished():
     from ease_cli.cli.track import _train_status
 

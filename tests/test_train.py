@@ -43,3 +43,12 @@ def test_cli_says_plainly_whether_the_predictor_beats_persistence(tmp_path):
     assert "the predictor beats it by" in r.output
     rows = (tmp_path / "p.loss.csv").read_text().splitlines()
     assert rows[0] == "epoch,loss,heldout_loss,persistence_heldout_loss" and len(rows) == 4
+
+
+def test_the_verdict_on_still_features_and_on_a_tie():
+    from ease_cli.cli.train import _verdict
+
+    still = _verdict([0.0], 0.0, 0.1)  # a still camera: persistence is exact, nothing to divide by
+    assert "the features do not change" in still and "beat" not in still
+    assert "level with it (within 0.1%)" in _verdict([2.8845], 2.885, 0.1)
+    assert "beats it by 10.0%" in _verdict([0.9], 1.0, 0.1) and "NOT beat persistence (10.0% worse)" in _verdict([1.1], 1.0, 0.1)

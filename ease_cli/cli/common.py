@@ -150,6 +150,12 @@ def quiet() -> bool:
     return _state["verbosity"] < 0
 
 
+def verbosity_flags() -> list[str]:
+    """The -q / -v flags that give a nested command this run's verbosity (each command sets it anew)."""
+    v = _state["verbosity"]
+    return ["-q"] if v < 0 else ["-v"] * v
+
+
 def distinct_files(outputs: dict, inputs: dict | None = None) -> None:
     """Refuse (InputError) an output file that is an input or another output: writing it would
     destroy the input, or two outputs would write into one file.  ``outputs`` and ``inputs``:

@@ -118,6 +118,24 @@ def open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeo
     return cam, head
 
 
+def check_box(box, shape):
+    """--box in camera pixels, refused (one line) when it misses the centred square the policy sees,
+    with a warning when only part of it is inside (the tracker starts from that part)."""
+    from ..track.devices.live import centre_square
+
+    x0, y0, side = centre_square(shape)
+    x, y, w, h = box
+    inside = (max(x, x0), max(y, y0), min(x + w, x0 + side), min(y + h, y0 + side))
+    where = (f"the policy sees the centred square x {x0}..{x0 + side}, y {y0}..{y0 + side} of the {shape[1]}x{shape[0]} "
+             f"camera frame")
+    if inside[2] - inside[0] < 1 or inside[3] - inside[1] < 1:
+        raise InputError(f"--box {x:g},{y:g},{w:g},{h:g} is outside what the policy sees: {where}")
+    if inside != (x, y, x + w, y + h):
+        LOG.warning(f"--box {x:g},{y:g},{w:g},{h:g} is partly outside what the policy sees ({where}): "
+                    "the tracker starts from the part inside")
+    return box
+
+
 def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events, device, camera, protocol, baud, address,
                dry_run, camera_timeout, profile, invert_pan, invert_tilt, speed_scale, command_rate, watchdog, pan_range,
                tilt_range, box):
@@ -175,7 +193,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 counts["opened"] = True
                 env = LiveEnv(cam, head, size)
                 if box is not None and hasattr(pol, "init_box"):
-                    pol.init_box = box_to_view(box, cam.shape, size)
+                    pol.init_box = box_to_view(check_box(box, cam.shape), cam.shape, size)
 
                 fps = cam.fps or 25.0  # a file plays at its own rate, and its frames' times must say so
 
@@ -298,10 +316,12 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
       ease track --device /dev/pts/3 --camera http://127.0.0.1:40123/stream.mjpg --policy ease
     """
     from ..io.outputs import check_writable_file
+    from ..track.devices import head_address
     from ..track.devices.server import HilServer, SimHead
 
     if report:
         check_writable_file(report)
+    address = head_address(protocol, address)  # as `ease track --device` checks it
     server = HilServer(env_id(env), protocol, seed=seed, fps=fps, size=size, steps=steps, address=address, port=port,
                        head=SimHead(head_gain, head_dead_band, head_delay, head_reversed_pan), stream_steps=stream_steps, linger_s=linger)
     server.start()
@@ -314,4 +334,6 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
         with open(report, "w") as fh:
             fh.write(line + "\n")
     click.echo(line)
+    if result.get("ended_by") == "interrupted":  # the report is out; the exit status says how it ended (130)
+        raise KeyboardInterrupt("ease: interrupted; the report above" + (f" and in {report}" if report else "") + " covers the run so far")
 

@@ -377,15 +377,30 @@ def split(video, out_dir, ext, **kw):
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
     folder = prepare_folder(out_dir)
-    result = run_video(Perceiver(make_config(kw)), src, interactive())
-    rows = result.segments
-    total = result.frames
-    with progress(f"{src.name}: writing clips", total, interactive()) as advance:
-        paths = write_clips(video, rows, folder, "." + ext, on_frame=lambda: advance(1))
-    table = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS + ["clip"])
-    for row, path in zip(rows, paths):
-        table.write(row | {"clip": path.name})
-    table.close()
+    table_path = folder / "segments.csv"
+    rows, paths = [], []
+
+    def write_table():  # every segment found; "clip" names the clips written (empty: not cut yet)
+        table = StreamingCSV(table_path, SEGMENT_COLUMNS + ["clip"])
+        for i, row in enumerate(rows):
+            table.write(row | {"clip": paths[i].name if i < len(paths) else ""})
+        table.close()
+
+    try:
+        run_video(Perceiver(make_config(kw)), src, interactive(), on_segment=lambda seg: rows.append(seg.row()))
+    except KeyboardInterrupt:
+        if rows:
+            write_table()
+        raise KeyboardInterrupt(f"ease: interrupted; kept {table_path} ({len(rows)} segments, frames 0-{rows[-1]['end_frame']}; "
+                                "no clips cut yet)" if rows else "ease: interrupted before any segment closed") from None
+    total = rows[-1]["end_frame"] + 1 if rows else 0
+    try:
+        with progress(f"{src.name}: writing clips", total, interactive()) as advance:
+            write_clips(video, rows, folder, "." + ext, on_frame=lambda: advance(1), written=paths)
+    except KeyboardInterrupt:
+        write_table()  # the clip being written when Ctrl-C came was removed: it is not listed
+        raise KeyboardInterrupt(f"ease: interrupted; kept {table_path} ({len(rows)} segments) and {len(paths)} of their clips") from None
+    write_table()
     say(f"{len(paths)} clips in {folder}/ (segments.csv lists them)")
     say(lossless_hint(video, rows, folder))
 
@@ -424,7 +439,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
         return
 
     from ..core.pipeline import Perceiver
-    from ..io.outputs import SummaryWriter, prepare_folder, write_collection_index
+    from ..io.outputs import SummaryWriter, plural, prepare_folder, write_collection_index
 
     for v in videos:  # a bad input fails before any folder is made or any minute is spent
         open_video(v, kw["fps"]).close()
@@ -444,7 +459,8 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
             if len(videos) > 1 and writer.entries:  # the index over all stays current, even if interrupted
                 done.append((src.name, folder.name, writer))
                 write_collection_index(prepare_folder(out_dir), done)
-        msg = f"{len(writer.entries)} keyframes of {len(result.segments)} segments in {folder}/ (open {folder}/index.html)"
+        msg = (f"{plural(len(writer.entries), 'keyframe')} of {plural(len(result.segments), 'segment')} in {folder}/ "
+               f"(open {folder}/index.html)")
         if blur_faces:
             msg += f"; {writer.faces} faces blurred"
         say(msg)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-from .common import apply_options, env_id, handle_errors, interactive, progress, say
+from .common import apply_options, distinct_files, env_id, handle_errors, interactive, progress, say
 from .hardware import sim_serve
 
 
@@ -71,9 +73,11 @@ def sim_render(env, seed, steps, output, camera, size, scene):
     from ..track.recording import render_clip
 
     check_video_file(output)
+    distinct_files({"-o/--output": output, "the truth": Path(output).with_suffix(".gt.csv"),
+                    "the labelled truth": Path(output).with_suffix(".segments.csv")}, {"--scene": scene})
     with progress("rendering", steps - 1, interactive()) as advance:
         truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
-    say(f"{output}: {steps} frames; true boundaries in {truth}")
+    say(f"{output}: {steps} frames; true boundaries in {truth}, labelled actions in {Path(output).with_suffix('.segments.csv')}")
 
 
 @sim.command("play")
@@ -99,6 +103,7 @@ def sim_play(env, policy, output, seed, steps, size, scene):
     from ..track.recording import play
 
     check_video_file(output)
+    distinct_files({"-o/--output": output}, {"--scene": scene})
     with progress("playing", steps, interactive()) as advance:
         stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")

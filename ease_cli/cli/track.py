@@ -32,7 +32,7 @@ def build_perceiver(encoder: str, predictor=None):
 
 
 @click.group(invoke_without_command=True)
-@click.option("--sim", "sim_env", metavar="ENV", help="Simulator environment: Room, City, UrbanCity, optionally -L0..-L4 [Room-L0].")
+@click.option("--sim", "sim_env", metavar="ENV", help="Simulator environment: Room, City or UrbanCity, optionally with a level -L0..-L4 (Room means Room-L0).")
 @click.option("--policy", default="ease", show_default=True, help=POLICY_HELP)
 @click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True,
               help="Episodes to run, seeds SEED, SEED+1, ...")
@@ -73,11 +73,11 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         return
     used = [f"--{k.replace('_', '-')}" for k, v in hardware.items() if v not in (None, False) and k in _HARDWARE_ONLY]
     if used:
-        raise InputError(f"{', '.join(used)} only apply with --device and --camera")
+        raise InputError(f"{', '.join(used)} {'only apply' if len(used) > 1 else 'only applies'} with --device and --camera")
     steps = steps or 500
     from pathlib import Path
 
-    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
+    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, SummaryWriter, check_video_file, prepare_folder
     from ..track.evaluate import run_episode, summarize
     from ..track.intrinsic import reading_of
     from ..track.overlay import RunRecorder
@@ -100,28 +100,35 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         with progress(f"{policy} on {eid}", episodes * steps, interactive()) as advance:
             for k in range(episodes):
                 s = seed + k
-                writer = SummaryWriter(Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}", f"{eid} seed {s}") if out_dir else None
+                folder = Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}" if out_dir else None
+                writer = SummaryWriter(folder, f"{eid} seed {s}") if out_dir else None
+                # segments.csv (the `ease segment` columns) row by row: Ctrl-C keeps the open episode's too
+                seg_rows = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS) if out_dir else None
 
                 def on_step(step, env, s=s):
                     advance(1)
                     if recorder:
                         recorder.add(step, env, f"seed {s}")
 
+                def on_segment(seg, writer=writer, seg_rows=seg_rows):
+                    seg_rows.write(seg.row())
+                    writer.add(seg)
+
                 try:
                     ep = run_episode(eid, pol, perceiver, s, max_steps=steps, events=events, keep_keyframes=bool(out_dir),
-                                     on_step=on_step, on_segment=writer.add if writer else None, predictor=initial)
+                                     on_step=on_step, on_segment=on_segment if out_dir else None, predictor=initial)
                 finally:
                     if writer:
                         writer.close()
+                        seg_rows.close()
                 results.append(ep)
                 if as_json:
                     click.echo(json.dumps(ep.record()))
-                if out_dir:
-                    _write_segments(Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}" / "segments.csv", ep)
     except KeyboardInterrupt:
         kept = ([f"{record} (the run so far)"] if record else []) + \
                ([f"{Path(out_dir) / 'episodes.jsonl'} ({len(results)} finished episodes)"] if out_dir and results else []) + \
-               ([f"the open episode's keyframes in {writer.folder}"] if out_dir and writer is not None and writer.entries else [])
+               ([f"the open episode's segments ({seg_rows.rows}) and keyframes in {writer.folder}"]
+                if out_dir and writer is not None and writer.entries else [])
         raise KeyboardInterrupt("ease: interrupted" + ("; kept " + ", ".join(kept) if kept else "")) from None
     finally:
         if recorder:
@@ -134,16 +141,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         _print_episodes(results, summarize(results))
         for path, what in ((record, "run video"), (out_dir, "segments and keyframes")):
             if path:
-                click.echo(f"{what}: {path}", err=True)
-
-
-def _write_segments(path, ep):
-    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV
-
-    w = StreamingCSV(path, SEGMENT_COLUMNS)
-    for seg in ep.segments:
-        w.write(seg.row())
-    w.close()
+                say(f"{what}: {path}", err=True)
 
 
 def _fmt(x, digits=3):
@@ -260,6 +258,8 @@ def _parse_overrides(items) -> dict:
                 if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
                     raise ValueError(value)
                 out[key] = value.lower() in ("true", "1", "yes")
+            elif key == "env":  # as --sim spells it: Room-L4 as well as ease/Room-L4-v0
+                out[key] = env_id(value)
             else:
                 out[key] = kind(float(value)) if kind is int else kind(value)
         except ValueError:

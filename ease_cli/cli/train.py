@@ -86,8 +86,13 @@ def _verdict(heldout: list[float], persistence: float, share: float) -> str:
 
     if not heldout or not math.isfinite(heldout[-1]) or not math.isfinite(persistence):
         return "no held-out frames (inputs too short): cannot say whether the predictor beats persistence"
-    gain = 1 - heldout[-1] / persistence
     where = f"on the held-out last {share:.0%} of each input"
+    if persistence <= 0:  # the held-out frames never change: persistence is exact
+        return (f"{where}: the features do not change (persistence's loss is 0, the predictor's {heldout[-1]:.4g}): "
+                "a still picture has no dynamics to learn")
+    gain = 1 - heldout[-1] / persistence
+    if abs(gain) < 0.001:
+        return f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: level with it (within 0.1%)"
     if gain > 0:
         return f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: the predictor beats it by {gain:.1%}"
     return (f"{where}: loss {heldout[-1]:.4g} against persistence's {persistence:.4g}: the predictor does NOT beat "

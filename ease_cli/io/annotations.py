@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,7 +125,11 @@ def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str],
         ev = out[key]
         segs.sort()
         unit = segs[0][4]
-        for a, b, label, i, _u in segs:
+        for k, (a, b, label, i, _u) in enumerate(segs):
+            if k and a <= segs[k - 1][1]:  # scored as given, but the boundaries between them are then ambiguous
+                logging.getLogger("ease").warning(
+                    f"{path}: row {i}: segment {a:g}-{b:g} overlaps the one before it ({segs[k - 1][0]:g}-{segs[k - 1][1]:g}, "
+                    f"row {segs[k - 1][3]}){' for ' + key[0] if key[0] else ''}; each boundary is a segment's start")
             ev.segments.append(SegmentLabel(a, b, label or f"segment{len(ev.segments)}"))
         starts = [s[0] for s in segs[1:]]
         if unit == "frame":
@@ -185,7 +190,10 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
             raise AnnotationError(f"{path}: row {i}, column 'end_frame': end {b:g} is before start {a:g}")
         ta = _number(r["start_time"], path, i, "start_time") if r.get("start_time") not in (None, "") else None
         tb = _number(r["end_time"], path, i, "end_time") if r.get("end_time") not in (None, "") else None
-        segs.setdefault(video, []).append((a, b, ta, tb, (r.get("level") or "").strip()))
+        lvl = (r.get("level") or "").strip()  # empty: a video's first segment, which no boundary opened
+        if lvl and lvl not in LEVELS:  # an error whether or not --level asks for levels: the file is not what it claims
+            raise AnnotationError(f"{path}: row {i}, column 'level': unknown level {lvl!r} (expected {', '.join(LEVELS)})")
+        segs.setdefault(video, []).append((a, b, ta, tb, lvl))
     for video, ss in segs.items():
         ss.sort()
         merged = []  # a segment opened by a finer boundary than asked joins the one before it
@@ -234,6 +242,10 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
         if not isinstance(o, dict) or "video" not in o or "boundaries" not in o:
             raise AnnotationError(f"{path}: object {k + 1} has no 'video' and 'boundaries' keys")
         ev = VideoEvents(video_key(o["video"]))
+        for e in o.get("events") or []:  # an unknown level is an error whether or not --level asks for one
+            if isinstance(e, dict) and e.get("level") not in (None, "", *LEVELS):
+                raise AnnotationError(f"{path}: object {k + 1}, event at frame {e.get('frame')}: unknown level "
+                                      f"{e['level']!r} (expected {', '.join(LEVELS)})")
         if level is not None:
             if not isinstance(o.get("events"), list):
                 raise AnnotationError(f"{path}: object {k + 1} has no 'events' (written by an older `ease segment`): drop --level")

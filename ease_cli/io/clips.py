@@ -28,31 +28,41 @@ def clip_name(video: str | Path, number: int, ext: str) -> str:
 
 
 def write_clips(video: str | Path, segments: list[dict], out_dir: str | Path, ext: str = ".mp4",
-                on_frame: Callable[[], None] | None = None) -> list[Path]:
-    """Write each segment (rows with ``segment``, ``start_frame``, ``end_frame``) as its own clip."""
+                on_frame: Callable[[], None] | None = None, written: list[Path] | None = None) -> list[Path]:
+    """Write each segment (rows with ``segment``, ``start_frame``, ``end_frame``) as its own clip.
+
+    ``written``: a list each clip's path is appended to once the clip is complete (what a
+    caller interrupted mid-way still knows); a clip cut short by an error or Ctrl-C is removed."""
     if ext not in FOURCC:
         raise OutputError(f"cannot write {ext} clips: use {', '.join(FOURCC)}")
     src = VideoSource(str(video))
     starts = {int(s["start_frame"]): int(s["segment"]) for s in segments}
-    writer, paths = None, []
+    writer, current = None, None
+    paths = written if written is not None else []
     try:
         for frame in src:
             if frame.index in starts:
                 if writer is not None:
                     writer.release()
-                path = Path(out_dir) / clip_name(video, starts[frame.index], ext)
+                    writer = None
+                    paths.append(current)
+                current = Path(out_dir) / clip_name(video, starts[frame.index], ext)
                 h, w = frame.image.shape[:2]
-                writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC[ext]), src.fps, (w, h))
+                writer = cv2.VideoWriter(str(current), cv2.VideoWriter_fourcc(*FOURCC[ext]), src.fps, (w, h))
                 if not writer.isOpened():
-                    raise OutputError(f"cannot write video {path}")
-                paths.append(path)
+                    raise OutputError(f"cannot write video {current}")
             if writer is not None:
                 writer.write(frame.image)
             if on_frame:
                 on_frame()
-    finally:
         if writer is not None:
             writer.release()
+            writer = None
+            paths.append(current)
+    finally:
+        if writer is not None:  # cut short: an incomplete clip is not left behind
+            writer.release()
+            current.unlink(missing_ok=True)
         src.close()
     return paths
 

@@ -17,6 +17,7 @@ with start/end frames and times) and the video's path, and writes one file atomi
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 EXPORTS = {"edl": ".edl", "otio": ".otio", "ffmpeg-cuts": ".cuts.txt"}
@@ -89,5 +90,7 @@ def write_exports(rec: dict, video: str | Path, formats: tuple[str, ...], folder
     for fmt in formats:
         path = export_path(video, fmt, folder)
         _atomic_write(path, WRITERS[fmt](rec, video))
+        if fmt == "ffmpeg-cuts" and len(rec["segments"]) < 2:  # an empty list: ffmpeg would be given -segment_times ""
+            logging.getLogger("ease").warning(f"{path}: one segment, so no cut times: the video itself is the only part")
         out.append(path)
     return out

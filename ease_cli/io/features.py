@@ -38,7 +38,10 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
                 raise FeatureInputError(f"{path}: not a .npy feature file ({e})") from None
             if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
                 raise FeatureInputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")
-            out.append(np.asarray(arr, dtype=np.float16))
+            arr = np.asarray(arr, dtype=np.float16)
+            if not np.isfinite(arr).all():  # a NaN would train a NaN predictor, and save it
+                raise FeatureInputError(f"{path}: NaN or infinite values (or beyond float16's +-65,504); not features ease can learn from")
+            out.append(arr)
             continue
         src = VideoSource(path, fps=fps)
         enc = enc or Encoder(encoder, weights, "auto")

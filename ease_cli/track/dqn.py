@@ -111,6 +111,25 @@ class DQNConfig:
     init: str = ""
 
     def __post_init__(self):
+        from . import ENV_IDS
+
+        if self.env not in ENV_IDS:
+            raise PolicyError(f"unknown environment {self.env!r}: see `ease sim list` (ids like ease/Room-L4-v0)")
+        positive = ("total_steps", "num_envs", "buffer_size", "batch", "train_every", "target_every", "checkpoint_every",
+                    "log_every", "hidden", "reduce", "size")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise PolicyError(f"{name} must be at least 1, not {getattr(self, name)}")
+        if self.batch > self.buffer_size:
+            raise PolicyError(f"batch ({self.batch}) must not exceed buffer_size ({self.buffer_size})")
+        if self.size < 32:
+            raise PolicyError(f"size must be at least 32 px, not {self.size}")
+        for name, lo, hi in (("gamma", 0.0, 1.0), ("eps_start", 0.0, 1.0), ("eps_end", 0.0, 1.0), ("eps_fraction", 0.0, 1.0),
+                             ("guide", 0.0, 1.0)):
+            if not lo <= getattr(self, name) <= hi:
+                raise PolicyError(f"{name} must be in [{lo:g}, {hi:g}], not {getattr(self, name)}")
+        if not self.lr > 0 or self.align_steps < 0:
+            raise PolicyError(f"lr must be positive and align_steps at least 0 (lr {self.lr}, align_steps {self.align_steps})")
         if self.reward not in REWARDS:
             raise PolicyError(f"unknown reward {self.reward!r}: choose {', '.join(REWARDS)}")
         if self.state not in STATES:

@@ -28,9 +28,9 @@ def codec_for(protocol: str):
         raise DeviceError(f"unknown protocol {protocol!r}: choose {', '.join(PROTOCOLS)}") from None
 
 
-def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, address: int | None = None,
-              dry_run: bool = False, say: Callable[[str], None] = print, **kw) -> PanTiltHead:
-    """A head on ``port`` (not opened yet: use it as ``with open_head(...) as head``)."""
+def head_address(protocol: str, address: int | None) -> int:
+    """The address a head of ``protocol`` answers to (the protocol's default for None); one the
+    protocol cannot carry is a DeviceError, and ascii, which has none, ignores it with a warning."""
     codec = codec_for(protocol)
     if codec is ascii and address is not None:
         logging.getLogger("ease").warning(f"the ascii protocol has no address: --address {address} is ignored")
@@ -38,9 +38,17 @@ def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, 
     address = (0 if codec is ascii else 1) if address is None else address
     if address not in codec.ADDRESSES:
         raise DeviceError(f"{protocol} addresses are {codec.ADDRESSES.start}..{codec.ADDRESSES.stop - 1}, not {address}")
+    return address
+
+
+def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, address: int | None = None,
+              dry_run: bool = False, say: Callable[[str], None] = print, **kw) -> PanTiltHead:
+    """A head on ``port`` (not opened yet: use it as ``with open_head(...) as head``)."""
+    codec = codec_for(protocol)
+    address = head_address(protocol, address)
     transport = DryRunTransport(port, say) if dry_run else SerialTransport(port, baud or codec.BAUD)
     return PanTiltHead(codec, transport, address=address, name=port, **kw)
 
 
-__all__ = ["PROTOCOLS", "STOP", "DryRunTransport", "Mapping", "MemoryTransport", "Move", "PanTiltHead", "Profile",
+__all__ = ["PROTOCOLS", "STOP", "DryRunTransport", "head_address", "Mapping", "MemoryTransport", "Move", "PanTiltHead", "Profile",
            "SerialTransport", "codec_for", "from_action", "open_head"]
