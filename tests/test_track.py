@@ -513,8 +513,10 @@ def test_recordings_draw_u_t_as_the_policy_reads_it():
     from ease_cli.track.intrinsic import DEFAULT_LOCATION, reading_of
     from ease_cli.track.policies.learned import load_learned
 
+    supervised = load_learned("supervised")
+    assert reading_of(supervised) == supervised.cfg.location == "peak"  # trained before `keep` became the default
     hybrid = load_learned("hybrid")
-    assert reading_of(hybrid) == hybrid.cfg.location == "follow"  # trained before `keep` became the default
+    assert reading_of(hybrid) == hybrid.cfg.location == DEFAULT_LOCATION
     assert reading_of(make_policy("greedy")) == DEFAULT_LOCATION
     assert reading_of(object()) == DEFAULT_LOCATION  # a policy that reads no u_t (oracle, trackers)
 
