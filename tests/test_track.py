@@ -564,20 +564,25 @@ def test_ctrl_c_in_track_keeps_the_open_episodes_segments(tmp_path, monkeypatch,
     import ease_cli.io.outputs as outputs
     from ease_cli.cli import main
 
-    args = ["ease", "track", "--sim", "Room", "--policy", "random", "--encoder", "tiny", "--steps", "150", "-q"]
+    args = ["ease", "track", "--sim", "Room", "--policy", "random", "--encoder", "tiny", "--steps", "150", "-q", "--json"]
     monkeypatch.setattr(sys, "argv", args + ["--out", str(tmp_path / "whole")])
     main()
-    assert capsys.readouterr().err == ""  # -q: nothing but errors
+    out, err = capsys.readouterr()
+    assert err == ""  # -q: nothing but errors
+    record = json.loads(out)
     whole = list(csv.DictReader(open(tmp_path / "whole" / "Room-L0-v0-seed10000" / "segments.csv")))
-    assert len(whole) >= 3
+    assert len(whole) >= 3 and record["boundaries"][:2] == [int(whole[1]["start_frame"]), int(whole[2]["start_frame"])]
     monkeypatch.setattr(outputs.SummaryWriter, "add", interrupt_on_call(outputs.SummaryWriter.add, 3))  # at the third segment
     monkeypatch.setattr(sys, "argv", args + ["--out", str(tmp_path / "cut")])
     with pytest.raises(SystemExit) as e:
         main()
-    err = capsys.readouterr().err
+    out, err = capsys.readouterr()
     assert e.value.code == 130 and "the open episode's segments (3) and keyframes" in err, err
     cut = list(csv.DictReader(open(tmp_path / "cut" / "Room-L0-v0-seed10000" / "segments.csv")))
     assert cut == whole[:3]
+    partial = json.loads(out)  # --json: the open episode's line, marked partial
+    assert partial["partial"] and partial["seed"] == 10000 and partial["boundaries"] == record["boundaries"][:2]
+    assert 0 < partial["length"] <= record["length"] and "the open episode's partial JSON line" in err
 
 
 def test_train_status_says_when_no_episode_has_finished():

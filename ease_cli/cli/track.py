@@ -96,6 +96,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     recorder = RunRecorder(record, location=reading_of(pol)) if record else None
     results = []
     writer = None  # the open episode's summary, if any
+    so_far = None  # the open episode's figures so far
     try:
         with progress(f"{policy} on {eid}", episodes * steps, interactive()) as advance:
             for k in range(episodes):
@@ -105,27 +106,40 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                 # segments.csv (the `ease segment` columns) row by row: Ctrl-C keeps the open episode's too
                 seg_rows = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS) if out_dir else None
 
-                def on_step(step, env, s=s):
+                so_far = {"env": eid, "policy": pol.name, "seed": s, "reward": 0.0, "length": 0, "success": False,
+                          "boundaries": [], "partial": True}  # what --json prints if Ctrl-C ends this episode
+
+                def on_step(step, env, s=s, so_far=so_far):
                     advance(1)
+                    so_far["reward"] += step.reward
+                    so_far["length"] = step.t
                     if recorder:
                         recorder.add(step, env, f"seed {s}")
 
-                def on_segment(seg, writer=writer, seg_rows=seg_rows):
-                    seg_rows.write(seg.row())
-                    writer.add(seg)
+                def on_segment(seg, writer=writer, seg_rows=seg_rows, so_far=so_far):
+                    if seg.start_frame > 0:
+                        so_far["boundaries"].append(seg.start_frame)
+                    if seg_rows is not None:
+                        seg_rows.write(seg.row())
+                        writer.add(seg)
 
                 try:
                     ep = run_episode(eid, pol, perceiver, s, max_steps=steps, events=events, keep_keyframes=bool(out_dir),
-                                     on_step=on_step, on_segment=on_segment if out_dir else None, predictor=initial)
+                                     on_step=on_step, on_segment=on_segment, predictor=initial)
                 finally:
                     if writer:
                         writer.close()
                         seg_rows.close()
                 results.append(ep)
+                so_far = None
                 if as_json:
                     click.echo(json.dumps(ep.record()))
     except KeyboardInterrupt:
+        partial = as_json and so_far is not None and so_far["length"] > 0
+        if partial:  # the open episode, marked partial, as `ease segment --json` does
+            click.echo(json.dumps(so_far | {"reward": round(so_far["reward"], 4)}))
         kept = ([f"{record} (the run so far)"] if record else []) + \
+               (["the open episode's partial JSON line on stdout"] if partial else []) + \
                ([f"{Path(out_dir) / 'episodes.jsonl'} ({len(results)} finished episodes)"] if out_dir and results else []) + \
                ([f"the open episode's segments ({seg_rows.rows}) and keyframes in {writer.folder}"]
                 if out_dir and writer is not None and writer.entries else [])
