@@ -46,8 +46,11 @@ def load(pred_path, gt_path, level=None):
                 preds[name] = preds.pop(v)
                 preds[name].video = name
     # A name without its extension matches the one name with it (truth "clip", predictions "clip.mp4").
+    def has_extension(name):  # "take.1" has none, "take.1.mp4" has one
+        return Path(name).suffix.lower() in VIDEO_EXTENSIONS
+
     def stem(name):
-        return Path(name).stem.lower() if Path(name).suffix.lower() in VIDEO_EXTENSIONS else name.lower()
+        return Path(name).stem.lower() if has_extension(name) else name.lower()
 
     by_stem: dict[str, list[str]] = {}
     for v in truths:
@@ -56,7 +59,7 @@ def load(pred_path, gt_path, level=None):
     for v in list(preds):
         names = by_stem.get(stem(v), [])
         if (v not in truths and len(names) == 1 and names[0] not in preds and pred_stems.count(stem(v)) == 1
-                and "" in (Path(v).suffix, Path(names[0]).suffix)):
+                and not (has_extension(v) and has_extension(names[0]))):
             _warn(f"{v}: scored against the truth's {names[0]} (the same name without its extension)")
             preds[names[0]] = preds.pop(v)
             preds[names[0]].video = names[0]

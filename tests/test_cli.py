@@ -498,6 +498,17 @@ def test_split_interrupted_keeps_the_segments_and_the_finished_clips(clip, tmp_p
     rows = list(csv.DictReader(open(tmp_path / "d" / "segments.csv")))
     assert len(rows) == 2 and [row["clip"] for row in rows] == ["", ""]
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == ["segments.csv"]
+    # Ctrl-C in the middle of a clip: that clip is removed, the finished ones stay
+    monkeypatch.undo()
+    real = clips.write_clips
+    monkeypatch.setattr(clips, "write_clips", lambda *a, on_frame=None, **kw: real(*a, on_frame=interrupt_on_call(lambda: None, 45),
+                                                                                    **kw))
+    r = run(["split", str(path), "-o", str(tmp_path / "e"), *TINY])
+    assert r.exit_code == 130, r.output
+    rows = list(csv.DictReader(open(tmp_path / "e" / "segments.csv")))
+    written = sorted(p.name for p in (tmp_path / "e").iterdir() if p.suffix == ".mp4")
+    assert written == [row["clip"] for row in rows if row["clip"]] and 0 < len(written) < len(rows)
+    assert int(rows[len(written) - 1]["end_frame"]) < 44 <= int(rows[len(written)]["end_frame"])  # frame 44's clip: removed
 
 
 def _interrupted_after_two_segments(run_observed):

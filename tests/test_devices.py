@@ -410,6 +410,10 @@ def test_a_box_outside_the_policys_square_is_refused_in_camera_pixels(tmp_path, 
     with caplog.at_level("WARNING", logger="ease"):
         check_box((20, 10, 30, 40), (96, 160))
     assert "partly outside" in caplog.text
+    # a 1920x1080 camera: one of the 84 view pixels is 12.9 camera pixels; the overlap must cover one
+    with pytest.raises(EaseError, match="is outside what the policy sees"):
+        check_box((410, 100, 20, 40), (1080, 1920))  # 10 px inside the square (x 420..1500)
+    check_box((400, 100, 40, 40), (1080, 1920))  # 20 px inside
     video = tmp_path / "cam.mp4"
     make_video(video, scenes=(10,), size=(160, 96), fps=10.0)
     res = CliRunner().invoke(cli, ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", str(video), "--policy", "mil",

@@ -146,7 +146,7 @@ def test_no_video_in_common_is_an_error_and_case_is_forgiven(tmp_path):
     r = score(tmp_path, "video,frame\nA.MP4,30\n", "video,frame\na.mp4,30\n")
     assert r.exit_code == 0, r.output
     assert report(r)["strict"]["micro"]["f1"] == 1.0
-    for pred, truth in (("clip.mp4", "clip"), ("clip", "clip.mp4")):  # a name without its extension: the one with it
+    for pred, truth in (("clip.mp4", "clip"), ("clip", "clip.mp4"), ("take.1.mp4", "take.1")):  # a name without its extension
         r = score(tmp_path, f"video,frame\n{pred},30\n", f"video,frame\n{truth},30\n")
         assert report(r)["strict"]["micro"]["f1"] == 1.0 and "the same name without its extension" in r.stderr
     r = score(tmp_path, "video,frame\nclip.mp4,30\nclip.avi,30\n", "video,frame\nclip,30\n")  # two candidates: no guess
@@ -180,5 +180,17 @@ def test_overlapping_truth_segments_are_scored_with_a_warning(tmp_path):
     r = score(tmp_path, "video,frame\na.mp4,50\n", "video,start_frame,end_frame,label\na.mp4,0,60,x\na.mp4,40,139,y\n",
               "--fps", "25")
     rep = report(r)
-    assert "row 3: segment 40-139 overlaps the one before it (0-60, row 2)" in r.stderr
-    assert rep["strict"]["micro"]["f1"] > 0  # scored as given: the boundary is the second segment's start, 40
+    assert "row 3: segment 40-139 overlaps the one of row 2 (0-60)" in r.stderr
+    assert rep["videos"][0]["predicted"] == 1 and rep["strict"]["micro"]["f1"] > 0  # scored as given: one true boundary, 40
+    # a segment inside a long one overlaps it even when it does not overlap the one just before
+    r = score(tmp_path, "video,frame\na.mp4,50\n", "video,start_frame,end_frame\na.mp4,0,100\na.mp4,10,20\na.mp4,30,40\n")
+    assert "row 3: segment 10-20 overlaps the one of row 2" in r.stderr and "row 4: segment 30-40 overlaps the one of row 2" in r.stderr
+    # times that only touch (end 2.0, next start 2.0) do not overlap; frames that only touch are 0-49, 50-99
+    for truth in ("video,start_time,end_time\na.mp4,0,2.0\na.mp4,2.0,4.0\n", "video,start_frame,end_frame\na.mp4,0,49\na.mp4,50,99\n"):
+        r = score(tmp_path, "video,frame\na.mp4,50\n", truth, "--fps", "25")
+        assert r.exit_code == 0 and "overlaps" not in r.stderr, r.stderr
+
+
+def test_a_prediction_json_whose_events_are_not_a_list_is_one_line(tmp_path):
+    r = score(tmp_path, '{"video": "a.mp4", "boundaries": [50], "events": 5}', "video,frame\na.mp4,50\n", pred_name="p.json")
+    assert r.exit_code == 2 and "'events' is not a list" in r.output and "Traceback" not in r.output

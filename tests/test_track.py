@@ -458,6 +458,19 @@ def test_training_can_start_from_another_policy(tiny, tmp_path):
     for (name, a), b, c in zip(q0.state_dict().items(), q1.state_dict().values(), q2.state_dict().values()):
         assert torch.equal(a, b), name
     assert any(not torch.equal(a, c) for a, c in zip(q0.state_dict().values(), q2.state_dict().values()))
+    # the adapted predictor comes too (it keeps adapting in the run, so compare at the start)
+    from ease_cli.track.dqn import BatchPerception, load_init, start_from
+
+    cfg = DQNConfig(reward="hybrid", total_steps=16, align_steps=16, init=str(first), **small)
+    perception = BatchPerception(tiny)
+    net = QNetwork(12, hidden=8, reduce=2)
+    start_from(cfg, load_init(cfg), 11, net, QNetwork(12, hidden=8, reduce=2), perception)
+    _, _, p0 = load_dqn(first)
+    for (name, a), b in zip(p0.state_dict().items(), perception.online.model.state_dict().values()):
+        assert torch.equal(a, b), name
+    # a resumed run keeps the init it started from in its file
+    train_dqn(DQNConfig(**{**cfg.__dict__, "total_steps": 32, "init": ""}), tuned, resume=True, perceiver=tiny, log=lambda m: None)
+    assert load_dqn(tuned)[1].init == str(first)
     # settings that do not fit the init file, or no file: one clear error before anything runs
     with pytest.raises(PolicyError, match="other hidden"):
         train_dqn(DQNConfig(total_steps=16, align_steps=16, init=str(first), **{**small, "hidden": 16}), tmp_path / "x.pt",
@@ -465,6 +478,8 @@ def test_training_can_start_from_another_policy(tiny, tmp_path):
     r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--steps", "16", "-o", str(tmp_path / "y.pt"),
                                  "--init", str(tmp_path / "missing.pt")])
     assert r.exit_code == 2 and "policy file not found" in r.output and "Traceback" not in r.output
+    r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "-o", str(tuned), "--resume", "--init", str(first)])
+    assert r.exit_code == 2 and "--init starts a new run" in r.output
 
 
 def test_qnetwork_states_read_what_they_say():

@@ -118,9 +118,10 @@ def open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeo
     return cam, head
 
 
-def check_box(box, shape):
-    """--box in camera pixels, refused (one line) when it misses the centred square the policy sees,
-    with a warning when only part of it is inside (the tracker starts from that part)."""
+def check_box(box, shape, size: int = 84):
+    """--box in camera pixels, refused (one line) when it misses the centred square the policy sees
+    (by less than one of its ``size`` x ``size`` view pixels), with a warning when only part of it
+    is inside (the tracker starts from that part)."""
     from ..track.devices.live import centre_square
 
     x0, y0, side = centre_square(shape)
@@ -128,7 +129,8 @@ def check_box(box, shape):
     inside = (max(x, x0), max(y, y0), min(x + w, x0 + side), min(y + h, y0 + side))
     where = (f"the policy sees the centred square x {x0}..{x0 + side}, y {y0}..{y0 + side} of the {shape[1]}x{shape[0]} "
              f"camera frame")
-    if inside[2] - inside[0] < 1 or inside[3] - inside[1] < 1:
+    view_px = side / size  # camera pixels in one view pixel: the tracker needs at least one
+    if inside[2] - inside[0] < view_px or inside[3] - inside[1] < view_px:
         raise InputError(f"--box {x:g},{y:g},{w:g},{h:g} is outside what the policy sees: {where}")
     if inside != (x, y, x + w, y + h):
         LOG.warning(f"--box {x:g},{y:g},{w:g},{h:g} is partly outside what the policy sees ({where}): "
@@ -193,7 +195,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 counts["opened"] = True
                 env = LiveEnv(cam, head, size)
                 if box is not None and hasattr(pol, "init_box"):
-                    pol.init_box = box_to_view(check_box(box, cam.shape), cam.shape, size)
+                    pol.init_box = box_to_view(check_box(box, cam.shape, size), cam.shape, size)
 
                 fps = cam.fps or 25.0  # a file plays at its own rate, and its frames' times must say so
 

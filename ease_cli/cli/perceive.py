@@ -372,7 +372,7 @@ def split(video, out_dir, ext, **kw):
       ease split film.mp4 -o shots/ --level coarse --min-length 1s
     """
     from ..core.pipeline import Perceiver
-    from ..io.clips import lossless_hint, write_clips
+    from ..io.clips import clip_name, lossless_hint, write_clips
     from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, prepare_folder
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
@@ -380,11 +380,15 @@ def split(video, out_dir, ext, **kw):
     table_path = folder / "segments.csv"
     rows, paths = [], []
 
-    def write_table():  # every segment found; "clip" names the clips written (empty: not cut yet)
-        table = StreamingCSV(table_path, SEGMENT_COLUMNS + ["clip"])
-        for i, row in enumerate(rows):
-            table.write(row | {"clip": paths[i].name if i < len(paths) else ""})
+    def write_table():  # every segment found; "clip" names its clip once written (empty: not cut yet)
+        done = {p.name for p in paths}
+        tmp = table_path.with_name(table_path.name + ".tmp")  # then renamed: a second Ctrl-C leaves the table whole
+        table = StreamingCSV(tmp, SEGMENT_COLUMNS + ["clip"])
+        for row in rows:
+            name = clip_name(video, int(row["segment"]), "." + ext)
+            table.write(row | {"clip": name if name in done else ""})
         table.close()
+        tmp.replace(table_path)
 
     try:
         run_video(Perceiver(make_config(kw)), src, interactive(), on_segment=lambda seg: rows.append(seg.row()))

@@ -105,6 +105,8 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                 writer = SummaryWriter(folder, f"{eid} seed {s}") if out_dir else None
                 # segments.csv (the `ease segment` columns) row by row: Ctrl-C keeps the open episode's too
                 seg_rows = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS) if out_dir else None
+                if seg_rows is not None:
+                    seg_rows.path.unlink(missing_ok=True)  # a reused --out: no earlier run's rows beside this one's
 
                 so_far = {"env": eid, "policy": pol.name, "seed": s, "reward": 0.0, "length": 0, "success": False,
                           "boundaries": [], "partial": True}  # what --json prints if Ctrl-C ends this episode
@@ -131,7 +133,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                         writer.close()
                         seg_rows.close()
                 results.append(ep)
-                so_far = None
+                so_far = writer = None  # between episodes nothing is open
                 if as_json:
                     click.echo(json.dumps(ep.record()))
     except KeyboardInterrupt:
@@ -191,7 +193,7 @@ def _print_episodes(results, summary):
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="policy.pt (log CSV and curve PNG beside it).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
               help="Environment steps, rounded up to a multiple of the parallel simulators [DQNConfig.total_steps].")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
               help="Training seed (episode seeds SEED * 1,000,003 + k).")
 @click.option("--resume", is_flag=True, help="Go on from OUTPUT's checkpoint.")
 @click.option("--init", "init", metavar="POLICY", default=None,
@@ -219,6 +221,8 @@ def track_train(sim_env, kind, output, steps, seed, resume, init, encoder, overr
     check_writable_file(output)
     if resume and not checkpoint_path(output).is_file():
         raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
+    if resume and init is not None:
+        raise InputError("--init starts a new run; --resume goes on from the checkpoint (which knows where it started from)")
     reward = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[kind]
     fields = {"env": env_id(sim_env), "reward": reward, "seed": seed, "encoder": encoder, **_parse_overrides(overrides)}
     if steps is not None:
@@ -276,7 +280,7 @@ def _parse_overrides(items) -> dict:
                 out[key] = env_id(value)
             else:
                 out[key] = kind(float(value)) if kind is int else kind(value)
-        except ValueError:
+        except (ValueError, OverflowError):  # OverflowError: int("inf")
             raise InputError(f"--set {item!r}: {key} takes a {'true/false' if kind is bool else kind.__name__}") from None
     return out
 

@@ -125,11 +125,15 @@ def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str],
         ev = out[key]
         segs.sort()
         unit = segs[0][4]
-        for k, (a, b, label, i, _u) in enumerate(segs):
-            if k and a <= segs[k - 1][1]:  # scored as given, but the boundaries between them are then ambiguous
-                logging.getLogger("ease").warning(
-                    f"{path}: row {i}: segment {a:g}-{b:g} overlaps the one before it ({segs[k - 1][0]:g}-{segs[k - 1][1]:g}, "
-                    f"row {segs[k - 1][3]}){' for ' + key[0] if key[0] else ''}; each boundary is a segment's start")
+        reach = None  # the segment reaching furthest so far: (end, start, row)
+        for a, b, label, i, _u in segs:
+            # frames are inclusive (0-49 then 50-99), times are not (0-2.0 then 2.0-4.0): both only touch
+            if reach is not None and (a <= reach[0] if unit == "frame" else a < reach[0]):
+                logging.getLogger("ease").warning(  # scored as given, but the boundaries between them are then ambiguous
+                    f"{path}: row {i}: segment {a:g}-{b:g} overlaps the one of row {reach[2]} ({reach[1]:g}-{reach[0]:g})"
+                    f"{' for ' + key[0] if key[0] else ''}; each boundary is a segment's start")
+            if reach is None or b > reach[0]:
+                reach = (b, a, i)
             ev.segments.append(SegmentLabel(a, b, label or f"segment{len(ev.segments)}"))
         starts = [s[0] for s in segs[1:]]
         if unit == "frame":
@@ -173,6 +177,8 @@ def _finer(level_of_row: str, level: str | None, where: str = "") -> bool:
     """True when a boundary of ``level_of_row`` is finer than the asked ``level``."""
     if level is None:
         return False
+    if not level_of_row:  # nothing to compare with the level asked for
+        raise AnnotationError(f"{where}: no level (written by an older `ease segment`?): drop --level")
     if level_of_row not in LEVELS:
         raise AnnotationError(f"{where}: unknown level {level_of_row!r} (expected {', '.join(LEVELS)})")
     return LEVELS.index(level_of_row) > LEVELS.index(level)
@@ -242,6 +248,8 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
         if not isinstance(o, dict) or "video" not in o or "boundaries" not in o:
             raise AnnotationError(f"{path}: object {k + 1} has no 'video' and 'boundaries' keys")
         ev = VideoEvents(video_key(o["video"]))
+        if "events" in o and not isinstance(o["events"], list):
+            raise AnnotationError(f"{path}: object {k + 1}: 'events' is not a list")
         for e in o.get("events") or []:  # an unknown level is an error whether or not --level asks for one
             if isinstance(e, dict) and e.get("level") not in (None, "", *LEVELS):
                 raise AnnotationError(f"{path}: object {k + 1}, event at frame {e.get('frame')}: unknown level "

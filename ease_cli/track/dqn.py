@@ -47,10 +47,11 @@ its checkpoint holds no running episodes: they restart with the next seeds.
 from __future__ import annotations
 
 import copy
+import math
 import signal
 import threading
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +63,7 @@ from ..core.energy import uncertainty
 from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import PolicyError
-from .intrinsic import DEFAULT_LOCATION, Locator, reward_at
+from .intrinsic import DEFAULT_LOCATION, LOCATIONS, Locator, reward_at
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
 
@@ -130,6 +131,13 @@ class DQNConfig:
                 raise PolicyError(f"{name} must be in [{lo:g}, {hi:g}], not {getattr(self, name)}")
         if not self.lr > 0 or self.align_steps < 0:
             raise PolicyError(f"lr must be positive and align_steps at least 0 (lr {self.lr}, align_steps {self.align_steps})")
+        if self.seed < 0:
+            raise PolicyError(f"seed must be at least 0, not {self.seed}")
+        if self.location not in LOCATIONS:
+            raise PolicyError(f"unknown u_t reading {self.location!r}: choose {', '.join(LOCATIONS)}")
+        for name in ("int_coef", "ext_coef", "lr"):
+            if not math.isfinite(getattr(self, name)):
+                raise PolicyError(f"{name} must be a finite number, not {getattr(self, name)}")
         if self.reward not in REWARDS:
             raise PolicyError(f"unknown reward {self.reward!r}: choose {', '.join(REWARDS)}")
         if self.state not in STATES:
@@ -185,6 +193,7 @@ class ReplayBuffer:
 
     KEYS = ("feats", "alpha", "like", "u", "state", "action", "reward", "next_feats", "next_alpha", "next_like", "next_u",
             "next_state", "done")
+    BYTES = 2 * 320 * 49 * 2 + 4 * 49 * 4 + 2 * 2 * 4 + 2 * 2 * 256 * 4 + 16  # a transition at the default sizes
 
     def __init__(self, size: int, feat_shape=(320, 7, 7), hidden: int = 256):
         self.size, self.n, self.pos = size, 0, 0
@@ -287,22 +296,31 @@ def locator_state(loc: Locator) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.as_tensor(like, dtype=torch.float32), torch.tensor(loc.u, dtype=torch.float32)
 
 
-def start_from(cfg: DQNConfig, n_actions: int, q_net: QNetwork, target_net: QNetwork, perception) -> None:
-    """Load ``cfg.init``'s Q-network (into both networks) and adapted predictor; the rest of the run is new."""
+def load_init(cfg: DQNConfig):
+    """``cfg.init``'s (Q-network, config, predictor), checked against ``cfg``'s settings."""
     from .policies.learned import SHIPPED, shipped_path
 
     path = shipped_path(cfg.init) if cfg.init in SHIPPED else Path(cfg.init)
-    init_net, init_cfg, predictor = load_dqn(path, n_actions=n_actions, encoder=cfg.encoder)
+    net, init_cfg, predictor = load_dqn(path, encoder=cfg.encoder)
     differ = [k for k in ("state", "hidden", "reduce", "follow", "location", "size") if getattr(init_cfg, k) != getattr(cfg, k)]
     if differ:
         raise PolicyError(f"--init {cfg.init}: trained with other {', '.join(differ)} "
                           f"({', '.join(f'{k}={getattr(init_cfg, k)!r}' for k in differ)}); use the same settings")
+    return net, predictor
+
+
+def start_from(cfg: DQNConfig, init, n_actions: int, q_net: QNetwork, target_net: QNetwork, perception) -> None:
+    """Load ``init`` (load_init's) into both networks and the predictor; the rest of the run is new."""
+    net, predictor = init
+    if net.head[-1].out_features != n_actions + int(cfg.follow):
+        raise PolicyError(f"--init {cfg.init}: made for {net.head[-1].out_features - int(cfg.follow)} actions, "
+                          f"this simulator has {n_actions}")
     try:
         perception.online.model.load_state_dict(predictor.state_dict())
     except RuntimeError:
         raise PolicyError(f"--init {cfg.init}: its predictor has another shape than this run's") from None
-    q_net.load_state_dict(init_net.state_dict())
-    target_net.load_state_dict(init_net.state_dict())
+    q_net.load_state_dict(net.state_dict())
+    target_net.load_state_dict(net.state_dict())
 
 
 def _reward(cfg: DQNConfig, u: tuple[float, float], r_ext: float) -> tuple[float, float]:
@@ -320,6 +338,10 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     # -- seed
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
+    ck = _load_checkpoint(checkpoint_path(output)) if resume else None
+    if ck is not None:  # the run goes on from its checkpoint: where it started from is the checkpoint's to say
+        cfg = replace(cfg, init=str(ck["config"].get("init", "")))
+    init = load_init(cfg) if cfg.init and not resume else None  # a file that does not fit fails before anything is built
     # -- build
     perceiver = perceiver or Perceiver(PerceptionConfig(encoder=cfg.encoder))
     perception = BatchPerception(perceiver)
@@ -329,15 +351,18 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state)
     target_net = copy.deepcopy(q_net)
     opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
-    buffer = ReplayBuffer(cfg.buffer_size, hidden=cfg.hidden)
+    try:
+        buffer = ReplayBuffer(cfg.buffer_size, hidden=cfg.hidden)
+    except RuntimeError:  # the allocator's own message is a traceback's worth
+        raise PolicyError(f"buffer_size {cfg.buffer_size:,}: a replay buffer that large (about "
+                          f"{cfg.buffer_size * ReplayBuffer.BYTES / 1e9:.1f} GB) does not fit in memory; lower it") from None
     step, episodes, updates = 0, 0, 0
     log_rows: list[dict] = []
     streams = None
-    if cfg.init and not resume:  # a resumed run has its own weights
-        start_from(cfg, n_actions, q_net, target_net, perception)
+    if init is not None:
+        start_from(cfg, init, n_actions, q_net, target_net, perception)
     # -- resume
-    if resume:
-        ck = _load_checkpoint(checkpoint_path(output))
+    if ck is not None:
         if "optimizer" not in ck:
             raise PolicyError(f"{checkpoint_path(output)}: a policy file, not a training checkpoint")
         diff = [k for k, v in ck["config"].items() if k not in RESUMABLE and getattr(cfg, k, None) != v]
@@ -706,8 +731,8 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
         q_net.load_state_dict(_float(ck["q_net"]))
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(_float(ck["predictor"]))
-    except PolicyError:
-        raise
+    except PolicyError as e:
+        raise PolicyError(f"{path}: {e}") from None
     except Exception as e:
         raise PolicyError(f"{path}: damaged policy file ({e.__class__.__name__}: {e})") from None
     if n_actions is not None and int(ck["n_actions"]) != n_actions:
