@@ -17,6 +17,28 @@ def _warn(msg: str) -> None:
     logging.getLogger("ease").warning(msg)  # the CLI shows it as "warning: ..." (none with -q)
 
 
+def _stem(name: str) -> str:
+    return Path(name).stem.lower() if Path(name).suffix.lower() in VIDEO_EXTENSIONS else name.lower()
+
+
+def same_video(name: str, known, others=()) -> str | None:
+    """The one name in ``known`` that ``name`` means: itself; else the only one equal to it but
+    for case; else the only one equal but for a video extension that one of the two lacks
+    ("clip" and "clip.mp4", "take.1" and "take.1.mp4").  None when there is none or it is
+    ambiguous -- also when another name of ``others`` would match it the same way."""
+    if name in known:
+        return name
+    for key, missing_ext in ((str.lower, False), (_stem, True)):
+        hits = [k for k in known if key(k) == key(name) and k not in others]
+        rivals = [o for o in others if o != name and o not in known and key(o) == key(name)]
+        if missing_ext:  # two names that both carry an extension (clip.mp4, clip.avi) are two videos
+            has = Path(name).suffix.lower() in VIDEO_EXTENSIONS
+            hits = [k for k in hits if not (has and Path(k).suffix.lower() in VIDEO_EXTENSIONS)]
+        if len(hits) == 1 and not rivals:
+            return hits[0]
+    return None
+
+
 def load(pred_path, gt_path, level=None):
     preds_raw = read_predictions(pred_path, level)
     truth_raw = read_events_csv(gt_path)
@@ -35,34 +57,15 @@ def load(pred_path, gt_path, level=None):
     if set(preds) == {""} and len(truths) == 1:
         only = next(iter(truths))
         preds = {only: preds[""]}
-    # Names that differ only in case match when that is unambiguous (Clip.MP4 and clip.mp4).
-    by_lower: dict[str, list[str]] = {}
-    for v in truths:
-        by_lower.setdefault(v.lower(), []).append(v)
+    # A predicted name that the truth spells otherwise -- in another case (Clip.MP4), or without its
+    # extension (clip for clip.mp4) -- is scored as the truth's name when that is unambiguous.
     for v in list(preds):
-        if v not in truths and len(by_lower.get(v.lower(), [])) == 1:
-            name = by_lower[v.lower()][0]
-            if name not in preds:
-                preds[name] = preds.pop(v)
-                preds[name].video = name
-    # A name without its extension matches the one name with it (truth "clip", predictions "clip.mp4").
-    def has_extension(name):  # "take.1" has none, "take.1.mp4" has one
-        return Path(name).suffix.lower() in VIDEO_EXTENSIONS
-
-    def stem(name):
-        return Path(name).stem.lower() if has_extension(name) else name.lower()
-
-    by_stem: dict[str, list[str]] = {}
-    for v in truths:
-        by_stem.setdefault(stem(v), []).append(v)
-    pred_stems = [stem(v) for v in preds]
-    for v in list(preds):
-        names = by_stem.get(stem(v), [])
-        if (v not in truths and len(names) == 1 and names[0] not in preds and pred_stems.count(stem(v)) == 1
-                and not (has_extension(v) and has_extension(names[0]))):
-            _warn(f"{v}: scored against the truth's {names[0]} (the same name without its extension)")
-            preds[names[0]] = preds.pop(v)
-            preds[names[0]].video = names[0]
+        name = same_video(v, truths, preds)
+        if name is not None and name != v:
+            if name.lower() != v.lower():
+                _warn(f"{v}: scored against the truth's {name} (the same name without its extension)")
+            preds[name] = preds.pop(v)
+            preds[name].video = name
     if preds and truths and not set(preds) & set(truths):
         def few(names):
             names = sorted(names)

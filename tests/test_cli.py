@@ -260,11 +260,20 @@ def test_feature_file_is_valid_after_every_write(tmp_path):
     assert arr.shape == (3, 320, 7, 7) and float(arr.sum()) == 3 * 320 * 49
 
 
-def test_segment_plot_with_truth_overlay(clip, tmp_path):
+def test_segment_plot_with_truth_overlay(clip, tmp_path, monkeypatch):
     path, _ = clip
     r = run(["segment", str(path), "--plot", str(tmp_path / "p.png"), "--gt", str(path.parent / "clip.gt.csv"), *TINY])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+    # truth that names the video without its extension is still drawn, as `ease score` matches it
+    import ease_cli.io.outputs as outputs
+
+    drawn = []
+    monkeypatch.setattr(outputs, "plot_curve", lambda signals, target, title, truth: drawn.append(truth))
+    gt = tmp_path / "noext.csv"
+    gt.write_text((path.parent / "clip.gt.csv").read_text().replace("clip.mp4", "clip"))
+    assert run(["segment", str(path), "--plot", str(tmp_path / "q.png"), "--gt", str(gt), *TINY]).exit_code == 0
+    assert drawn and drawn[0] == sorted(int(ln.split(",")[1]) for ln in gt.read_text().splitlines()[1:] if int(ln.split(",")[1]) > 0)
 
 
 @pytest.mark.slow

@@ -256,7 +256,10 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     def draw_plot(signals, name, video, note=""):
         """--plot for one video (FILE_<video>.png when there are several), true boundaries beside ours; returns its path."""
         target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))
-        plot_curve(signals, target, title=name + note, truth=sorted(true_frames.get(name, true_frames.get("", set()))))
+        from ..scoring import same_video
+
+        known = same_video(name, true_frames)  # the truth may spell the name otherwise, as `ease score` allows
+        plot_curve(signals, target, title=name + note, truth=sorted(true_frames.get(known, true_frames.get("", set()))))
         return target
 
     whole = bool(jsonw or as_json or exports)  # outputs that need every segment at the end; the rest stream
