@@ -51,7 +51,11 @@ class BatchSpec:
 
     def key(self) -> str:
         """Settings that change the outputs: a video done under other settings is done again."""
-        text = json.dumps({"task": self.task, "config": self.config, "options": self.options}, sort_keys=True, default=str)
+        # a file named in the settings (--predictor, --weights) counts by what it holds now, not only by its path:
+        # a predictor retrained into the same path makes other outputs
+        files = {k: file_state(Path(v)) for k in ("predictor", "weights") if (v := self.config.get(k)) and Path(v).is_file()}
+        text = json.dumps({"task": self.task, "config": self.config, "options": self.options} | ({"files": files} if files else {}),
+                          sort_keys=True, default=str)
         return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 

@@ -106,6 +106,22 @@ def test_rerun_skips_done_retries_failed_and_redoes_changed(archive, tmp_path):
     assert "already done" not in forced.output and len(manifest(out)) == len(lines) + 3 + 3
 
 
+
+def test_a_predictor_file_replaced_in_place_makes_a_batch_redo_its_videos(archive, tmp_path):
+    import shutil
+
+    from ease_cli.batch import BatchSpec
+
+    pred = tmp_path / "p.pt"
+    shutil.copyfile(Path(__file__).resolve().parents[1] / "ease_cli" / "data" / "predictor.pt", pred)
+    spec = BatchSpec("segment", {"predictor": str(pred), "threshold": 0.3}, str(tmp_path / "out"))
+    before = spec.key()
+    assert spec.key() == before  # the same file: the same key
+    pred.write_bytes(pred.read_bytes() + b"\0")  # retrained into the same path
+    assert spec.key() != before
+    assert BatchSpec("segment", {"threshold": 0.3}, "o").key() == BatchSpec("segment", {"threshold": 0.3}, "o").key()
+
+
 def test_a_resumed_json_batch_prints_only_json_and_every_video(archive, tmp_path):
     out = tmp_path / "out"
     args = ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "-o", str(out), "--workers", "1", "--json", *TINY]

@@ -434,6 +434,11 @@ def test_config_file_sets_defaults_and_the_command_line_wins(clip, tmp_path, mon
     ('threads = 1.5\n', "threads = 1.5: a whole number"),
     ('[track.evl]\nepisodes = 3\n', "[track.evl]: no such command"),
     ('[segment]\nmin-length = "2.5"\n', "give a whole number of frames"),
+    ('[segment]\nexact = 1\n', "[segment] exact = 1: true or false"),
+    ('[segment]\nthreshold = [0.3]\n', "[segment] threshold = [0.3]: one value, not a list"),
+    ('[segment]\npredictor = 5\n', "[segment] predictor = 5: a path, as a string"),
+    ('[segment]\nkinds = ["cut", "flood"]\n', "[segment] kinds = ['cut', 'flood']:"),  # a list, as --kinds cut,flood
+    ('threads = "two"\n', "(top level) threads = 'two'"),
 ])
 def test_a_bad_config_file_is_one_line_and_exit_2(tmp_path, text, message):
     bad = tmp_path / "bad.toml"

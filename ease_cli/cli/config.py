@@ -48,29 +48,42 @@ def _names(cmd: click.Command) -> dict[str, click.Option]:
 def _checked(cmd: click.Command, opt: click.Option, key: str, value, where: str):
     """The value as the command line would take it: converted and checked by the option's own type and callback."""
     ctx = click.Context(cmd)
+    at = f"{where} {key} = {value!r}"
     if opt.multiple and isinstance(value, str):
         value = [value]  # export = "edl,otio" as on the command line
+    if opt.is_flag and not isinstance(value, bool):
+        raise ConfigError(f"{at}: true or false")  # click would take 1, 0 or "yes" each its own way
+    if isinstance(value, list) and not opt.multiple:
+        if not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{at}: one value, not a list")
+        value = ",".join(value)  # kinds = ["cut", "drop"] as --kinds cut,drop
+    if isinstance(value, dict):
+        raise ConfigError(f"{at}: one value, not a table")
     if isinstance(opt.type, click.types.IntParamType) and isinstance(value, float) and not value.is_integer():
-        raise ConfigError(f"[{where}] {key} = {value!r}: a whole number")  # click would round 1.5 down silently
+        raise ConfigError(f"{at}: a whole number")  # click would round 1.5 down silently
+    if isinstance(opt.type, click.Path) and not isinstance(value, str):
+        raise ConfigError(f"{at}: a path, as a string")
     try:
         converted = opt.type_cast_value(ctx, value)
         if opt.callback is not None and opt.expose_value:  # the parsing callbacks; not -q/-v/--threads, which act
             opt.callback(ctx, opt, converted)
     except click.ClickException as e:
-        raise ConfigError(f"[{where}] {key} = {value!r}: {e.format_message()}") from None
+        raise ConfigError(f"{at}: {e.format_message()}") from None
+    except (EaseError, TypeError, ValueError, OverflowError) as e:  # a callback's own check, or a value of the wrong kind
+        raise ConfigError(f"{at}: {e}") from None
     return value
 
 
 def _command_defaults(cmd: click.Command, table: dict, where: str, shared: dict) -> dict:
     names = _names(cmd)
-    out = {names[k].name: _checked(cmd, names[k], k, v, where) for k, v in shared.items() if k in names}
+    out = {names[k].name: _checked(cmd, names[k], k, v, "(top level)") for k, v in shared.items() if k in names}
     for key, value in table.items():
         if isinstance(cmd, click.Group) and isinstance(value, dict):
             if key not in cmd.commands:
                 raise ConfigError(f"[{where}.{key}]: no such command (see `ease {where.replace('.', ' ')} --help`)")
             out[key] = _command_defaults(cmd.commands[key], value, f"{where}.{key}", shared)
         elif key in names:
-            out[names[key].name] = _checked(cmd, names[key], key, value, where)
+            out[names[key].name] = _checked(cmd, names[key], key, value, f"[{where}]")
         else:
             raise ConfigError(f"[{where}] has no option --{key} (see `ease {where.replace('.', ' ')} --help`)")
     if isinstance(cmd, click.Group):  # shared keys reach the group's commands with no table of their own
