@@ -101,13 +101,16 @@ def open_source(source, fps: float | None = None, rate: float = 25.0):
 def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, keep_keyframes: bool = False,
             keep_signals: bool = True, keep_segments: bool = True, on_signal: Callable[[FrameSignal], None] | None = None,
             on_segment: Callable[[Segment], None] | None = None, **options) -> Result:
-    """Segment one video; see the module docstring.  ``perceiver`` reuses a loaded model
-    (its config wins over ``options``); ``on_signal`` / ``on_segment`` see each frame's
+    """Segment one video; see the module docstring.  ``perceiver`` reuses a loaded model and
+    its config (``options`` with it are a TypeError: they could not apply); ``on_signal`` / ``on_segment`` see each frame's
     signals and each segment as they are final (streaming); ``keep_keyframes`` keeps each
     segment's keyframe image for ``on_segment``.  ``keep_signals=False`` /
     ``keep_segments=False``: the Result leaves them out (empty ``signals``; empty
     ``segments``, ``boundaries`` and ``events``), so memory stays flat on an endless stream
     whose segments go to ``on_segment`` only."""
+    if perceiver is not None and options:  # silently ignoring them would give results of other settings
+        raise TypeError(f"segment(): options ({', '.join(sorted(options))}) with perceiver=: the perceiver's config "
+                        "decides; give them to ease_cli.api.config(...) when building it")
     perceiver = perceiver or Perceiver(config(**options))
     fps = perceiver.cfg.fps
     src = source if hasattr(source, "__iter__") and hasattr(source, "fps") and hasattr(source, "close") else open_source(source, fps, rate)

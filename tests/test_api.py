@@ -39,6 +39,10 @@ def test_options_are_checked():
         ease.config(min_length="2.5")
     with pytest.raises(VideoError, match="uint8 BGR"):
         ease.segment([np.zeros((8, 8), np.float32)], encoder="tiny")
+    from ease_cli.core.pipeline import Perceiver
+
+    with pytest.raises(TypeError, match=r"options \(level\) with perceiver="):  # they could not apply: never ignored
+        ease.segment([np.zeros((8, 8, 3), np.uint8)], perceiver=Perceiver(ease.config(encoder="tiny")), level="fine")
 
 
 def test_keep_segments_false_streams_them_and_keeps_none(tmp_path):

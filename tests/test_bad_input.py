@@ -31,6 +31,13 @@ def files(tmp_path_factory):
     (d / "missing.list").write_text("vids/w.mp4\nvids/gone.mp4\n")
     (d / "binary.list").write_bytes(b"\xff\xfe\x00v\x00i\x00d")
     np.save(d / "nan.npy", np.full((20, 320, 7, 7), np.nan, np.float32))
+    np.save(d / "zeros.npy", np.zeros((20, 320, 7, 7), np.float32))
+    from ease_cli.core.predictor import EventPredictor, PredictorConfig, save_predictor
+
+    diverged = EventPredictor(PredictorConfig(hidden=8))
+    with torch.no_grad():
+        next(diverged.parameters()).fill_(float("nan"))
+    save_predictor(diverged, d / "nan_predictor.pt")
     return d
 
 
@@ -129,6 +136,13 @@ def cases(d):
         "track train: batch above the buffer": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "batch=64",
                                                 "--set", "buffer_size=32"],
         "track train: unknown env in --set": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "env=Moon"],
+        "segment: infinite min-gap": ["segment", v, "--min-gap", "inf", *TINY],
+        "segment: NaN fps": ["segment", v, "--fps", "nan", *TINY],
+        "segment: infinite learning rate": ["segment", v, "--lr", "inf", *TINY],
+        "features: NaN fps": ["features", v, "-o", str(d / "f.npy"), "--fps", "nan", *TINY],
+        "train: infinite learning rate": ["train", str(d / "zeros.npy"), "-o", str(d / "lr.pt"), "--lr", "inf"],
+        "score: NaN fps": ["score", str(d / "pred.csv"), "--gt", gt, "--fps", "nan"],
+        "segment: a predictor with NaN weights": ["segment", v, "--predictor", str(d / "nan_predictor.pt"), *TINY],
         "track train: negative seed": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--seed", "-1"],
         "track train: unknown u_t reading": ["track", "train", *TINY, "--steps", "8", "-o", str(d / "p.pt"), "--set", "location=x"],
         "track train: infinite steps": ["track", "train", *TINY, "-o", str(d / "p.pt"), "--set", "total_steps=inf"],

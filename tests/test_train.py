@@ -52,3 +52,23 @@ def test_the_verdict_on_still_features_and_on_a_tie():
     assert "the features do not change" in still and "beat" not in still
     assert "level with it (within 0.1%)" in _verdict([2.8845], 2.885, 0.1)
     assert "beats it by 10.0%" in _verdict([0.9], 1.0, 0.1) and "NOT beat persistence (10.0% worse)" in _verdict([1.1], 1.0, 0.1)
+
+
+def test_a_diverging_run_stops_and_keeps_the_last_good_epoch(tmp_path):
+    import torch
+
+    out = tmp_path / "p.pt"
+    cfg = TrainConfig(epochs=1, seq_len=8, batch=4, hidden=8, lr=1e-2, steps_per_epoch=5)
+    train_predictor([drift(), drift(seed=1)], out, cfg)
+    good = out.read_bytes()
+    cfg2 = TrainConfig(epochs=2, seq_len=8, batch=4, hidden=8, lr=1e-2, steps_per_epoch=5)
+    real = torch.Tensor.backward
+
+    def poisoned(self, *a, **kw):  # the loss goes NaN in the second run's epoch (as at a far too high rate)
+        real(self * float("nan"), *a, **kw)
+
+    import unittest.mock
+
+    with unittest.mock.patch.object(torch.Tensor, "backward", poisoned), pytest.raises(ValueError, match="training diverged in epoch 2"):
+        train_predictor([drift(), drift(seed=1)], out, cfg2, resume=True)
+    assert out.read_bytes() == good  # the NaN predictor never replaced it

@@ -146,6 +146,20 @@ def add_verbosity_options(group: click.Group) -> None:
         ]
 
 
+class Finite(click.FloatRange):
+    """click.FloatRange that also refuses nan and inf (which float() takes): no option means either."""
+
+    name = "number"
+
+    def convert(self, value, param, ctx):
+        import math
+
+        v = super().convert(value, param, ctx)
+        if not math.isfinite(v):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return v
+
+
 def quiet() -> bool:
     return _state["verbosity"] < 0
 

@@ -11,7 +11,7 @@ from contextlib import contextmanager
 
 import click
 
-from .common import LOG, InputError, apply_options, env_id, handle_errors, quiet, say
+from .common import LOG, Finite, InputError, apply_options, env_id, handle_errors, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
 
@@ -54,7 +54,7 @@ def head_options(fn=None, *, dry_run: bool = True):
         click.option("--baud", type=click.IntRange(300, 4_000_000), default=None, help="Baud rate [the protocol's]."),
         click.option("--address", type=click.IntRange(0, 255), default=None, help="Head address [1; pelco-d 1-255, visca 1-7]."),
         *([click.option("--dry-run", is_flag=True, help="Do not open the port: log the bytes that would be sent.")] if dry_run else []),
-        click.option("--camera-timeout", type=click.FloatRange(0.1, None), default=5.0, show_default=True,
+        click.option("--camera-timeout", type=Finite(0.1, None), default=5.0, show_default=True,
                      help="Seconds without a frame before the stream counts as lost (the head stops, exit 1)."),
     ]
     return apply_options(fn, opts)
@@ -66,11 +66,11 @@ def motion_options(fn):
         click.option("--profile", type=click.Path(dir_okay=False), help="Device profile from `ease track calibrate`."),
         click.option("--invert-pan", is_flag=True, help="Swap left and right."),
         click.option("--invert-tilt", is_flag=True, help="Swap up and down."),
-        click.option("--speed-scale", type=click.FloatRange(0, 1), default=1.0, show_default=True,
+        click.option("--speed-scale", type=Finite(0, 1), default=1.0, show_default=True,
                      help="Scale every speed (after the profile)."),
-        click.option("--command-rate", type=click.FloatRange(1, 100), default=20.0, show_default=True,
+        click.option("--command-rate", type=Finite(1, 100), default=20.0, show_default=True,
                      help="At most this many commands a second."),
-        click.option("--watchdog", type=click.FloatRange(0.05, None), default=0.5, show_default=True,
+        click.option("--watchdog", type=Finite(0.05, None), default=0.5, show_default=True,
                      help="Stop the head when the loop sends nothing for this many seconds."),
         click.option("--pan-range", callback=_range, metavar="LOW:HIGH", help="Soft pan limits in views from the start (dead-reckoned)."),
         click.option("--tilt-range", callback=_range, metavar="LOW:HIGH", help="Soft tilt limits in views from the start (dead-reckoned)."),
@@ -236,7 +236,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="profile.json for `ease track --profile`.")
 @click.option("--rates", default="0.1,0.25,0.5,0.75,1.0", show_default=True,
               help="Comma-separated speeds to drive, as fractions of the top speed.")
-@click.option("--move-seconds", type=click.FloatRange(0.1, 10), default=0.5, show_default=True,
+@click.option("--move-seconds", type=Finite(0.1, 10), default=0.5, show_default=True,
               help="How long each move lasts (each is driven one way, then back).")
 @click.option("--axes", default="pan,tilt,zoom", show_default=True, help="Which axes to calibrate.")
 @handle_errors
@@ -289,18 +289,18 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
 @click.option("--address", type=click.IntRange(0, 255), default=None, help="The simulated head's address [1].")
 @click.option("--seed", type=int, default=10_000, show_default=True, help="Episode seed.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True, help="World steps of the episode; then the world holds still.")
-@click.option("--fps", type=click.FloatRange(1, 100), default=25.0, show_default=True, help="World steps (and frames) per second.")
+@click.option("--fps", type=Finite(1, 100), default=25.0, show_default=True, help="World steps (and frames) per second.")
 @click.option("--size", type=click.IntRange(32, 1024), default=84, show_default=True, help="Side of the served view in pixels.")
-@click.option("--head-gain", type=click.FloatRange(0.1, 5), default=1.0, show_default=True,
+@click.option("--head-gain", type=Finite(0.1, 5), default=1.0, show_default=True,
               help="The head's speed per command rate, as a multiple of the simulator's.")
-@click.option("--head-dead-band", type=click.FloatRange(0, 0.9), default=0.0, show_default=True,
+@click.option("--head-dead-band", type=Finite(0, 0.9), default=0.0, show_default=True,
               help="Command rates below this do not move the head.")
 @click.option("--head-delay", type=click.IntRange(0, 100), default=0, show_default=True, help="Steps before a command takes effect.")
 @click.option("--head-reversed-pan", is_flag=True, help="The head pans against the command (mounted upside down, swapped wires).")
 @click.option("--port", type=click.IntRange(0, 65535), default=0, show_default=True, help="HTTP port of the MJPEG stream [0: any free one].")
 @click.option("--stream-steps", type=click.IntRange(1, None), default=None,
               help="Cut the video stream after this many steps (to test camera loss).")
-@click.option("--linger", type=click.FloatRange(0, None), default=10.0, show_default=True,
+@click.option("--linger", type=Finite(0, None), default=10.0, show_default=True,
               help="After the episode, wait this long for the controller to close the port.")
 @click.option("--report", type=click.Path(dir_okay=False), help="Also write the final report (JSON) to this file.")
 @handle_errors

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from .batch import batch_options, need_videos, run_batch_command, wants_batch
-from .common import LOG, InputError, apply_options, distinct_files, handle_errors, interactive, output_format, progress, quiet, say
+from .common import LOG, Finite, InputError, apply_options, distinct_files, handle_errors, interactive, output_format, progress, quiet, say
 
 # ---------------------------------------------------------------- shared options
 
@@ -66,15 +66,15 @@ def perception_options(fn):
         click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
                      help="Boundary detector: entropy window (Eq. 4-5) or error gating."),
         click.option("--window", type=click.IntRange(2, 1000), default=None, help="Window N in processed frames [mode default]."),
-        click.option("--threshold", type=float, default=None, help="Detector sensitivity: lower finds more boundaries [mode default]."),
-        click.option("--min-gap", type=click.FloatRange(0, None), default=0.3, show_default=True, help="Seconds between two boundaries."),
+        click.option("--threshold", type=Finite(), default=None, help="Detector sensitivity: lower finds more boundaries [mode default]."),
+        click.option("--min-gap", type=Finite(0, None), default=0.3, show_default=True, help="Seconds between two boundaries."),
         click.option("--kinds", default="cut,drop,rise", show_default=True, callback=_parse_kinds,
                      help="Which boundaries split segments: cut (a new view), drop (motion stops, a freeze), "
                           "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
         click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default="fine", show_default=True,
                      help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
                           "Eq. 4-5), fine (+ actions inside a shot). Finer ones are still listed in JSON."),
-        click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
+        click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
         click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
                      help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
                           "that after the last one does not split (it stays in the JSON events)."),
@@ -90,9 +90,9 @@ def perception_options(fn):
         RUNTIME_OPTION,
         click.option("--exact", is_flag=True, help="The reference path: every frame through eager torch's encoder in fp32 "
                      "(slower; what the fast default is measured against)."),
-        click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
-        click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
-        click.option("--lr", type=click.FloatRange(0, None), default=1e-3, show_default=True, help="Online learning rate."),
+        click.option("--lam", type=Finite(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
+        click.option("--tau", type=Finite(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
+        click.option("--lr", type=Finite(0, None), default=1e-3, show_default=True, help="Online learning rate."),
     ]
     return apply_options(fn, opts)
 
@@ -478,7 +478,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
 @click.command()
 @click.argument("videos", nargs=-1)
 @click.option("-o", "--output", required=True, type=click.Path(), help="feats.npy: (T, 320, 7, 7) float32 (a batch: a folder).")
-@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
+@click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
 @click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
 @click.option("--weights", type=click.Path(dir_okay=False), default=None,

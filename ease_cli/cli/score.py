@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import distinct_files, handle_errors, output_format
+from .common import Finite, distinct_files, handle_errors, output_format
 
 
 @click.command()
@@ -16,7 +16,7 @@ from .common import distinct_files, handle_errors, output_format
 @click.option("--sweep-plot", type=click.Path(dir_okay=False), help="Plot the sweep to FILE.png.")
 @click.option("--missing", type=click.Choice(["zero", "skip"]), default="zero", show_default=True,
               help="Videos in only one of the files: score as nothing found (zero) or leave out (skip).")
-@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
+@click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),

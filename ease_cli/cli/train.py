@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import InputError, handle_errors, interactive, output_format, progress, say
+from .common import Finite, InputError, handle_errors, interactive, output_format, progress, say
 
 
 @click.command()
@@ -15,13 +15,13 @@ from .common import InputError, handle_errors, interactive, output_format, progr
 @click.option("--seq-len", type=click.IntRange(2, None), default=16, show_default=True, help="Truncated BPTT length in frames.")
 @click.option("--batch", type=click.IntRange(1, None), default=8, show_default=True,
               help="Sequences per optimiser step.")
-@click.option("--lr", type=click.FloatRange(0, None, min_open=True), default=1e-3, show_default=True,
+@click.option("--lr", type=Finite(0, None, min_open=True), default=1e-3, show_default=True,
               help="Adam learning rate.")
-@click.option("--lam", type=click.FloatRange(0, None), default=1.0, show_default=True, help="lambda of Eq. 1.")
-@click.option("--tau", type=click.FloatRange(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2.")
+@click.option("--lam", type=Finite(0, None), default=1.0, show_default=True, help="lambda of Eq. 1.")
+@click.option("--tau", type=Finite(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2.")
 @click.option("--hidden", type=click.IntRange(4, 1024), default=64, show_default=True,
               help="Channels of the predictor's ConvLSTM state.")
-@click.option("--fps", type=click.FloatRange(0, None, min_open=True), default=None,
+@click.option("--fps", type=Finite(0, None, min_open=True), default=None,
               help="Train on about this many frames per second of each video [all].")
 @click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")

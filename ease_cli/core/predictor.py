@@ -92,6 +92,8 @@ def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
         model.load_state_dict(payload["state_dict"])
     except Exception as e:
         raise CheckpointError(f"cannot load predictor {path}: {e.__class__.__name__}: {str(e).splitlines()[0] if str(e) else ''}") from e
+    if not all(bool(torch.isfinite(p).all()) for p in model.parameters()):
+        raise CheckpointError(f"{path}: the predictor's weights are NaN or infinite (its training diverged); retrain it")
     return model, payload.get("extra", {})
 
 

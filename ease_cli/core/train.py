@@ -11,6 +11,7 @@ it learned anything a frame difference does not already know.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -106,6 +107,9 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
                 opt.step()
                 total += float(loss.detach())
+            if not math.isfinite(total):  # a NaN predictor must not replace the last good checkpoint
+                raise ValueError(f"training diverged in epoch {epoch + 1} (loss {total / steps}): lower --lr"
+                                 + (f"; {output} still holds epoch {saved}" if saved else "; nothing was saved"))
             losses.append(total / steps)
             heldout.append(heldout_loss(model, held, cfg))
             _checkpoint(model, opt, cfg, losses, output, heldout)
