@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import shutil
 import signal
@@ -263,12 +264,13 @@ def _one_line(e: BaseException) -> str:
 _queue = None
 
 
-def _init_worker(threads: int, queue) -> None:
+def _init_worker(threads: int, queue, log_level: int = logging.WARNING) -> None:
     import cv2
     import torch
 
     global _queue
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
+    logging.getLogger("ease").setLevel(log_level)  # -q / -v reach the workers' warnings too
     torch.set_num_threads(threads)
     cv2.setNumThreads(1)
     _queue = queue
@@ -300,7 +302,8 @@ def _process(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict
 
     ctx = mp.get_context("spawn")  # no fork after torch has started its threads
     frames = ctx.Queue()
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(spec.threads, frames))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                               initargs=(spec.threads, frames, logging.getLogger("ease").getEffectiveLevel()))
     pending = {pool.submit(_pool_task, spec, v): v for v in todo}
     clean = False
     try:

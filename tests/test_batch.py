@@ -264,3 +264,40 @@ def test_ctrl_c_inside_a_video_leaves_no_half_written_files(archive, tmp_path, m
     left = [p.name for p in out.iterdir() if p.name != "manifest.jsonl"]
     assert not [n for n in left if "partial" in n], left
     assert [r["status"] for r in manifest(out)] == ["partial"]
+
+
+def test_workers_take_the_runs_verbosity(archive, tmp_path, monkeypatch):
+    import concurrent.futures
+    import logging
+
+    import ease_cli.batch as batch
+
+    seen = {}
+
+    class Captured(Exception):
+        pass
+
+    def pool(**kw):
+        seen.update(kw)
+        raise Captured
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", pool)
+    import cv2
+    import torch
+
+    log = logging.getLogger("ease")
+    before, threads, cv_threads = log.level, torch.get_num_threads(), cv2.getNumThreads()
+    try:
+        with pytest.raises(Captured):
+            CliRunner().invoke(cli, ["segment", str(archive), "-o", str(tmp_path / "o"), "--workers", "2", "-q", *TINY],
+                               catch_exceptions=False)
+        log.setLevel(logging.WARNING)
+        batch._init_worker(*seen["initargs"])  # what each worker runs first: -q's level, so no warnings
+        assert seen["initializer"] is batch._init_worker and log.level == logging.ERROR
+    finally:
+        log.setLevel(before)
+        torch.set_num_threads(threads)
+        cv2.setNumThreads(cv_threads)
+        import signal
+
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # _init_worker ignores SIGINT, as a worker must

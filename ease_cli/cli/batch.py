@@ -117,7 +117,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     if task == "summarize":
         _write_index(out_dir, spec)
     if result.failed:
-        raise BatchFailed(f"{result.failed} of {plural(len(found), 'video')} failed (see the warnings above and {Path(out_dir) / MANIFEST})")
+        raise BatchFailed(f"{result.failed} of {plural(len(found), 'video')} failed (see {'' if quiet() else 'the warnings above and '}{Path(out_dir) / MANIFEST})")
 
 
 class BatchFailed(InputError):
