@@ -109,6 +109,15 @@ def commit(partial: Path, final: Path) -> None:
     os.replace(partial, final)
 
 
+def partial_outputs(spec: BatchSpec, video: VideoInput) -> list[Path]:
+    """What a task writes for ``video`` before its outputs are complete (each task below writes these)."""
+    out = Path(spec.out_dir)
+    if spec.task == "summarize":
+        return [out / f".{video.name}.partial"]
+    finals = {"segment": (".csv", ".json"), "features": (".npy", ".frames.csv")}.get(spec.task, ())
+    return [partial_path(out / f"{video.name}{ext}") for ext in finals]
+
+
 # ---------------------------------------------------------------- the tasks (run inside a worker)
 _cache: dict = {}
 
@@ -326,8 +335,11 @@ def _process(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict
         clean = True
     finally:
         if not clean:  # Ctrl-C or an error: stop the workers now, do not finish the queue
-            for p in list(getattr(pool, "_processes", {}).values()):
+            procs = list(getattr(pool, "_processes", {}).values())
+            for p in procs:
                 p.terminate()
+            for p in procs:  # gone before their half-written files are removed (run_batch)
+                p.join(timeout=5)
         pool.shutdown(wait=clean, cancel_futures=True)
 
 
@@ -427,6 +439,11 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
         for v in sorted(inflight, key=lambda v: v.name):  # begun, not finished: a re-run does them again
             manifest.append({"video": str(v.path), "name": v.name, "task": spec.task, "settings": key, "status": "partial",
                              "error": "interrupted"})
+            for path in partial_outputs(spec, v):  # a worker stopped mid-video cannot clean up after itself
+                if path.is_dir():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
         result.partial = sum(str(v.path) not in finished for v in todo)
         raise
     finally:

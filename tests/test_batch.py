@@ -301,3 +301,31 @@ def test_workers_take_the_runs_verbosity(archive, tmp_path, monkeypatch):
         import signal
 
         signal.signal(signal.SIGINT, signal.default_int_handler)  # _init_worker ignores SIGINT, as a worker must
+
+
+@pytest.mark.parametrize("task, leftovers", [
+    ("summarize", [".b.partial"]),  # the names the tasks write while a video is under way
+    ("features", [".b.partial.npy", ".b.frames.partial.csv"]),
+    ("segment", [".b.partial.csv", ".b.partial.json"]),
+])
+def test_ctrl_c_with_workers_removes_what_a_stopped_worker_left(archive, tmp_path, monkeypatch, task, leftovers):
+    import ease_cli.batch as batch
+
+    out = tmp_path / "out"
+    real = batch.process_video
+
+    def pool(spec, todo, workers, on_frames, address, inflight):  # as the process pool: a, then Ctrl-C while b is half-written
+        yield real(spec, todo[0])
+        inflight.add(todo[1])
+        for name in leftovers:
+            (out / name).mkdir() if not Path(name).suffix else (out / name).write_text("half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(batch.EXECUTORS, "process", pool)
+    args = {"summarize": ["summarize"], "features": ["features"], "segment": ["segment"]}[task]
+    res = CliRunner().invoke(cli, [*args, str(archive / "a.mp4"), str(archive / "b.avi"), "--workers", "2", "-o", str(out), *TINY])
+    assert res.exit_code == 130, res.output
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # nothing half-written is left
+    assert [r["status"] for r in manifest(out)] == ["done", "partial"]
+    if task == "summarize":  # the index covers the video that finished
+        assert (out / "index.html").is_file() and "index.html" in res.output and "a/index.html" in (out / "index.html").read_text()

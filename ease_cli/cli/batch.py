@@ -101,8 +101,9 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
                                on_record=on_record, on_frames=on_frames,
                                on_plan=lambda todo, skipped: (advance(skipped), on_plan(todo, skipped)), on_skipped=on_skipped)
     except KeyboardInterrupt:
-        raise KeyboardInterrupt(f"ease: interrupted; the videos finished so far are kept ({Path(out_dir) / MANIFEST}); "
-                                f"run the same command again to go on") from None
+        index = task == "summarize" and _write_index(out_dir, spec)  # over the videos finished so far
+        raise KeyboardInterrupt(f"ease: interrupted; the videos finished so far are kept ({Path(out_dir) / MANIFEST}"
+                                + (f", {index}" if index else "") + "); run the same command again to go on") from None
     took = max(result.seconds, 1e-9)
     parts = [f"{result.done} done"] + ([f"{result.failed} failed"] if result.failed else []) + \
             ([f"{result.skipped} already done"] if result.skipped else [])
@@ -126,8 +127,8 @@ class BatchFailed(InputError):
     exit_code = 1
 
 
-def _write_index(out_dir, spec) -> None:
-    """One index.html over every video summarized in the folder (this run's and earlier ones')."""
+def _write_index(out_dir, spec):
+    """One index.html over every video summarized in the folder (this run's and earlier ones'); its path, or None."""
     from pathlib import Path
     from types import SimpleNamespace
 
@@ -139,6 +140,5 @@ def _write_index(out_dir, spec) -> None:
         if rec.get("status") == "done" and rec.get("task") == "summarize" and (Path(out_dir) / rec["name"]).is_dir():
             w = SimpleNamespace(entries=rec.get("entries", []), faces=rec.get("faces", 0), blur=True if rec.get("blurred") else None)
             rows.append((rec["name"], rec["name"], w))
-    if rows:
-        write_collection_index(Path(out_dir), sorted(rows, key=lambda r: r[0]))
+    return write_collection_index(Path(out_dir), sorted(rows, key=lambda r: r[0])) if rows else None
 
