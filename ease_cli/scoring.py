@@ -159,7 +159,12 @@ def print_report(report, windows, sweep_rows):
         for agg in ("micro", "macro"):
             m = b[agg]
             t.add_row(w.name if agg == "micro" else "", rng if agg == "micro" else "", agg, _fmt(m["precision"]), _fmt(m["recall"]), _fmt(m["f1"]))
+        if any(f"{w.name}_annotator" in r for r in report["videos"]):  # the rows above take each video's best annotator
+            t.add_row("", "", "annotator mean", "", "", _fmt(b["annotator_mean_f1"]))
     c.print(t)
+    if any(any(k.endswith("_annotator") for k in r) for r in report["videos"]):
+        c.print("several annotators: micro and macro score each video against its best-matching one; "
+                "'annotator mean' averages over all of them")
     if "segments" in report:
         s = report["segments"]
         c.print(f"segments: MoF {_fmt(s['mof'])}, IoU {_fmt(s['iou'])} over {s['videos']} videos "

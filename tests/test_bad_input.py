@@ -248,3 +248,12 @@ def test_blur_faces_without_a_haar_cascade_is_one_line_and_exit_2(tmp_path, monk
     assert e.value.code == 2 and "Traceback" not in err, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert len(lines) == 1 and "Haar face cascade" in lines[0] and "opencv-python-headless>=4.8,<5" in lines[0], err
+
+
+def test_a_bad_ease_threads_is_named_as_the_variable(files, monkeypatch, capsys):
+    monkeypatch.setenv("EASE_THREADS", "abc")
+    monkeypatch.setattr(sys, "argv", ["ease", "segment", str(files / "v.mp4"), *TINY])
+    with pytest.raises(SystemExit) as e:
+        main()
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.startswith("ease: error: $EASE_THREADS='abc'") and len(err.strip().splitlines()) == 1, err

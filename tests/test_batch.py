@@ -52,6 +52,12 @@ def test_inputs_folders_globs_lists_and_names(archive, tmp_path):
     listing = archive / "list.txt"
     listing.write_text("# two of them\na.mp4\n\nday2/c.mp4\n")
     assert [v.name for v in expand_inputs([], from_list=str(listing)).videos] == ["a", "day2/c"]
+    listing.write_text("a.mp4\nday2\n")  # a folder in a list: said so, not "does not exist"
+    with pytest.raises(InputsError, match="lists 1 folder.*'day2'.*give a folder on the command line"):
+        expand_inputs([], from_list=str(listing))
+    listing.write_text("a.mp4  # the first\n")  # a comment only starts a line
+    with pytest.raises(InputsError, match="do not exist.*only at the start of a line"):
+        expand_inputs([], from_list=str(listing))
     listing.unlink()
     (tmp_path / "x").mkdir()
     (tmp_path / "y").mkdir()

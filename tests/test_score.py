@@ -66,6 +66,12 @@ def test_annotators_best_and_mean(tmp_path):
     assert rep["tolerance"]["micro"]["f1"] == 1.0  # best annotator kept
     assert rep["tolerance"]["annotator_mean_f1"] == pytest.approx(0.5)  # (1.0 + 0.0) / 2
     assert rep["videos"][0]["tolerance_annotator"] == "ann1"
+    (tmp_path / "pred.csv").write_text(pred)  # the terminal table shows the mean too
+    r = CliRunner().invoke(cli, ["score", str(tmp_path / "pred.csv"), "--gt", str(tmp_path / "gt.csv"), "--tolerance", "0f",
+                                 "--fps", "25"], env={"COLUMNS": "120"})
+    assert r.exit_code == 0 and "annotator mean" in r.stdout, r.stdout
+    line = next(ln for ln in r.stdout.splitlines() if "annotator mean" in ln and "│" in ln)
+    assert line.split("│")[-2].strip() == "0.500"
 
 
 def test_missing_videos_zero_or_skip(tmp_path):

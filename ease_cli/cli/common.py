@@ -135,7 +135,7 @@ def add_verbosity_options(group: click.Group) -> None:
             if not cmd.invoke_without_command:  # a group that does work itself (`ease track`) takes them too
                 continue
         cmd.params[len(cmd.params):] = [
-            click.Option(["--threads"], type=click.IntRange(1, 256), default=None, expose_value=False, callback=_set_threads,
+            click.Option(["--threads"], type=Threads(1, 256), default=None, expose_value=False, callback=_set_threads,
                          envvar="EASE_THREADS", help="CPU threads for torch and OpenCV [$EASE_THREADS, else all cores]."),
         ]
         cmd.params[:0] = [
@@ -144,6 +144,20 @@ def add_verbosity_options(group: click.Group) -> None:
             click.Option(["-v", "--verbose"], count=True, expose_value=False, is_eager=True, callback=_set_verbosity,
                          help="Also say what runs: models, settings, timings (on stderr)."),
         ]
+
+
+class Threads(click.IntRange):
+    """--threads, which $EASE_THREADS also sets: a bad value from there is named as coming from there."""
+
+    def convert(self, value, param, ctx):
+        from click.core import ParameterSource
+
+        try:
+            return super().convert(value, param, ctx)
+        except click.BadParameter as e:
+            if ctx is not None and param is not None and ctx.get_parameter_source(param.name) == ParameterSource.ENVIRONMENT:
+                raise click.UsageError(f"$EASE_THREADS={value!r}: {e.message} (it sets --threads)", ctx) from None
+            raise
 
 
 class Finite(click.FloatRange):

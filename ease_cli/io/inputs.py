@@ -55,11 +55,19 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
             raise InputsError(f"{from_list}: not a text list of video paths (one per line, UTF-8)") from None
         listed = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
         base = Path(from_list).parent
-        missing = [p for p in listed if not (base / p if not Path(p).is_absolute() else Path(p)).is_file()]
+        def where(p):
+            return base / p if not Path(p).is_absolute() else Path(p)
+
+        folders = [p for p in listed if where(p).is_dir()]
+        if folders:  # a list names files; a folder goes on the command line (with -r for its subfolders)
+            raise InputsError(f"{from_list}: lists {len(folders)} folder(s), the first {folders[0]!r}: a list names video files, "
+                              "one per line; give a folder on the command line instead")
+        missing = [p for p in listed if not where(p).is_file()]
         if missing:
-            raise InputsError(f"{from_list}: {len(missing)} listed file(s) do not exist, the first {missing[0]!r}")
+            hint = " (a '#' starts a comment only at the start of a line)" if any("#" in p for p in missing) else ""
+            raise InputsError(f"{from_list}: {len(missing)} listed file(s) do not exist, the first {missing[0]!r}{hint}")
         for p in listed:
-            path = base / p if not Path(p).is_absolute() else Path(p)
+            path = where(p)
             found.append(VideoInput(path.resolve(), Path(p).with_suffix("").as_posix().lstrip("/")))
     for item in entries:
         path = Path(item)
