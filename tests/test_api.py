@@ -37,6 +37,10 @@ def test_options_are_checked():
     assert ease.config(kinds="cut, drop").kinds == ("cut", "drop")
     with pytest.raises(ValueError, match="whole number of frames"):
         ease.config(min_length="2.5")
+    with pytest.raises(ValueError, match="fps -1: must be a finite number above 0"):  # the value named, not tau with it
+        ease.config(fps=-1)
+    with pytest.raises(ValueError, match="lr inf: must be a finite number"):
+        ease.config(lr=float("inf"))
     with pytest.raises(VideoError, match="uint8 BGR"):
         ease.segment([np.zeros((8, 8), np.float32)], encoder="tiny")
     from ease_cli.core.pipeline import Perceiver

@@ -249,6 +249,8 @@ def test_a_list_with_a_byte_order_mark(archive, tmp_path):
 def test_one_video_into_a_folder_with_a_plot_says_why(archive, tmp_path):
     r = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "-o", f"{tmp_path}/res/", "--plot", str(tmp_path / "p.png"), *TINY])
     assert r.exit_code == 2 and "is a folder, which makes a batch; give -o FILE.csv" in r.output, r.output
+    r = CliRunner().invoke(cli, ["segment", str(archive), "-o", f"{tmp_path}/res/", "--export", "edl", *TINY])  # a folder in
+    assert r.exit_code == 2 and "--export: only for one video, not in a batch" in r.output and "FILE.csv" not in r.output, r.output
 
 
 @pytest.mark.parametrize("task, args", [("features", ["features"]), ("summarize", ["summarize"])])

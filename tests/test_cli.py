@@ -534,6 +534,16 @@ def _interrupted_after_two_segments(run_observed):
     return wrapped
 
 
+def test_summarize_interrupted_says_what_it_kept(clip, tmp_path, monkeypatch):
+    import ease_cli.core.pipeline as pipeline
+
+    path, _ = clip
+    monkeypatch.setattr(pipeline.Perceiver, "run_observed", _interrupted_after_two_segments(pipeline.Perceiver.run_observed))
+    r = run(["summarize", str(path), "-o", str(tmp_path / "s"), *TINY])
+    assert r.exit_code == 130 and "kept 2 keyframes of the segments closed so far" in r.output, r.output
+    assert "index.html, summary.csv" in r.output and len(list((tmp_path / "s" / "keyframes").iterdir())) == 2
+
+
 def test_summarize_n_keeps_the_best_frame_of_each_part_and_marks_eq6(clip, tmp_path):
     path, _ = clip
     assert run(["summarize", str(path), "-o", str(tmp_path / "one"), *TINY]).exit_code == 0

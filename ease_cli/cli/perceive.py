@@ -193,8 +193,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or into_folder:
         extra = [flag for flag, v in (("--curve", curve), ("--plot", plot), ("--gt", truth), ("--export", exports)) if v]
         if extra:
-            why = (f"-o {output} is a folder, which makes a batch; give -o FILE.csv for one video" if into_folder and len(videos) == 1
-                   else "not in a batch (a folder, glob, list or batch option); run such videos alone")
+            one_file = into_folder and len(videos) == 1 and Path(videos[0]).is_file()
+            why = (f"-o {output} is a folder, which makes a batch; give -o FILE.csv for one video" if one_file
+                   else "only for one video, not in a batch (a folder, glob, list or batch option): run such videos alone")
             raise InputError(f"{', '.join(extra)}: {why}")
         from dataclasses import asdict
 
@@ -460,12 +461,20 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
         src = open_video(v, kw["fps"])
         writer = SummaryWriter(folder, src.name, blur_faces=blur_faces)
         try:
-            result = run_video(perceiver, src, interactive(), keep_keyframes=True, on_signal=writer.add_signal, on_segment=writer.add)
-        finally:
-            writer.close()
-            if len(videos) > 1 and writer.entries:  # the index over all stays current, even if interrupted
-                done.append((src.name, folder.name, writer))
-                write_collection_index(prepare_folder(out_dir), done)
+            try:
+                result = run_video(perceiver, src, interactive(), keep_keyframes=True, on_signal=writer.add_signal,
+                                   on_segment=writer.add)
+            finally:
+                writer.close()
+                if len(videos) > 1 and writer.entries:  # the index over all stays current, even if interrupted
+                    done.append((src.name, folder.name, writer))
+                    write_collection_index(prepare_folder(out_dir), done)
+        except KeyboardInterrupt:
+            files = [f for f in ("index.html", "summary.csv", "timeline.png", "contact_sheet.jpg") if (folder / f).is_file()]
+            kept = f"{plural(len(writer.entries), 'keyframe')} of the segments closed so far in {folder}/" + \
+                   (f" ({', '.join(files)})" if files else "")
+            raise KeyboardInterrupt(f"ease: interrupted; kept {kept}" if writer.entries else
+                                    "ease: interrupted before any segment closed") from None
         msg = (f"{plural(len(writer.entries), 'keyframe')} of {plural(len(result.segments), 'segment')} in {folder}/ "
                f"(open {folder}/index.html)")
         if blur_faces:

@@ -87,10 +87,12 @@ class PerceptionConfig:
             bad(f"threshold {self.threshold}: the entropy mode's is a deficit in (0, 1); the gate mode's is positive"
                 if self.mode == "entropy" else f"threshold {self.threshold}: must be positive")
         for name in ("min_gap", "min_length", "lr", "lam", "action_window", "action_gap", "action_warmup"):
-            if not getattr(self, name) >= 0:
-                bad(f"{name} {getattr(self, name)}: must be 0 or more")
-        if self.tau <= 0 or (self.fps is not None and self.fps <= 0):
-            bad("tau and fps must be positive")
+            if not 0 <= getattr(self, name) < math.inf:
+                bad(f"{name} {getattr(self, name)}: must be a finite number, 0 or more")
+        for name in ("tau", "fps"):
+            value = getattr(self, name)
+            if value is not None and not 0 < value < math.inf:
+                bad(f"{name} {value}: must be a finite number above 0")
         if self.min_length_unit not in ("s", "frames") or self.keyframes < 1 or self.batch < 1:
             bad("min_length_unit is s or frames; keyframes and batch are at least 1")
 
