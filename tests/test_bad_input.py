@@ -116,6 +116,7 @@ def cases(d):
         "track: tracker without a box": ["track", "--device", "x", "--dry-run", "--camera", v, "--policy", "mil"],
         "track: bad box": ["track", "--device", "x", "--dry-run", "--camera", v, "--policy", "mil", "--box", "1,2,3"],
         "track: bad pan range": ["track", "--device", "x", "--dry-run", "--camera", v, "--policy", "still", "--pan-range", "1:2"],
+        "track: record over the camera file": ["track", "--device", "x", "--dry-run", "--camera", v, "--policy", "still", "--record", v],
         "track: sim and device": ["track", "--sim", "Room", "--device", "x", "--camera", v, "--policy", "still"],
         "track: device option in the simulator": ["track", "--sim", "Room", "--policy", "still", "--steps", "3", "--profile", "p.json"],
         "track: missing profile": ["track", "--device", "x", "--dry-run", "--camera", v, "--policy", "still", "--profile",

@@ -4,6 +4,7 @@ import errno
 import json
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -205,6 +206,50 @@ def test_unplugged_for_good_raises_one_clear_error():
             head.move(Move(pan=0.7))
             time.sleep(0.8)
             head.move(Move(pan=0.7))
+
+
+def test_a_lost_head_is_not_called_stopped_and_is_not_reconnected_twice():
+    t = MemoryTransport()
+    warned = []
+    head = make_head(t, reconnect_s=0.3, warn=warned.append)
+    with pytest.raises(DeviceError, match="lost the head"):
+        with head:
+            assert head.stopped  # opening sent a stop
+            t.fail_writes, t.fail_opens = -1, -1
+            head.move(Move(pan=0.7))
+            time.sleep(0.8)  # the sender fails, tries for 0.3 s, gives up
+            head.move(Move(pan=0.7))
+    assert not head.stopped  # what a run may say of it
+    assert sum("trying to reconnect" in w for w in warned) == 1, warned  # the stop on the way out does not try again
+
+
+@pytest.mark.skipif(__import__("os").name != "posix", reason="the advisory lock is POSIX's")
+def test_a_port_another_run_holds_is_busy():
+    import os
+    import pty
+
+    from ease_cli.track.devices.transport import SerialTransport
+
+    master, slave = pty.openpty()
+    try:
+        first = SerialTransport(os.ttyname(slave), 2400)
+        first.open()
+        with pytest.raises(DeviceError, match="busy"):
+            SerialTransport(os.ttyname(slave), 2400).open()
+        first.close()
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_the_ascii_protocol_repeats_a_held_move_within_its_sketchs_watchdog():
+    from ease_cli.track.devices import open_head
+
+    watchdog_ms = int(next(ln for ln in open(Path(__file__).resolve().parents[1] / "examples" / "pan_tilt_ascii" / "pan_tilt_ascii.ino")
+                           if ln.startswith("const unsigned long WATCHDOG_MS")).split("=")[1].strip(" ;\n"))
+    head = open_head("/dev/null", "ascii", dry_run=True, say=lambda m: None)
+    assert head.keepalive_s < watchdog_ms / 1000 / 2  # twice inside it, so one late line does not stop the head
+    assert open_head("/dev/null", "pelco-d", dry_run=True, say=lambda m: None).keepalive_s == 1.0
 
 
 def test_soft_limit_holds_an_axis():
@@ -459,3 +504,21 @@ def test_sim_serve_interrupted_prints_its_report_and_exits_130(tmp_path, monkeyp
     assert res.exit_code == 130, res.output
     assert '"ended_by": "interrupted"' in res.stdout and '"ended_by": "interrupted"' in report.read_text()
     assert "ease: interrupted; the report above and in" in res.output
+
+
+def test_sim_serve_on_a_taken_port_names_it(tmp_path):
+    import socket
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    try:
+        port = taken.getsockname()[1]
+        res = CliRunner().invoke(cli, ["sim", "serve", "Room", "--port", str(port)])
+        assert res.exit_code == 2 and f"--port {port}: cannot serve the camera there" in res.output, res.output
+    finally:
+        taken.close()

@@ -215,3 +215,33 @@ def test_a_long_run_keeps_no_per_frame_signals_unless_a_plot_asks(tmp_path, monk
     assert set(counts) == {200, 840}
     assert counts[840] - counts[200] < 50, counts  # 640 more frames seen, no more signals kept
     assert sum(1 for _ in open(tmp_path / "c.csv")) == 901  # every frame's signals went to disk instead
+
+
+def test_a_camera_lost_mid_run_closes_the_open_segment_first(clip):
+    from ease_cli.errors import DeviceLost
+
+    path, truth = clip
+
+    class LostAt:  # a live source whose stream goes away at frame 70 (the camera's error reaches the pipeline)
+        fps, name = 25.0, "cam"
+
+        def __init__(self):
+            self.src = VideoSource(str(path))
+
+        def __iter__(self):
+            for f in self.src:
+                if f.index == 70:
+                    raise DeviceLost("camera cam: no frame for 5 s: stream lost")
+                yield f
+
+        def close(self):
+            self.src.close()
+
+    segs = []
+    with pytest.raises(DeviceLost, match="stream lost"):
+        for seg in Perceiver(PerceptionConfig(encoder="tiny")).run(LostAt(), "cam", 25.0):
+            segs.append(seg)
+    # the open segment is closed and handed out too (up to the last frame processed; frames read ahead in the
+    # encoder's batch are not), as on Ctrl-C
+    assert segs[0].start_frame == 0 and segs[-1].partial and 64 <= segs[-1].end_frame <= 69, segs[-1]
+    assert all(b.start_frame == a.end_frame + 1 for a, b in zip(segs, segs[1:]))

@@ -26,13 +26,15 @@ def fail(msg: str, code: int = 2):
 
 
 def _known_errors():
-    from ..core.encoder import EncoderError
-    from ..core.predictor import CheckpointError
-    from ..io.annotations import AnnotationError
-    from ..io.outputs import OutputError
-    from ..io.video import VideoError
-    from ..metrics import ScoreError
-
+    try:
+        from ..core.encoder import EncoderError
+        from ..core.predictor import CheckpointError
+        from ..io.annotations import AnnotationError
+        from ..io.outputs import OutputError
+        from ..io.video import VideoError
+        from ..metrics import ScoreError
+    except Exception:  # noqa: BLE001  torch half-imported (a Ctrl-C during its import): only ours can be told apart
+        return (EaseError,)
     return (EaseError, VideoError, EncoderError, CheckpointError, OutputError, AnnotationError, ScoreError)
 
 
@@ -41,16 +43,18 @@ def handle_errors(fn):
     def wrapper(*a, **kw):
         try:
             return fn(*a, **kw)
-        except _known_errors() as e:
-            fail(str(e), getattr(e, "exit_code", 2))
-        except KeyboardInterrupt as e:
+        except KeyboardInterrupt as e:  # first: telling other errors apart imports modules, which a Ctrl-C may have cut short
             # a command that knows what it kept says so (one line); otherwise the general promise
             click.echo(str(e.args[0]) if e.args else "ease: interrupted", err=True)
             sys.exit(130)
-        except BrokenPipeError:
-            sys.exit(0)
-        except OSError as e:  # a file that could not be read or written mid-run (disk full, unplugged drive)
-            fail(f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e))
+        except Exception as e:
+            if isinstance(e, _known_errors()):
+                fail(str(e), getattr(e, "exit_code", 2))
+            if isinstance(e, BrokenPipeError):
+                sys.exit(0)
+            if isinstance(e, OSError):  # a file that could not be read or written mid-run (disk full, unplugged drive)
+                fail(f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e))
+            raise
 
     return wrapper
 

@@ -11,7 +11,7 @@ from contextlib import contextmanager
 
 import click
 
-from .common import LOG, Finite, InputError, apply_options, env_id, handle_errors, quiet, say
+from .common import LOG, Finite, InputError, apply_options, distinct_files, env_id, handle_errors, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
 
@@ -84,7 +84,7 @@ def sigterm_as_interrupt():
     """For the length of the block SIGTERM raises KeyboardInterrupt, so every `finally` (the head's stop) runs."""
 
     def raise_interrupt(signum, frame):
-        raise KeyboardInterrupt("ease: terminated; the head is stopped")
+        raise KeyboardInterrupt("ease: terminated")  # the run's last line then says whether the head took the stop
 
     try:
         old = signal.signal(signal.SIGTERM, raise_interrupt)
@@ -157,6 +157,10 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         raise InputError(f"policy {policy} steers from the simulator's truth: there is none on real hardware")
     if hasattr(pol, "init_box") and box is None:
         raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
+    if box is not None and not hasattr(pol, "init_box"):
+        LOG.warning(f"--box is for the OpenCV tracker policies; policy {policy} finds its target itself and ignores it")
+    if out_dir and no_events:
+        LOG.warning(f"--out {out_dir} with --no-events: no segments or keyframes are made, so nothing is written there")
     prof = Profile.load(profile) if profile else None
     if prof is not None and prof.protocol != protocol:
         LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
@@ -164,6 +168,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     limits = {k: v for k, v in (("pan", pan_range), ("tilt", tilt_range)) if v}
     if record:
         check_video_file(record)
+        distinct_files({"--record": record}, {"--camera": camera if Path(str(camera)).is_file() else None})
     if out_dir:
         prepare_folder(out_dir)
     cam, head = open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, mapping=mapping,
@@ -227,8 +232,9 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                     LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
                 if not quiet():
                     click.echo(f"ease: {counts['steps']} steps, {counts['boundaries']} boundaries; camera: {st['frames']} frames, "
-                               f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands sent, "
-                               f"{head.watchdog_stops} watchdog stops; the head is stopped", err=True)
+                               f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands {'logged (dry run)' if dry_run else 'sent'}, "
+                               f"{head.watchdog_stops} watchdog stops; " + ("the head is stopped" if head.stopped else
+                               "THE HEAD WAS LOST and may still be moving: it could not be told to stop"), err=True)
 
 
 @click.command("calibrate")
@@ -270,7 +276,7 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
         raise InputError(f"--axes {axes!r}: a comma-separated choice of {', '.join(AXES)}")
     cam, head = open_hardware(device, camera, protocol, baud, address, None, camera_timeout, watchdog=max(1.0, move_seconds))
     cfg = CalibrationConfig(rates=rate_list, move_s=move_seconds, axes=axis_list)
-    with sigterm_as_interrupt(), cam, head:
+    with sigterm_as_interrupt(), head, cam:  # the port first, as `ease track`: a missing head fails before the camera opens
         profile = calibrate(cam, head, codec_for(protocol), cfg,
                             on_move=lambda axis, rate, speed: LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s"))
     profile.save(output)

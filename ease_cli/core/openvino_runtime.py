@@ -22,6 +22,10 @@ import torch
 
 from .encoder import INPUT_SIZE, EncoderError
 
+# OpenVINO's model conversion reports usage over the network from a child process unless told not to:
+# ease runs offline, sends nothing anywhere, and a Ctrl-C must not reach a stray process's traceback
+os.environ.setdefault("OPENVINO_TELEMETRY_OPTOUT", "1")
+
 LOG = logging.getLogger("ease")
 THREADS: int | None = None  # OpenVINO's threads; None: torch's thread count
 GRAPH_VERSION = 1  # raise when encoder.py's network changes: the cache key then misses every older graph

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from ..errors import DeviceLost
 from .boundaries import (
     LEVELS,
     BoundaryStream,
@@ -418,8 +419,8 @@ class Perceiver:
             yield from release(0)
             if seg is not None:
                 yield seg.close(video, number, end=final_end())
-        except KeyboardInterrupt:
-            # Keep what was computed: close the segments we know of, then stop.
+        except (KeyboardInterrupt, DeviceLost):
+            # Keep what was computed: close the segments we know of, then stop (Ctrl-C, or a camera lost mid-run).
             yield from release(0)
             if seg is not None:
                 yield seg.close(video, number, partial=True)

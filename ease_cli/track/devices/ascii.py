@@ -20,6 +20,7 @@ from .commands import STOP, Move, quantize
 
 NAME = "ascii"
 BAUD = 115200
+KEEPALIVE_S = 0.2  # a repeated move, at least this often: the shipped sketch stops after 500 ms without a line
 TOP = {"pan": 100, "tilt": 100, "zoom": 100}
 ADDRESSES = range(0, 256)  # accepted and ignored
 _MOVE = re.compile(rb"M (-?\d{1,3}) (-?\d{1,3}) (-?\d{1,3})")

@@ -152,7 +152,7 @@ class Camera:
                 return self._latest[2]
         if self.is_file and self._ended:
             return None
-        raise DeviceLost(f"camera {self.spec}: no frame for {self.timeout_s:g} s: stream lost; the head is stopped")
+        raise DeviceLost(f"camera {self.spec}: no frame for {self.timeout_s:g} s: stream lost")
 
     @property
     def shape(self) -> tuple:

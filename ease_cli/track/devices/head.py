@@ -133,8 +133,15 @@ class PanTiltHead:
                     self._warned_limit = True
         return Move(*rates)
 
+    @property
+    def stopped(self) -> bool:
+        """True when the last command the head took was STOP: what a run may then say of it."""
+        return self._failed is None and self._sent is not None and self._sent.still
+
     def _write(self, data: bytes, move: Move, retries: int = 0) -> None:
         with self._lock:
+            if self._failed is not None:  # another thread has already tried to reconnect, and given up
+                raise self._failed
             for attempt in range(retries + 1):
                 try:
                     self.transport.write(data)

@@ -13,6 +13,7 @@ from .commands import STOP, Move, quantize
 
 NAME = "pelco-d"
 BAUD = 2400
+KEEPALIVE_S = 1.0  # a repeated move, at least this often (for heads that stop unless refreshed)
 SYNC = 0xFF
 TOP = {"pan": 0x3F, "tilt": 0x3F, "zoom": 1}  # speed steps per axis (zoom: on/off)
 RIGHT, LEFT, UP, DOWN, TELE, WIDE = 0x02, 0x04, 0x08, 0x10, 0x20, 0x40

@@ -27,6 +27,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import cv2
 import gymnasium as gym
 
+from ...errors import DeviceError
 from ..env import LOST_LIMIT
 from . import codec_for
 from .commands import STOP, Move
@@ -157,7 +158,11 @@ class HilServer:
         self.pty_path = os.ttyname(slave)
         os.close(slave)  # the controller opens it by path; a read then fails with EIO once it closes it again
         os.set_blocking(self.master, False)
-        self.http = ThreadingHTTPServer(("127.0.0.1", self.port), _handler(self.frames))
+        try:
+            self.http = ThreadingHTTPServer(("127.0.0.1", self.port), _handler(self.frames))
+        except OSError as e:  # a taken --port, most often
+            raise DeviceError(f"--port {self.port}: cannot serve the camera there ({e.strerror or e}); "
+                              "choose another, or 0 for any free one") from None
         self.http.daemon_threads = True
         self.url = f"http://127.0.0.1:{self.http.server_address[1]}{STREAM_PATH}"
         threading.Thread(target=self.http.serve_forever, name="mjpeg", daemon=True).start()

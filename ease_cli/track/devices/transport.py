@@ -8,6 +8,7 @@ what the head answers, so a chatty VISCA camera cannot fill the line.
 from __future__ import annotations
 
 import errno
+import os
 from collections.abc import Callable
 
 from ...errors import DeviceError
@@ -21,8 +22,12 @@ class SerialTransport:
     def open(self) -> None:
         import serial  # pyserial
 
+        # exclusive (POSIX: an advisory lock): a second ease, or any program that locks the port, cannot drive
+        # the same head at once; Windows opens serial ports exclusively by itself
+        lock = {"exclusive": True} if os.name == "posix" else {}
         try:
-            self.ser = serial.Serial(self.port, self.baud, bytesize=8, parity="N", stopbits=1, timeout=0, write_timeout=1.0)
+            self.ser = serial.Serial(self.port, self.baud, bytesize=8, parity="N", stopbits=1, timeout=0, write_timeout=1.0,
+                                     **lock)
         except (serial.SerialException, OSError) as e:
             raise DeviceError(explain_open_error(self.port, e)) from None
 
@@ -64,7 +69,7 @@ def explain_open_error(port: str, e: Exception) -> str:
     if code == errno.EACCES or "Permission denied" in text:
         return (f"{port}: permission denied (add yourself to the dialout group: "
                 f"`sudo usermod -aG dialout $USER`, then log out and in again)")
-    if code == errno.EBUSY or "busy" in text.lower():
+    if code in (errno.EBUSY, errno.EAGAIN) or "busy" in text.lower() or "Could not exclusively lock" in text:
         return f"{port}: busy (another program has the port open)"
     return f"{port}: cannot open: {_reason(e)}"
 

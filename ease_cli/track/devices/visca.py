@@ -14,6 +14,7 @@ from .commands import STOP, Move, quantize
 
 NAME = "visca"
 BAUD = 9600
+KEEPALIVE_S = 1.0  # a repeated move, at least this often (for heads that stop unless refreshed)
 TOP = {"pan": 0x18, "tilt": 0x14, "zoom": 8}  # zoom: 8 steps, speeds p = 0..7
 ADDRESSES = range(1, 8)
 LEFT, RIGHT, UP, DOWN, HOLD = 0x01, 0x02, 0x01, 0x02, 0x03
