@@ -112,8 +112,9 @@ def commit(partial: Path, final: Path) -> None:
 def partial_outputs(spec: BatchSpec, video: VideoInput) -> list[Path]:
     """What a task writes for ``video`` before its outputs are complete (each task below writes these)."""
     out = Path(spec.out_dir)
-    if spec.task == "summarize":
-        return [out / f".{video.name}.partial"]
+    if spec.task == "summarize":  # a folder per video, beside where it goes (day2/c -> day2/.c.partial)
+        final = out / video.name
+        return [final.with_name(f".{final.name}.partial")]
     finals = {"segment": (".csv", ".json"), "features": (".npy", ".frames.csv")}.get(spec.task, ())
     return [partial_path(out / f"{video.name}{ext}") for ext in finals]
 
@@ -164,7 +165,7 @@ def _summarize(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str]
     from .io.outputs import SummaryWriter
 
     final = Path(spec.out_dir) / video.name
-    work = final.with_name(f".{final.name}.partial")
+    (work,) = partial_outputs(spec, video)
     if work.exists():
         shutil.rmtree(work)
     work.parent.mkdir(parents=True, exist_ok=True)
@@ -207,7 +208,7 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
         if rows == 0:
             raise VideoError(f"{video.path}: no decodable frames")
     except BaseException:  # Ctrl-C or a failure: no half-written files are left behind
-        for part in (partial_path(npy), partial_path(frames_csv)):
+        for part in partial_outputs(spec, video):
             part.unlink(missing_ok=True)
         raise
     finally:

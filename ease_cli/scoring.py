@@ -17,8 +17,12 @@ def _warn(msg: str) -> None:
     logging.getLogger("ease").warning(msg)  # the CLI shows it as "warning: ..." (none with -q)
 
 
+def _has_extension(name: str) -> bool:  # "take.1" has none, "take.1.mp4" has one
+    return Path(name).suffix.lower() in VIDEO_EXTENSIONS
+
+
 def _stem(name: str) -> str:
-    return Path(name).stem.lower() if Path(name).suffix.lower() in VIDEO_EXTENSIONS else name.lower()
+    return Path(name).stem.lower() if _has_extension(name) else name.lower()
 
 
 def same_video(name: str, known, others=()) -> str | None:
@@ -32,8 +36,7 @@ def same_video(name: str, known, others=()) -> str | None:
         hits = [k for k in known if key(k) == key(name) and k not in others]
         rivals = [o for o in others if o != name and o not in known and key(o) == key(name)]
         if missing_ext:  # two names that both carry an extension (clip.mp4, clip.avi) are two videos
-            has = Path(name).suffix.lower() in VIDEO_EXTENSIONS
-            hits = [k for k in hits if not (has and Path(k).suffix.lower() in VIDEO_EXTENSIONS)]
+            hits = [k for k in hits if not (_has_extension(name) and _has_extension(k))]
         if len(hits) == 1 and not rivals:
             return hits[0]
     return None

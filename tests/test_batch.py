@@ -337,3 +337,13 @@ def test_ctrl_c_with_workers_removes_what_a_stopped_worker_left(archive, tmp_pat
     assert [r["status"] for r in manifest(out)] == ["done", "partial"]
     if task == "summarize":  # the index covers the video that finished
         assert (out / "index.html").is_file() and "index.html" in res.output and "a/index.html" in (out / "index.html").read_text()
+
+
+def test_partial_outputs_of_a_video_in_a_subfolder_lie_beside_its_outputs(tmp_path):
+    from ease_cli.batch import BatchSpec, VideoInput, partial_outputs
+
+    video = VideoInput(tmp_path / "in" / "day2" / "c.mp4", "day2/c")
+    out = tmp_path / "out"
+    assert partial_outputs(BatchSpec("summarize", {}, str(out)), video) == [out / "day2" / ".c.partial"]
+    assert partial_outputs(BatchSpec("features", {}, str(out)), video) == [out / "day2" / ".c.partial.npy",
+                                                                            out / "day2" / ".c.frames.partial.csv"]

@@ -587,7 +587,8 @@ def test_ctrl_c_in_track_keeps_the_open_episodes_segments(tmp_path, monkeypatch,
     record = json.loads(out)
     whole = list(csv.DictReader(open(tmp_path / "whole" / "Room-L0-v0-seed10000" / "segments.csv")))
     assert len(whole) >= 3 and record["boundaries"][:2] == [int(whole[1]["start_frame"]), int(whole[2]["start_frame"])]
-    monkeypatch.setattr(outputs.SummaryWriter, "add", interrupt_on_call(outputs.SummaryWriter.add, 3))  # at the third segment
+    # Ctrl-C as the third segment is being saved (its row and keyframe written, the page not yet)
+    monkeypatch.setattr(outputs.SummaryWriter, "_write_index", interrupt_on_call(outputs.SummaryWriter._write_index, 3))
     monkeypatch.setattr(sys, "argv", args + ["--out", str(tmp_path / "cut")])
     with pytest.raises(SystemExit) as e:
         main()

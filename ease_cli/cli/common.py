@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import os
 import sys
 from contextlib import contextmanager
@@ -170,8 +171,6 @@ class Finite(click.FloatRange):
     name = "number"
 
     def convert(self, value, param, ctx):
-        import math
-
         v = super().convert(value, param, ctx)
         if not math.isfinite(v):
             self.fail(f"{value!r} is not a finite number", param, ctx)

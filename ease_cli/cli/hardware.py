@@ -144,7 +144,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     """`ease track --device ...`: one closed loop on the camera and the head until --steps, the file's end or Ctrl-C."""
     from pathlib import Path
 
-    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, SummaryWriter, check_video_file, prepare_folder
+    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
     from ..track.devices import Mapping, Profile
     from ..track.devices.live import LiveEnv, box_to_view
     from ..track.intrinsic import reading_of
@@ -178,11 +178,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     initial = getattr(pol, "predictor", None) if predictor is None else None
     perception = Perception(perceiver, initial) if perceiver is not None else None
     recorder = RunRecorder(record, location=reading_of(pol)) if record else None
-    writer = SummaryWriter(Path(out_dir), f"{camera} via {device}") if out_dir else None
-    # segments.csv (the `ease segment` columns) row by row, so a run ended by Ctrl-C keeps its segments
-    rows = StreamingCSV(Path(out_dir) / "segments.csv", SEGMENT_COLUMNS) if out_dir else None
-    if rows is not None:
-        rows.path.unlink(missing_ok=True)  # a reused --out: no earlier run's rows beside this run's summary
+    # segments.csv too, row by row, so a run ended by Ctrl-C or a lost camera keeps its segments
+    writer = SummaryWriter(Path(out_dir), f"{camera} via {device}", segments=True) if out_dir else None
     size = 84
     counts = {"steps": 0, "boundaries": 0}
     started = time.monotonic()
@@ -216,14 +213,12 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                                                       keep_keyframes=bool(out_dir), on_signal=on_signal):
                         if writer:
                             writer.add(seg)
-                            rows.write(seg.row())
                 else:
                     for _ in loop():
                         pass
         finally:
             if writer:
                 writer.close()
-                rows.close()
             if recorder:
                 recorder.close()
             if counts.get("opened"):  # what the run did, also when it ends by an error or Ctrl-C

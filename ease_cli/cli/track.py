@@ -77,7 +77,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     steps = steps or 500
     from pathlib import Path
 
-    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, SummaryWriter, check_video_file, prepare_folder
+    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
     from ..track.evaluate import run_episode, summarize
     from ..track.intrinsic import reading_of
     from ..track.overlay import RunRecorder
@@ -102,11 +102,8 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
             for k in range(episodes):
                 s = seed + k
                 folder = Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}" if out_dir else None
-                writer = SummaryWriter(folder, f"{eid} seed {s}") if out_dir else None
-                # segments.csv (the `ease segment` columns) row by row: Ctrl-C keeps the open episode's too
-                seg_rows = StreamingCSV(folder / "segments.csv", SEGMENT_COLUMNS) if out_dir else None
-                if seg_rows is not None:
-                    seg_rows.path.unlink(missing_ok=True)  # a reused --out: no earlier run's rows beside this one's
+                # segments.csv too, row by row: Ctrl-C keeps the open episode's
+                writer = SummaryWriter(folder, f"{eid} seed {s}", segments=True) if out_dir else None
 
                 so_far = {"env": eid, "policy": pol.name, "seed": s, "reward": 0.0, "length": 0, "success": False,
                           "boundaries": [], "partial": True}  # what --json prints if Ctrl-C ends this episode
@@ -118,11 +115,10 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                     if recorder:
                         recorder.add(step, env, f"seed {s}")
 
-                def on_segment(seg, writer=writer, seg_rows=seg_rows, so_far=so_far):
+                def on_segment(seg, writer=writer, so_far=so_far):
                     if seg.start_frame > 0:
                         so_far["boundaries"].append(seg.start_frame)
-                    if seg_rows is not None:
-                        seg_rows.write(seg.row())
+                    if writer is not None:
                         writer.add(seg)
 
                 try:
@@ -131,7 +127,6 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                 finally:
                     if writer:
                         writer.close()
-                        seg_rows.close()
                 results.append(ep)
                 so_far = writer = None  # between episodes nothing is open
                 if as_json:
@@ -143,7 +138,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         kept = ([f"{record} (the run so far)"] if record else []) + \
                (["the open episode's partial JSON line on stdout"] if partial else []) + \
                ([f"{Path(out_dir) / 'episodes.jsonl'} ({len(results)} finished episodes)"] if out_dir and results else []) + \
-               ([f"the open episode's segments ({seg_rows.rows}) and keyframes in {writer.folder}"]
+               ([f"the open episode's segments ({writer.segments.rows}) and keyframes in {writer.folder}"]
                 if out_dir and writer is not None and writer.entries else [])
         raise KeyboardInterrupt("ease: interrupted" + ("; kept " + ", ".join(kept) if kept else "")) from None
     finally:

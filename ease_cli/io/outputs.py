@@ -288,10 +288,15 @@ class FaceBlur:
 class SummaryWriter:
     """Writes DIR/keyframes/*.jpg, DIR/summary.csv, DIR/contact_sheet.jpg and DIR/index.html."""
 
-    def __init__(self, folder: str | Path, video: str, blur_faces: bool = False):
+    def __init__(self, folder: str | Path, video: str, blur_faces: bool = False, segments: bool = False):
+        """``segments``: also DIR/segments.csv (the `ease segment` columns), a row as each segment is
+        added, so a run cut short keeps its segments too (the tracking commands)."""
         self.folder = prepare_folder(folder)
         (self.folder / "keyframes").mkdir(exist_ok=True)
         self._drop_previous()
+        self.segments = StreamingCSV(self.folder / "segments.csv", SEGMENT_COLUMNS) if segments else None
+        if self.segments is not None:
+            self.segments.path.unlink(missing_ok=True)  # a reused folder: no earlier run's rows beside this one's
         self.video = video
         self.blur = FaceBlur() if blur_faces else None
         self.faces = 0
@@ -326,6 +331,8 @@ class SummaryWriter:
 
     def add(self, seg) -> None:
         """Write the segment's keyframe -- or, with ``keyframes`` > 1, the best frame of each part of it."""
+        if self.segments is not None:
+            self.segments.write(seg.row())
         shots = seg.keyframes or [(seg.keyframe, seg.keyframe_time, seg.keyframe_image)]
         for part, (index, _time, image) in enumerate(shots, 1):
             if self.blur is not None:
@@ -384,6 +391,8 @@ and the segments inside those (actions, at the finest level asked for).</p>
 
     def close(self) -> None:
         self.csv.close()
+        if self.segments is not None:
+            self.segments.close()
         if self.signals:
             plot_curve(self.signals, self.folder / "timeline.png", title=self.video, keyframes=[e["keyframe"] for e in self.entries])
             self._write_index()
