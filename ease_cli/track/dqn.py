@@ -297,7 +297,7 @@ def locator_state(loc: Locator) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def load_init(cfg: DQNConfig):
-    """``cfg.init``'s (Q-network, config, predictor), checked against ``cfg``'s settings."""
+    """``cfg.init``'s (Q-network, adapted predictor), its settings checked against ``cfg``'s."""
     from .policies.learned import SHIPPED, shipped_path
 
     path = shipped_path(cfg.init) if cfg.init in SHIPPED else Path(cfg.init)
