@@ -122,11 +122,9 @@ def error_stream(perceiver: Perceiver, clip: dict, variant: str) -> list:
 def run_variant(perceiver: Perceiver, clip: dict, variant: str) -> dict:
     """Boundaries per level ({level: [frames]}) from one pass of the pipeline (core.pipeline.run_observed)."""
     results = error_stream(perceiver, clip, variant)
-    pooled = clip.get("_pooled")  # the pipeline reads only the spatial mean of each feature map (the glitch filter)
-    if pooled is None:
-        pooled = clip["_pooled"] = torch.from_numpy(clip["feats"].astype(np.float32).mean(axis=(2, 3)))[:, :, None, None]
+    feats = clip["feats"]  # the pipeline reads the feature maps only in the glitch filter
     frames = (SimpleNamespace(index=t, time=float(clip["times"][t]), image=None) for t in range(len(results)))
-    triples = ((f, pooled[f.index], r) for f, r in zip(frames, results))
+    triples = ((f, torch.from_numpy(feats[f.index].astype(np.float32)), r) for f, r in zip(frames, results))
     found = {lv: [] for lv in LEVELS}
     for seg in perceiver.run_observed(triples, clip["name"], clip["fps"]):
         marks = ([(seg.start_frame, seg.level)] if seg.level else []) + [(b["frame"], b["level"]) for b in seg.inner]

@@ -29,7 +29,7 @@ sys.path.insert(0, str(HERE))
 
 import dataset
 
-from ease_cli.core.boundaries import DEFAULTS, TransientFilter, make_detector, replay
+from ease_cli.core.boundaries import DEFAULTS, make_detector, replay
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.io.annotations import read_events_csv
 from ease_cli.io.video import VideoSource
@@ -84,16 +84,18 @@ def errors_for(cfg: PerceptionConfig, encoder, cache, keep_kinds=False):
             KINDS[name] = {s.start_frame: s.kind for s in segs[1:]}
             LEVELED[name] = [(s.start_frame, s.level) for s in segs[1:]] + [(e["frame"], e["level"]) for s in segs for e in s.inner]
         pooled = np.stack([feat.float().mean(dim=(1, 2)).numpy() for _, feat in pairs])
-        out[name] = (np.array([s.index for s in sigs]), np.array([s.error for s in sigs]), fps, frames, pooled)
+        maps = [feat for _, feat in pairs]  # the glitch filter reads what lasted from the whole maps
+        out[name] = (np.array([s.index for s in sigs]), np.array([s.error for s in sigs]), fps, frames, pooled, maps)
     return out
 
 
 def boundaries_from(errors, mode, window, threshold, min_gap_s=0.3, transient=3):
     """Exactly what the pipeline does with a detector, replayed on cached errors."""
     preds = {}
-    for name, (idx, err, fps, frames, pooled) in errors.items():
+    for name, (idx, err, fps, frames, pooled, maps) in errors.items():
         det = make_detector(mode, window, threshold, min_gap=max(1, int(round(min_gap_s * fps))))
-        pos = replay(err, pooled, det, TransientFilter(transient) if transient else None)
+        glitches = Perceiver(PerceptionConfig(transient=transient), encoder=object())._glitch_filter(fps)
+        pos = replay(err, pooled, det, glitches, [m.float().numpy() for m in maps])
         preds[name] = [int(idx[p]) for p in pos]
     return preds
 

@@ -52,7 +52,7 @@ def test_gate_mode_and_sampling(clip):
 
 
 def test_replay_matches_the_streaming_pipeline(clip):
-    from ease_cli.core.boundaries import TransientFilter, replay
+    from ease_cli.core.boundaries import replay
 
     path, _ = clip
     p = Perceiver(PerceptionConfig(encoder="tiny"))
@@ -62,7 +62,8 @@ def test_replay_matches_the_streaming_pipeline(clip):
     segs = list(p.run_encoded(pairs, "clip.mp4", src.fps, on_signal=sigs.append))
     pooled = np.stack([f.mean(dim=(1, 2)).numpy() for _, f in pairs])
     det = p._detector(src.fps)
-    pos = replay([s.error for s in sigs], pooled, det, TransientFilter(p.cfg.transient))
+    maps = np.stack([f.float().numpy() for _, f in pairs])
+    pos = replay([s.error for s in sigs], pooled, det, p._glitch_filter(src.fps), maps)
     assert [sigs[q].index for q in pos] == [s.start_frame for s in segs[1:]]
 
 

@@ -321,23 +321,43 @@ class TransientFilter:
     * its error is a spike (over ``large`` times the median error) and the next frame's
       error is as high (the way out of a bad frame surprises as much as the way in),
       after which the error falls back below ``ratio / 2`` of the spike.  After a cut
-      the predictor is right again from the second frame of the new shot.
+      the predictor is right again from the second frame of the new shot, or
+    * nothing lasting changed across it: over the ``settle`` frames either side, the
+      mean feature map (cosine distance of the mean maps, so that where things are
+      counts as well as what) moved by less than ``still`` and the error's level (its
+      median) by less than a factor e^``level``.
+      A codec's periodic keyframe in a still picture surprises the predictor for one
+      frame (Room-L0 with its fixed camera: an I-frame every 12 frames became a "cut"
+      each time); a cut changes the picture, a freeze or a motion that starts changes
+      the level.  ``settle`` 0 turns this rule off.  Constants chosen on the tuning
+      split of benchmarks/actions.py and benchmarks/quality.py (docs/benchmarks.md).
+
+    Candidates are confirmed ``horizon`` = max(lookahead, settle) frames after them.
     """
 
-    def __init__(self, lookahead: int = 3, ratio: float = 0.5, large: float = 3.0, history: int = 64, on_drop=None):
+    def __init__(self, lookahead: int = 3, ratio: float = 0.5, large: float = 3.0, history: int = 64, on_drop=None,
+                 settle: int = 12, still: float = 0.04, level: float = 0.45):
         self.lookahead, self.ratio, self.large = lookahead, ratio, large
+        self.settle, self.still, self.level = settle, still, level
+        self.horizon = max(lookahead, settle)
         self.on_drop = on_drop
-        self.keep = history
+        self.keep = max(history, 2 * settle + 2)
         self.vecs: dict[int, np.ndarray] = {}
+        self.maps: dict[int, np.ndarray] = {}  # flattened feature maps, for what lasted (the last 2 * settle + 1)
         self.errs: dict[int, float] = {}
         self.steps: deque = deque(maxlen=history)
         self.levels: deque = deque(maxlen=history)
         self.candidates: list[int] = []
+        self.settling: list[int] = []  # past the glitch test, waiting to see what lasted
         self.t = -1
         self.dropped: list[int] = []
 
-    def update(self, vec: np.ndarray, candidates=(), error: float = float("nan")) -> list[int]:
+    def update(self, vec: np.ndarray, candidates=(), error: float = float("nan"), feature_map=None) -> list[int]:
+        """``vec``: the frame's pooled features; ``feature_map``: its whole map (``vec`` when not given)."""
         self.t += 1
+        if self.settle > 0:
+            self.maps[self.t] = np.asarray(vec if feature_map is None else feature_map, dtype=np.float32).ravel()
+            self.maps.pop(self.t - 2 * self.settle - 1, None)
         vec = np.asarray(vec, dtype=np.float64)
         if self.t - 1 in self.vecs:
             self.steps.append(float(np.linalg.norm(vec - self.vecs[self.t - 1])))
@@ -351,18 +371,32 @@ class TransientFilter:
         return self._decide(final=False)
 
     def _decide(self, final: bool) -> list[int]:
+        # a glitch is told ``lookahead`` frames on (and forgotten by the detector at once, so that
+        # a change just after it can still fire); whether anything lasted, ``settle`` frames on
         out, wait = [], []
         for b in self.candidates:
             if not final and self.t < b + self.lookahead:
                 wait.append(b)
             elif self._transient(b):
-                self.dropped.append(b)
-                if self.on_drop:
-                    self.on_drop(b)
+                self._drop(b)
+            else:
+                self.settling.append(b)
+        self.candidates = wait
+        wait = []
+        for b in self.settling:
+            if not final and self.t < b + self.settle:
+                wait.append(b)
+            elif self._unchanged(b):
+                self._drop(b)
             else:
                 out.append(b)
-        self.candidates = wait
+        self.settling = wait
         return out
+
+    def _drop(self, b: int) -> None:
+        self.dropped.append(b)
+        if self.on_drop:
+            self.on_drop(b)
 
     def _transient(self, b: int) -> bool:
         prev = self.vecs.get(b - 1)
@@ -379,6 +413,21 @@ class TransientFilter:
             return False
         after = [self.errs[k] for k in range(b + 1, b + self.lookahead + 1) if k in self.errs]
         return len(after) >= 2 and after[0] >= self.ratio * e and min(after[1:]) < self.ratio / 2 * e
+
+    def _unchanged(self, b: int) -> bool:
+        if self.settle <= 0:
+            return False
+        span = range(1, self.settle + 1)
+        before = [self.maps[b - k] for k in span if b - k in self.maps]
+        after = [self.maps[b + k] for k in span if b + k in self.maps]
+        e_before = [self.errs[b - k] for k in span if b - k in self.errs]
+        e_after = [self.errs[b + k] for k in span if b + k in self.errs]
+        if min(len(before), len(after), len(e_before), len(e_after)) < 2:
+            return False  # too near the start or the end to tell
+        m0, m1 = np.mean(before, axis=0), np.mean(after, axis=0)
+        moved = 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS)
+        ratio = (float(np.median(e_after)) + EPS) / (float(np.median(e_before)) + EPS)
+        return moved < self.still and abs(math.log(ratio)) < self.level
 
     def flush(self) -> list[int]:
         return self._decide(final=True)
@@ -543,14 +592,14 @@ class BoundaryStream:
         self.detector, self.glitches = detector, glitches
         if glitches is not None:
             glitches.on_drop = lambda b: detector.retract(b - 1)  # a rejected glitch is forgotten
-        self.delay = detector.delay + (glitches.lookahead if glitches is not None else 0)
+        self.delay = detector.delay + (glitches.horizon if glitches is not None else 0)
         self.started = False
 
-    def update(self, error: float, pooled) -> list[int]:
+    def update(self, error: float, pooled, feature_map=None) -> list[int]:
         bounds = [b + 1 for b in self.detector.update(error)] if self.started else []
         self.started = True
         if self.glitches is not None:
-            bounds = self.glitches.update(pooled, bounds, error)
+            bounds = self.glitches.update(pooled, bounds, error, feature_map)
         return bounds
 
     def flush(self) -> list[int]:
@@ -561,14 +610,15 @@ class BoundaryStream:
         return tail
 
 
-def replay(errors, pooled, detector: BoundaryDetector, glitches: TransientFilter | None = None) -> list[int]:
-    """Boundaries (processed positions) the pipeline finds, from per-frame errors and pooled features.
+def replay(errors, pooled, detector: BoundaryDetector, glitches: TransientFilter | None = None, feature_maps=None) -> list[int]:
+    """Boundaries (processed positions) the pipeline finds, from per-frame errors, pooled features
+    and feature maps (``pooled`` stands in for them when not given).
 
     The pipeline streams exactly this, so sweeps over detector settings can reuse one
     pass of the encoder and predictor.
     """
     stream = BoundaryStream(detector, glitches)
     out = []
-    for e, v in zip(errors, pooled):
-        out += stream.update(e, v)
+    for e, v, m in zip(errors, pooled, pooled if feature_maps is None else feature_maps):
+        out += stream.update(e, v, m)
     return sorted(out + stream.flush())

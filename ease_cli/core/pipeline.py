@@ -223,6 +223,13 @@ class Perceiver:
         gap = max(1, int(round(self.cfg.min_gap * rate)))
         return make_detector(self.cfg.mode, self.cfg.window, self.cfg.threshold, min_gap=gap)
 
+    def _glitch_filter(self, rate: float) -> TransientFilter | None:
+        """The filter of boundaries with nothing lasting behind them; what lasts is read over the
+        action window (a whole codec GOP either side at 25 fps)."""
+        if self.cfg.transient <= 0:
+            return None
+        return TransientFilter(lookahead=self.cfg.transient, settle=max(2, int(round(self.cfg.action_window * rate))))
+
     def encode(self, frames: Iterable) -> Iterator[tuple]:
         """(frame, feature map) pairs, encoding ``batch`` frames per call."""
         for batch, feats in encode_batches(self.encoder, frames, self.cfg.batch):
@@ -274,10 +281,10 @@ class Perceiver:
             total = getattr(source, "total_frames", None)
             return until(total - 1, None) if total else None
         detector = self._detector(rate)
-        stream = BoundaryStream(detector, TransientFilter(lookahead=self.cfg.transient) if self.cfg.transient > 0 else None)
-        # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         gap = max(1, int(round(self.cfg.action_gap * rate)))
         window = max(2, int(round(self.cfg.action_window * rate)))
+        stream = BoundaryStream(detector, self._glitch_filter(rate))
+        # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         actions = LevelDetector(window=window, threshold=self.cfg.action_threshold * sampled_scale(window, self.cfg.action_window, native_fps),
                                 min_gap=gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
@@ -401,7 +408,8 @@ class Perceiver:
             for f, feat, res in triples:
                 position += 1
                 error = res[0] if res is not None else float("nan")
-                bounds = stream.update(error, feat.float().mean(dim=(1, 2)).numpy())
+                feat32 = feat.float()
+                bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), feat32.numpy())
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
                 sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"),
