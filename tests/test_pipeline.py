@@ -83,6 +83,42 @@ def test_transient_filter_drops_a_flash_keeps_a_cut():
     assert kept == [20] and f.dropped == [10]
 
 
+def test_transient_filter_drops_a_codec_keyframe_in_a_still_picture_keeps_a_cut_and_a_freeze():
+    """A keyframe refresh surprises for one frame and changes nothing lasting; a cut changes the
+    picture, a freeze the error's level: only the first is dropped (Room-L0's fixed camera made a
+    "cut" every 12 frames before)."""
+    from ease_cli.core.boundaries import TransientFilter
+
+    rng = np.random.default_rng(0)
+    still = rng.normal(size=(8, 7, 7))
+    other = rng.normal(size=(8, 7, 7))
+
+    def run(maps, errors, at):
+        f = TransientFilter(lookahead=3, settle=12)
+        kept = []
+        for t, (m, e) in enumerate(zip(maps, errors)):
+            kept += f.update(m.mean(axis=(1, 2)), [at] if t == at else [], e, m)
+        return kept + f.flush(), f.dropped
+
+    n, at = 60, 30
+    noise = [0.01 * rng.normal(size=still.shape) for _ in range(n)]
+    err = [0.01 * (1 + 0.2 * rng.random()) for _ in range(n)]
+    err[at] = 0.2  # a one-frame surprise in each case
+    # a keyframe: the same still picture before and after, the same error level
+    assert run([still + z for z in noise], err, at) == ([], [at])
+    # a cut: a new picture from ``at`` on, the error back at its level
+    assert run([(still if t < at else other) + z for t, z in enumerate(noise)], err, at) == ([at], [])
+    # a freeze: the same picture, the error collapses and stays low
+    frozen = [e if t <= at else e / 100 for t, e in enumerate(err)]
+    assert run([still + z for z in noise], frozen, at) == ([at], [])
+    # settle 0: the rule is off
+    f = TransientFilter(lookahead=3, settle=0)
+    kept = []
+    for t, (z, e) in enumerate(zip(noise, err)):
+        kept += f.update((still + z).mean(axis=(1, 2)), [at] if t == at else [], e, still + z)
+    assert kept + f.flush() == [at]
+
+
 def test_segments_are_handed_out_within_the_declared_delay(clip):
     path, _ = clip
     p = Perceiver(PerceptionConfig(encoder="tiny"))
@@ -246,3 +282,26 @@ def test_a_camera_lost_mid_run_closes_the_open_segment_first(clip):
     # encoder's batch are not), as on Ctrl-C
     assert segs[0].start_frame == 0 and segs[-1].partial and 64 <= segs[-1].end_frame <= 69, segs[-1]
     assert all(b.start_frame == a.end_frame + 1 for a, b in zip(segs, segs[1:]))
+
+
+@pytest.mark.parametrize("stop", [50, 80])
+def test_an_interrupted_run_keeps_what_a_video_ending_there_gives(clip, stop):
+    """Ctrl-C decides the boundaries the detectors still hold from the frames seen: the kept
+    segments are those of the video cut at that frame, never one that hides a pending boundary."""
+    path, _ = clip
+    p = Perceiver(PerceptionConfig(encoder="tiny"))
+    src = VideoSource(str(path))
+    pairs = list(p.encode(src))
+
+    def interrupted():
+        yield from pairs[:stop]
+        raise KeyboardInterrupt
+
+    kept = []
+    with pytest.raises(KeyboardInterrupt):
+        for seg in p.run_encoded(interrupted(), "clip.mp4", src.fps):
+            kept.append(seg)
+    cut = list(p.run_encoded(pairs[:stop], "clip.mp4", src.fps))
+    assert kept[-1].partial and kept[-1].end_frame == stop - 1
+    assert [(s.start_frame, s.end_frame, s.kind) for s in kept] == [(s.start_frame, s.end_frame, s.kind) for s in cut]
+    assert len(kept) >= 2

@@ -428,7 +428,15 @@ class Perceiver:
             if seg is not None:
                 yield seg.close(video, number, end=final_end())
         except (KeyboardInterrupt, DeviceLost):
-            # Keep what was computed: close the segments we know of, then stop (Ctrl-C, or a camera lost mid-run).
+            # Keep what was computed (Ctrl-C, or a camera lost mid-run): decide the boundaries the
+            # detectors still hold from the frames seen, as at the end of a video that stopped here,
+            # so that no kept segment holds a boundary the detectors had not yet confirmed.
+            try:
+                mark(stream.flush(), "medium")
+                mark_cuts(thumb_cuts.flush())
+                mark(action_stream.flush(), "fine")
+            except Exception:  # noqa: BLE001 -- interrupted inside a detector's update: keep what was decided
+                pass
             yield from release(0)
             if seg is not None:
                 yield seg.close(video, number, partial=True)
