@@ -147,8 +147,7 @@ def _segment(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str], 
     csv_final.parent.mkdir(parents=True, exist_ok=True)
     counter = _Counter(on_frames)
     result = segment(str(video.path), perceiver=_perceiver(spec), keep_signals=False, on_signal=counter)
-    rec = result.to_json()
-    rec["video"] = str(video.path)
+    rec = result.to_json()  # the object `ease segment VIDEO --json` prints, unchanged ("video": the file's name, as in its rows)
     w = StreamingCSV(partial_path(csv_final), SEGMENT_COLUMNS)
     for row in result.segments:  # the rows `ease segment VIDEO -o OUT.csv` writes, unchanged
         w.write(row)
@@ -405,6 +404,9 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
     videos in flight as partial and re-raises (a re-run goes on from there)."""
     if spec.task not in RUNNERS:
         raise ValueError(f"unknown task {spec.task!r}")
+    for v in videos:  # every output goes inside out_dir (io.inputs names videos so): a name that leads out is refused
+        if Path(v.name).is_absolute() or ".." in Path(v.name).parts or not v.name:
+            raise EaseError(f"{v.path}: its outputs would be named {v.name!r}, outside {spec.out_dir}")
     Path(spec.out_dir).mkdir(parents=True, exist_ok=True)
     manifest = Manifest(spec.out_dir)
     key = spec.key()

@@ -8,7 +8,7 @@ import logging
 import math
 from pathlib import Path
 
-from .io.annotations import read_events_csv, read_predictions
+from .io.annotations import read_predictions, read_truth
 from .io.inputs import VIDEO_EXTENSIONS
 from .metrics import GEBD, RELAXED, STRICT, ScoreError, WindowSet, evaluate, parse_tolerance, sweep
 
@@ -44,7 +44,7 @@ def same_video(name: str, known, others=()) -> str | None:
 
 def load(pred_path, gt_path, level=None):
     preds_raw = read_predictions(pred_path, level)
-    truth_raw = read_events_csv(gt_path)
+    truth_raw = read_truth(gt_path)
     preds = {v: ev for (v, _a), ev in preds_raw.items()}
     truths: dict = {}
     for (v, a), ev in truth_raw.items():
@@ -78,6 +78,28 @@ def load(pred_path, gt_path, level=None):
     return preds, truths
 
 
+def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None) -> None:
+    """One warning per video whose truth lies past the video's end, where the predictions tell
+    that end (an `ease segment` table or JSON: its last segment's end_frame / end_time): such
+    boundaries can never be found and such frames never covered, so they only lower the scores
+    -- truth for another, longer video, or in other units."""
+    for v, pred in preds.items():
+        if v not in truths or not (pred.length_frames or pred.length_time):
+            continue
+        rate = pred.fps or fps
+        last_frame = pred.length_frames - 1 if pred.length_frames else None
+        duration = pred.length_time or (pred.length_frames / rate if pred.length_frames and rate else None)
+        frames = [x for a in truths[v].values() for x in a.frames + [s.end for s in a.segments if a.unit == "frame"]]
+        times = [x for a in truths[v].values() for x in a.times + [s.end for s in a.segments if a.unit == "time"]]
+        slack = 0.5 / rate if rate else 1e-6  # times rounded to the millisecond, a segment's end one frame on
+        if last_frame is not None and frames and max(frames) > last_frame:
+            _warn(f"{v}: the truth goes past the video's end: its last frame is {max(frames):g}, the video ends at frame "
+                  f"{last_frame:g} (as the predictions say); the scores count what lies beyond as missed")
+        elif duration is not None and times and max(times) > duration + slack:
+            _warn(f"{v}: the truth goes past the video's end: its last time is {max(times):g} s, the video ends at "
+                  f"{duration:.3f} s (as the predictions say); the scores count what lies beyond as missed")
+
+
 def windows_for(tolerance, gebd):
     ws = [WindowSet("strict", STRICT, "time"), WindowSet("relaxed", RELAXED, "time")]
     if tolerance:
@@ -104,6 +126,7 @@ def run_score(pred, gt, tolerance, gebd, do_sweep, sweep_plot, missing, fps, as_
     if sweep_plot:
         check_plot_file(sweep_plot)
     preds, truths = load(pred, gt, level)
+    warn_truth_past_end(preds, truths, fps)
     windows = windows_for(tolerance, gebd)
     report = evaluate(preds, truths, windows, missing=missing, fps=fps, warn=_warn)
     sweep_rows = None

@@ -45,10 +45,12 @@ def cli(ctx, config_path):
 
     path = config_path or (DEFAULT_FILE if Path(DEFAULT_FILE).is_file() else None)
     if path:
+        origins: dict = {}
         try:
-            ctx.default_map = load_config(path, cli)
+            ctx.default_map = load_config(path, cli, origins)
         except ConfigError as e:
             fail(str(e))
+        ctx.meta["ease.config"] = (str(path), origins)  # for common.from_config: where a value the user never typed came from
 
 
 @cli.command()

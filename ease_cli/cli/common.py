@@ -170,11 +170,34 @@ class Finite(click.FloatRange):
 
     name = "number"
 
+    def _describe_range(self) -> str:
+        """The range --help shows: none when there is no bound (click would print ``x<=None``)."""
+        return "" if self.min is None and self.max is None else super()._describe_range()
+
     def convert(self, value, param, ctx):
         v = super().convert(value, param, ctx)
         if not math.isfinite(v):
             self.fail(f"{value!r} is not a finite number", param, ctx)
         return v
+
+
+def from_config(name: str) -> str:
+    """" (set in FILE [table] key)" when the running command's option ``name`` (its parameter name)
+    took its value from the config file (ease.toml), else "": an error about a value the user never
+    typed names where it was set."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context(silent=True)
+    if ctx is None or ctx.get_parameter_source(name) != ParameterSource.DEFAULT_MAP or "ease.config" not in ctx.meta:
+        return ""
+    path, origins = ctx.meta["ease.config"]
+    chain = []
+    c = ctx
+    while c.parent is not None:  # the command's names below the root group: ("track", "eval") -> "track.eval"
+        chain.append(c.info_name)
+        c = c.parent
+    where = origins.get((".".join(reversed(chain)), name))
+    return f" (set in {path} {where})" if where else f" (set in {path})"
 
 
 def quiet() -> bool:

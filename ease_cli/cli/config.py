@@ -15,7 +15,8 @@ command's defaults, and top-level keys set the option on every command that has 
     episodes = 20
 
 What is given on the command line wins over the file.  An unknown command or option is
-an error, so a typo never passes silently.
+an error, so a typo never passes silently.  A value from the file that a command refuses
+later (``export`` in a batch) is named as set there: ``common.from_config``.
 """
 
 from __future__ import annotations
@@ -74,26 +75,36 @@ def _checked(cmd: click.Command, opt: click.Option, key: str, value, where: str)
     return value
 
 
-def _command_defaults(cmd: click.Command, table: dict, where: str, shared: dict) -> dict:
+def _command_defaults(cmd: click.Command, table: dict, where: str, shared: dict, origins: dict) -> dict:
     names = _names(cmd)
-    out = {names[k].name: _checked(cmd, names[k], k, v, "(top level)") for k, v in shared.items() if k in names}
+    out = {}
+    for k, v in shared.items():
+        if k in names:
+            out[names[k].name] = _checked(cmd, names[k], k, v, "(top level)")
+            origins[(where, names[k].name)] = f"(top level) {k}"
     for key, value in table.items():
         if isinstance(cmd, click.Group) and isinstance(value, dict):
             if key not in cmd.commands:
                 raise ConfigError(f"[{where}.{key}]: no such command (see `ease {where.replace('.', ' ')} --help`)")
-            out[key] = _command_defaults(cmd.commands[key], value, f"{where}.{key}", shared)
+            out[key] = _command_defaults(cmd.commands[key], value, f"{where}.{key}", shared, origins)
         elif key in names:
             out[names[key].name] = _checked(cmd, names[key], key, value, f"[{where}]")
+            origins[(where, names[key].name)] = f"[{where}] {key}"
         else:
             raise ConfigError(f"[{where}] has no option --{key} (see `ease {where.replace('.', ' ')} --help`)")
     if isinstance(cmd, click.Group):  # shared keys reach the group's commands with no table of their own
         for name, sub in cmd.commands.items():
-            out.setdefault(name, _command_defaults(sub, {}, f"{where}.{name}", shared))
+            out.setdefault(name, _command_defaults(sub, {}, f"{where}.{name}", shared, origins))
     return out
 
 
-def load_config(path: str | Path, group: click.Group) -> dict:
-    """The file as click's ``default_map`` for ``group``."""
+def load_config(path: str | Path, group: click.Group, origins: dict | None = None) -> dict:
+    """The file as click's ``default_map`` for ``group``.
+
+    ``origins``: filled with where each value was set, {(command, option's parameter name):
+    "[segment] export" or "(top level) encoder"}, the command dotted as its table ("track.eval"),
+    so a later error about a value the user never typed can name the file, the table and the key."""
+    origins = {} if origins is None else origins
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -112,7 +123,7 @@ def load_config(path: str | Path, group: click.Group) -> dict:
     for name, cmd in group.commands.items():
         table = data.get(name, {})
         try:
-            out[name] = _command_defaults(cmd, table if isinstance(table, dict) else {}, name, shared)
+            out[name] = _command_defaults(cmd, table if isinstance(table, dict) else {}, name, shared, origins)
         except ConfigError as e:
             raise ConfigError(f"{path}: {e}") from None
     for name in data:

@@ -14,6 +14,19 @@ import click
 from .common import LOG, Finite, InputError, apply_options, distinct_files, env_id, handle_errors, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
+SEED = click.IntRange(0, None)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none below 0)
+
+
+def refuse_given(ctx: click.Context, names, where: str) -> None:
+    """Refuse (one line) the options among ``names`` (parameter names) that the user gave -- on the command
+    line or through an environment variable -- where they do nothing: "--baud only applies with --device and
+    --camera".  A default, also one from the config file, is never refused: only what was typed."""
+    from click.core import ParameterSource
+
+    given = (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)
+    used = [f"--{n.replace('_', '-')}" for n in names if ctx.get_parameter_source(n) in given]
+    if used:
+        raise InputError(f"{', '.join(used)} {'only apply' if len(used) > 1 else 'only applies'} with {where}")
 
 
 def _range(ctx, param, value):
@@ -138,10 +151,31 @@ def check_box(box, shape, size: int = 84):
     return box
 
 
-def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events, device, camera, protocol, baud, address,
-               dry_run, camera_timeout, profile, invert_pan, invert_tilt, speed_scale, command_rate, watchdog, pan_range,
+def head_state(head) -> str:
+    """What a run's last line says of the head: stopped, lost (it may still be moving), or never reached."""
+    if head.failure is None and head.sent_count == 0:
+        return "the head was not reached (nothing was sent)"
+    return "the head is stopped" if head.stopped else "THE HEAD WAS LOST and may still be moving: it could not be told to stop"
+
+
+def final_line(head, stats: str, error: BaseException | None = None) -> str:
+    """The run's one last line: what ended it (the lost head first: it may still be moving), what the run did
+    (``stats``) and whether the head took the final stop."""
+    lost = head.failure
+    if lost is not None:
+        also = f"; also {error}" if error is not None and error is not lost and str(error) != str(lost) else ""
+        return f"{lost}: THE HEAD MAY STILL BE MOVING (it could not be told to stop){also}; {stats}"
+    return (f"{error}; " if error is not None else "") + f"{stats}; {head_state(head)}"
+
+
+def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events, as_json=False, device, camera, protocol, baud,
+               address, dry_run, camera_timeout, profile, invert_pan, invert_tilt, speed_scale, command_rate, watchdog, pan_range,
                tilt_range, box):
-    """`ease track --device ...`: one closed loop on the camera and the head until --steps, the file's end or Ctrl-C."""
+    """`ease track --device ...`: one closed loop on the camera and the head until --steps, the file's end or Ctrl-C.
+
+    It ends with one line on stderr: how many steps, boundaries, frames and commands, and whether the head
+    took the final stop -- on an error or a Ctrl-C that same line is the error's or the interrupt's, so the
+    run's last word is always one line.  ``as_json``: one JSON object for the run on stdout at the end."""
     from pathlib import Path
 
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
@@ -150,6 +184,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     from ..track.intrinsic import reading_of
     from ..track.loop import Perception, run_loop
     from ..track.overlay import RunRecorder
+    from .common import _known_errors
     from .track import build_perceiver, build_policy
 
     pol = build_policy(policy, encoder)
@@ -159,8 +194,6 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
     if box is not None and not hasattr(pol, "init_box"):
         LOG.warning(f"--box is for the OpenCV tracker policies; policy {policy} finds its target itself and ignores it")
-    if out_dir and no_events:
-        LOG.warning(f"--out {out_dir} with --no-events: no segments or keyframes are made, so nothing is written there")
     prof = Profile.load(profile) if profile else None
     if prof is not None and prof.protocol != protocol:
         LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
@@ -181,16 +214,36 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     # segments.csv too, row by row, so a run ended by Ctrl-C or a lost camera keeps its segments
     writer = SummaryWriter(Path(out_dir), f"{camera} via {device}", segments=True) if out_dir else None
     size = 84
-    counts = {"steps": 0, "boundaries": 0}
+    counts = {"steps": 0, "boundaries": []}
     started = time.monotonic()
 
     def on_signal(sig):
         if sig.is_boundary:
-            counts["boundaries"] += 1
+            counts["boundaries"].append(sig.index)
             click.echo(json.dumps({"boundary": sig.index, "time": round(sig.time, 3), "kind": sig.kind, "level": sig.level,
                                    "strength": None if sig.strength != sig.strength else round(sig.strength, 4)}))
             sys.stdout.flush()
 
+    def stats() -> str:
+        st = cam.stats()
+        return (f"{counts['steps']} steps, {len(counts['boundaries'])} boundaries; camera: {st['frames']} frames, "
+                f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands "
+                f"{'logged (dry run)' if dry_run else 'sent'}, {head.watchdog_stops} watchdog stops")
+
+    def run_record(ended_by: str) -> dict:  # --json: the run as one object, keys as the simulator's episode has them
+        st, seconds = cam.stats(), time.monotonic() - started
+        return {"policy": pol.name, "camera": str(camera), "device": device, "protocol": protocol, "steps": counts["steps"],
+                "boundaries": counts["boundaries"], "steps_per_s": round(counts["steps"] / max(seconds, 1e-9), 2),
+                "frames": st["frames"], "dropped": st["dropped"], "late": st["late"], "commands": head.sent_count,
+                "dry_run": bool(dry_run), "watchdog_stops": head.watchdog_stops, "head_stopped": head.stopped,
+                "head_lost": head.failure is not None, "ended_by": ended_by}
+
+    def kept() -> str:
+        what = ([f"{record} (the run so far)"] if record else []) + \
+               ([f"{writer.segments.rows} segments and their keyframes in {out_dir}"] if writer is not None and writer.entries else [])
+        return "; kept " + ", ".join(what) if what else ""
+
+    ended_by = "error"
     with sigterm_as_interrupt():
         try:
             with head, cam:  # the port first: a missing head fails before the camera is opened
@@ -216,20 +269,36 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 else:
                     for _ in loop():
                         pass
+            if head.failure is not None:  # lost after the loop's last command: the run did not end well
+                raise head.failure
+            ended_by = "steps" if steps is not None and counts["steps"] >= steps else "the camera's end"
+        except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (sigterm_as_interrupt): the head has had its stop
+            why = e.args[0] if e.args else "ease: interrupted"
+            ended_by = why.removeprefix("ease: ")
+            if not counts.get("opened"):
+                raise
+            raise KeyboardInterrupt(f"{why}; {final_line(head, stats())}{kept()}") from None
+        except Exception as e:
+            said = counts.get("opened") and (counts["steps"] or not head.stopped)  # a bad --box needs no run summary
+            if said and isinstance(e, _known_errors()):  # one line: the error, then what the run did
+                e.args = (final_line(head, stats(), e) + kept(),)
+            elif said and not quiet():  # an error said its own way (a disk full): the run's line before it
+                click.echo(f"ease: {final_line(head, stats())}", err=True)
+            raise
         finally:
             if writer:
                 writer.close()
             if recorder:
                 recorder.close()
             if counts.get("opened"):  # what the run did, also when it ends by an error or Ctrl-C
-                seconds, st = time.monotonic() - started, cam.stats()
+                seconds = time.monotonic() - started
                 if counts["steps"]:
                     LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
-                if not quiet():
-                    click.echo(f"ease: {counts['steps']} steps, {counts['boundaries']} boundaries; camera: {st['frames']} frames, "
-                               f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands {'logged (dry run)' if dry_run else 'sent'}, "
-                               f"{head.watchdog_stops} watchdog stops; " + ("the head is stopped" if head.stopped else
-                               "THE HEAD WAS LOST and may still be moving: it could not be told to stop"), err=True)
+                if as_json:
+                    click.echo(json.dumps(run_record(ended_by)))
+                    sys.stdout.flush()
+    if not quiet():
+        click.echo(f"ease: {final_line(head, stats())}", err=True)
 
 
 @click.command("calibrate")
@@ -271,9 +340,14 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
         raise InputError(f"--axes {axes!r}: a comma-separated choice of {', '.join(AXES)}")
     cam, head = open_hardware(device, camera, protocol, baud, address, None, camera_timeout, watchdog=max(1.0, move_seconds))
     cfg = CalibrationConfig(rates=rate_list, move_s=move_seconds, axes=axis_list)
-    with sigterm_as_interrupt(), head, cam:  # the port first, as `ease track`: a missing head fails before the camera opens
-        profile = calibrate(cam, head, codec_for(protocol), cfg,
-                            on_move=lambda axis, rate, speed: LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s"))
+    try:
+        with sigterm_as_interrupt(), head, cam:  # the port first, as `ease track`: a missing head fails before the camera opens
+            profile = calibrate(cam, head, codec_for(protocol), cfg,
+                                on_move=lambda axis, rate, speed: LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s"))
+    except KeyboardInterrupt as e:  # the head has had its stop (on the way out of the block): say whether it took it
+        why = e.args[0] if e.args else "ease: interrupted"
+        raise KeyboardInterrupt(f"{why}; {head_state(head)}; no profile written to {output}: a partial calibration is "
+                                "not a profile") from None
     profile.save(output)
     for axis, fit in profile.axes.items():
         unit = "log-scale/s" if axis == "zoom" else "views/s"
@@ -288,7 +362,7 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
 @click.argument("env")
 @click.option("--protocol", type=click.Choice(PROTOCOL_NAMES), default="pelco-d", show_default=True, help="What the simulated head speaks.")
 @click.option("--address", type=click.IntRange(0, 255), default=None, help="The simulated head's address [1].")
-@click.option("--seed", type=int, default=10_000, show_default=True, help="Episode seed.")
+@click.option("--seed", type=SEED, default=10_000, show_default=True, help="Episode seed.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True, help="World steps of the episode; then the world holds still.")
 @click.option("--fps", type=Finite(1, 100), default=25.0, show_default=True, help="World steps (and frames) per second.")
 @click.option("--size", type=click.IntRange(32, 1024), default=84, show_default=True, help="Side of the served view in pixels.")

@@ -10,7 +10,20 @@ from pathlib import Path
 import click
 
 from .batch import batch_options, need_videos, run_batch_command, wants_batch
-from .common import LOG, Finite, InputError, apply_options, distinct_files, handle_errors, interactive, output_format, progress, quiet, say
+from .common import (
+    LOG,
+    Finite,
+    InputError,
+    apply_options,
+    distinct_files,
+    from_config,
+    handle_errors,
+    interactive,
+    output_format,
+    progress,
+    quiet,
+    say,
+)
 
 # ---------------------------------------------------------------- shared options
 
@@ -61,7 +74,12 @@ RUNTIME_OPTION = click.option("--runtime", type=click.Choice(["auto", "torch", "
                               help="The encoder's runtime on a CPU: auto uses OpenVINO where it is installed, else torch.")
 
 
-def perception_options(fn):
+def perception_options(fn=None, *, json_events: bool = True):
+    """The perception options of segment, split and summarize; ``json_events``: the command has
+    JSON output, whose ``events`` keep the boundaries that split no segment (only `ease segment`)."""
+    if fn is None:
+        return lambda f: perception_options(f, json_events=json_events)
+    kept = " Finer ones are still listed in the JSON events." if json_events else ""
     opts = [
         click.option("--mode", type=click.Choice(["entropy", "gate"]), default="entropy", show_default=True,
                      help="Boundary detector: entropy window (Eq. 4-5) or error gating."),
@@ -73,11 +91,11 @@ def perception_options(fn):
                           "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
         click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default="fine", show_default=True,
                      help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
-                          "Eq. 4-5), fine (+ actions inside a shot). Finer ones are still listed in JSON."),
+                          "Eq. 4-5), fine (+ actions inside a shot)." + kept),
         click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
         click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
                      help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
-                          "that after the last one does not split (it stays in the JSON events)."),
+                          "that after the last one does not split" + (" (it stays in the JSON events)." if json_events else ".")),
         click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
                      help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests)."),
         click.option("--weights", type=click.Path(dir_okay=False), default=None, help="Encoder weights file (needed for b0)."),
@@ -166,7 +184,8 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object per video on stdout.")
 @click.option("--curve", type=click.Path(dir_okay=False), help="Write per-frame signals to FILE.csv.")
 @click.option("--plot", type=click.Path(dir_okay=False), help="Draw the signals and boundaries to FILE.png.")
-@click.option("--gt", "truth", type=click.Path(dir_okay=False), help="Annotations CSV whose boundaries --plot draws beside ours.")
+@click.option("--gt", "truth", type=click.Path(dir_okay=False),
+              help="Truth (an annotations CSV or `ease segment` JSON, as `ease score --gt`) whose boundaries --plot draws beside ours.")
 @click.option("--export", "exports", multiple=True, callback=_parse_exports, metavar="FMT",
               help="Also write each video's segments as edl (CMX 3600), otio (OpenTimelineIO) or ffmpeg-cuts "
                    "(times for ffmpeg -segment_times); repeatable or comma-separated.")
@@ -191,11 +210,16 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     # -o results/ (or several videos and an existing folder): a batch, one CSV + JSON per video
     into_folder = bool(output) and (str(output).endswith(("/", "\\")) or (len(videos) > 1 and Path(output).is_dir()))
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or into_folder:
-        extra = [flag for flag, v in (("--curve", curve), ("--plot", plot), ("--gt", truth), ("--export", exports)) if v]
-        if extra:
+        given = [(flag, name) for flag, name, v in (("--curve", "curve", curve), ("--plot", "plot", plot), ("--gt", "truth", truth),
+                                                    ("--export", "exports", exports)) if v]
+        if given:
+            extra = [flag + from_config(name) for flag, name in given]  # a value from ease.toml is named as set there
             one_file = into_folder and len(videos) == 1 and Path(videos[0]).is_file()
             why = (f"-o {output} is a folder, which makes a batch; give -o FILE.csv for one video" if one_file
-                   else "only for one video, not in a batch (a folder, glob, list or batch option): run such videos alone")
+                   else "not written by a batch (a folder, glob, --from-list or batch option), only by a run over video "
+                        "files named without one (ease segment a.mp4 b.mp4 ...)")
+            if from_config("exports") and ("--export", "exports") in given:
+                why += "; --export '' overrides the config file"
             raise InputError(f"{', '.join(extra)}: {why}")
         from dataclasses import asdict
 
@@ -211,6 +235,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         StreamingCSV,
         check_plot_file,
         check_writable_file,
+        curve_row,
         plot_curve,
         prepare_folder,
         video_record,
@@ -238,9 +263,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         export_dir = prepare_folder(export_dir or (Path(output).parent if output else "."))
     true_frames = {}
     if truth:
-        from ..io.annotations import read_events_csv
+        from ..io.annotations import read_truth
 
-        for (name, _ann), ev in read_events_csv(truth).items():
+        for (name, _ann), ev in read_truth(truth).items():
             true_frames.setdefault(name, set()).update(int(f) for f in ev.frames)
     for v in videos:  # fail fast on a bad input before spending minutes on the good ones
         open_video(v, kw["fps"]).close()
@@ -274,7 +299,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 if plot:  # only a plot needs every frame's signals at the end; --curve streams them to disk
                     signals.append(sig)
                 if curvew:
-                    curvew.write({"video": name} | sig.row())
+                    curvew.write(curve_row(name, sig))
 
             inner = []  # finer boundaries inside the segments: listed in JSON as events
 
@@ -361,7 +386,7 @@ def _print_segments(records, output):
               help="Folder for the clips, VIDEO-001.mp4, VIDEO-002.mp4, ..., and segments.csv.")
 @click.option("--format", "ext", type=click.Choice(["mp4", "avi"]), default="mp4", show_default=True,
               help="Container of the clips (OpenCV re-encodes: mp4v in mp4, MJPG in avi).")
-@perception_options
+@perception_options(json_events=False)
 @handle_errors
 def split(video, out_dir, ext, **kw):
     """Cut a video into one clip per segment.
@@ -376,13 +401,18 @@ def split(video, out_dir, ext, **kw):
       ease split film.mp4 -o shots/ --level coarse --min-length 1s
     """
     from ..core.pipeline import Perceiver
-    from ..io.clips import clip_name, lossless_hint, write_clips
+    from ..io.clips import clip_name, earlier_clips, lossless_hint, write_clips
     from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, prepare_folder
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
     folder = prepare_folder(out_dir)
     table_path = folder / "segments.csv"
     rows, paths = [], []
+    stale = earlier_clips(folder, video)  # an earlier split of this video into this folder: replaced, not mixed with this one
+
+    def drop_stale():  # just before this run's table or clips take the earlier ones' place
+        while stale:
+            stale.pop().unlink(missing_ok=True)
 
     def write_table():  # every segment found; "clip" names its clip once written (empty: not cut yet)
         done = {p.name for p in paths}
@@ -398,10 +428,12 @@ def split(video, out_dir, ext, **kw):
         run_video(Perceiver(make_config(kw)), src, interactive(), on_segment=lambda seg: rows.append(seg.row()))
     except KeyboardInterrupt:
         if rows:
+            drop_stale()
             write_table()
         raise KeyboardInterrupt(f"ease: interrupted; kept {table_path} ({len(rows)} segments, frames 0-{rows[-1]['end_frame']}; "
                                 "no clips cut yet)" if rows else "ease: interrupted before any segment closed") from None
     total = rows[-1]["end_frame"] + 1 if rows else 0
+    drop_stale()
     try:
         with progress(f"{src.name}: writing clips", total, interactive()) as advance:
             write_clips(video, rows, folder, "." + ext, on_frame=lambda: advance(1), written=paths)
@@ -421,7 +453,7 @@ def split(video, out_dir, ext, **kw):
 @click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
 @click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
               help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
-@perception_options
+@perception_options(json_events=False)
 @batch_options
 @handle_errors
 def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, workers, ray_address, force, **kw):
@@ -523,10 +555,15 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
     output_format(output, ("npy",))
+    index = Path(output).with_suffix(".frames.csv")
+    written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
-            rows = write_features(encode_batches(enc, src, 8), output, Path(output).with_suffix(".frames.csv"), FEATURE_SHAPE,
-                                  advance)
+            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written)
+    except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
+        n = written.get("rows", 0)
+        raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}) "
+                                f"and {index}" if n else "ease: interrupted before any frame was encoded") from None
     finally:
         src.close()
     if rows == 0:

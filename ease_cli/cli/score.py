@@ -9,7 +9,9 @@ from .common import Finite, distinct_files, handle_errors, output_format
 
 @click.command()
 @click.argument("pred", type=click.Path())
-@click.option("--gt", required=True, type=click.Path(), help="Annotations CSV.")
+@click.option("--gt", required=True, type=click.Path(),
+              help="Truth: an annotations CSV (video,frame | video,time | video,start_frame,end_frame[,label] | "
+                   "video,start_time,end_time[,label]) or `ease segment` JSON (.json, .jsonl).")
 @click.option("--tolerance", default=None, help="Extra window: frames (5f) or seconds (0.5s).")
 @click.option("--gebd", is_flag=True, help="Also report Kinetics-GEBD relative thresholds (0.05..0.5 of video length).")
 @click.option("--sweep", is_flag=True, help="Print F1 against tolerance.")

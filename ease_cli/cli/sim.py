@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from .common import apply_options, distinct_files, env_id, handle_errors, interactive, progress, say
-from .hardware import sim_serve
+from .hardware import SEED, sim_serve
 
 
 @click.group()
@@ -51,7 +51,7 @@ def view_options(fn):
 
 @sim.command("render")
 @click.argument("env")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Scene and script seed: the same seed renders the same clip.")
 @click.option("--steps", type=click.IntRange(2, None), default=500, show_default=True,
               help="Frames to render (25 per second).")
@@ -75,8 +75,18 @@ def sim_render(env, seed, steps, output, camera, size, scene):
     check_video_file(output)
     distinct_files({"-o/--output": output, "the truth": Path(output).with_suffix(".gt.csv"),
                     "the labelled truth": Path(output).with_suffix(".segments.csv")}, {"--scene": scene})
-    with progress("rendering", steps - 1, interactive()) as advance:
-        truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1))
+    segments = Path(output).with_suffix(".segments.csv")
+    written = {"frames": 0}  # what the clip holds so far: its truth is cut to it
+    try:
+        with progress("rendering", steps - 1, interactive()) as advance:
+            truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1),
+                                written=written)
+    except KeyboardInterrupt:
+        n = written["frames"]
+        if not n:
+            raise KeyboardInterrupt("ease: interrupted before the first frame; nothing kept") from None
+        raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} of {steps} frames) and its truth cut to those frames: "
+                                f"{Path(output).with_suffix('.gt.csv')}, {segments}") from None
     say(f"{output}: {steps} frames; true boundaries in {truth}, labelled actions in {Path(output).with_suffix('.segments.csv')}")
 
 
@@ -86,7 +96,7 @@ def sim_render(env, seed, steps, output, camera, size, scene):
               help="Who moves the camera: random actions or the scripted follower.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="The agent's view beside the whole scene, as a video (.mp4 or .avi).")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Episode seed.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
               help="Steps to play (25 per second).")
@@ -104,8 +114,12 @@ def sim_play(env, policy, output, seed, steps, size, scene):
 
     check_video_file(output)
     distinct_files({"-o/--output": output}, {"--scene": scene})
-    with progress("playing", steps, interactive()) as advance:
-        stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
+    try:
+        with progress("playing", steps, interactive()) as advance:
+            stats = play(env_id(env), policy, output, seed, steps, size, scene, on_step=lambda t: advance(1))
+    except KeyboardInterrupt:
+        kept = f"; kept {output} (the steps played so far)" if Path(output).is_file() else ""
+        raise KeyboardInterrupt(f"ease: interrupted{kept}") from None
     end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
     say(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 

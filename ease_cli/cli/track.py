@@ -7,20 +7,21 @@ from pathlib import Path
 
 import click
 
-from .common import InputError, env_id, handle_errors, interactive, progress, quiet, say
-from .hardware import head_options, motion_options, run_device, track_calibrate
+from .common import LOG, InputError, env_id, handle_errors, interactive, progress, quiet, say
+from .hardware import SEED, head_options, motion_options, refuse_given, run_device, track_calibrate
 
-_HARDWARE_ONLY = ("baud", "address", "dry_run", "profile", "invert_pan", "invert_tilt", "pan_range", "tilt_range", "box")
+SIM_ONLY = ("episodes", "seed")  # options of `ease track` that only the simulator has a use for
 LEARNED = ("ease", "hybrid", "supervised")  # the DQN policies `ease track train` makes
 POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, camshift, kcf, csrt, mosse, tld, "
                "random, still, oracle, or a policy file from `ease track train`")
 
 
 def build_policy(spec: str, encoder: str):
-    """A policy by name or from a policy file; a learned one must match the encoder."""
-    from ..track.policies import make_policy
+    """A policy by name (any case: Greedy is greedy) or from a policy file; a learned one must match the encoder."""
+    from ..track.policies import make_policy, policy_name
     from ..track.policies.learned import SHIPPED
 
+    spec = policy_name(spec)
     learned = spec in SHIPPED or spec.endswith(".pt")
     return make_policy(spec, encoder=encoder) if learned else make_policy(spec)
 
@@ -36,13 +37,14 @@ def build_perceiver(encoder: str, predictor=None):
 @click.option("--policy", default="ease", show_default=True, help=POLICY_HELP)
 @click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True,
               help="Episodes to run, seeds SEED, SEED+1, ...")
-@click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first episode (test seeds start at 10000).")
+@click.option("--seed", type=SEED, default=10_000, show_default=True, help="Seed of the first episode (test seeds start at 10000).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
               help="Step cap of an episode [500; on a device: until Ctrl-C or the camera's end].")
 @click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False),
               help="Per episode: segments.csv and keyframes (as `ease summarize`).")
 @click.option("--record", type=click.Path(dir_okay=False), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
-@click.option("--json", "as_json", is_flag=True, help="One JSON object per episode on stdout.")
+@click.option("--json", "as_json", is_flag=True,
+              help="One JSON object per episode on stdout (on a device: one for the run, at its end).")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--predictor", type=click.Path(dir_okay=False, exists=True), help="Initial event predictor [the policy's own, else the shipped one].")
@@ -65,15 +67,16 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     """
     if ctx.invoked_subcommand is not None:
         return
+    if out_dir and no_events:  # --out holds what the events make: there would be nothing to write
+        raise InputError(f"--out {out_dir} writes segments and keyframes, which come from the events: drop --no-events or --out")
     if device or camera:
         if sim_env:
             raise InputError("--sim and --device/--camera exclude each other: track in the simulator or on hardware")
+        refuse_given(ctx, SIM_ONLY, "--sim")
         run_device(policy=policy, encoder=encoder, predictor=predictor, steps=steps, out_dir=out_dir, record=record,
-                   no_events=no_events, device=device, camera=camera, **hardware)
+                   no_events=no_events, as_json=as_json, device=device, camera=camera, **hardware)
         return
-    used = [f"--{k.replace('_', '-')}" for k, v in hardware.items() if v not in (None, False) and k in _HARDWARE_ONLY]
-    if used:
-        raise InputError(f"{', '.join(used)} {'only apply' if len(used) > 1 else 'only applies'} with --device and --camera")
+    refuse_given(ctx, hardware, "--device and --camera")  # every hardware option, each only when given
     steps = steps or 500
     from pathlib import Path
 
@@ -188,17 +191,20 @@ def _print_episodes(results, summary):
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="policy.pt (log CSV and curve PNG beside it).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
               help="Environment steps, rounded up to a multiple of the parallel simulators [DQNConfig.total_steps].")
-@click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Training seed (episode seeds SEED * 1,000,003 + k).")
 @click.option("--resume", is_flag=True, help="Go on from OUTPUT's checkpoint.")
+@click.option("--overwrite", is_flag=True,
+              help="Start afresh where OUTPUT's checkpoint is (its policy, checkpoint, replay and log are replaced).")
 @click.option("--init", "init", metavar="POLICY", default=None,
               help="Start from this policy's Q-network and predictor (a file, or ease / hybrid / supervised: the shipped ones) "
                    "instead of from scratch, e.g. a hybrid fine-tuned from ease.  Its settings must match this run's.")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
-@click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE", help="Any DQNConfig field, e.g. --set lr=1e-4 (repeatable).")
+@click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE",
+              help="Any DQNConfig field without an option of its own, e.g. --set lr=1e-4 (repeatable).")
 @handle_errors
-def track_train(sim_env, kind, output, steps, seed, resume, init, encoder, overrides):
+def track_train(sim_env, kind, output, steps, seed, resume, overwrite, init, encoder, overrides):
     """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning).
 
     \b
@@ -214,8 +220,13 @@ def track_train(sim_env, kind, output, steps, seed, resume, init, encoder, overr
 
     output_format(output, ("pt", "pth"))
     check_writable_file(output)
+    if resume and overwrite:
+        raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
     if resume and not checkpoint_path(output).is_file():
         raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
+    if not resume and not overwrite and checkpoint_path(output).is_file():
+        raise InputError(f"{output}: a training run is saved there ({checkpoint_path(output)}); --resume to go on with it, "
+                         "--overwrite to start afresh over it, or choose another -o")
     if resume and init is not None:
         raise InputError("--init starts a new run; --resume goes on from the checkpoint (which knows where it started from)")
     reward = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[kind]
@@ -225,6 +236,10 @@ def track_train(sim_env, kind, output, steps, seed, resume, init, encoder, overr
     if init is not None:
         fields["init"] = init
     cfg = DQNConfig(**fields)
+    if cfg.total_steps <= cfg.align_steps:  # stage 1 is all there is: no TD update ever runs
+        LOG.warning(f"{'--steps' if steps is not None else 'total_steps'} {cfg.total_steps} is within align_steps "
+                    f"({cfg.align_steps}): the Q-network will not learn (only the predictor adapts); give more --steps or "
+                    "a lower --set align_steps=N")
     shown = interactive()
     with progress(f"training {kind}", cfg.total_steps, shown) as advance:
         state = {"last": 0, "row": None}
@@ -254,29 +269,41 @@ def _train_status(row) -> str:
             f"r_ext {row['extrinsic_return']:.1f}, AL {row['length']:.0f}")
 
 
+# DQNConfig fields that `ease track train` sets through an option of their own: --set must not override them
+OWN_OPTIONS = {"env": "--sim", "reward": "--policy ease | hybrid | supervised", "seed": "--seed", "total_steps": "--steps",
+               "encoder": "--encoder", "init": "--init"}
+TAKES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
+
 def _parse_overrides(items) -> dict:
     from dataclasses import fields
 
     from ..track.dqn import DQNConfig
 
     types = {f.name: f.type for f in fields(DQNConfig)}
+    settable = [name for name in types if name not in OWN_OPTIONS]
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
+        if sep and key in OWN_OPTIONS:
+            raise InputError(f"--set {item!r}: {key} has an option of its own: use {OWN_OPTIONS[key]}")
         if not sep or key not in types:
-            raise InputError(f"--set {item!r}: use FIELD=VALUE with FIELD one of {', '.join(types)}")
+            raise InputError(f"--set {item!r}: use FIELD=VALUE with FIELD one of {', '.join(settable)}")
         kind = {"int": int, "float": float, "str": str, "bool": bool}.get(str(types[key]), str)
         try:
             if kind is bool:
                 if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
                     raise ValueError(value)
                 out[key] = value.lower() in ("true", "1", "yes")
-            elif key == "env":  # as --sim spells it: Room-L4 as well as ease/Room-L4-v0
-                out[key] = env_id(value)
+            elif kind is int:  # 4000 or 4e3, never 1.5 cut to 1
+                number = float(value)
+                if not number.is_integer():
+                    raise ValueError(value)
+                out[key] = int(number)
             else:
-                out[key] = kind(float(value)) if kind is int else kind(value)
+                out[key] = kind(value)
         except (ValueError, OverflowError):  # OverflowError: int("inf")
-            raise InputError(f"--set {item!r}: {key} takes a {'true/false' if kind is bool else kind.__name__}") from None
+            raise InputError(f"--set {item!r}: {key} takes {TAKES[kind]}") from None
     return out
 
 
@@ -285,7 +312,7 @@ def _parse_overrides(items) -> dict:
 @click.option("--envs", default="Room,City,UrbanCity", show_default=True, help="Comma-separated environments (level L0 unless named).")
 @click.option("--episodes", type=click.IntRange(1, None), default=100, show_default=True,
               help="Test episodes per policy and environment.")
-@click.option("--seed", type=int, default=10_000, show_default=True, help="Seed of the first test episode.")
+@click.option("--seed", type=SEED, default=10_000, show_default=True, help="Seed of the first test episode.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
               help="Step cap of an episode.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per (policy, env) on stdout.")
@@ -310,8 +337,10 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     json_out = None
     if output:
         csv_out, json_out = (output, None) if output_format(output, ("csv", "json")) == "csv" else (csv_out, output)
-    env_ids = [env_id(e.strip()) for e in envs.split(",") if e.strip()]
-    names = [p.strip() for p in policies.split(",") if p.strip()]
+    from ..track.policies import policy_name
+
+    env_ids = [env_id(e) for e in _listed(envs, "--envs", "environment")]
+    names = [policy_name(p) for p in _listed(policies, "--policy", "policy")]
     built = [build_policy(n, encoder) for n in names]  # a bad name fails before any episode runs
     for path in (csv_out, json_out, episodes_out):
         if path:
@@ -355,6 +384,16 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                 json.dump([{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in rows], fh, indent=1)
     if not as_json:
         _print_table(rows)
+
+
+def _listed(value: str, option: str, what: str) -> list[str]:
+    """The names of a comma-separated option; none at all (``,`` or an empty string) is refused: an empty table
+    would say nothing."""
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        raise InputError(f"{option} {value!r}: name at least one {what}, e.g. {option} " +
+                         ("Room,City" if option == "--envs" else "greedy,still"))
+    return names
 
 
 TABLE = ("policy", "env", "episodes", "reward_mean", "reward_std", "length_mean", "length_std", "success_rate",

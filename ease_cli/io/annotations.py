@@ -89,9 +89,11 @@ def _layout(cols: list[str], path) -> str:
         return "frame"
     if "time" in c:
         return "time"
+    if cols and cols[0].lstrip().startswith(("{", "[")):
+        raise AnnotationError(f"{path}: looks like JSON, not CSV: give it a .json name (`ease segment` JSON is read as such)")
     raise AnnotationError(
         f"{path}: unknown column layout {cols}: expected video,frame | video,time | "
-        "video,start_frame,end_frame[,label] | video,start_time,end_time[,label]"
+        "video,start_frame,end_frame[,label] | video,start_time,end_time[,label] (or `ease segment` JSON, named .json)"
     )
 
 
@@ -142,12 +144,56 @@ def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str],
         else:
             ev.times = starts
             ev.length_time = segs[-1][1]
+    repeats = []
     for ev in out.values():
-        ev.frames = sorted(f for f in ev.frames if f > 0)  # the first frame is never a boundary
-        ev.times = sorted(t for t in ev.times if t > 0)
+        # the first frame is never a boundary; one instant listed twice is one boundary (rows repeated by hand or by a merge)
+        ev.frames, again = _unique(f for f in ev.frames if f > 0)
+        repeats += [(ev, "frame", f, n) for f, n in again]
+        ev.times, again = _unique(t for t in ev.times if t > 0)
+        repeats += [(ev, "time", t, n) for t, n in again]
+    if repeats and layout in ("frame", "time"):  # overlapping segments are warned of above, row by row
+        _warn_repeats(path, repeats)
     return out
 
 
+def _unique(values) -> tuple[list[float], list[tuple[float, int]]]:
+    """The values sorted, each once; and those that came more than once, with how often."""
+    counts: dict[float, int] = {}
+    for v in values:
+        counts[v] = counts.get(v, 0) + 1
+    return sorted(counts), [(v, n) for v, n in sorted(counts.items()) if n > 1]
+
+
+def _warn_repeats(path, repeats) -> None:
+    """One warning line for a file that lists boundaries more than once: each counts once."""
+    ev, what, value, n = repeats[0]
+    where = f"{ev.video} " if ev.video else ""
+    more = f" (and {len(repeats) - 1} more)" if len(repeats) > 1 else ""
+    unit = " s" if what == "time" else ""
+    logging.getLogger("ease").warning(
+        f"{path}: {plural_boundaries(len(repeats))} listed more than once, each counted once: {where}{what} {value:g}{unit} "
+        f"{n} times{more}")
+
+
+def plural_boundaries(n: int) -> str:
+    return "1 boundary" if n == 1 else f"{n} boundaries"
+
+
+
+
+JSON_SUFFIXES = (".json", ".jsonl", ".ndjson")
+
+
+def read_truth(path: str | Path) -> dict[tuple[str, str], VideoEvents]:
+    """Truth for `ease score --gt` (and `ease segment --plot --gt`): an annotations CSV
+    (``read_events_csv``), or `ease segment` JSON (.json, .jsonl: its boundaries and segments,
+    read as predictions are)."""
+    path = Path(path)
+    if not path.is_file():
+        raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
+    if path.suffix.lower() in JSON_SUFFIXES:
+        return _read_prediction_json(path)
+    return read_events_csv(path)
 
 
 def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
@@ -161,7 +207,7 @@ def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[s
         raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
     if level is not None and level not in LEVELS:
         raise AnnotationError(f"unknown level {level!r}: choose {', '.join(LEVELS)}")
-    if path.suffix.lower() in (".json", ".jsonl", ".ndjson"):
+    if path.suffix.lower() in JSON_SUFFIXES:
         return _read_prediction_json(path, level)
     cols, _ = _read_csv(path)
     if {"segment", "start_frame", "end_frame"} <= set(cols):
@@ -185,9 +231,13 @@ def _finer(level_of_row: str, level: str | None, where: str = "") -> bool:
 
 
 def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
-    _, rows = _read_csv(path)
+    """An `ease segment` table, or the ``summary.csv`` of `ease summarize`, which has one row per
+    keyframe: with ``-n N`` a segment's row N times, by design (its ``part`` column), read once."""
+    cols, rows = _read_csv(path)
+    keyframe_rows = "part" in cols  # summary.csv: a segment's repeated rows are its keyframes, not repeated boundaries
     out: dict[tuple[str, str], VideoEvents] = {}
     segs: dict[str, list] = {}
+    repeats = []
     for i, r in enumerate(rows, start=2):
         video = video_key(r.get("video") or "")
         a = _number(r["start_frame"], path, i, "start_frame", integer=True)
@@ -202,6 +252,13 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
         segs.setdefault(video, []).append((a, b, ta, tb, lvl))
     for video, ss in segs.items():
         ss.sort()
+        if keyframe_rows:  # the rows of one segment (same frames) become one
+            ss = [s for k, s in enumerate(ss) if k == 0 or s[:2] != ss[k - 1][:2]]
+        starts = [s[0] for s in ss]
+        again = [(a, starts.count(a)) for a in dict.fromkeys(starts) if starts.count(a) > 1]
+        if again:  # one start listed twice: one boundary (the longer segment is kept)
+            repeats += [(VideoEvents(video), "frame", a, n) for a, n in again]
+            ss = [s for k, s in enumerate(ss) if k + 1 == len(ss) or ss[k + 1][0] != s[0]]
         merged = []  # a segment opened by a finer boundary than asked joins the one before it
         for s in ss:
             if merged and _finer(s[4], level, f"{path}: video {video}, segment starting at frame {s[0]:g}"):
@@ -217,7 +274,11 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
         ev.segments = [SegmentLabel(a, b, str(k)) for k, (a, b, _, _) in enumerate(ss)]
         ev.length_frames = ss[-1][1] + 1
         ev.fps = _fps_from(ss)
+        if ss[-1][3] is not None:  # the time of the last frame; the video lasts one frame more
+            ev.length_time = ss[-1][3] + (1 / ev.fps if ev.fps else 0.0)
         out[(video, "")] = ev
+    if repeats:
+        _warn_repeats(path, repeats)
     return out
 
 
@@ -231,7 +292,12 @@ def _fps_from(ss) -> float | None:
 
 
 def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[str, str], VideoEvents]:
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise AnnotationError(f"{path}: not UTF-8 text (a binary file?): give `ease segment` JSON") from None
+    if not text.strip():
+        raise AnnotationError(f"{path}: empty file (no JSON object)")
     try:
         if path.suffix.lower() in (".jsonl", ".ndjson"):
             objs = [json.loads(line) for line in text.splitlines() if line.strip()]
@@ -243,7 +309,10 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
                 objs = [json.loads(line) for line in text.splitlines() if line.strip()]  # `--json` stdout
     except json.JSONDecodeError as e:
         raise AnnotationError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    if not objs:
+        raise AnnotationError(f"{path}: holds no video (an empty list): give `ease segment` JSON, one object per video")
     out = {}
+    repeats = []
     for k, o in enumerate(objs):
         if not isinstance(o, dict) or "video" not in o or "boundaries" not in o:
             raise AnnotationError(f"{path}: object {k + 1} has no 'video' and 'boundaries' keys")
@@ -265,16 +334,25 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
         for j, b in enumerate(o["boundaries"]):
             if not isinstance(b, (int, float)) or b < 0 or b != int(b):
                 raise AnnotationError(f"{path}: object {k + 1}, boundaries[{j}]: {b!r} is not a frame number")
-        ev.frames = sorted(float(b) for b in o["boundaries"] if b > 0)
+        ev.frames, again = _unique(float(b) for b in o["boundaries"] if b > 0)
+        if level is None:  # the file's own list; with --level it is made from `events`, where a frame may recur by design
+            repeats += [(ev, "frame", b, n) for b, n in again]
         ev.fps = float(o["fps"]) if o.get("fps") else None
         ev.length_frames = float(o["frames"]) if o.get("frames") else None
         segs = o.get("segments") or []
+        last = segs[-1].get("end_time") if segs and isinstance(segs[-1], dict) else None
+        if isinstance(last, (int, float)):  # the time of the last frame; the video lasts one frame more
+            ev.length_time = float(last) + (1 / ev.fps if ev.fps else 0.0)
+        elif ev.fps and ev.length_frames:
+            ev.length_time = ev.length_frames / ev.fps
         if segs and all("start_time" in s for s in segs):
             by_start = {s["start_frame"]: s["start_time"] for s in segs}
             if all(f in by_start for f in ev.frames):
                 ev.times = [float(by_start[f]) for f in ev.frames]
         ev.segments = [SegmentLabel(float(s["start_frame"]), float(s["end_frame"]), str(i)) for i, s in enumerate(segs)]
         out[(ev.video, "")] = ev
+    if repeats:
+        _warn_repeats(path, repeats)
     return out
 
 

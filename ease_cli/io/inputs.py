@@ -1,8 +1,10 @@
 """Which videos a command runs over: files, folders (``--recursive``), globs and ``--from-list``.
 
-Each video gets a *name*: its path relative to the folder (or the glob's fixed part) it was
-found under, without the extension -- ``day1/cam2`` for ``archive/day1/cam2.mp4`` found under
-``archive/`` -- so outputs of an archive keep its layout and never collide.  Files that are
+Each video gets a *name*: its path relative to the folder (or the glob's fixed part, or the
+list's folder) it was found under, without the extension -- ``day1/cam2`` for
+``archive/day1/cam2.mp4`` found under ``archive/`` -- so outputs of an archive keep its layout
+and never collide; a file named on the command line, or listed from outside the list's folder
+(``../talk.mp4``), is named by its file name alone (``talk``), so no output leaves -o.  Files that are
 not videos (by extension) are skipped and counted; a named file that does not exist, an
 empty folder and two videos with the same name are errors.
 """
@@ -68,7 +70,9 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
             raise InputsError(f"{from_list}: {len(missing)} listed file(s) do not exist, the first {missing[0]!r}{hint}")
         for p in listed:
             path = where(p)
-            found.append(VideoInput(path.resolve(), Path(p).with_suffix("").as_posix().lstrip("/")))
+            # named as a folder's or a glob's videos are: by the path below the list's folder, else (../talk.mp4, a path
+            # elsewhere) by the file's own name, as a file on the command line -- never a name that leads out of -o
+            found.append(VideoInput(path.resolve(), _relative(path, base)))
     for item in entries:
         path = Path(item)
         if path.is_dir():
@@ -110,6 +114,9 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
 
 
 def _relative(p: Path, root: Path) -> str:
+    """A video's name: its path below ``root`` without the extension, or -- when it does not lie
+    below ``root`` (``../talk.mp4``, a path elsewhere) -- its file name without the extension, as a
+    file named on the command line.  Never absolute and never with ``..``: outputs stay inside -o."""
     try:
         return p.resolve().relative_to(root.resolve()).with_suffix("").as_posix()
     except ValueError:

@@ -19,7 +19,30 @@ import numpy as np
 
 SEGMENT_COLUMNS = ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "start_timecode", "end_timecode",
                    "frames", "keyframe", "mean_error", "kind", "level", "strength"]
-CURVE_COLUMNS = ["video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level"]
+CURVE_COLUMNS = ["video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level", "boundary_frame",
+                 "boundary_time"]
+
+
+def boundary_start(sig) -> tuple[int, float] | None:
+    """(frame, time) of the exact frame on which the segment that a boundary at the processed frame
+    ``sig`` opens starts -- its ``start_frame`` in the segment table -- or None when ``sig`` is no
+    boundary.  Every frame is processed: the frame itself.  With --fps the boundary is marked on a
+    processed frame, and its exact frame may be up to a few frames before it: a cut on the frame
+    that changed most since the last sample, otherwise the frame ``sig.start`` pins (the rule of
+    ``core.pipeline.Perceiver``, finalize())."""
+    if not sig.is_boundary:
+        return None
+    start = sig.start or (sig.index, sig.time)
+    if sig.kind == "cut" and len(sig.changes) > 1:
+        start = max(sig.changes, key=lambda c: c[2])[:2]
+    return int(start[0]), float(start[1])
+
+
+def curve_row(video: str, sig) -> dict:
+    """One row of `ease segment --curve`: the frame's signals, and where a boundary marked on it starts."""
+    start = boundary_start(sig)
+    return {"video": video} | sig.row() | {"boundary_frame": start[0] if start else None,
+                                           "boundary_time": round(start[1], 4) if start else None}
 
 
 class OutputError(RuntimeError):
@@ -162,7 +185,7 @@ def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int
     frames = np.array([s.index for s in signals])
     err = np.array([s.error for s in signals], dtype=float)
     score = np.array([s.score for s in signals], dtype=float)
-    bounds = [s.index for s in signals if s.is_boundary]
+    bounds = [boundary_start(s)[0] for s in signals if s.is_boundary]  # on their exact frames, as the segment table
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(11, 5), sharex=True, constrained_layout=True)
     a1.plot(frames, err, lw=0.9, color="#1f77b4")
     a1.set_yscale("log")
@@ -500,10 +523,13 @@ class FeatureFile:
 
 
 def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape: tuple[int, ...],
-                   on_batch=lambda n: None) -> int:
+                   on_batch=lambda n: None, written: dict | None = None) -> int:
     """Stream (frames, features) batches (``core.pipeline.encode_batches``) of feature maps of
     ``shape`` into a .npy and its row -> frame, time index CSV (`ease features`, alone and in
-    a batch); -> rows written."""
+    a batch); -> rows written.  ``written``: also gets ``rows`` (in the .npy) and ``last_frame``
+    (the video frame of its last row) as they are written, for a caller interrupted mid-way."""
+    written = {} if written is None else written
+    written.update(rows=0, last_frame=None)
     out = FeatureFile(npy_path, shape)
     index = StreamingCSV(frames_path, ["row", "frame", "time"])
     try:
@@ -512,6 +538,7 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
             out.write(feats.numpy())
             for k, f in enumerate(batch):
                 index.write({"row": first + k, "frame": f.index, "time": round(f.time, 4)})
+            written.update(rows=out.count, last_frame=batch[-1].index if len(batch) else written["last_frame"])
             on_batch(len(batch))
     finally:
         out.close()

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 import signal
 import threading
 import time
@@ -114,6 +115,10 @@ class DQNConfig:
     def __post_init__(self):
         from . import ENV_IDS
 
+        for f in fields(self):  # an integer setting given 1.5 would be cut to 1 somewhere below: refuse it
+            value = getattr(self, f.name)
+            if f.type == "int" and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+                raise PolicyError(f"{f.name} takes an integer, not {value!r}")
         if self.env not in ENV_IDS:
             raise PolicyError(f"unknown environment {self.env!r}: see `ease sim list` (ids like ease/Room-L4-v0)")
         positive = ("total_steps", "num_envs", "buffer_size", "batch", "train_every", "target_every", "checkpoint_every",
@@ -361,6 +366,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     streams = None
     if init is not None:
         start_from(cfg, init, n_actions, q_net, target_net, perception)
+    if ck is None:  # a fresh run starts fresh files: no log row, curve or checkpoint of an earlier run under this name
+        for stale in (_log_path(output), _curve_path(output), checkpoint_path(output), replay_path(output)):
+            stale.unlink(missing_ok=True)
     # -- resume
     if ck is not None:
         if "optimizer" not in ck:
@@ -671,6 +679,10 @@ def _log_path(output: Path) -> Path:
     return output.with_suffix(".log.csv")
 
 
+def _curve_path(output: Path) -> Path:
+    return output.with_suffix(".curve.png")
+
+
 def _write_log(output: Path, rows: list[dict]) -> None:
     import csv
 
@@ -693,7 +705,7 @@ def write_learning_curve(output: str | Path) -> Path | None:
     rows = _read_log(Path(output))
     if not rows:
         return None
-    png = Path(output).with_suffix(".curve.png")
+    png = _curve_path(Path(output))
     plot_learning_curve(rows, png, title=Path(output).name)
     return png
 
@@ -714,8 +726,9 @@ def _load_checkpoint(path: Path) -> dict:
         raise PolicyError(f"policy file not found: {path}")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:
-        raise PolicyError(f"{path}: not a policy file ({e.__class__.__name__})") from None
+    except Exception:  # a text file, another program's file, a truncated download: torch's own error says little
+        raise PolicyError(f"{path}: not a policy file written by `ease track train` (torch cannot read it as saved "
+                          "weights: is it the right file, and whole?)") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise PolicyError(f"{path}: not an ease policy file (made by `ease track train`)")
     return ck

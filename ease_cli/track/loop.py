@@ -75,7 +75,9 @@ def run_loop(env, policy: Policy, perception: Perception | None, *, seed: int | 
 
     ``perception`` may be None when neither the policy nor the caller needs features.
     ``truth=False`` hides the environment's ``info`` from the policy (real hardware has none).
-    Ends when the environment terminates or truncates, after ``steps`` steps, or when ``stop`` is set.
+    Ends when the environment terminates or truncates, after ``steps`` steps, when ``stop`` is set, or when
+    ``env.step`` raises ``EOFError``: a source that has no next frame (a camera's video file ended), so that
+    every step yielded is a frame the source gave -- never one repeated.
     """
     if policy.needs_perception and perception is None:
         raise ValueError(f"policy {policy.name} needs the encoder and predictor")
@@ -95,7 +97,10 @@ def run_loop(env, policy: Policy, perception: Perception | None, *, seed: int | 
         yield step
         if last:
             return
-        obs, reward, terminated, truncated, info = env.step(action)
+        try:
+            obs, reward, terminated, truncated, info = env.step(action)
+        except EOFError:  # a source with no next frame (a camera's file ended): the step before was the last
+            return
         reward = float(reward)
         t += 1
 

@@ -57,34 +57,43 @@ def _writer(path: Path, size: tuple[int, int], fps: float):
 
 
 def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str = "follow", size: int = 224,
-                scene: str | None = None, on_step=None) -> Path:
+                scene: str | None = None, on_step=None, written: dict | None = None) -> Path:
     """Write OUT (mp4), OUT.gt.csv (the target's true action boundaries: video,frame,kind) and
-    OUT.segments.csv (its actions as labelled segments: video,start_frame,end_frame,label)."""
+    OUT.segments.csv (its actions as labelled segments: video,start_frame,end_frame,label).
+
+    The truth covers the frames the clip holds: all ``steps`` of them, or, when a Ctrl-C (or an
+    error) cuts the rendering short, the frames written until then.  ``written["frames"]`` (when
+    given) counts them as they are written, for the caller to say what was kept."""
     out = Path(out)
     env = make_env(env_id, size, scene)
     obs, info = env.reset(seed=seed)
     writer = _writer(out, (size, size), env.metadata["render_fps"])
     truth = out.with_suffix(".gt.csv")
+    written = {} if written is None else written
+    written["frames"] = 0
     try:
         writer.write(obs[..., ::-1])
+        written["frames"] = 1
         for t in range(1, steps):  # a clip is as long as asked, not an episode: truncation is ignored
             obs, _r, _term, _trunc, info = env.step(camera_action(camera, t, info, size))
             writer.write(obs[..., ::-1])
+            written["frames"] = t + 1
             if on_step:
                 on_step(t)
     finally:
         writer.release()
         env.close()  # a scene video's capture; the truth below needs only the scripts
+        n = written["frames"]  # the frames in the file: the truth says nothing of frames it does not hold
         with open(truth, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["video", "frame", "kind"])
-            for frame, action in env.target_boundaries(steps):
+            for frame, action in (env.target_boundaries(n) if n else []):
                 w.writerow([out.name, frame, action])
         with open(out.with_suffix(".segments.csv"), "w", newline="") as fh:  # labelled, for MoF / IoU
             w = csv.writer(fh)
             w.writerow(["video", "start_frame", "end_frame", "label"])
-            for s in env.target_spans(steps):
-                w.writerow([out.name, s.start, min(s.end, steps) - 1, s.action])
+            for s in (env.target_spans(n) if n else []):
+                w.writerow([out.name, s.start, min(s.end, n) - 1, s.action])
     return truth
 
 

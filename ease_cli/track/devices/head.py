@@ -134,6 +134,11 @@ class PanTiltHead:
         return Move(*rates)
 
     @property
+    def failure(self) -> DeviceError | None:
+        """The error the head was lost with (no reconnect in time), or None while it answers."""
+        return self._failed
+
+    @property
     def stopped(self) -> bool:
         """True when the last command the head took was STOP: what a run may then say of it."""
         return self._failed is None and self._sent is not None and self._sent.still

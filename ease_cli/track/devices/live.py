@@ -3,7 +3,8 @@
 The policy sees what it saw in training: a square view of ``size`` px, RGB -- the camera's
 centre square, resized.  Each ``step(action)`` sends the action's move to the head -- a
 discrete action of ``env.DISCRETE``, or a continuous (pan, tilt, zoom) rate triple as the
-simulator's ``continuous=True`` takes it -- and returns the next camera frame.  There is no reward and no truth: ``info`` is empty.
+simulator's ``continuous=True`` takes it -- and returns the next camera frame, or raises ``EOFError`` when a video-file camera has none left (``run_loop``
+then ends on the last frame it had).  There is no reward and no truth: ``info`` is empty.
 """
 
 from __future__ import annotations
@@ -63,9 +64,9 @@ class LiveEnv:
             move = Move(pan, -tilt, zoom)
         self.head.move(move)
         frame = self.camera.read()
+        if frame is None:  # a FILE camera ended: no next frame to step to (run_loop ends on the last one it had)
+            raise EOFError("the camera's file ended")
         self.t += 1
-        if frame is None:  # a FILE camera ended
-            return self._view(self.frame), 0.0, False, True, {}
         self.frame = frame
         return self._view(frame), 0.0, False, False, {}
 

@@ -58,19 +58,28 @@ def _reason(e: Exception) -> str:
     return str(getattr(e, "strerror", None) or e).splitlines()[0] if str(e) else type(e).__name__
 
 
+LIST_PORTS = "`ls /dev/ttyUSB* /dev/ttyACM*` or `python -m serial.tools.list_ports`"
+
+
 def explain_open_error(port: str, e: Exception) -> str:
     code = getattr(e, "errno", None)
     if code is None and isinstance(e.__context__, OSError):
         code = e.__context__.errno
     text = str(e)
     if code == errno.ENOENT or "No such file" in text:
-        return (f"{port}: no such serial device (is the adapter plugged in? list ports with "
-                f"`ls /dev/ttyUSB* /dev/ttyACM*` or `python -m serial.tools.list_ports`)")
+        return f"{port}: no such serial device (is the adapter plugged in? list ports with {LIST_PORTS})"
     if code == errno.EACCES or "Permission denied" in text:
         return (f"{port}: permission denied (add yourself to the dialout group: "
                 f"`sudo usermod -aG dialout $USER`, then log out and in again)")
     if code in (errno.EBUSY, errno.EAGAIN) or "busy" in text.lower() or "Could not exclusively lock" in text:
         return f"{port}: busy (another program has the port open)"
+    if code == errno.EISDIR or os.path.isdir(port):
+        return (f"{port}: a folder, not a serial port; check that --device names the head's serial adapter, "
+                f"e.g. /dev/ttyUSB0 (list them with {LIST_PORTS})")
+    if code == errno.ENOTTY or "Inappropriate ioctl" in text or os.path.isfile(port):
+        what = "a regular file" if os.path.isfile(port) else "a device that takes no serial settings"
+        return (f"{port}: not a serial port ({what}); check that --device names the head's serial adapter, "
+                f"e.g. /dev/ttyUSB0 (list them with {LIST_PORTS})")
     return f"{port}: cannot open: {_reason(e)}"
 
 

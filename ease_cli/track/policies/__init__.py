@@ -58,8 +58,19 @@ def load_policy_file(path: str | Path, **kw) -> Policy:
     return loader(path, **kw)
 
 
+def policy_name(spec: str) -> str:
+    """The registered name ``spec`` spells in any case (``Greedy``, ``EASE``), else ``spec`` as it is: a name
+    as typed first, then an existing file of that name, then the name in lower case (file paths keep their case)."""
+    if spec in POLICIES or Path(spec).is_file():
+        return spec
+    return spec.lower() if spec.lower() in POLICIES else spec
+
+
 def make_policy(name: str, **kw) -> Policy:
-    """The policy called ``name`` (see ``POLICIES``), or the learned one saved in the file ``name``."""
+    """The policy called ``name`` (see ``POLICIES``; any case), or the learned one saved in the file ``name``."""
+    if not name.strip():
+        raise PolicyError(f"no policy given: choose {', '.join(POLICIES)}, or a policy file")
+    name = policy_name(name)
     if name in POLICIES:
         return POLICIES[name](**kw)
     path = Path(name)
@@ -71,5 +82,5 @@ def make_policy(name: str, **kw) -> Policy:
 
 
 __all__ = ["FILE_LOADERS", "PID", "POLICIES", "PIDConfig", "Policy", "State", "TRACKERS", "GreedyPolicy",
-           "OraclePolicy", "RandomPolicy", "StillPolicy", "TrackerPolicy", "load_policy_file", "make_policy",
+           "OraclePolicy", "RandomPolicy", "StillPolicy", "TrackerPolicy", "load_policy_file", "make_policy", "policy_name",
            "to_action"]
