@@ -323,6 +323,7 @@ class Perceiver:
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
                         start = max(sig.changes, key=lambda c: c[2])[:2]
+                sig.start = start  # where the segment it opens starts (outputs.boundary_start reads it)
                 if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(start):
                     # the frames between the last processed one and this boundary belong to the closing segment
                     closed = seg.close(video, number, end=until(start[0] - 1, start[1] - 1 / native_fps if native_fps else None))

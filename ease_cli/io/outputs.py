@@ -27,14 +27,11 @@ def boundary_start(sig) -> tuple[int, float] | None:
     """(frame, time) of the exact frame on which the segment that a boundary at the processed frame
     ``sig`` opens starts -- its ``start_frame`` in the segment table -- or None when ``sig`` is no
     boundary.  Every frame is processed: the frame itself.  With --fps the boundary is marked on a
-    processed frame, and its exact frame may be up to a few frames before it: a cut on the frame
-    that changed most since the last sample, otherwise the frame ``sig.start`` pins (the rule of
-    ``core.pipeline.Perceiver``, finalize())."""
+    processed frame, and its exact frame may be up to a few frames before it (the pipeline pins it
+    on ``sig.start``)."""
     if not sig.is_boundary:
         return None
     start = sig.start or (sig.index, sig.time)
-    if sig.kind == "cut" and len(sig.changes) > 1:
-        start = max(sig.changes, key=lambda c: c[2])[:2]
     return int(start[0]), float(start[1])
 
 
