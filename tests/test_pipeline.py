@@ -139,12 +139,15 @@ def test_segments_are_handed_out_within_the_declared_delay(clip):
     from ease_cli.core.boundaries import DEFAULTS
 
     window = DEFAULTS["entropy"]["window"]
-    # the slower of the two detectors: Eq. 4-5's (N - 1) + glitch lookahead, the action detector's
-    # (window - 1) + min_gap; then the boundary frame itself and one more to leave the queue
-    action = round(p.cfg.action_window * src.fps) - 1 + round(p.cfg.action_gap * src.fps)
-    assert lags and max(lags) <= max((window - 1) + p.cfg.transient, action) + 2
-    # at the medium level only Eq. 4-5 is waited for... it still is the slower detector that sets the pace
-    assert max(lags) > (window - 1) + p.cfg.transient + 2 or action <= (window - 1) + p.cfg.transient
+    # the slower of the two detectors: Eq. 4-5's (N - 1) + the glitch filter's horizon (what lasted
+    # is read over the action window), the action detector's (window - 1) + min_gap; then the
+    # boundary frame itself and one more to leave the queue
+    settle = round(p.cfg.action_window * src.fps)
+    eq45 = (window - 1) + max(p.cfg.transient, settle)
+    action = settle - 1 + round(p.cfg.action_gap * src.fps)
+    assert lags and max(lags) <= max(eq45, action) + 2
+    # the slower detector sets the pace
+    assert max(lags) > min(eq45, action) + 2 or action == eq45
 
 
 def test_boundary_kinds_on_the_clip(clip):
