@@ -86,10 +86,13 @@ def test_segment_batch_matches_single_runs_and_reports_the_bad_file(archive, tmp
     assert os.getpid() not in {r["worker"] for r in recs.values()}  # done in the worker processes
     for video, name in ((archive / "a.mp4", "a"), (archive / "b.avi", "b"), (archive / "day2" / "c.mp4", "day2/c")):
         alone = tmp_path / f"{name.replace('/', '_')}.csv"
-        single = CliRunner().invoke(cli, ["segment", str(video), "-o", str(alone), *TINY])
+        single = CliRunner().invoke(cli, ["segment", str(video), "-o", str(alone), "--json", *TINY])
         assert single.exit_code == 0, single.output
         assert rows(out / f"{name}.csv") == rows(alone)  # same boundaries, same rows
-        assert json.loads((out / f"{name}.json").read_text())["boundaries"] == [int(r["start_frame"]) for r in rows(alone)][1:]
+        stored = json.loads((out / f"{name}.json").read_text())
+        assert stored["boundaries"] == [int(r["start_frame"]) for r in rows(alone)][1:]
+        assert stored == json.loads(single.stdout)  # the --json object, "video" included (the file's name, as in its rows)
+        assert stored["video"] == video.name == stored["segments"][0]["video"]
     assert not list(out.rglob(".*partial*"))  # nothing half-written left behind
 
 
@@ -250,7 +253,7 @@ def test_one_video_into_a_folder_with_a_plot_says_why(archive, tmp_path):
     r = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "-o", f"{tmp_path}/res/", "--plot", str(tmp_path / "p.png"), *TINY])
     assert r.exit_code == 2 and "is a folder, which makes a batch; give -o FILE.csv" in r.output, r.output
     r = CliRunner().invoke(cli, ["segment", str(archive), "-o", f"{tmp_path}/res/", "--export", "edl", *TINY])  # a folder in
-    assert r.exit_code == 2 and "--export: only for one video, not in a batch" in r.output and "FILE.csv" not in r.output, r.output
+    assert r.exit_code == 2 and "--export: not written by a batch" in r.output and "FILE.csv" not in r.output, r.output
 
 
 @pytest.mark.parametrize("task, args", [("features", ["features"]), ("summarize", ["summarize"])])
@@ -347,3 +350,43 @@ def test_partial_outputs_of_a_video_in_a_subfolder_lie_beside_its_outputs(tmp_pa
     assert partial_outputs(BatchSpec("summarize", {}, str(out)), video) == [out / "day2" / ".c.partial"]
     assert partial_outputs(BatchSpec("features", {}, str(out)), video) == [out / "day2" / ".c.partial.npy",
                                                                             out / "day2" / ".c.frames.partial.csv"]
+
+
+@pytest.mark.parametrize("task", ["segment", "summarize"])
+def test_a_listed_video_outside_the_lists_folder_writes_inside_o_and_nowhere_else(archive, tmp_path, monkeypatch, task):
+    home = tmp_path / "ow"
+    (home / "lists").mkdir(parents=True)
+    (home / "talk.mp4").write_bytes((archive / "a.mp4").read_bytes())
+    (home / "talk.csv").write_text("video,frame\ntalk.mp4,10\n")  # the user's own file beside the video
+    (home / "lists" / "todo.txt").write_text("../talk.mp4\n")
+    before = {p: p.read_bytes() for p in home.rglob("*") if p.is_file()}
+    monkeypatch.chdir(home)
+    r = CliRunner().invoke(cli, [task, "--from-list", "lists/todo.txt", "-o", "results/", "--workers", "1", *TINY])
+    assert r.exit_code == 0, r.output
+    assert {p: p.read_bytes() for p in before} == before  # nothing of the user's overwritten
+    outside = [p for p in home.rglob("*") if p.is_file() and p not in before and "results" not in p.relative_to(home).parts]
+    assert outside == []  # nothing new outside -o
+    (rec,) = manifest(home / "results")
+    assert rec["name"] == "talk" and rec["status"] == "done"  # named by its file name, as on the command line
+    assert all((home / "results" / o).resolve().is_relative_to((home / "results").resolve()) for o in rec["outputs"])
+    assert (home / "results" / ("talk.csv" if task == "segment" else "talk/summary.csv")).is_file()
+
+
+def test_list_entries_are_named_below_the_lists_folder_else_by_their_file_name(archive, tmp_path):
+    listing = archive / "day2" / "list.txt"
+    listing.write_text(f"c.mp4\n../a.mp4\n{archive / 'b.avi'}\n{archive / 'day2' / 'c.mp4'}\n")
+    try:
+        names = [v.name for v in expand_inputs([], from_list=str(listing)).videos]
+    finally:
+        listing.unlink()
+    assert names == ["c", "a", "b"]  # c.mp4 twice (once absolute) is one video
+
+
+def test_a_batch_refuses_a_name_that_leads_out_of_its_folder(archive, tmp_path):
+    from ease_cli.batch import BatchSpec, run_batch
+    from ease_cli.errors import EaseError
+    from ease_cli.io.inputs import VideoInput
+
+    with pytest.raises(EaseError, match="outside"):
+        run_batch(BatchSpec("segment", {}, str(tmp_path / "o")), [VideoInput((archive / "a.mp4").resolve(), "../a")], executor="serial")
+    assert not (tmp_path / "a.csv").exists()

@@ -40,7 +40,10 @@ def test_segment_csv_curve_plot(clip, tmp_path):
     assert all(int(r["start_frame"]) <= int(r["keyframe"]) <= int(r["end_frame"]) for r in rows)
     c = list(csv.DictReader(open(curve)))
     assert len(c) == truth.frames
-    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level"}
+    assert set(c[0]) == {"video", "frame", "time", "error", "entropy", "score", "spread", "is_boundary", "level", "boundary_frame",
+                         "boundary_time"}
+    # every frame processed: a boundary's exact frame is its own row
+    assert all(x["boundary_frame"] == (x["frame"] if x["is_boundary"] == "1" else "") for x in c)
     assert sum(int(x["is_boundary"]) for x in c) == len(rows) - 1
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
 
@@ -485,7 +488,9 @@ def test_split_writes_one_clip_per_segment_covering_every_frame(clip, tmp_path):
     path, truth = clip
     r = run(["split", str(path), "-o", str(tmp_path / "clips") + "/", *TINY])
     assert r.exit_code == 0, r.output
-    assert "clips//" not in r.output and f"{tmp_path / 'clips' / 'clip-%03d.mp4'}" in r.output  # ffmpeg writes beside the clips
+    # ffmpeg writes beside the clips, under other names: its keyframe cuts are not the clips segments.csv lists
+    assert "clips//" not in r.output and f"{tmp_path / 'clips' / 'clip-keyframe-cut-%03d.mp4'}" in r.output
+    assert "clip-%03d" not in r.output and "only on keyframes" in r.output
     rows = list(csv.DictReader(open(tmp_path / "clips" / "segments.csv")))
     assert [row["clip"] for row in rows] == [f"clip-{i:03d}.mp4" for i in range(1, len(rows) + 1)] and len(rows) == 5
     counts = [int(cv2.VideoCapture(str(tmp_path / "clips" / row["clip"])).get(cv2.CAP_PROP_FRAME_COUNT)) for row in rows]
@@ -690,3 +695,123 @@ def test_a_summary_csv_ease_did_not_write_removes_nothing(clip, tmp_path):
     (out / "summary.csv").write_text("file,comment\nkeyframes/photo.jpg,a list of someone else's\n")
     assert run(["summarize", str(path), "--out", str(out), *TINY]).exit_code == 0
     assert (out / "keyframes" / "photo.jpg").read_bytes() == b"theirs"
+
+
+def test_a_second_split_with_fewer_segments_removes_the_earlier_clips_of_that_video(clip, tmp_path):
+    import cv2
+
+    path, truth = clip
+    folder = tmp_path / "clips"
+    assert run(["split", str(path), "-o", str(folder), *TINY]).exit_code == 0
+    assert len(list(folder.glob("clip-*.mp4"))) == 5
+    (folder / "clip-099.mp4").write_bytes(b"not listed by ease")  # named like a clip, but no earlier table lists it
+    (folder / "other-001.mp4").write_bytes(b"another video's clip")
+    (folder / "notes.txt").write_text("mine")
+    r = run(["split", str(path), "-o", str(folder), "--level", "coarse", *TINY])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(open(folder / "segments.csv")))
+    assert 1 < len(rows) < 5
+    clips = sorted(p.name for p in folder.glob("clip-0[0-8]*.mp4"))
+    assert clips == [row["clip"] for row in rows]  # no clip of the earlier run left behind
+    frames = sum(int(cv2.VideoCapture(str(folder / c)).get(cv2.CAP_PROP_FRAME_COUNT)) for c in clips)
+    assert frames == truth.frames  # every frame in exactly one clip
+    assert {"clip-099.mp4", "other-001.mp4", "notes.txt"} <= {p.name for p in folder.iterdir()}  # nothing else touched
+
+
+def test_features_interrupted_says_what_it_kept(clip, tmp_path, monkeypatch):
+    import ease_cli.core.pipeline as pipeline
+
+    real = pipeline.encode_batches
+
+    def two_batches_then_ctrl_c(*a, **kw):
+        for n, batch in enumerate(real(*a, **kw)):
+            if n == 2:
+                raise KeyboardInterrupt
+            yield batch
+
+    monkeypatch.setattr(pipeline, "encode_batches", two_batches_then_ctrl_c)
+    path, _ = clip
+    out = tmp_path / "f.npy"
+    r = run(["features", str(path), "-o", str(out), *TINY])
+    assert r.exit_code == 130, r.output
+    kept = np.load(out)
+    index = list(csv.DictReader(open(tmp_path / "f.frames.csv")))
+    assert kept.shape == (16, 320, 7, 7) and len(index) == 16  # two batches of 8
+    line = r.output.strip()
+    assert line.startswith("ease: interrupted; kept ") and f"{out} (16 frames" in line and "up to frame 15" in line
+    assert str(tmp_path / "f.frames.csv") in line and len(r.output.strip().splitlines()) == 1
+
+
+def test_with_fps_the_curve_gives_each_boundarys_exact_frame(tmp_path):
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "cuts.mp4"
+    make_video(video, scenes=(33, 29, 31), size=(160, 120), seed=4)  # cuts at 33 and 62: between samples at 5 fps
+    out, curve = tmp_path / "s.csv", tmp_path / "c.csv"
+    r = run(["segment", str(video), "--fps", "5", "-o", str(out), "--curve", str(curve), *TINY])
+    assert r.exit_code == 0, r.output
+    starts = [(row["start_frame"], row["start_time"]) for row in csv.DictReader(open(out))][1:]
+    marked = [row for row in csv.DictReader(open(curve)) if row["is_boundary"] == "1"]
+    assert [(row["boundary_frame"], row["boundary_time"]) for row in marked] == starts  # the CSV's boundaries, exactly
+    assert all(int(row["boundary_frame"]) <= int(row["frame"]) for row in marked)  # marked on a processed frame at or after it
+    assert any(row["boundary_frame"] != row["frame"] for row in marked)  # not a processed frame: the curve says where
+
+
+def _commands(group, path=()):
+    import click
+
+    for name, sub in group.commands.items():
+        yield (*path, name)
+        if isinstance(sub, click.Group):
+            yield from _commands(sub, (*path, name))
+
+
+def test_no_help_shows_a_range_without_bounds():
+    import re
+
+    for command in _commands(cli):
+        r = CliRunner().invoke(cli, [*command, "--help"], terminal_width=200)
+        assert r.exit_code == 0, (command, r.output)
+        assert not re.search(r"\[[^\]]*None[^\]]*\]|object at 0x", r.output), (command, r.output)
+
+
+def test_level_help_mentions_json_only_where_there_is_json():
+    for command in ("summarize", "split"):
+        r = CliRunner().invoke(cli, [command, "--help"], terminal_width=200)
+        assert "Finer ones" not in r.output and "JSON" not in r.output, r.output
+    r = CliRunner().invoke(cli, ["segment", "--help"])
+    assert "Finer ones are still listed in the JSON events" in " ".join(r.output.split())  # help text is wrapped
+
+
+def test_the_shared_options_of_the_usage_guide_are_options_of_each_command():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "usage.md").read_text()
+    section = text.split("## Shared options (segment, summarize, split)", 1)[1].split("\n## ", 1)[0]
+    documented = {o for line in section.splitlines() if line.startswith("| `")
+                  for o in re.findall(r"`(--[a-z][a-z-]*)", line.split("|")[1])}
+    assert {"--level", "--fps", "--lam", "--lr"} <= documented
+    for command in ("segment", "summarize", "split"):
+        opts = {o for p in cli.commands[command].params for o in getattr(p, "opts", [])}
+        assert documented <= opts, (command, documented - opts)
+
+
+def test_a_config_value_a_batch_refuses_is_named_as_set_in_the_file(clip, tmp_path, monkeypatch):
+    path, _ = clip
+    archive = tmp_path / "arch"
+    archive.mkdir()
+    (archive / "clip.mp4").write_bytes(path.read_bytes())
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "ease.toml").write_text('[segment]\nexport = ["edl", "otio"]\n')
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "segment", "arch/", "-o", "res/", "--encoder", "tiny"],
+                       capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--export (set in ease.toml [segment] export)" in r.stderr and "only for one video" not in r.stderr, r.stderr
+    r = run(["segment", "arch/", "-o", "res/", "--export", "", "--workers", "1", "--encoder", "tiny"])  # the command line wins
+    assert r.exit_code == 0 and (tmp_path / "res" / "clip.csv").is_file(), r.output
+    r = run(["segment", "arch/", "-o", "res2/", "--export", "edl", "--encoder", "tiny"])  # typed: no file is named
+    assert r.exit_code == 2 and "--export: not written by a batch" in r.output and "set in" not in r.output, r.output
+    (tmp_path / "top.toml").write_text('export = "edl"\n')
+    r = run(["--config", "top.toml", "segment", "arch/", "-o", "res3/", "--encoder", "tiny"])
+    assert r.exit_code == 2 and "--export (set in top.toml (top level) export)" in r.output, r.output

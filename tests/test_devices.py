@@ -390,8 +390,8 @@ def test_live_env_views_the_centre_square_and_drives_the_head():
         env.step(np.array([0.0, 0.5, 0.0]))  # continuous: tilt + is down, as in the simulator
         time.sleep(0.1)
         assert head.transport.writes[-1] == pelco_d.encode(Move(tilt=-0.5), 1)
-        _, _, _, truncated, _ = env.step(0)  # the source ended
-        assert truncated
+        with pytest.raises(EOFError):  # the source ended: there is no next frame to step to
+            env.step(0)
     assert box_to_view((20, 0, 120, 120), (120, 160), 84) == (0.0, 0.0, 84.0, 84.0)
 
 
@@ -522,3 +522,111 @@ def test_sim_serve_on_a_taken_port_names_it(tmp_path):
         assert res.exit_code == 2 and f"--port {port}: cannot serve the camera there" in res.output, res.output
     finally:
         taken.close()
+
+
+# ---------------------------------------------------------------- what a run says at its end
+def test_files_that_are_not_serial_ports_say_so(tmp_path):
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    for port, what in (("/dev/null", "a device that takes no serial settings"), (str(text), "a regular file"),
+                       (str(tmp_path), "a folder")):
+        with pytest.raises(DeviceError) as e:
+            SerialTransport(port, 2400).open()
+        message = str(e.value)
+        assert message.startswith(f"{port}: ") and "not a serial port" in message and what in message, message
+        assert "ioctl" not in message and "Errno" not in message and "/dev/ttyUSB0" in message  # in words, with what to check
+    assert "not a serial port" in explain_open_error("/dev/x", OSError(errno.ENOTTY, "Inappropriate ioctl for device"))
+
+
+def test_a_file_camera_runs_one_step_per_frame():
+    from ease_cli.track.devices.live import LiveEnv
+    from ease_cli.track.loop import run_loop
+    from ease_cli.track.policies import make_policy
+
+    frames = [np.full((96, 128, 3), 10 * k, np.uint8) for k in range(5)]
+    with make_head() as head:
+        steps = list(run_loop(LiveEnv(FrameList(frames), head, size=84), make_policy("random"), None, truth=False))
+    assert [s.t for s in steps] == [0, 1, 2, 3, 4]  # five frames, five steps: none repeats the last frame
+    assert [int(s.frame.image[0, 0, 0]) for s in steps] == [0, 10, 20, 30, 40]
+
+
+def test_device_json_is_one_object_for_the_run_and_steps_never_exceed_frames(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(10, 10), size=(128, 96), fps=25.0)
+    res = CliRunner().invoke(cli, ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", str(video), "--policy", "still",
+                                   "--no-events", "--json"])
+    assert res.exit_code == 0, res.output
+    run = json.loads(res.stdout.strip().splitlines()[-1])
+    assert run["steps"] == run["frames"] == 20 and run["boundaries"] == [] and run["ended_by"] == "the camera's end"
+    assert run["head_stopped"] and not run["head_lost"] and run["dry_run"] and run["policy"] == "still"
+    assert "ease: 20 steps, 0 boundaries; camera: 20 frames" in res.stderr, res.stderr
+
+
+def test_calibration_stopped_by_ctrl_c_says_the_head_is_stopped_and_no_profile_was_written(rig, tmp_path, monkeypatch,
+                                                                                         interrupt_on_call):
+    from click.testing import CliRunner
+
+    import ease_cli.track.devices.calibrate as calibration
+    from ease_cli.cli import cli
+
+    srv, thread, result = rig("pelco-d", steps=100_000)
+    monkeypatch.setattr(calibration, "_read", interrupt_on_call(calibration._read, 14))  # Ctrl-C in the first move
+    out = tmp_path / "head.json"
+    res = CliRunner().invoke(cli, ["track", "calibrate", "--device", srv.pty_path, "--camera", srv.url, "-o", str(out),
+                                   "--axes", "pan", "--rates", "1", "--move-seconds", "1"])
+    thread.join(timeout=10)
+    assert res.exit_code == 130, res.output
+    lines = res.stderr.strip().splitlines()
+    assert lines[-1] == (f"ease: interrupted; the head is stopped; no profile written to {out}: a partial calibration is "
+                         "not a profile"), res.stderr
+    assert not out.exists()
+    assert result["last_is_stop"] and abs(result["last_move"][0]) == 0  # it had moved, and the rig saw the stop last
+
+
+def test_a_rig_that_dies_mid_run_ends_it_with_one_line_naming_the_lost_head_first(rig, monkeypatch):
+    from click.testing import CliRunner
+
+    import ease_cli.track.devices as devices
+    from ease_cli.cli import cli
+
+    real_open_head = devices.open_head
+    monkeypatch.setattr(devices, "open_head", lambda *a, **kw: real_open_head(*a, **kw, reconnect_s=0.5))  # give up soon
+    srv, thread, result = rig("pelco-d", steps=100_000)
+
+    def pull_the_plug():  # once the run is under way, the rig goes away: the port and the stream with it
+        deadline = time.monotonic() + 60
+        while srv.report.steps < 10 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        srv.stopping.set()
+
+    threading.Thread(target=pull_the_plug, daemon=True).start()
+    res = CliRunner().invoke(cli, ["track", "--device", srv.pty_path, "--camera", srv.url, "--policy", "random", "--no-events",
+                                   "--camera-timeout", "1"])
+    assert res.exit_code == 1, res.output
+    said = [ln for ln in res.stderr.splitlines() if not ln.startswith(("warning: ", "dry run"))]
+    assert len(said) == 1, res.stderr  # one last line, not a summary and then an error
+    line = said[0]
+    assert line.startswith("ease: error: lost the head (") and "THE HEAD MAY STILL BE MOVING" in line, line
+    assert " steps, " in line and "camera: " in line  # what the run did, on the same line
+
+
+def test_the_rig_report_lists_the_first_bad_frames_as_the_docs_say(rig):
+    import os
+    import re
+
+    from ease_cli.track.devices.server import BAD_KEPT
+
+    srv, thread, result = rig("pelco-d", steps=5)
+    fd = os.open(srv.pty_path, os.O_RDWR | os.O_NOCTTY)
+    os.write(fd, H("FF 01 00 04 20 00 26") * (BAD_KEPT + 2) + STOP_BYTES)  # bad checksums, then one good frame
+    time.sleep(0.3)
+    os.close(fd)
+    thread.join(timeout=10)
+    assert result["frames_bad"] > BAD_KEPT and len(result["bad"]) == BAD_KEPT  # all counted (resyncing adds more), a few listed
+    doc = " ".join((Path(__file__).parents[1] / "docs" / "hardware.md").read_text().split())
+    assert re.search(rf"`bad` lists the first {BAD_KEPT}\b", doc) and "every rejected frame and why" not in doc

@@ -96,7 +96,8 @@ def test_sigterm_mid_run_leaves_the_head_stopped(rig):
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
-    assert "the head is stopped" in err and "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("ease: terminated; ") and last.endswith("the head is stopped") and "Traceback" not in err, err
     report = r.report()
     well_formed_and_stopped(report)
     assert report["steps"] > 10
@@ -154,6 +155,7 @@ def test_dry_run_logs_the_bytes_and_ends_on_a_stop(tmp_path):
     sent = [ln.split(": ", 1)[1] for ln in done.stderr.splitlines() if ln.startswith("dry run -> /dev/ttyUSB7")]
     assert sent[0] == "FF 01 00 00 00 00 01" and sent[-1] == "FF 01 00 00 00 00 01" and len(set(sent)) > 2, sent
     assert "camera: 20 frames" in done.stderr, done.stderr  # every frame of the file, at its own rate
+    assert "ease: 20 steps, " in done.stderr, done.stderr  # one step per frame: none repeats the file's last one
 
 
 @pytest.mark.slow
@@ -165,5 +167,6 @@ def test_head_unplugged_mid_run_is_one_clear_line_and_exit_1(rig):
     r.proc.kill()  # the port (and the stream) vanish, as when the USB adapter is pulled
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
-    errors = [ln for ln in err.splitlines() if ln.startswith("ease: error: ")]
-    assert len(errors) == 1 and "Traceback" not in err, err
+    said = [ln for ln in err.splitlines() if not ln.startswith("warning: ")]
+    assert len(said) == 1 and "Traceback" not in err, err  # one line: not a summary, then an error
+    assert said[0].startswith("ease: error: lost the head") and "THE HEAD MAY STILL BE MOVING" in said[0], err

@@ -87,6 +87,18 @@ def test_registry_names():
     assert not make_policy("mil").needs_truth
 
 
+def test_policy_names_match_in_any_case_but_file_paths_do_not(tmp_path, monkeypatch):
+    from ease_cli.track.policies import policy_name
+
+    assert make_policy("Greedy").name == "greedy" and make_policy("ORACLE").name == "oracle"
+    assert policy_name("Still") == "still" and policy_name("EASE") == "ease"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "Random").write_bytes(b"\0")  # a file of that name is the file, as typed
+    assert policy_name("Random") == "Random" and policy_name("runs/Best.pt") == "runs/Best.pt"
+    with pytest.raises(PolicyError, match="no policy given"):
+        make_policy("  ")
+
+
 def test_unknown_policy(tmp_path):
     with pytest.raises(PolicyError, match="unknown policy 'nope'.*still.*greedy.*camshift"):
         make_policy("nope")

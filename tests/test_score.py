@@ -200,3 +200,90 @@ def test_overlapping_truth_segments_are_scored_with_a_warning(tmp_path):
 def test_a_prediction_json_whose_events_are_not_a_list_is_one_line(tmp_path):
     r = score(tmp_path, '{"video": "a.mp4", "boundaries": [50], "events": 5}', "video,frame\na.mp4,50\n", pred_name="p.json")
     assert r.exit_code == 2 and "'events' is not a list" in r.output and "Traceback" not in r.output
+
+
+def test_truth_past_the_videos_end_is_warned_of_once_per_video(tmp_path):
+    # SEGMENT_CSV: a.mp4 is frames 0-99, 25 fps: it ends at frame 99, at 4.0 s
+    for truth, needle in (("video,start_frame,end_frame\na.mp4,0,1000\na.mp4,1001,2490\n", "its last frame is 2490"),
+                          ("video,frame\na.mp4,30\na.mp4,100\n", "its last frame is 100"),
+                          ("video,frame\na.mp4,30\na.mp4,99999\n", "its last frame is 99999"),
+                          ("video,time\na.mp4,1.2\na.mp4,500\n", "its last time is 500 s")):
+        r = score(tmp_path, SEGMENT_CSV, truth)
+        report(r)
+        lines = [ln for ln in r.stderr.splitlines() if "past the video's end" in ln]
+        assert len(lines) == 1 and lines[0].startswith("warning: a.mp4: ") and needle in lines[0], r.stderr
+        assert ("ends at frame 99" if "frame" in needle else "ends at 4.000 s") in lines[0]
+    obj = {"video": "a.mp4", "fps": 25.0, "frames": 100, "boundaries": [30], "segments": []}  # `ease segment` JSON says it too
+    r = score(tmp_path, json.dumps(obj), "video,frame\na.mp4,30\na.mp4,250\n", pred_name="p.json")
+    assert report(r) and "its last frame is 250, the video ends at frame 99" in r.stderr
+    # truth that ends with the video, in frames or seconds, is not warned of; nor where nothing tells the video's end
+    for pred, truth in ((SEGMENT_CSV, "video,start_frame,end_frame\na.mp4,0,29\na.mp4,30,99\n"),
+                        (SEGMENT_CSV, "video,start_time,end_time\na.mp4,0,1.2\na.mp4,1.2,4.0\n"),
+                        (SEGMENT_CSV, "video,frame\na.mp4,30\na.mp4,99\n"),
+                        ("video,frame\na.mp4,30\n", "video,frame\na.mp4,30\na.mp4,5000\n")):
+        r = score(tmp_path, pred, truth, "--fps", "25")
+        assert report(r) and "past the video's end" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("text", ["", "  \n\n", "[]"])
+def test_an_empty_or_blank_prediction_json_is_one_line_and_exit_2(tmp_path, text):
+    r = score(tmp_path, text, "video,frame\na.mp4,30\n", pred_name="p.json")
+    assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1, r.output
+    assert r.stderr.startswith("ease: error: ") and "p.json" in r.stderr
+    assert ("empty file" if text.strip() == "" else "holds no video") in r.stderr
+
+
+def test_a_boundary_listed_twice_counts_once_with_one_warning(tmp_path):
+    dup = "video,frame\na.mp4,30\na.mp4,30\na.mp4,30\na.mp4,61\na.mp4,61\n"
+    r = score(tmp_path, dup, "video,frame\na.mp4,30\na.mp4,61\n", "--fps", "25")
+    rep = report(r)
+    assert rep["videos"][0]["predicted"] == 2 and rep["strict"]["micro"]["precision"] == 1.0
+    warned = [ln for ln in r.stderr.splitlines() if "listed more than once" in ln]
+    assert len(warned) == 1 and "pred.csv: 2 boundaries listed more than once" in warned[0] and "a.mp4 frame 30 (3 times)" in warned[0]
+    r = score(tmp_path, "video,frame\na.mp4,30\na.mp4,61\n", dup, "--fps", "25")  # as truth
+    rep = report(r)
+    assert rep["videos"][0]["true"] == 2 and rep["strict"]["micro"]["recall"] == 1.0 and "gt.csv: 2 boundaries" in r.stderr
+    r = score(tmp_path, "video,time\na.mp4,1.2\na.mp4,1.2\n", "video,frame\na.mp4,30\n", "--fps", "25")  # times too
+    assert report(r)["videos"][0]["predicted"] == 1 and "a.mp4 time 1.2 s (2 times)" in r.stderr
+    obj = {"video": "a.mp4", "fps": 25.0, "frames": 100, "boundaries": [30, 30, 61], "segments": []}
+    r = score(tmp_path, json.dumps(obj), "video,frame\na.mp4,30\na.mp4,61\n", pred_name="p.json")
+    assert report(r)["videos"][0]["predicted"] == 2 and "p.json: 1 boundary listed more than once" in r.stderr
+    rows = SEGMENT_CSV.splitlines()
+    r = score(tmp_path, "\n".join(rows + rows[2:3]) + "\n", "video,frame\na.mp4,30\na.mp4,60\n")  # a segment row repeated
+    assert report(r)["videos"][0]["predicted"] == 2 and "a.mp4 frame 30 (2 times)" in r.stderr
+
+
+def test_a_summary_csv_with_several_keyframes_per_segment_counts_each_segment_once(tmp_path):
+    # `ease summarize -n 3`: one row per keyframe, so each segment's row three times (its parts), by design: no warning
+    from ease_cli.io.outputs import SummaryWriter
+
+    columns = SummaryWriter(tmp_path / "s", "a.mp4").csv.columns  # the columns `ease summarize` writes
+    assert columns == ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "part", "eq6", "level", "file"]
+    head = ",".join(columns) + "\n"
+    body = "".join(f"{k},{a},{b},{a / 25:.3f},{b / 25:.3f},{a + p},{p + 1},{int(p == 0)},{lvl},keyframes/s_{k}_{p}.jpg\n"
+                   for k, (a, b, lvl) in enumerate(((0, 29, ""), (30, 59, "coarse"), (60, 99, "fine"))) for p in range(3))
+    r = score(tmp_path, head + body, "video,frame\na.mp4,30\na.mp4,60\n", pred_name="summary.csv")
+    rep = report(r)
+    assert rep["videos"][0]["predicted"] == 2 and rep["strict"]["micro"]["f1"] == 1.0
+    assert "more than once" not in r.stderr, r.stderr
+    r = score(tmp_path, head + body, "video,frame\na.mp4,30\n", "--level", "coarse", pred_name="summary.csv")
+    assert report(r)["videos"][0]["predicted"] == 1
+
+
+def test_ease_segment_json_is_read_as_truth_and_every_message_says_what_gt_takes(tmp_path):
+    obj = {"video": "a.mp4", "fps": 25.0, "frames": 100, "boundaries": [30, 60],
+           "segments": [{"start_frame": a, "end_frame": b, "start_time": a / 25, "end_time": b / 25} for a, b in ((0, 29), (30, 59), (60, 99))]}
+    (tmp_path / "truth.json").write_text(json.dumps(obj))
+    (tmp_path / "p.csv").write_text(SEGMENT_CSV)
+    r = CliRunner().invoke(cli, ["score", str(tmp_path / "p.csv"), "--gt", str(tmp_path / "truth.json"), "--json"])
+    rep = report(r)
+    assert rep["strict"]["micro"]["f1"] == 1.0 and rep["segments"]["mof"] == 1.0 and rep["videos"][0]["true"] == 2
+    (tmp_path / "truth.jsonl").write_text(json.dumps(obj) + "\n")  # `--json` stdout, saved
+    assert report(CliRunner().invoke(cli, ["score", str(tmp_path / "p.csv"), "--gt", str(tmp_path / "truth.jsonl"), "--json"]))
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "truth_json.csv").write_text(json.dumps(obj))
+    for gt, needle in (("folder", "is a folder; give a CSV or JSON file"), ("truth_json.csv", "looks like JSON, not CSV: give it a .json name")):
+        r = CliRunner().invoke(cli, ["score", str(tmp_path / "p.csv"), "--gt", str(tmp_path / gt)])
+        assert r.exit_code == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.output
+    r = CliRunner().invoke(cli, ["score", "--help"])
+    assert "`ease segment` JSON" in " ".join(r.output.split())  # help text is wrapped

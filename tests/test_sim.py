@@ -286,3 +286,23 @@ def test_environment_names_match_case_insensitively_and_a_wrong_one_lists_the_ch
     assert env_id("ease/City-L1-v0") == "ease/City-L1-v0"
     with pytest.raises(InputError, match="choose City, Room, UrbanCity"):
         env_id("Moon")
+
+
+def test_sim_render_interrupted_keeps_the_frames_written_and_truth_cut_to_them(tmp_path, monkeypatch, interrupt_on_call):
+    clip = tmp_path / "intr.mp4"
+    monkeypatch.setattr(PanCropEnv, "step", interrupt_on_call(PanCropEnv.step, 60))  # Ctrl-C in the 60th step
+    r = CliRunner().invoke(cli, ["sim", "render", "City-L1", "--seed", "2", "--steps", "400", "-o", str(clip), "--size", "64"])
+    assert r.exit_code == 130, r.output
+    assert f"ease: interrupted; kept {clip} (60 of 400 frames) and its truth cut to those frames" in r.output, r.output
+    cap = cv2.VideoCapture(str(clip))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 60
+    bounds = [int(x["frame"]) for x in csv.DictReader(open(tmp_path / "intr.gt.csv"))]
+    spans = list(csv.DictReader(open(tmp_path / "intr.segments.csv")))
+    assert all(0 < b < n for b in bounds)
+    assert int(spans[0]["start_frame"]) == 0 and int(spans[-1]["end_frame"]) == n - 1  # they tile the clip, no further
+    whole = make("ease/City-L1-v0")
+    whole.reset(seed=2)
+    assert bounds == [f for f, _ in whole.target_boundaries(400) if f < n]  # the same truth, cut where the clip ends

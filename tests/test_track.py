@@ -297,8 +297,9 @@ def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
 def test_bad_policy_files(tmp_path, trained):
     text = tmp_path / "notes.pt"
     text.write_text("not a checkpoint")
-    with pytest.raises(PolicyError, match="not a policy file"):
+    with pytest.raises(PolicyError, match="not a policy file written by `ease track train`") as e:
         load_dqn(text)
+    assert "Error" not in str(e.value)  # in words, not the name of torch's exception (it said "(KeyError)")
     from ease_cli.core.predictor import EventPredictor, save_predictor
 
     pred = tmp_path / "predictor.pt"
@@ -693,3 +694,132 @@ def test_ctrl_c_in_the_last_step_ends_the_run_and_an_ignored_sigint_stays_ignore
         assert seen and all(h is signal.SIG_IGN for h in seen) and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+# ---------------------------------------------------------------- bad input, in process: one line on stderr, exit 2
+
+def run_main(monkeypatch, capsys, *args):
+    """`ease ARGS` as the console script runs it (main(): usage errors as one line) -> (exit status, stdout, stderr)."""
+    from ease_cli.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["ease", *args])
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code or 0
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+SIM = ["track", "--sim", "Room", "--policy", "still", "--steps", "3", "--encoder", "tiny"]
+DEVICE = ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", "0", "--policy", "still"]
+TRAIN = ["track", "train", "--sim", "Room-L4", "-o", "p.pt", "--encoder", "tiny"]
+EVAL = ["track", "eval", "--episodes", "1", "--steps", "3", "--no-events"]
+
+
+@pytest.mark.parametrize("args, message", [
+    # a negative seed, everywhere the simulator takes one (it was Gymnasium's traceback, exit 1)
+    ([*SIM, "--seed", "-5"], "'--seed': -5 is not in the range x>=0"),
+    ([*EVAL, "--policy", "still", "--envs", "Room", "--seed", "-1"], "'--seed': -1 is not in the range"),
+    (["sim", "render", "Room", "--seed", "-1", "--steps", "3", "-o", "neg.mp4"], "'--seed': -1 is not in the range"),
+    (["sim", "play", "Room", "--seed", "-1", "--steps", "3", "-o", "neg.mp4"], "'--seed': -1 is not in the range"),
+    (["sim", "serve", "Room", "--seed", "-1", "--linger", "0"], "'--seed': -1 is not in the range"),
+    # eval with nothing to evaluate (it printed an empty table, exit 0)
+    ([*EVAL, "--policy", "still", "--envs", ","], "--envs ',': name at least one environment"),
+    ([*EVAL, "--policy", ",", "--envs", "Room"], "--policy ',': name at least one policy"),
+    ([*EVAL, "--policy", "", "--envs", "Room"], "--policy '': name at least one policy"),
+    ([*SIM, "--policy", ""], "no policy given"),
+    # every hardware option is refused with --sim when given, in one shape (some were silently ignored)
+    *[([*SIM, opt, value], f"{opt} only applies with --device and --camera") for opt, value in (
+        ("--protocol", "visca"), ("--protocol", "pelco-d"), ("--speed-scale", "0.5"), ("--watchdog", "1"),
+        ("--camera-timeout", "2"), ("--command-rate", "10"), ("--baud", "9600"), ("--address", "2"), ("--box", "1,1,5,5"),
+        ("--pan-range", "-1:1"))],
+    ([*SIM, "--dry-run", "--invert-pan"], "--dry-run, --invert-pan only apply with --device and --camera"),
+    # ... and the simulator's own options on a device
+    ([*DEVICE, "--episodes", "3"], "--episodes only applies with --sim"),
+    ([*DEVICE, "--seed", "4"], "--seed only applies with --sim"),
+    # --out holds segments and keyframes: without events it would stay empty
+    ([*SIM, "--out", "out2", "--no-events"], "--out out2 writes segments and keyframes, which come from the events"),
+    ([*DEVICE, "--out", "out2", "--no-events"], "drop --no-events or --out"),
+    # --set of a field with an option of its own (it overrode the option silently), and integers that are not
+    ([*TRAIN, "--set", "env=City-L2"], "env has an option of its own: use --sim"),
+    ([*TRAIN, "--seed", "4", "--set", "seed=3"], "seed has an option of its own: use --seed"),
+    ([*TRAIN, "--steps", "8", "--set", "total_steps=16"], "total_steps has an option of its own: use --steps"),
+    ([*TRAIN, "--set", "encoder=b0"], "encoder has an option of its own: use --encoder"),
+    ([*TRAIN, "--set", "reward=hybrid"], "reward has an option of its own: use --policy"),
+    ([*TRAIN, "--set", "init=ease"], "init has an option of its own: use --init"),
+    ([*TRAIN, "--set", "align_steps=1.5"], "align_steps takes an integer"),
+    ([*TRAIN, "--set", "lr=fast"], "lr takes a number"),
+    ([*TRAIN, "--resume", "--overwrite"], "give one"),
+])
+def test_bad_track_and_sim_input_is_one_line_exit_2(args, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_main(monkeypatch, capsys, *args)
+    assert code == 2, (code, out, err)
+    assert len(err.strip().splitlines()) == 1 and message in err, err
+    assert list(tmp_path.iterdir()) == []  # refused before anything was written
+
+
+def test_hardware_options_from_the_config_file_are_defaults_not_refused(tmp_path, monkeypatch, capsys):
+    (tmp_path / "ease.toml").write_text('[track]\nprotocol = "visca"\nwatchdog = 1.0\n')
+    code, out, err = run_main(monkeypatch, capsys, "--config", str(tmp_path / "ease.toml"), *SIM, "--no-events", "--json", "-q")
+    assert code == 0, err
+    assert json.loads(out)["length"] == 3
+
+
+def test_policy_names_match_in_any_case(monkeypatch, capsys):
+    code, out, err = run_main(monkeypatch, capsys, *EVAL, "--policy", "Still,ORACLE", "--envs", "room", "--json")
+    assert code == 0, err
+    assert [json.loads(line)["policy"] for line in out.splitlines()] == ["still", "oracle"]
+
+
+def test_dqn_config_takes_integers_where_it_counts():
+    from ease_cli.cli.track import _parse_overrides
+
+    with pytest.raises(PolicyError, match="align_steps takes an integer, not 1.5"):
+        DQNConfig(align_steps=1.5)
+    with pytest.raises(PolicyError, match="num_envs takes an integer"):
+        DQNConfig(num_envs=True)
+    assert DQNConfig(align_steps=np.int64(8)).align_steps == 8
+    assert _parse_overrides(["align_steps=4e3", "follow=yes", "lr=1e-4"]) == {"align_steps": 4000, "follow": True, "lr": 1e-4}
+
+
+TINY_TRAIN = ["--encoder", "tiny", "--set", "num_envs=2", "--set", "size=32", "--set", "hidden=8", "--set", "reduce=2",
+              "--set", "buffer_size=64", "--set", "batch=8", "-q"]
+
+
+def test_train_warns_when_no_td_update_would_run(tmp_path, monkeypatch, capsys):
+    args = ["track", "train", "--sim", "Room-L4", "-o", str(tmp_path / "p.pt"), *TINY_TRAIN[:-1], "--steps", "4"]  # no -q
+    code, out, err = run_main(monkeypatch, capsys, *args)
+    assert code == 0, err
+    assert "warning: --steps 4 is within align_steps (4000): the Q-network will not learn" in err, err
+    code, out, err = run_main(monkeypatch, capsys, *args[:-2], "--steps", "8", "--set", "align_steps=4", "--overwrite")
+    assert code == 0 and "within align_steps" not in err, err
+
+
+def test_train_never_overwrites_a_resumable_run_unasked_and_a_fresh_one_starts_a_fresh_log(tmp_path, monkeypatch, capsys,
+                                                                                          interrupt_on_call):
+    import csv
+
+    import ease_cli.track.dqn as dqn
+
+    out = tmp_path / "p.pt"
+    first = ["track", "train", "--sim", "Room-L4", "-o", str(out), *TINY_TRAIN, "--set", "log_every=4"]
+    code, _, err = run_main(monkeypatch, capsys, *first, "--steps", "8")
+    assert code == 0, err
+    log = out.with_suffix(".log.csv")
+    assert [r["step"] for r in csv.DictReader(open(log))] == ["4", "8"]
+    saved = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    # again without --resume: refused, nothing touched
+    code, _, err = run_main(monkeypatch, capsys, *first, "--steps", "16")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "a training run is saved there" in err and "--resume" in err and "--overwrite" in err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == saved
+    # --overwrite, stopped by Ctrl-C in its first step, before its first log row: no row of the old run is left
+    monkeypatch.setattr(dqn.BatchPerception, "__call__", interrupt_on_call(dqn.BatchPerception.__call__, 2))
+    code, _, err = run_main(monkeypatch, capsys, *first, "--steps", "16", "--overwrite")
+    assert code == 130 and "no log row yet" in err, err
+    assert not log.exists() and not out.with_suffix(".curve.png").exists()
+    ck = torch.load(dqn.checkpoint_path(out), weights_only=True)
+    assert ck["step"] == 0 and ck["config"]["total_steps"] == 16  # the new run's checkpoint, not the old one

@@ -240,7 +240,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
 
     def kept() -> str:
         what = ([f"{record} (the run so far)"] if record else []) + \
-               ([f"{writer.segments.rows} segments and their keyframes in {out_dir}"] if writer is not None and writer.entries else [])
+               ([f"the segments so far ({writer.segments.rows}) and their keyframes in {out_dir}"]
+                if writer is not None and writer.entries else [])
         return "; kept " + ", ".join(what) if what else ""
 
     ended_by = "error"
@@ -385,7 +386,8 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
 
     Prints one JSON line with the port (`pty`), the stream (`camera`) and the target's first
     box, then runs until the controller closes the port; then one JSON line of what it saw:
-    AR, the share of steps with the target in view, every frame's verdict, the last command.
+    AR, the share of steps with the target in view, the good and bad frames on the line (the
+    first 10 bad ones with why), the last command.
 
     \b
     Example:

@@ -36,8 +36,9 @@ def build_perceiver(encoder: str, predictor=None):
 @click.option("--sim", "sim_env", metavar="ENV", help="Simulator environment: Room, City or UrbanCity, optionally with a level -L0..-L4 (Room means Room-L0).")
 @click.option("--policy", default="ease", show_default=True, help=POLICY_HELP)
 @click.option("--episodes", type=click.IntRange(1, None), default=1, show_default=True,
-              help="Episodes to run, seeds SEED, SEED+1, ...")
-@click.option("--seed", type=SEED, default=10_000, show_default=True, help="Seed of the first episode (test seeds start at 10000).")
+              help="Episodes to run, seeds SEED, SEED+1, ... (--sim only).")
+@click.option("--seed", type=SEED, default=10_000, show_default=True,
+              help="Seed of the first episode (test seeds start at 10000; --sim only).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
               help="Step cap of an episode [500; on a device: until Ctrl-C or the camera's end].")
 @click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False),
@@ -236,15 +237,17 @@ def track_train(sim_env, kind, output, steps, seed, resume, overwrite, init, enc
     if init is not None:
         fields["init"] = init
     cfg = DQNConfig(**fields)
-    if cfg.total_steps <= cfg.align_steps:  # stage 1 is all there is: no TD update ever runs
-        LOG.warning(f"{'--steps' if steps is not None else 'total_steps'} {cfg.total_steps} is within align_steps "
-                    f"({cfg.align_steps}): the Q-network will not learn (only the predictor adapts); give more --steps or "
-                    "a lower --set align_steps=N")
+    no_td = cfg.total_steps <= cfg.align_steps  # stage 1 is all there is: no TD update ever runs
     shown = interactive()
     with progress(f"training {kind}", cfg.total_steps, shown) as advance:
         state = {"last": 0, "row": None}
 
         def on_step(step, row):
+            if no_td and not state.get("warned"):  # said once the run has started, so bad input stays one line
+                state["warned"] = True
+                LOG.warning(f"{'--steps' if steps is not None else 'total_steps'} {cfg.total_steps} is within align_steps "
+                            f"({cfg.align_steps}): the Q-network will not learn (only the predictor adapts); give more "
+                            "--steps or a lower --set align_steps=N")
             advance(step - state["last"], rate=_train_status(row))
             state["last"] = step
             if not shown and not quiet() and "return" in row and row is not state["row"]:  # no bar: one line per log row

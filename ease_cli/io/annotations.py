@@ -172,7 +172,7 @@ def _warn_repeats(path, repeats) -> None:
     unit = " s" if what == "time" else ""
     logging.getLogger("ease").warning(
         f"{path}: {plural_boundaries(len(repeats))} listed more than once, each counted once: {where}{what} {value:g}{unit} "
-        f"{n} times{more}")
+        f"({n} times){more}")
 
 
 def plural_boundaries(n: int) -> str:

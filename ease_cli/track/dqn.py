@@ -41,7 +41,10 @@ simulator replays, and every per-stream state: the predictor's and the Q-network
 states, u_t and its template, the controller's PID): the resumed run is the uninterrupted
 one, bit for bit (a test checks it).  The periodic checkpoints hold them too (a run killed
 outright resumes exactly from the last one); a second Ctrl-C stops at once, mid-step, and
-its checkpoint holds no running episodes: they restart with the next seeds.
+its checkpoint holds no running episodes: they restart with the next seeds.  A fresh run
+(``resume=False``) first removes what an earlier run left under the same name -- checkpoint,
+replay, log and curve -- so that no row or state of that run is mixed into the new one
+(``ease track train`` refuses to do that unasked: ``--overwrite``).
 """
 
 from __future__ import annotations

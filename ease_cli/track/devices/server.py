@@ -2,8 +2,8 @@
 
 ``ease sim serve ENV --protocol pelco-d`` opens a pseudo-terminal that speaks the protocol
 as a head would -- every byte decoded (sync, address, checksum, command bits, speeds), bad
-frames rejected and counted -- and moves the simulated camera accordingly; it serves the
-camera's view as MJPEG over HTTP on 127.0.0.1.  ``ease track --device PTY --camera URL``
+frames rejected and counted (the first ``BAD_KEPT`` listed with why) -- and moves the simulated
+camera accordingly; it serves the camera's view as MJPEG over HTTP on 127.0.0.1.  ``ease track --device PTY --camera URL``
 then runs exactly as on real hardware.
 
 The simulated head can be made unlike the simulator's own (``SimHead``: a gain on its
@@ -33,6 +33,7 @@ from . import codec_for
 from .commands import STOP, Move
 
 STREAM_PATH = "/stream.mjpg"
+BAD_KEPT = 10  # rejected frames the report lists, each with why (frames_bad counts them all)
 
 
 @dataclass
@@ -66,7 +67,7 @@ class Report:
     frames_ok: int = 0
     frames_bad: int = 0
     frames_other_address: int = 0
-    bad: list = field(default_factory=list)  # the first few rejected frames and why
+    bad: list = field(default_factory=list)  # the first BAD_KEPT rejected frames and why
     last_frame: str = ""  # hex of the last well-formed frame
     last_move: tuple = (0.0, 0.0, 0.0)  # the motion it left the head in
     trailing_bytes: int = 0  # bytes after the last complete frame
@@ -195,7 +196,7 @@ class HilServer:
         for frame, result, error in decoder.feed(data):
             if error is not None:
                 r.frames_bad += 1
-                if len(r.bad) < 10:
+                if len(r.bad) < BAD_KEPT:
                     r.bad.append({"bytes": frame.hex(" ").upper(), "why": error})
                 continue
             address, move = result
