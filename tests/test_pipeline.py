@@ -308,3 +308,33 @@ def test_an_interrupted_run_keeps_what_a_video_ending_there_gives(clip, stop):
     assert kept[-1].partial and kept[-1].end_frame == stop - 1
     assert [(s.start_frame, s.end_frame, s.kind) for s in kept] == [(s.start_frame, s.end_frame, s.kind) for s in cut]
     assert len(kept) >= 2
+
+
+def test_an_interrupt_inside_a_frames_detector_step_keeps_only_boundaries_on_their_frames(clip, monkeypatch):
+    """Ctrl-C inside the detectors' work on one frame leaves them half-updated: the run then keeps
+    what was decided, and nothing lands on another frame (it used to be one frame early)."""
+    import ease_cli.core.pipeline as pipeline
+
+    path, _ = clip
+    p = Perceiver(PerceptionConfig(encoder="tiny"))
+    src = VideoSource(str(path))
+    pairs = list(p.encode(src))
+    full = {s.start_frame for s in p.run_encoded(pairs, "clip.mp4", src.fps)}
+    real = pipeline.spatial_spread
+    for stop in range(60, 95, 3):
+        calls = {"n": 0}
+
+        def spread(x, stop=stop):
+            calls["n"] += 1
+            if calls["n"] == stop:
+                raise KeyboardInterrupt
+            return real(x)
+
+        monkeypatch.setattr(pipeline, "spatial_spread", spread)
+        kept = []
+        with pytest.raises(KeyboardInterrupt):
+            for seg in p.run_encoded(iter(pairs), "clip.mp4", src.fps):
+                kept.append(seg)
+        assert kept and kept[-1].partial
+        assert {s.start_frame for s in kept} <= full, (stop, [s.start_frame for s in kept], sorted(full))
+        assert all(b.start_frame == a.end_frame + 1 for a, b in zip(kept, kept[1:]))

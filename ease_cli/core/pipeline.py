@@ -405,8 +405,16 @@ class Perceiver:
                 if closed:
                     yield closed
 
+        def decide_the_rest():
+            """The boundaries the detectors still hold, decided from the frames seen (the end of a video)."""
+            mark(stream.flush(), "medium")
+            mark_cuts(thumb_cuts.flush())
+            mark(action_stream.flush(), "fine")
+
+        in_step = False  # True while one frame goes through the detectors: an interrupt there leaves them mid-frame
         try:
             for f, feat, res in triples:
+                in_step = True
                 position += 1
                 error = res[0] if res is not None else float("nan")
                 feat32 = feat.float()
@@ -421,23 +429,20 @@ class Perceiver:
                 if sig.changes:  # a sampled run: cuts between the processed frames (every original frame fed)
                     mark_cuts([k for c in sig.changes for k in thumb_cuts.update(c[0], c[2])])
                 mark(fine, "fine")
+                in_step = False
                 yield from release(hold)
-            mark(stream.flush(), "medium")
-            mark_cuts(thumb_cuts.flush())
-            mark(action_stream.flush(), "fine")
+            decide_the_rest()
             yield from release(0)
             if seg is not None:
                 yield seg.close(video, number, end=final_end())
         except (KeyboardInterrupt, DeviceLost):
-            # Keep what was computed (Ctrl-C, or a camera lost mid-run): decide the boundaries the
-            # detectors still hold from the frames seen, as at the end of a video that stopped here,
-            # so that no kept segment holds a boundary the detectors had not yet confirmed.
-            try:
-                mark(stream.flush(), "medium")
-                mark_cuts(thumb_cuts.flush())
-                mark(action_stream.flush(), "fine")
-            except Exception:  # noqa: BLE001 -- interrupted inside a detector's update: keep what was decided
-                pass
+            # Keep what was computed (Ctrl-C, or a camera lost mid-run).  Between frames -- nearly always,
+            # since the encoder and the predictor take most of the time -- the detectors decide what they
+            # still hold, as at the end of a video that stopped here, so that no kept segment hides a
+            # boundary not yet confirmed.  Inside a frame's detector step their state is half-updated:
+            # then only what was already decided is kept.
+            if not in_step:
+                decide_the_rest()
             yield from release(0)
             if seg is not None:
                 yield seg.close(video, number, partial=True)
