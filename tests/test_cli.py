@@ -718,6 +718,41 @@ def test_a_second_split_with_fewer_segments_removes_the_earlier_clips_of_that_vi
     assert {"clip-099.mp4", "other-001.mp4", "notes.txt"} <= {p.name for p in folder.iterdir()}  # nothing else touched
 
 
+def test_a_rerun_of_split_that_stops_early_leaves_the_earlier_split_whole(clip, tmp_path, monkeypatch):
+    """Ctrl-C while re-segmenting keeps the earlier clips and table; a failure while cutting leaves a
+    table that lists only the clips that exist."""
+    import ease_cli.core.pipeline as pipeline
+    import ease_cli.io.clips as clips
+
+    path, _ = clip
+    folder = tmp_path / "clips"
+    assert run(["split", str(path), "-o", str(folder), *TINY]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with monkeypatch.context() as m:
+        m.setattr(pipeline.Perceiver, "run_observed", _interrupted_after_two_segments(pipeline.Perceiver.run_observed))
+        r = run(["split", str(path), "-o", str(folder), *TINY])
+    assert r.exit_code == 130 and "segments.partial.csv" in r.output and "earlier split" in r.output, r.output
+    after = {p.name: p.read_bytes() for p in folder.iterdir()}
+    assert {k: v for k, v in after.items() if k != "segments.partial.csv"} == before
+    assert len(list(csv.DictReader(open(folder / "segments.partial.csv")))) == 2
+    # a full disk while cutting: the clips written so far, and a table that names only those
+    real = clips.write_clips
+
+    def disk_full_after_two(*a, written, **kw):
+        def on_frame():
+            if len(written) == 2:
+                raise OSError(28, "No space left on device")
+        return real(*a, written=written, **(kw | {"on_frame": on_frame}))
+
+    monkeypatch.setattr(clips, "write_clips", disk_full_after_two)
+    r = run(["split", str(path), "-o", str(folder), *TINY])
+    assert r.exit_code != 0
+    rows = list(csv.DictReader(open(folder / "segments.csv")))
+    listed = [row["clip"] for row in rows if row["clip"]]
+    assert listed and all((folder / c).is_file() for c in listed)
+    assert sorted(p.name for p in folder.glob("clip-*.mp4")) == sorted(listed)
+
+
 def test_features_interrupted_says_what_it_kept(clip, tmp_path, monkeypatch):
     import ease_cli.core.pipeline as pipeline
 

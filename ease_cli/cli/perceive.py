@@ -427,11 +427,15 @@ def split(video, out_dir, ext, **kw):
     try:
         run_video(Perceiver(make_config(kw)), src, interactive(), on_segment=lambda seg: rows.append(seg.row()))
     except KeyboardInterrupt:
-        if rows:
-            drop_stale()
+        if rows and stale:  # an earlier split of this video is here: it stays whole, this run's table goes beside it
+            table_path = folder / "segments.partial.csv"
+        elif rows:
+            write_table()
+        if rows and stale:
             write_table()
         raise KeyboardInterrupt(f"ease: interrupted; kept {table_path} ({len(rows)} segments, frames 0-{rows[-1]['end_frame']}; "
-                                "no clips cut yet)" if rows else "ease: interrupted before any segment closed") from None
+                                "no clips cut yet" + ("; the earlier split in this folder is untouched" if stale else "") + ")"
+                                if rows else "ease: interrupted before any segment closed") from None
     total = rows[-1]["end_frame"] + 1 if rows else 0
     drop_stale()
     try:
@@ -440,6 +444,9 @@ def split(video, out_dir, ext, **kw):
     except KeyboardInterrupt:
         write_table()  # the clip being written when Ctrl-C came was removed: it is not listed
         raise KeyboardInterrupt(f"ease: interrupted; kept {table_path} ({len(rows)} segments) and {len(paths)} of their clips") from None
+    except BaseException:
+        write_table()  # whatever stopped the clips (a full disk ...): the table lists only the clips that exist
+        raise
     write_table()
     say(f"{len(paths)} clips in {folder}/ (segments.csv lists them)")
     say(lossless_hint(video, rows, folder))
