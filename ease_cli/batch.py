@@ -147,7 +147,9 @@ def _segment(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str], 
     csv_final.parent.mkdir(parents=True, exist_ok=True)
     counter = _Counter(on_frames)
     result = segment(str(video.path), perceiver=_perceiver(spec), keep_signals=False, on_signal=counter)
-    rec = result.to_json()  # the object `ease segment VIDEO --json` prints, unchanged ("video": the file's name, as in its rows)
+    # the object `ease segment VIDEO --json` prints ("video": the file's name, as in its rows), and the
+    # batch name that tells apart two videos of one name in different folders (day1/cam, day2/cam)
+    rec = result.to_json() | {"name": video.name}
     w = StreamingCSV(partial_path(csv_final), SEGMENT_COLUMNS)
     for row in result.segments:  # the rows `ease segment VIDEO -o OUT.csv` writes, unchanged
         w.write(row)

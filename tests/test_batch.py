@@ -91,7 +91,8 @@ def test_segment_batch_matches_single_runs_and_reports_the_bad_file(archive, tmp
         assert rows(out / f"{name}.csv") == rows(alone)  # same boundaries, same rows
         stored = json.loads((out / f"{name}.json").read_text())
         assert stored["boundaries"] == [int(r["start_frame"]) for r in rows(alone)][1:]
-        assert stored == json.loads(single.stdout)  # the --json object, "video" included (the file's name, as in its rows)
+        # the --json object, "video" included (the file's name, as in its rows), and the batch name
+        assert stored == json.loads(single.stdout) | {"name": name}
         assert stored["video"] == video.name == stored["segments"][0]["video"]
     assert not list(out.rglob(".*partial*"))  # nothing half-written left behind
 
@@ -380,6 +381,23 @@ def test_list_entries_are_named_below_the_lists_folder_else_by_their_file_name(a
     finally:
         listing.unlink()
     assert names == ["c", "a", "b"]  # c.mp4 twice (once absolute) is one video
+
+
+def test_list_entries_through_linked_folders_are_named_by_the_path_as_listed(archive, tmp_path):
+    """day1/ and day2/ are symbolic links to folders elsewhere: their videos keep the names day1/cam
+    and day2/cam, not two clashing "cam"s."""
+    import shutil
+
+    store = tmp_path / "store"
+    listed = tmp_path / "listed"
+    listed.mkdir()
+    for day in ("d1", "d2"):
+        (store / day).mkdir(parents=True)
+        shutil.copy(archive / "a.mp4", store / day / "cam.mp4")
+        (listed / ("day" + day[1])).symlink_to(store / day, target_is_directory=True)
+    (listed / "list.txt").write_text("day1/cam.mp4\nday2/cam.mp4\n")
+    names = [v.name for v in expand_inputs([], from_list=str(listed / "list.txt")).videos]
+    assert names == ["day1/cam", "day2/cam"]
 
 
 def test_a_batch_refuses_a_name_that_leads_out_of_its_folder(archive, tmp_path):

@@ -850,3 +850,15 @@ def test_a_config_value_a_batch_refuses_is_named_as_set_in_the_file(clip, tmp_pa
     (tmp_path / "top.toml").write_text('export = "edl"\n')
     r = run(["--config", "top.toml", "segment", "arch/", "-o", "res3/", "--encoder", "tiny"])
     assert r.exit_code == 2 and "--export (set in top.toml (top level) export)" in r.output, r.output
+
+
+def test_config_origins_name_the_table_a_subcommands_value_came_from(tmp_path):
+    from ease_cli.cli import cli
+    from ease_cli.cli.config import load_config
+
+    path = tmp_path / "ease.toml"
+    path.write_text('encoder = "tiny"\n[track.eval]\nencoder = "lite0"\n')
+    origins = {}
+    defaults = load_config(path, cli, origins)
+    assert defaults["track"]["eval"]["encoder"] == "lite0"
+    assert origins[("track.eval", "encoder")] == "[track.eval] encoder"

@@ -94,7 +94,8 @@ def _command_defaults(cmd: click.Command, table: dict, where: str, shared: dict,
             raise ConfigError(f"[{where}] has no option --{key} (see `ease {where.replace('.', ' ')} --help`)")
     if isinstance(cmd, click.Group):  # shared keys reach the group's commands with no table of their own
         for name, sub in cmd.commands.items():
-            out.setdefault(name, _command_defaults(sub, {}, f"{where}.{name}", shared, origins))
+            if name not in out:  # not setdefault: building the defaults would record their origins over the table's
+                out[name] = _command_defaults(sub, {}, f"{where}.{name}", shared, origins)
     return out
 
 

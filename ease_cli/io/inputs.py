@@ -12,6 +12,7 @@ empty folder and two videos with the same name are errors.
 from __future__ import annotations
 
 import glob
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -117,7 +118,9 @@ def _relative(p: Path, root: Path) -> str:
     """A video's name: its path below ``root`` without the extension, or -- when it does not lie
     below ``root`` (``../talk.mp4``, a path elsewhere) -- its file name without the extension, as a
     file named on the command line.  Never absolute and never with ``..``: outputs stay inside -o."""
+    # compared as written (absolute, normalised), not resolved: a folder that is a symbolic link
+    # to elsewhere still names its videos by the path below the list's or the glob's folder
     try:
-        return p.resolve().relative_to(root.resolve()).with_suffix("").as_posix()
+        return Path(os.path.normpath(os.path.abspath(p))).relative_to(os.path.normpath(os.path.abspath(root))).with_suffix("").as_posix()
     except ValueError:
         return p.stem
