@@ -269,18 +269,13 @@ def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
 
 @pytest.mark.slow
 def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
-    # 4,096 steps of the real training loop on the tiny encoder, then the greedy Q-policy
-    # against random actions on held-out seeds: mean intrinsic reward per step (Eq. 3).
-    # 2,048 steps were at the edge: with the fp32 encoder, seeds 0 / 1 / 2 gave -0.644 / -0.536 /
-    # -0.565 against random's -0.625 (bf16 features had given -0.531 on seed 0).
+    # 4,096 steps of the real training loop on the tiny encoder, with the "follow" choice the shipped
+    # policy has, then the greedy Q-policy against random actions on held-out seeds: mean intrinsic
+    # reward per step (Eq. 3).  Two training seeds, since one short run is at the mercy of its seed:
+    # measured on an AMD EPYC, seeds 0 / 1 / 2 gave -0.579 / -0.597 / -0.550 against random's -0.625
+    # (without "follow", seed 0 gave -0.557 on an Intel Xeon and -0.603 on the EPYC).
     # u_t is read with "peak": the tiny encoder's alpha is nearly flat, and "follow" then
     # stays at the centre whatever the camera does (nothing to learn from).
-    cfg = DQNConfig(total_steps=4096, num_envs=4, align_steps=256, buffer_size=4096, encoder="tiny", checkpoint_every=10**9,
-                    log_every=512, target_every=256, hidden=16, reduce=4, size=64, eps_fraction=0.5, lr=1e-3, train_every=1,
-                    location="peak", seed=0)
-    out = tmp_path / "short.pt"
-    train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
-
     def per_step(policy, predictor=None):
         means = []
         for seed in range(5000, 5006):
@@ -289,9 +284,18 @@ def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
             means.append(np.mean([loc.reward(s.state.alpha) for s in steps if s.state.alpha is not None]))
         return float(np.mean(means))
 
-    learned = DQNPolicy(out, encoder="tiny")
-    trained_return, random_return = per_step(learned, learned.predictor), per_step(make_policy("random"))
-    assert trained_return > random_return + 0.03, (trained_return, random_return)  # measured: -0.557 against -0.625
+    random_return = per_step(make_policy("random"))
+    trained = []
+    for seed in (0, 1):
+        cfg = DQNConfig(total_steps=4096, num_envs=4, align_steps=256, buffer_size=4096, follow=True, encoder="tiny",
+                        checkpoint_every=10**9, log_every=512, target_every=256, hidden=16, reduce=4, size=64, eps_fraction=0.5,
+                        lr=1e-3, train_every=1, location="peak", seed=seed)
+        out = tmp_path / f"short{seed}.pt"
+        train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
+        learned = DQNPolicy(out, encoder="tiny")
+        trained.append(per_step(learned, learned.predictor))
+    assert all(t > random_return for t in trained), (trained, random_return)
+    assert np.mean(trained) > random_return + 0.02, (trained, random_return)
 
 
 def test_bad_policy_files(tmp_path, trained):
