@@ -151,11 +151,14 @@ def check_box(box, shape, size: int = 84):
     return box
 
 
+MAY_BE_MOVING = "THE HEAD MAY STILL BE MOVING (it could not be told to stop)"  # one wording wherever a run ends so
+
+
 def head_state(head) -> str:
     """What a run's last line says of the head: stopped, lost (it may still be moving), or never reached."""
     if head.failure is None and head.sent_count == 0:
         return "the head was not reached (nothing was sent)"
-    return "the head is stopped" if head.stopped else "THE HEAD WAS LOST and may still be moving: it could not be told to stop"
+    return "the head is stopped" if head.stopped else MAY_BE_MOVING
 
 
 def final_line(head, stats: str, error: BaseException | None = None) -> str:
@@ -164,7 +167,7 @@ def final_line(head, stats: str, error: BaseException | None = None) -> str:
     lost = head.failure
     if lost is not None:
         also = f"; also {error}" if error is not None and error is not lost and str(error) != str(lost) else ""
-        return f"{lost}: THE HEAD MAY STILL BE MOVING (it could not be told to stop){also}; {stats}"
+        return f"{lost}: {MAY_BE_MOVING}{also}; {stats}"
     return (f"{error}; " if error is not None else "") + f"{stats}; {head_state(head)}"
 
 

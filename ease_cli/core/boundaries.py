@@ -311,8 +311,8 @@ class TransientFilter:
 
     An event boundary is a lasting change.  A corrupt or flashed frame also makes a
     large prediction error, but within ``lookahead`` frames the picture is back where it
-    was.  Fed one pooled feature vector per processed frame and the detector's
-    candidate positions; confirms each candidate ``lookahead`` frames after it.
+    was.  Fed one pooled feature vector (and feature map) per processed frame and the
+    detector's candidate positions.
     A candidate is a transient when either
 
     * its jump away from the previous frame is large (over ``large`` times the median

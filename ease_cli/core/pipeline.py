@@ -1,7 +1,7 @@
 """The shared perception core: frames -> features -> online predictor -> L_E -> boundaries -> segments.
 
 Streaming throughout: frames are encoded as they are decoded, each segment is handed
-out as soon as it closes (at most ``detector.delay`` frames after its end), and nothing
+out as soon as it closes (``hold`` frames after its end: the slower detector's delay + 1), and nothing
 but a handful of pending frames is kept in memory.
 """
 
