@@ -324,7 +324,7 @@ def test_an_interrupt_inside_a_frames_detector_step_keeps_only_boundaries_on_the
     for stop in range(60, 95, 3):
         calls = {"n": 0}
 
-        def spread(x, stop=stop):
+        def spread(x, stop=stop, calls=calls):
             calls["n"] += 1
             if calls["n"] == stop:
                 raise KeyboardInterrupt
