@@ -60,9 +60,18 @@ def _number(value: str, path, row: int, col: str, integer=False, nonneg=True) ->
     return x
 
 
-def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
+def _must_be_a_file(path: Path) -> None:
     if not path.is_file():
         raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
+
+
+def _length_time(last_frame_time: float, fps: float | None) -> float:
+    """A video's length from the time of its last frame: it lasts one frame more."""
+    return last_frame_time + (1 / fps if fps else 0.0)
+
+
+def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
+    _must_be_a_file(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a spreadsheet's byte-order mark is not a column name
             reader = csv.DictReader(fh)
@@ -189,8 +198,7 @@ def read_truth(path: str | Path) -> dict[tuple[str, str], VideoEvents]:
     (``read_events_csv``), or `ease segment` JSON (.json, .jsonl: its boundaries and segments,
     read as predictions are)."""
     path = Path(path)
-    if not path.is_file():
-        raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
+    _must_be_a_file(path)
     if path.suffix.lower() in JSON_SUFFIXES:
         return _read_prediction_json(path)
     return read_events_csv(path)
@@ -203,8 +211,7 @@ def read_predictions(path: str | Path, level: str | None = None) -> dict[tuple[s
     ``level`` column, which holds the level its run split at and the coarser ones).
     """
     path = Path(path)
-    if not path.is_file():
-        raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
+    _must_be_a_file(path)
     if level is not None and level not in LEVELS:
         raise AnnotationError(f"unknown level {level!r}: choose {', '.join(LEVELS)}")
     if path.suffix.lower() in JSON_SUFFIXES:
@@ -254,8 +261,7 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
         ss.sort()
         if keyframe_rows:  # the rows of one segment (same frames) become one
             ss = [s for k, s in enumerate(ss) if k == 0 or s[:2] != ss[k - 1][:2]]
-        starts = [s[0] for s in ss]
-        again = [(a, starts.count(a)) for a in dict.fromkeys(starts) if starts.count(a) > 1]
+        _, again = _unique(s[0] for s in ss)
         if again:  # one start listed twice: one boundary (the longer segment is kept)
             repeats += [(VideoEvents(video), "frame", a, n) for a, n in again]
             ss = [s for k, s in enumerate(ss) if k + 1 == len(ss) or ss[k + 1][0] != s[0]]
@@ -274,8 +280,8 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
         ev.segments = [SegmentLabel(a, b, str(k)) for k, (a, b, _, _) in enumerate(ss)]
         ev.length_frames = ss[-1][1] + 1
         ev.fps = _fps_from(ss)
-        if ss[-1][3] is not None:  # the time of the last frame; the video lasts one frame more
-            ev.length_time = ss[-1][3] + (1 / ev.fps if ev.fps else 0.0)
+        if ss[-1][3] is not None:
+            ev.length_time = _length_time(ss[-1][3], ev.fps)
         out[(video, "")] = ev
     if repeats:
         _warn_repeats(path, repeats)
@@ -341,8 +347,8 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
         ev.length_frames = float(o["frames"]) if o.get("frames") else None
         segs = o.get("segments") or []
         last = segs[-1].get("end_time") if segs and isinstance(segs[-1], dict) else None
-        if isinstance(last, (int, float)):  # the time of the last frame; the video lasts one frame more
-            ev.length_time = float(last) + (1 / ev.fps if ev.fps else 0.0)
+        if isinstance(last, (int, float)):
+            ev.length_time = _length_time(float(last), ev.fps)
         elif ev.fps and ev.length_frames:
             ev.length_time = ev.length_frames / ev.fps
         if segs and all("start_time" in s for s in segs):
