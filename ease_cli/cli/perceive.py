@@ -427,11 +427,9 @@ def split(video, out_dir, ext, **kw):
     try:
         run_video(Perceiver(make_config(kw)), src, interactive(), on_segment=lambda seg: rows.append(seg.row()))
     except KeyboardInterrupt:
-        if rows and stale:  # an earlier split of this video is here: it stays whole, this run's table goes beside it
-            table_path = folder / "segments.partial.csv"
-        elif rows:
-            write_table()
-        if rows and stale:
+        if rows:
+            if stale:  # an earlier split of this video is here: it stays whole, this run's table goes beside it
+                table_path = folder / "segments.partial.csv"
             write_table()
         raise KeyboardInterrupt(f"ease: interrupted; kept {table_path} ({len(rows)} segments, frames 0-{rows[-1]['end_frame']}; "
                                 "no clips cut yet" + ("; the earlier split in this folder is untouched" if stale else "") + ")"

@@ -373,25 +373,23 @@ class TransientFilter:
     def _decide(self, final: bool) -> list[int]:
         # a glitch is told ``lookahead`` frames on (and forgotten by the detector at once, so that
         # a change just after it can still fire); whether anything lasted, ``settle`` frames on
-        out, wait = [], []
-        for b in self.candidates:
-            if not final and self.t < b + self.lookahead:
-                wait.append(b)
-            elif self._transient(b):
-                self._drop(b)
-            else:
-                self.settling.append(b)
-        self.candidates = wait
-        wait = []
-        for b in self.settling:
-            if not final and self.t < b + self.settle:
-                wait.append(b)
-            elif self._unchanged(b):
-                self._drop(b)
-            else:
-                out.append(b)
-        self.settling = wait
+        passed, self.candidates = self._test(self.candidates, self.lookahead, self._transient, final)
+        self.settling += passed
+        out, self.settling = self._test(self.settling, self.settle, self._unchanged, final)
         return out
+
+    def _test(self, waiting: list[int], horizon: int, rejects, final: bool) -> tuple[list[int], list[int]]:
+        """(passed, still waiting) of the candidates ``waiting``: each is tested by ``rejects`` once
+        ``horizon`` frames have come after it (at the end of the stream, at once) and dropped if it fails."""
+        passed, wait = [], []
+        for b in waiting:
+            if not final and self.t < b + horizon:
+                wait.append(b)
+            elif rejects(b):
+                self._drop(b)
+            else:
+                passed.append(b)
+        return passed, wait
 
     def _drop(self, b: int) -> None:
         self.dropped.append(b)

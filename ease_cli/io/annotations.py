@@ -188,8 +188,6 @@ def plural_boundaries(n: int) -> str:
     return "1 boundary" if n == 1 else f"{n} boundaries"
 
 
-
-
 JSON_SUFFIXES = (".json", ".jsonl", ".ndjson")
 
 
