@@ -86,9 +86,14 @@ def visible_truth(env: str, camera: str, seed: int) -> dict:
     return truth
 
 
-def encode_video(path: Path, dest: Path, encoder) -> None:
+def thumbnail(image):
+    """32x32 grey thumbnail of a BGR frame: what the pixel-differencing baseline compares."""
     import cv2
 
+    return cv2.resize(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), (32, 32), interpolation=cv2.INTER_AREA)
+
+
+def encode_video(path: Path, dest: Path, encoder) -> None:
     from ease_cli.io.video import VideoSource
 
     feats, thumbs, times = [], [], []
@@ -100,8 +105,7 @@ def encode_video(path: Path, dest: Path, encoder) -> None:
             batch.clear()
 
     for f in VideoSource(str(path)):
-        g = cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY)
-        thumbs.append(cv2.resize(g, (32, 32), interpolation=cv2.INTER_AREA))
+        thumbs.append(thumbnail(f.image))
         times.append(f.time)
         batch.append(f)
         if len(batch) == 8:

@@ -10,7 +10,13 @@
    with ease's own metrics (strict and relaxed F1, micro over videos) on the two sets:
    real and joined cuts, and within-shot freeze/resume events.
 4. Run the chosen defaults end to end through the pipeline and PySceneDetect on the
-   same files.  Results are printed and written to benchmarks/out/quality.json.
+   same files.
+5. Beside them, in the same run and through the same pipeline code as `ease segment`
+   (every level): the baselines of the action benchmark -- the persistence predictor
+   f_hat_{t+1} = f_t that never learns, 32x32 grey thumbnail differences fed to the same
+   detector, and a boundary every k frames (the best k on each set, an upper bound; and
+   k chosen on the tuning videos, reported on the test videos).
+Results are printed and written to benchmarks/out/quality.json.
 """
 
 from __future__ import annotations
@@ -28,8 +34,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import dataset
+from actions import KS, run_variant
+from event_clips import thumbnail
 
-from ease_cli.core.boundaries import DEFAULTS, make_detector, replay
+from ease_cli.core.boundaries import DEFAULTS, LEVELS, make_detector, replay
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.io.annotations import read_events_csv
 from ease_cli.io.video import VideoSource
@@ -60,14 +68,62 @@ def cpu_info() -> str:
         return platform.processor() or "unknown CPU"
 
 
+THUMBS = {}  # video -> 32x32 grey thumbnails of every frame (the pixel-differencing baseline)
+
+
 def encode_all(perceiver: Perceiver, paths):
     cache = {}
     for p in paths:
         src = VideoSource(str(p))
-        pairs = [(Lite(f.index, f.time), feat) for f, feat in perceiver.encode(src)]
+        thumbs = THUMBS[p.name] = []
+
+        def frames(src=src, thumbs=thumbs):
+            for f in src:
+                thumbs.append(thumbnail(f.image))
+                yield f
+        pairs = [(Lite(f.index, f.time), feat) for f, feat in perceiver.encode(frames())]
         cache[p.name] = (pairs, src.fps, src.total_frames)
         print(f"  encoded {p.name}: {len(pairs)} frames", file=sys.stderr)
     return cache
+
+
+def baselines(cache, sets, gts, fps_of) -> dict:
+    """ease's stream beside the three baselines of the action benchmark, every level, in the same run.
+
+    ease, persistence and pixel go through the same pipeline code as `ease segment`
+    (actions.run_variant: core.pipeline.run_observed); only the error stream differs.
+    """
+    per = Perceiver(PerceptionConfig(), encoder=object())
+    clips = {n: {"name": n, "feats": np.stack([feat.float().numpy() for _, feat in pairs]), "thumbs": np.stack(THUMBS[n]),
+                 "times": np.array([f.time for f, _ in pairs]), "fps": fps} for n, (pairs, fps, _) in cache.items()}
+    out = {"streams": {}, "every_k": {}, "split": {}, "medium_boundaries": {}, "inside_frozen": {}}
+    spans = {}  # freeze video -> [(first frozen frame, first moving frame after it)]
+    for (v, _a), ev in read_events_csv(gts["within"]).items():
+        b = sorted(int(f) for f in ev.frames)
+        spans[v] = list(zip(b[::2], b[1::2]))
+    for variant in ("ease", "persistence", "pixel"):
+        runs = {n: run_variant(per, c, variant) for n, c in clips.items()}
+        out["streams"][variant] = {lv: {s: score({p.name: runs[p.name][lv] for p in sets[s]}, gts[s], fps_of) for s in sets}
+                                   for lv in LEVELS}
+        out["medium_boundaries"][variant] = {n: r["medium"] for n, r in runs.items()}
+        # every level's boundaries strictly inside a frozen stretch (2 frames of slack, as benchmarks/frozen.py)
+        out["inside_frozen"][variant] = {v: [f for f in runs[v]["fine"] for a, e in spans[v] if a + 2 < f < e - 2] for v in spans}
+        out["split"][variant] = {lv: {s: score({p.name: runs[p.name][lv] for p in sets[s] if p.name in TEST}, gts[s], fps_of)
+                                      ["strict"]["f1"] for s in sets} for lv in LEVELS}
+
+    def every(names, k):
+        return {n: list(range(k, len(clips[n]["times"]), k)) for n in names}
+
+    for s in sets:
+        names = [p.name for p in sets[s]]
+        for w in ("strict", "relaxed"):
+            f1 = {k: score(every(names, k), gts[s], fps_of)[w]["f1"] for k in KS}
+            best = max(KS, key=f1.get)
+            tuning = [n for n in names if n in TUNING]
+            k_tuned = max(KS, key=lambda k: score(every(tuning, k), gts[s], fps_of)[w]["f1"])
+            test = score(every([n for n in names if n in TEST], k_tuned), gts[s], fps_of)[w]["f1"]
+            out["every_k"].setdefault(s, {})[w] = {"best_k": best, "f1": f1[best], "k_from_tuning": k_tuned, "test_f1": test}
+    return out
 
 
 KINDS = {}  # video -> {start_frame: kind} of the last default run (see errors_for)
@@ -222,8 +278,6 @@ def main():
         "per video": {v: sorted(KINDS[v].items()) for v in KINDS},
     }
     # The hierarchy of the default run, end to end: each level scored on both sets.
-    from ease_cli.core.boundaries import LEVELS
-
     results["levels"] = {}
     for lv in LEVELS:
         keep = LEVELS[:LEVELS.index(lv) + 1]
@@ -239,6 +293,7 @@ def main():
     no_glitch = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"], transient=0)
     results["split"]["current_default_without_glitch_filter"] = split_scores(no_glitch, TEST)
     results["split"]["cut_labelled_only_test"] = split_scores(cut_only, TEST)
+    results["baselines"] = baselines(cache, sets, gts, fps_of)
     results["seconds"] = round(time.time() - t0, 1)
     (HERE / "out" / "quality.json").write_text(json.dumps(results, indent=1, default=float))
     print(f"\nTop settings (objective = mean strict F1 of the two sets), {len(sweep_rows)} tried:")
@@ -276,6 +331,20 @@ def main():
     k = sp["cut_labelled_only_test"]
     print(f"  test, current default without the glitch filter: cuts {g['cuts']:.3f} within {g['within']:.3f}; "
           f"cut-labelled boundaries only: cuts {k['cuts']:.3f}")
+    b = results["baselines"]
+    print("\nThe baselines of the action benchmark, same run, same pipeline code (strict / relaxed F1):")
+    for variant, by_level in b["streams"].items():
+        for lv, block in by_level.items():
+            print(f"  {variant:12s} level {lv:7s} cuts {block['cuts']['strict']['f1']:.3f} / {block['cuts']['relaxed']['f1']:.3f}"
+                  f" | within {block['within']['strict']['f1']:.3f} / {block['within']['relaxed']['f1']:.3f}"
+                  f" | test videos: cuts {b['split'][variant][lv]['cuts']:.3f} within {b['split'][variant][lv]['within']:.3f}")
+    for variant, per_video in b["inside_frozen"].items():
+        inside = {v: f for v, f in per_video.items() if f}
+        print(f"  {variant:12s} boundaries inside frozen stretches (any level): {sum(map(len, inside.values()))} {inside}")
+    for s_, by_tol in b["every_k"].items():
+        for w, r in by_tol.items():
+            print(f"  every k, {s_:6s} {w:7s}: best k {r['best_k']} gives {r['f1']:.3f} (an upper bound); "
+                  f"k {r['k_from_tuning']} from the tuning videos gives {r['test_f1']:.3f} on the test videos")
     print(f"({results['seconds']} s)")
 
 
