@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import click
@@ -42,7 +43,8 @@ def build_perceiver(encoder: str, predictor=None):
 @click.option("--steps", type=click.IntRange(1, None), default=None,
               help="Step cap of an episode [500; on a device: until Ctrl-C or the camera's end].")
 @click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False),
-              help="Per episode: segments.csv and keyframes (as `ease summarize`).")
+              help="Per episode: segments.csv and keyframes (as `ease summarize`); an earlier run's episode folders "
+                   "there are replaced.")
 @click.option("--record", type=click.Path(dir_okay=False), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
 @click.option("--json", "as_json", is_flag=True,
               help="One JSON object per episode on stdout (on a device: one for the run, at its end).")
@@ -98,6 +100,8 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
     initial = getattr(pol, "predictor", None) if predictor is None else None
     recorder = RunRecorder(record, location=reading_of(pol)) if record else None
+    if out_dir:  # the folder holds this run: an earlier run's episodes go (only what this command writes)
+        _drop_earlier_episodes(Path(out_dir))
     results = []
     writer = None  # the open episode's summary, if any
     so_far = None  # the open episode's figures so far
@@ -105,7 +109,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         with progress(f"{policy} on {eid}", episodes * steps, interactive()) as advance:
             for k in range(episodes):
                 s = seed + k
-                folder = Path(out_dir) / f"{eid.split('/')[-1]}-seed{s}" if out_dir else None
+                folder = Path(out_dir) / episode_folder(eid, s) if out_dir else None
                 # segments.csv too, row by row: Ctrl-C keeps the open episode's
                 writer = SummaryWriter(folder, f"{eid} seed {s}", segments=True) if out_dir else None
 
@@ -159,6 +163,50 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                 say(f"{what}: {path}", err=True)
 
 
+def episode_folder(eid: str, seed: int) -> str:
+    """The name of an episode's folder under --out: ``Room-L0-v0-seed10000``."""
+    return f"{eid.split('/')[-1]}-seed{seed}"
+
+
+EPISODE_FILES = ("segments.csv", "summary.csv", "index.html", "contact_sheet.jpg", "timeline.png")  # what a run writes in one
+KEYFRAME = re.compile(r"segment_\d{4,}_frame_\d{6,}\.jpg")  # and in its keyframes/
+
+
+def _drop_earlier_episodes(out_dir: Path) -> None:
+    """A run into a folder that holds an earlier one replaces it, as `ease summarize` does: in each
+    earlier episode folder (named as ``episode_folder`` names them, any environment and seed) the files
+    that this command writes are removed, and the folder goes when that leaves it empty; so does the
+    earlier ``episodes.jsonl``.  Nothing else is touched: not a file of the user's, nor a folder named
+    otherwise."""
+    from ..track import ENV_IDS
+
+    envs = {e.split("/")[-1] for e in ENV_IDS}
+    for folder in sorted(out_dir.iterdir()):
+        env, sep, seed = folder.name.rpartition("-seed")
+        if not (sep and env in envs and seed.isdigit() and seed.isascii()) or folder.is_symlink() or not folder.is_dir():
+            continue
+        keyframes = folder / "keyframes"
+        if keyframes.is_dir() and not keyframes.is_symlink():
+            for f in keyframes.iterdir():
+                if KEYFRAME.fullmatch(f.name) and f.is_file() and not f.is_symlink():
+                    f.unlink()
+            _remove_if_empty(keyframes)
+        for name in EPISODE_FILES:
+            if (folder / name).is_file() and not (folder / name).is_symlink():
+                (folder / name).unlink()
+        _remove_if_empty(folder)
+    listed = out_dir / "episodes.jsonl"
+    if listed.is_file() and not listed.is_symlink():
+        listed.unlink()
+
+
+def _remove_if_empty(folder: Path) -> None:
+    try:
+        folder.rmdir()
+    except OSError:  # something of the user's is in it: it stays
+        pass
+
+
 def _fmt(x, digits=3):
     return "" if x is None or x != x else f"{x:.{digits}f}"
 
@@ -191,10 +239,13 @@ def _print_episodes(results, summary):
               help="ease: intrinsic reward only; hybrid: intrinsic + the simulator's; supervised: the simulator's only.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="policy.pt (log CSV and curve PNG beside it).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
-              help="Environment steps, rounded up to a multiple of the parallel simulators [DQNConfig.total_steps].")
+              help="Environment steps, rounded up to a multiple of the parallel simulators [DQNConfig.total_steps; "
+                   "on --resume: the saved run's].")
 @click.option("--seed", type=SEED, default=0, show_default=True,
               help="Training seed (episode seeds SEED * 1,000,003 + k).")
-@click.option("--resume", is_flag=True, help="Go on from OUTPUT's checkpoint.")
+@click.option("--resume", is_flag=True,
+              help="Go on from OUTPUT's checkpoint with the saved run's settings; only --steps and --set log_every=N / "
+                   "checkpoint_every=N may change them.")
 @click.option("--overwrite", is_flag=True,
               help="Start afresh where OUTPUT's checkpoint is (its policy, checkpoint, replay and log are replaced).")
 @click.option("--init", "init", metavar="POLICY", default=None,
@@ -204,19 +255,21 @@ def _print_episodes(results, summary):
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--set", "overrides", multiple=True, metavar="FIELD=VALUE",
               help="Any DQNConfig field without an option of its own, e.g. --set lr=1e-4 (repeatable).")
+@click.pass_context
 @handle_errors
-def track_train(sim_env, kind, output, steps, seed, resume, overwrite, init, encoder, overrides):
+def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init, encoder, overrides):
     """Train a DQN camera policy in the simulator (the paper's two stages: the predictor aligns, then TD learning).
 
     \b
     Examples:
       ease track train --sim Room-L4 --policy ease -o my_policy.pt --steps 40000
-      ease track train --sim Room-L4 --policy ease -o my_policy.pt --resume       after Ctrl-C
+      ease track train -o my_policy.pt --resume                 after Ctrl-C: on with the run's own settings
+      ease track train -o my_policy.pt --resume --steps 80000   a finished run, trained further
       ease track --sim City --policy my_policy.pt --episodes 10
     """
 
     from ..io.outputs import check_writable_file
-    from ..track.dqn import DQNConfig, checkpoint_path, train_dqn, write_learning_curve
+    from ..track.dqn import DQNConfig, checkpoint_path, saved_run, train_dqn, write_learning_curve
     from .common import output_format
 
     output_format(output, ("pt", "pth"))
@@ -228,19 +281,30 @@ def track_train(sim_env, kind, output, steps, seed, resume, overwrite, init, enc
     if not resume and not overwrite and checkpoint_path(output).is_file():
         raise InputError(f"{output}: a training run is saved there ({checkpoint_path(output)}); --resume to go on with it, "
                          "--overwrite to start afresh over it, or choose another -o")
-    if resume and init is not None:
+    if resume and init is not None and _typed(ctx, "init"):
         raise InputError("--init starts a new run; --resume goes on from the checkpoint (which knows where it started from)")
-    reward = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}[kind]
-    fields = {"env": env_id(sim_env), "reward": reward, "seed": seed, "encoder": encoder, **_parse_overrides(overrides)}
-    if steps is not None:
-        fields["total_steps"] = steps
-    if init is not None:
-        fields["init"] = init
-    cfg = DQNConfig(**fields)
+    settings = _parse_overrides(overrides)
+    if resume:  # the saved run's settings, but for what was typed (a default, also a config file's, is no change)
+        cfg, done = saved_run(output)
+        cfg = _resumed(ctx, cfg, done, output, sim_env=sim_env, kind=kind, seed=seed, encoder=encoder, steps=steps,
+                       settings=settings)
+        if done >= cfg.total_steps:  # nothing to do: said in one line, and no file is touched
+            say(f"{output}: the run is complete ({done:,} of {cfg.total_steps:,} steps): nothing to resume; "
+                f"--resume --steps N with N above {done:,} trains it further")
+            return
+        kind = KINDS[cfg.reward]
+    else:
+        fields = {"env": env_id(sim_env), "reward": REWARD[kind], "seed": seed, "encoder": encoder, **settings}
+        if steps is not None:
+            fields["total_steps"] = steps
+        if init is not None:
+            fields["init"] = init
+        cfg = DQNConfig(**fields)
+        done = 0
     no_td = cfg.total_steps <= cfg.align_steps  # stage 1 is all there is: no TD update ever runs
     shown = interactive()
-    with progress(f"training {kind}", cfg.total_steps, shown) as advance:
-        state = {"last": 0, "row": None}
+    with progress(f"training {kind}", cfg.total_steps, shown, completed=done) as advance:
+        state = {"last": done, "row": None}
 
         def on_step(step, row):
             if no_td and not state.get("warned"):  # said once the run has started, so bad input stays one line
@@ -250,7 +314,8 @@ def track_train(sim_env, kind, output, steps, seed, resume, overwrite, init, enc
                             "--steps or a lower --set align_steps=N")
             advance(step - state["last"], rate=_train_status(row))
             state["last"] = step
-            if not shown and not quiet() and "return" in row and row is not state["row"]:  # no bar: one line per log row
+            # no bar: one line per log row (a resumed run's last saved row was said before it stopped)
+            if not shown and not quiet() and "return" in row and row is not state["row"] and row["step"] > done:
                 click.echo(f"step {row['step']:,.0f}: {_train_status(row)}", err=True)
             state["row"] = row
 
@@ -261,6 +326,50 @@ def track_train(sim_env, kind, output, steps, seed, resume, overwrite, init, enc
     ended = sum(int(r.get("ended", 0)) for r in result["log"])
     say(f"{output}: {result['steps']:,} steps, {result['episodes']} episodes started ({ended} finished), {result['updates']:,} TD updates in "
                f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
+
+
+REWARD = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}  # --policy -> DQNConfig.reward
+KINDS = {v: k for k, v in REWARD.items()}
+
+
+def _typed(ctx, name: str) -> bool:
+    """Whether the option was given (command line or environment), not a default (also not a config file's)."""
+    from click.core import ParameterSource
+
+    return ctx.get_parameter_source(name) in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)
+
+
+def _resumed(ctx, saved, done: int, output, *, sim_env, kind, seed, encoder, steps, settings):
+    """The config a resume runs with: ``saved`` (the run's own) with what was typed for it.  --steps and
+    --set log_every / checkpoint_every change it; any other option or --set typed with another value
+    than the saved run's is refused in one line (a resumed run is that run)."""
+    from dataclasses import replace
+
+    from ..track.dqn import CHANGEABLE
+
+    def typed(name):
+        return _typed(ctx, name)
+
+    keep = "a resume goes on with its settings: only --steps and --set log_every=N / checkpoint_every=N may change"
+    own = (("sim_env", "--sim", sim_env, "trained on", env_id(sim_env) if typed("sim_env") else None, "env"),
+           ("kind", "--policy", kind, "trained as", REWARD[kind], "reward"),
+           ("seed", "--seed", seed, "trained with seed", seed, "seed"),
+           ("encoder", "--encoder", encoder, "trained with encoder", encoder, "encoder"))
+    for param, option, given, said, value, field in own:
+        if typed(param) and value != getattr(saved, field):
+            was = getattr(saved, field)
+            raise InputError(f"{option} {given}: {output} was {said} {KINDS[was] if field == 'reward' else was}; {keep}")
+    settings = settings if typed("overrides") else {}  # a config file's --set is for new runs
+    for name, value in settings.items():
+        if name not in CHANGEABLE and value != getattr(saved, name):
+            raise InputError(f"--set {name}={value}: {output} was trained with {name}={getattr(saved, name)!r}; {keep}")
+    changes = {k: v for k, v in settings.items() if k in CHANGEABLE}
+    if typed("steps"):
+        if done - saved.num_envs >= steps:  # the uninterrupted run with --steps would have stopped before this step
+            raise InputError(f"--steps {steps}: {output}'s run is at step {done:,} already; give more --steps "
+                             "to train it further, or none to go on with its own")
+        changes["total_steps"] = steps
+    return replace(saved, **changes)
 
 
 def _train_status(row) -> str:
@@ -369,7 +478,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                     row = {"policy": name, "env": eid, **summarize(eps)}
                     rows.append(row)
                     if as_json:
-                        click.echo(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}))
+                        click.echo(json.dumps(_rounded(row)))
     except KeyboardInterrupt:
         kept = [f"{p} ({len(rows)} finished rows)" for p in (csv_out, json_out) if p and rows]
         if episodes_out:
@@ -384,7 +493,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
             _write_table(csv_out, rows)
         if json_out and rows:
             with open(json_out, "w") as fh:
-                json.dump([{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in rows], fh, indent=1)
+                json.dump([_rounded(r) for r in rows], fh, indent=1)
     if not as_json:
         _print_table(rows)
 
@@ -399,18 +508,25 @@ def _listed(value: str, option: str, what: str) -> list[str]:
     return names
 
 
-TABLE = ("policy", "env", "episodes", "reward_mean", "reward_std", "length_mean", "length_std", "success_rate",
-         "mode1_strict_f1", "mode1_relaxed_f1", "mode1_mof", "mode1_iou", "mode2_mof", "mode2_iou")
+def _rounded(row: dict) -> dict:
+    """A table row as --json, -o OUT.json and the CSV give it: numbers to 4 decimals."""
+    return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}
 
 
 def _write_table(path, rows):
+    """The rows as CSV: every field a JSON row has, with the same values, in the columns of
+    ``TABLE_COLUMNS`` and their order (the same header for every run; a cell the row has no value
+    for is empty)."""
     import csv
 
+    from ..track.evaluate import TABLE_COLUMNS
+
+    columns = list(TABLE_COLUMNS) + [k for k in dict.fromkeys(k for r in rows for k in r) if k not in TABLE_COLUMNS]
     with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(TABLE), extrasaction="ignore")
+        w = csv.DictWriter(fh, fieldnames=columns)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (f"{r[k]:.4g}" if isinstance(r.get(k), float) else r.get(k, "")) for k in TABLE})
+            w.writerow(_rounded(r))  # DictWriter leaves a missing field's cell empty
 
 
 def _print_table(rows):

@@ -35,7 +35,9 @@ Files (``torch.save`` of tensors and plain values, loaded with ``weights_only=Tr
 MB (fp16 storage), what ``ease track --policy OUTPUT`` loads.  ``OUTPUT.ckpt`` is the training checkpoint
 -- also the target network, both optimisers, the step, the RNG states and the episode
 counter -- and ``OUTPUT.replay.pt`` the replay buffer.  ``resume=True`` restores all of it
-and goes on from the saved step.  A Ctrl-C lets the step it arrives in finish, and the
+and goes on from the saved step, with the config it is given: the saved run's but for
+``CHANGEABLE`` (a longer ``total_steps``, another ``log_every`` or ``checkpoint_every``);
+``saved_run`` reads that config and step back (``ease track train --resume`` starts from it).  A Ctrl-C lets the step it arrives in finish, and the
 checkpoint then also holds the running episodes (each one's seed and moves, which its
 simulator replays, and every per-stream state: the predictor's and the Q-network's hidden
 states, u_t and its template, the controller's PID): the resumed run is the uninterrupted
@@ -76,7 +78,8 @@ REWARDS = ("intrinsic", "hybrid", "extrinsic")
 # (and, through the recurrence, of their past); "u" adds what the reward is computed from
 STATES = ("features", "features+u", "maps")
 FORMAT = "ease-dqn-1"
-RESUMABLE = ("total_steps", "checkpoint_every", "log_every", "init")  # settings a resumed run may change (a longer run; init is read only at the start)
+CHANGEABLE = ("total_steps", "checkpoint_every", "log_every")  # settings a resumed run may be given anew (a longer run)
+RESUMABLE = (*CHANGEABLE, "init")  # settings a resumed run may differ in (init is read only at the start)
 
 
 @dataclass
@@ -670,6 +673,22 @@ def _restore_streams(st: dict, envs, perception, guides, locators, ep_seeds, ep_
     losses[:] = st["losses"].tolist()
     return (st["feats"], st["alpha"], tuple(st["q_state"]), st["like"], st["u"], st["returns"].numpy().copy(),
             st["ext_returns"].numpy().copy(), st["lengths"].numpy().copy(), int(st["last_checkpoint"]))
+
+
+def saved_run(output: str | Path) -> tuple[DQNConfig, int]:
+    """(the settings, the step) of the run whose training checkpoint is beside ``output``: what
+    ``--resume`` goes on with when it is given no setting of its own."""
+    path = checkpoint_path(output)
+    ck = _load_checkpoint(path)
+    if "optimizer" not in ck:
+        raise PolicyError(f"{path}: a policy file, not a training checkpoint")
+    names = {f.name for f in fields(DQNConfig)}
+    try:
+        return DQNConfig(**{k: v for k, v in ck["config"].items() if k in names}), int(ck["step"])
+    except PolicyError as e:
+        raise PolicyError(f"{path}: {e}") from None
+    except Exception as e:  # noqa: BLE001  a checkpoint whose config or step is not what this version writes
+        raise PolicyError(f"{path}: damaged training checkpoint ({e.__class__.__name__}: {e})") from None
 
 
 def export_policy(checkpoint: str | Path, output: str | Path) -> Path:

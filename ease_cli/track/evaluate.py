@@ -139,6 +139,13 @@ def run_episode(env_id: str, policy: Policy, perceiver: Perceiver | None, seed: 
     return ep
 
 
+SCORES = ("strict_f1", "relaxed_f1", "mof", "iou", "mof_label", "iou_label")  # each mode's means in a table row
+# a table row of `ease track eval`, every field in this order: the CSV's columns (a row without the
+# event scores, or without Mode 2, leaves those cells empty; its JSON object lacks those keys)
+TABLE_COLUMNS = ("policy", "env", "episodes", "reward_mean", "reward_std", "length_mean", "length_std", "success_rate",
+                 *(f"{mode}_{k}" for mode in ("mode1", "mode2") for k in SCORES))
+
+
 def summarize(episodes: list[Episode]) -> dict:
     """Mean and std of AR and AL, success rate and the mean event scores of a set of episodes."""
     r = np.array([e.reward for e in episodes])
@@ -149,6 +156,6 @@ def summarize(episodes: list[Episode]) -> dict:
     for mode in ("mode1", "mode2"):
         rows = [e.scores[mode] for e in episodes if mode in e.scores]
         if rows:
-            for k in ("strict_f1", "relaxed_f1", "mof", "iou", "mof_label", "iou_label"):
+            for k in SCORES:
                 out[f"{mode}_{k}"] = float(np.nanmean([row[k] for row in rows]))
     return out
