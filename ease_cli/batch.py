@@ -281,6 +281,9 @@ def _init_worker(threads: int, queue, log_level: int = logging.WARNING) -> None:
 
     global _queue
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
+    # ... with SIGTERM (terminate()), which must end a worker at once and quietly, not raise a KeyboardInterrupt in it as
+    # the CLI's handler does (a spawned worker starts with the default; a forked one would inherit the CLI's)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     logging.getLogger("ease").setLevel(log_level)  # -q / -v reach the workers' warnings too
     torch.set_num_threads(threads)
     cv2.setNumThreads(1)

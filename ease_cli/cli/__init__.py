@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from .common import add_verbosity_options, fail, handle_errors, opencv_clash
+from .common import add_verbosity_options, fail, handle_errors, opencv_clash, sigterm_as_interrupt
 from .perceive import features, segment, split, summarize
 from .score import score
 from .sim import sim
@@ -77,12 +77,13 @@ add_verbosity_options(cli)  # -q / -v on every command
 
 
 def main():
-    """Entry point: click usage errors become one line on stderr and exit 2."""
+    """Entry point: click usage errors become one line on stderr and exit 2; SIGTERM is Ctrl-C (exit 130)."""
     clash = opencv_clash()
     if clash:
         click.echo(f"warning: {clash}", err=True)
     try:
-        cli.main(standalone_mode=False)
+        with sigterm_as_interrupt():  # SIGTERM is Ctrl-C for every command, from start to exit
+            cli.main(standalone_mode=False)
     except click.exceptions.NoArgsIsHelpError as e:
         click.echo(e.ctx.get_help() if e.ctx else str(e))
         sys.exit(2)

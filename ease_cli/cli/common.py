@@ -6,7 +6,9 @@ import functools
 import logging
 import math
 import os
+import signal
 import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -39,11 +41,95 @@ def _known_errors():
     return (EaseError, VideoError, EncoderError, CheckpointError, OutputError, AnnotationError, ScoreError)
 
 
+# ---------------------------------------------------------------- Ctrl-C and SIGTERM: one way to be stopped
+
+TERMINATED = "ease: terminated"  # a SIGTERM's KeyboardInterrupt (a command that knows what it kept says more)
+REPEAT_S = 1.0  # a signal this soon after the last one raised is the same request (timeout, group kills send it twice)
+_stops = {"raised_at": None, "sigint_ignored": False}
+
+
+def _stop_signal(signum, frame):
+    """SIGINT, and SIGTERM as if it were SIGINT: a KeyboardInterrupt, so every Ctrl-C path runs on either
+    (partial outputs, checkpoints, the head's stop)."""
+    now = time.monotonic()
+    if _stops["raised_at"] is not None and now - _stops["raised_at"] < REPEAT_S:
+        return  # raised again, it would cut short the saving the first one started
+    _stops["raised_at"] = now
+    if signum == signal.SIGTERM:
+        ctrl_c = signal.getsignal(signal.SIGINT)
+        if ctrl_c is signal.SIG_IGN and not _stops["sigint_ignored"]:
+            return  # a command ignores Ctrl-C for now (a save that must not be cut short): this too
+        if callable(ctrl_c) and ctrl_c not in (_stop_signal, signal.default_int_handler):
+            return ctrl_c(signal.SIGINT, frame)  # a command's own Ctrl-C (track train: stop after this step)
+        raise KeyboardInterrupt(TERMINATED)
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def sigterm_as_interrupt():
+    """For the block, SIGTERM (what `timeout`, systemd and Slurm send) acts as Ctrl-C: KeyboardInterrupt,
+    or the command's own Ctrl-C handler.  A repeat within REPEAT_S is dropped.  A SIGINT ignored when the
+    block starts (a job started with & from a script) stays ignored; SIGTERM still stops it."""
+    if signal.getsignal(signal.SIGTERM) is _stop_signal:  # installed further out (main(), then handle_errors)
+        yield
+        return
+    try:
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        _stops["sigint_ignored"] = old[signal.SIGINT] is signal.SIG_IGN
+        for s, h in old.items():
+            if h is not signal.SIG_IGN:
+                signal.signal(s, _stop_signal)
+    except ValueError:  # not the main thread (CliRunner in a thread): only the main thread may set handlers
+        yield
+        return
+    _stops["raised_at"] = None
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            if h is not signal.SIG_IGN:
+                signal.signal(s, h if h is not None else signal.SIG_DFL)  # None: set from C; the default is all we can do
+
+
+@contextmanager
+def interrupts_held(later: list | None = None):
+    """Ctrl-C and SIGTERM wait for the end of the block, so that what it writes is written whole.  Then they
+    act as if they came then -- or, with ``later``, their signal numbers go there, for ``deliver(later)`` at a
+    point where an interrupt loses nothing (raised at the block's end, it would land in its caller)."""
+    got: list = []
+    try:
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        for s, h in old.items():
+            if h is not signal.SIG_IGN:
+                signal.signal(s, lambda signum, frame: got.append(signum))
+    except ValueError:  # not the main thread: nothing to hold
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            if h is not signal.SIG_IGN:
+                signal.signal(s, h if h is not None else signal.SIG_DFL)
+        if got:
+            if later is None:
+                signal.raise_signal(got[0])  # handled now by the handler it would have met
+            elif not later:
+                later.append(got[0])
+
+
+def deliver(later: list) -> None:
+    """Act on a signal ``interrupts_held(later)`` kept: as if it came now."""
+    if later:
+        signal.raise_signal(later.pop())
+
+
 def handle_errors(fn):
     @functools.wraps(fn)
     def wrapper(*a, **kw):
         try:
-            return fn(*a, **kw)
+            with sigterm_as_interrupt():  # main() installs it for the whole run; this covers in-process callers
+                return fn(*a, **kw)
         except KeyboardInterrupt as e:  # first: telling other errors apart imports modules, which a Ctrl-C may have cut short
             # a command that knows what it kept says so (one line); otherwise the general promise
             click.echo(str(e.args[0]) if e.args else "ease: interrupted", err=True)

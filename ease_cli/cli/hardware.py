@@ -4,14 +4,12 @@
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
-from contextlib import contextmanager
 
 import click
 
-from .common import LOG, Finite, InputError, apply_options, distinct_files, env_id, handle_errors, quiet, say
+from .common import LOG, Finite, InputError, apply_options, deliver, distinct_files, env_id, handle_errors, interrupts_held, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
 SEED = click.IntRange(0, None)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none below 0)
@@ -92,42 +90,31 @@ def motion_options(fn):
     return apply_options(fn, opts)
 
 
-@contextmanager
-def sigterm_as_interrupt():
-    """For the length of the block SIGTERM raises KeyboardInterrupt, so every `finally` (the head's stop) runs."""
-
-    def raise_interrupt(signum, frame):
-        raise KeyboardInterrupt("ease: terminated")  # the run's last line then says whether the head took the stop
-
-    try:
-        old = signal.signal(signal.SIGTERM, raise_interrupt)
-    except ValueError:  # not the main thread (CliRunner in a thread): nothing to install
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
 def _warn(message: str) -> None:
     LOG.warning(message)
 
 
-def open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, *, mapping=None, command_rate=20.0,
-                  watchdog=0.5, limits=None):
-    """(Camera, PanTiltHead), neither opened yet; bad specs fail here, before anything moves.
-    ``dry_run`` None: the command has no --dry-run (calibrate), so the hints do not offer it."""
-    from ..track.devices import open_head
-    from ..track.devices.camera import Camera
-
+def require_hardware(device, camera, dry_run) -> None:
+    """Refuse (one line) a run that names no head or no camera.  ``dry_run`` None: the command has no --dry-run."""
     if not device:
         raise InputError("say which head: --device PORT (e.g. /dev/ttyUSB0" + ("; --dry-run to only log the bytes)" if dry_run is not None else ")"))
     if not camera:
         raise InputError("say which camera: --camera 0 | /dev/video0 | rtsp://... | http://.../stream.mjpg | FILE")
+
+
+def open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, *, mapping=None, command_rate=20.0,
+                  watchdog=0.5, limits=None):
+    """(Camera, PanTiltHead), neither opened yet; bad specs fail here, before anything moves (a camera file that
+    is no video too).  ``dry_run`` None: the command has no --dry-run (calibrate), so the hints do not offer it."""
+    from ..track.devices import open_head
+    from ..track.devices.camera import Camera
+
+    require_hardware(device, camera, dry_run)
     cam = Camera(camera, timeout_s=camera_timeout, warn=_warn)
+    # the bytes of a dry run are its output; the line saying so is a status line (none with -q)
     head = open_head(device, protocol, baud=baud, address=address, dry_run=dry_run, say=lambda m: click.echo(m, err=True),
-                     mapping=mapping, rate_hz=command_rate, watchdog_s=watchdog, limits=limits, warn=_warn)
+                     note=lambda m: say(m, err=True), mapping=mapping, rate_hz=command_rate, watchdog_s=watchdog, limits=limits,
+                     warn=_warn)
     return cam, head
 
 
@@ -178,7 +165,11 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
 
     It ends with one line on stderr: how many steps, boundaries, frames and commands, and whether the head
     took the final stop -- on an error or a Ctrl-C that same line is the error's or the interrupt's, so the
-    run's last word is always one line.  ``as_json``: one JSON object for the run on stdout at the end."""
+    run's last word is always one line.  ``as_json``: one JSON object for the run on stdout at the end, also
+    when the camera or the head cannot be opened (``ended_by`` "error", and ``error`` says why).
+
+    Ctrl-C and SIGTERM (main() turns it into Ctrl-C) that come while a segment or a boundary is written are
+    held until the next step: there the event pipeline closes what it holds, as when they come anywhere else."""
     from pathlib import Path
 
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
@@ -207,100 +198,112 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         distinct_files({"--record": record}, {"--camera": camera if Path(str(camera)).is_file() else None})
     if out_dir:
         prepare_folder(out_dir)
-    cam, head = open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, mapping=mapping,
-                              command_rate=command_rate, watchdog=watchdog, limits=limits)
+    require_hardware(device, camera, dry_run)
     events = not no_events
-    perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
+    perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None  # before a file camera plays
     initial = getattr(pol, "predictor", None) if predictor is None else None
     perception = Perception(perceiver, initial) if perceiver is not None else None
-    recorder = RunRecorder(record, location=reading_of(pol)) if record else None
-    # segments.csv too, row by row, so a run ended by Ctrl-C or a lost camera keeps its segments
-    writer = SummaryWriter(Path(out_dir), f"{camera} via {device}", segments=True) if out_dir else None
+    cam = head = recorder = writer = None
     size = 84
     counts = {"steps": 0, "boundaries": []}
     started = time.monotonic()
+    later: list = []  # an interrupt held while a segment or a boundary was written, for the next step (common.deliver)
 
     def on_signal(sig):
         if sig.is_boundary:
-            counts["boundaries"].append(sig.index)
-            click.echo(json.dumps({"boundary": sig.index, "time": round(sig.time, 3), "kind": sig.kind, "level": sig.level,
-                                   "strength": None if sig.strength != sig.strength else round(sig.strength, 4)}))
-            sys.stdout.flush()
+            with interrupts_held(later):  # inside the pipeline's step: an interrupt here would lose the segment it closes
+                counts["boundaries"].append(sig.index)
+                click.echo(json.dumps({"boundary": sig.index, "time": round(sig.time, 3), "kind": sig.kind, "level": sig.level,
+                                       "strength": None if sig.strength != sig.strength else round(sig.strength, 4)}))
+                sys.stdout.flush()
 
     def stats() -> str:
-        st = cam.stats()
+        st = cam.stats() if cam is not None else {"frames": 0, "dropped": 0, "late": 0}
+        sent, stops = (head.sent_count, head.watchdog_stops) if head is not None else (0, 0)
         return (f"{counts['steps']} steps, {len(counts['boundaries'])} boundaries; camera: {st['frames']} frames, "
-                f"{st['dropped']} dropped, {st['late']} late; head: {head.sent_count} commands "
-                f"{'logged (dry run)' if dry_run else 'sent'}, {head.watchdog_stops} watchdog stops")
+                f"{st['dropped']} dropped, {st['late']} late; head: {sent} commands "
+                f"{'logged (dry run)' if dry_run else 'sent'}, {stops} watchdog stops")
 
     def run_record(ended_by: str) -> dict:  # --json: the run as one object, keys as the simulator's episode has them
-        st, seconds = cam.stats(), time.monotonic() - started
-        return {"policy": pol.name, "camera": str(camera), "device": device, "protocol": protocol, "steps": counts["steps"],
-                "boundaries": counts["boundaries"], "steps_per_s": round(counts["steps"] / max(seconds, 1e-9), 2),
-                "frames": st["frames"], "dropped": st["dropped"], "late": st["late"], "commands": head.sent_count,
-                "dry_run": bool(dry_run), "watchdog_stops": head.watchdog_stops, "head_stopped": head.stopped,
-                "head_lost": head.failure is not None, "ended_by": ended_by}
+        st = cam.stats() if cam is not None else {"frames": 0, "dropped": 0, "late": 0}
+        seconds = time.monotonic() - started
+        rec = {"policy": pol.name, "camera": str(camera), "device": device, "protocol": protocol, "steps": counts["steps"],
+               "boundaries": counts["boundaries"], "steps_per_s": round(counts["steps"] / max(seconds, 1e-9), 2),
+               "frames": st["frames"], "dropped": st["dropped"], "late": st["late"],
+               "commands": head.sent_count if head is not None else 0, "dry_run": bool(dry_run),
+               "watchdog_stops": head.watchdog_stops if head is not None else 0,
+               "head_stopped": head.stopped if head is not None else False,
+               "head_lost": head is not None and head.failure is not None, "ended_by": ended_by}
+        return rec | ({"error": counts["error"]} if "error" in counts else {})
 
     def kept() -> str:
-        what = ([f"{record} (the run so far)"] if record else []) + \
+        what = ([f"{record} (the run so far)"] if recorder is not None else []) + \
                ([f"the segments so far ({writer.segments.rows}) and their keyframes in {out_dir}"]
                 if writer is not None and writer.entries else [])
         return "; kept " + ", ".join(what) if what else ""
 
     ended_by = "error"
-    with sigterm_as_interrupt():
-        try:
-            with head, cam:  # the port first: a missing head fails before the camera is opened
-                counts["opened"] = True
-                env = LiveEnv(cam, head, size)
-                if box is not None and hasattr(pol, "init_box"):
-                    pol.init_box = box_to_view(check_box(box, cam.shape, size), cam.shape, size)
+    try:
+        cam, head = open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, mapping=mapping,
+                                  command_rate=command_rate, watchdog=watchdog, limits=limits)
+        if out_dir:  # segments.csv too, row by row, so a run ended by Ctrl-C or a lost camera keeps its segments
+            writer = SummaryWriter(Path(out_dir), f"{camera} via {device}", segments=True)
+        with head, cam:  # the port first: a missing head fails before the camera is opened
+            counts["opened"] = True
+            env = LiveEnv(cam, head, size)
+            if box is not None and hasattr(pol, "init_box"):
+                pol.init_box = box_to_view(check_box(box, cam.shape, size), cam.shape, size)
+            fps = cam.fps  # the camera's own rate (a file's; a live camera's reported or measured): frame times, --record
+            if record:
+                recorder = RunRecorder(record, fps=fps, location=reading_of(pol))
 
-                fps = cam.fps or 25.0  # a file plays at its own rate, and its frames' times must say so
+            def loop():
+                for step in run_loop(env, pol, perception, steps=steps, fps=fps, truth=False):
+                    counts["steps"] = step.t + 1
+                    if recorder:
+                        recorder.add(step, None, camera)
+                    yield step
+                    deliver(later)  # between two steps: the pipeline keeps what it holds, as for any Ctrl-C
 
-                def loop():
-                    for step in run_loop(env, pol, perception, steps=steps, fps=fps, truth=False):
-                        counts["steps"] = step.t + 1
-                        if recorder:
-                            recorder.add(step, None, camera)
-                        yield step
-
-                if events and perception is not None:
-                    for seg in perceiver.run_observed((s.triple for s in loop()), str(camera), fps,
-                                                      keep_keyframes=bool(out_dir), on_signal=on_signal):
-                        if writer:
+            if events and perception is not None:
+                for seg in perceiver.run_observed((s.triple for s in loop()), str(camera), fps,
+                                                  keep_keyframes=bool(out_dir), on_signal=on_signal):
+                    if writer:
+                        with interrupts_held(later):  # a segment's row, keyframe and index.html are written whole
                             writer.add(seg)
-                else:
-                    for _ in loop():
-                        pass
-            if head.failure is not None:  # lost after the loop's last command: the run did not end well
-                raise head.failure
-            ended_by = "steps" if steps is not None and counts["steps"] >= steps else "the camera's end"
-        except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (sigterm_as_interrupt): the head has had its stop
-            why = e.args[0] if e.args else "ease: interrupted"
-            ended_by = why.removeprefix("ease: ")
-            if not counts.get("opened"):
-                raise
-            raise KeyboardInterrupt(f"{why}; {final_line(head, stats())}{kept()}") from None
-        except Exception as e:
-            said = counts.get("opened") and (counts["steps"] or not head.stopped)  # a bad --box needs no run summary
-            if said and isinstance(e, _known_errors()):  # one line: the error, then what the run did
-                e.args = (final_line(head, stats(), e) + kept(),)
-            elif said and not quiet():  # an error said its own way (a disk full): the run's line before it
-                click.echo(f"ease: {final_line(head, stats())}", err=True)
+                deliver(later)  # held after the camera's last frame: everything is kept; it still ends the run
+            else:
+                for _ in loop():
+                    pass
+        if head.failure is not None:  # lost after the loop's last command: the run did not end well
+            raise head.failure
+        ended_by = "steps" if steps is not None and counts["steps"] >= steps else "the camera's end"
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (common.sigterm_as_interrupt): the head has had its stop
+        why = e.args[0] if e.args else "ease: interrupted"
+        ended_by = why.removeprefix("ease: ")
+        if not counts.get("opened"):
             raise
-        finally:
+        raise KeyboardInterrupt(f"{why}; {final_line(head, stats())}{kept()}") from None
+    except Exception as e:
+        counts["error"] = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), type(e).__name__)
+        said = counts.get("opened") and (counts["steps"] or not head.stopped)  # a bad --box needs no run summary
+        if said and isinstance(e, _known_errors()):  # one line: the error, then what the run did
+            e.args = (final_line(head, stats(), e) + kept(),)
+        elif said and not quiet():  # an error said its own way (a disk full): the run's line before it
+            click.echo(f"ease: {final_line(head, stats())}", err=True)
+        raise
+    finally:
+        with interrupts_held([]):  # the last files are written whole; a repeat of the stop that ended the run is dropped
             if writer:
                 writer.close()
             if recorder:
                 recorder.close()
-            if counts.get("opened"):  # what the run did, also when it ends by an error or Ctrl-C
-                seconds = time.monotonic() - started
-                if counts["steps"]:
-                    LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
-                if as_json:
-                    click.echo(json.dumps(run_record(ended_by)))
-                    sys.stdout.flush()
+            seconds = time.monotonic() - started
+            if counts["steps"]:
+                LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
+            if as_json:  # what the run did, also when it ends by an error or Ctrl-C, or the camera could not be opened
+                click.echo(json.dumps(run_record(ended_by)))
+                sys.stdout.flush()
     if not quiet():
         click.echo(f"ease: {final_line(head, stats())}", err=True)
 
@@ -345,7 +348,7 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
     cam, head = open_hardware(device, camera, protocol, baud, address, None, camera_timeout, watchdog=max(1.0, move_seconds))
     cfg = CalibrationConfig(rates=rate_list, move_s=move_seconds, axes=axis_list)
     try:
-        with sigterm_as_interrupt(), head, cam:  # the port first, as `ease track`: a missing head fails before the camera opens
+        with head, cam:  # the port first, as `ease track`: a missing head fails before the camera opens
             profile = calibrate(cam, head, codec_for(protocol), cfg,
                                 on_move=lambda axis, rate, speed: LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s"))
     except KeyboardInterrupt as e:  # the head has had its stop (on the way out of the block): say whether it took it
@@ -409,8 +412,7 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
     server.start()
     click.echo(json.dumps(server.banner()))
     sys.stdout.flush()
-    with sigterm_as_interrupt():
-        result = server.run()
+    result = server.run()  # SIGTERM stops it as Ctrl-C does (common.sigterm_as_interrupt)
     line = json.dumps(result)
     if report:
         with open(report, "w") as fh:

@@ -42,11 +42,13 @@ def head_address(protocol: str, address: int | None) -> int:
 
 
 def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, address: int | None = None,
-              dry_run: bool = False, say: Callable[[str], None] = print, **kw) -> PanTiltHead:
-    """A head on ``port`` (not opened yet: use it as ``with open_head(...) as head``)."""
+              dry_run: bool = False, say: Callable[[str], None] = print, note: Callable[[str], None] | None = None,
+              **kw) -> PanTiltHead:
+    """A head on ``port`` (not opened yet: use it as ``with open_head(...) as head``).  ``dry_run``: ``say``
+    gets the bytes, ``note`` (``say`` if None) the status line that says none go to the port."""
     codec = codec_for(protocol)
     address = head_address(protocol, address)
-    transport = DryRunTransport(port, say) if dry_run else SerialTransport(port, baud or codec.BAUD)
+    transport = DryRunTransport(port, say, note) if dry_run else SerialTransport(port, baud or codec.BAUD)
     kw.setdefault("keepalive_s", codec.KEEPALIVE_S)  # how often a head of this protocol needs a held move repeated
     return PanTiltHead(codec, transport, address=address, name=port, **kw)
 

@@ -113,14 +113,17 @@ class MemoryTransport:
 
 
 class DryRunTransport:
-    """``--dry-run``: says the bytes it would send, one line each, instead of opening a port."""
+    """``--dry-run``: says the bytes it would send, one line each, instead of opening a port.
 
-    def __init__(self, port: str, say: Callable[[str], None]):
-        self.port, self.say = port, say
+    ``say`` gets the bytes (the dry run's output); ``note`` (``say`` if None) the status line on opening,
+    which a quiet run leaves out."""
+
+    def __init__(self, port: str, say: Callable[[str], None], note: Callable[[str], None] | None = None):
+        self.port, self.say, self.note = port, say, note or say
         self.writes: list[bytes] = []
 
     def open(self) -> None:
-        self.say(f"dry run: {self.port} is not opened; the bytes it would get follow")
+        self.note(f"dry run: {self.port} is not opened; the bytes it would get follow")
 
     def write(self, data: bytes) -> None:
         self.writes.append(bytes(data))
