@@ -827,3 +827,33 @@ def test_train_never_overwrites_a_resumable_run_unasked_and_a_fresh_one_starts_a
     assert not log.exists() and not out.with_suffix(".curve.png").exists()
     ck = torch.load(dqn.checkpoint_path(out), weights_only=True)
     assert ck["step"] == 0 and ck["config"]["total_steps"] == 16  # the new run's checkpoint, not the old one
+
+
+def test_a_ctrl_c_sent_twice_at_once_is_one_request_to_stop_after_the_step(tiny, tmp_path):
+    """`timeout -s INT` and a kill of the process group deliver one Ctrl-C twice: the second, within
+    SAME_SIGNAL_S, must not turn the orderly stop (checkpoint with the running episodes) into an abrupt one."""
+    import signal
+
+    cfg = DQNConfig(total_steps=96, num_envs=2, align_steps=32, buffer_size=128, encoder="tiny", checkpoint_every=10**9,
+                    log_every=32, target_every=32, hidden=8, reduce=2, size=64)
+    raised = []
+
+    def ctrl_c_twice_at_step_40(step, row):
+        if step == 40:
+            handler = signal.getsignal(signal.SIGINT)
+            for _ in range(2):
+                try:
+                    handler(signal.SIGINT, None)
+                except KeyboardInterrupt:
+                    raised.append(step)
+                    raise
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt, match="interrupted at step 40"):
+            train_dqn(cfg, tmp_path / "p.pt", perceiver=tiny, on_step=ctrl_c_twice_at_step_40, log=lambda m: None)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert raised == []  # neither call raised: the loop stopped after the step, as for one Ctrl-C
+    ck = torch.load(str(tmp_path / "p.pt") + ".ckpt", weights_only=True)
+    assert ck["step"] == 40 and "streams" in ck

@@ -80,6 +80,7 @@ STATES = ("features", "features+u", "maps")
 FORMAT = "ease-dqn-1"
 CHANGEABLE = ("total_steps", "checkpoint_every", "log_every")  # settings a resumed run may be given anew (a longer run)
 RESUMABLE = (*CHANGEABLE, "init")  # settings a resumed run may differ in (init is read only at the start)
+SAME_SIGNAL_S = 1.0  # a second Ctrl-C this soon after the first is the same request (cli.common.REPEAT_S)
 
 
 @dataclass
@@ -440,13 +441,17 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     started, step0 = time.perf_counter(), step
     stage2 = max(1, cfg.total_steps - cfg.align_steps)
     # Ctrl-C asks the loop to stop after the step it is in, so that everything is saved at one
-    # instant and --resume goes on exactly; a second Ctrl-C stops at once (the episodes then restart)
-    asked = {"stop": False}
+    # instant and --resume goes on exactly; a second Ctrl-C stops at once (the episodes then restart) --
+    # unless it comes within SAME_SIGNAL_S of the first: `timeout` and a kill of the process group send one twice
+    asked = {"stop": False, "at": 0.0}
 
     def on_sigint(signum, frame):
+        now = time.monotonic()
         if asked["stop"]:
+            if now - asked["at"] < SAME_SIGNAL_S:
+                return
             raise KeyboardInterrupt
-        asked["stop"] = True
+        asked["stop"], asked["at"] = True, now
 
     def running():  # the running episodes as they are now (read when called)
         return _streams_state(ep_seeds, ep_moves, perception, feats, alpha, q_state, like_now, u_now, guides, locators,
