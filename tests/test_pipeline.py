@@ -338,3 +338,27 @@ def test_an_interrupt_inside_a_frames_detector_step_keeps_only_boundaries_on_the
         assert kept and kept[-1].partial
         assert {s.start_frame for s in kept} <= full, (stop, [s.start_frame for s in kept], sorted(full))
         assert all(b.start_frame == a.end_frame + 1 for a, b in zip(kept, kept[1:]))
+
+
+def test_an_interrupt_while_a_boundary_is_reported_keeps_the_segment_it_closes(clip):
+    """Ctrl-C inside ``on_signal`` at a boundary frame (device mode prints the boundary's JSON line
+    there) used to drop the segment that boundary had just closed; it is kept now."""
+    path, _ = clip
+    p = Perceiver(PerceptionConfig(encoder="tiny"))
+    src = VideoSource(str(path))
+    pairs = list(p.encode(src))
+    full = list(p.run_encoded(pairs, "clip.mp4", src.fps))
+    assert len(full) >= 2
+    first = full[1].start_frame
+
+    def on_signal(sig):
+        if sig.is_boundary and sig.index == first:
+            raise KeyboardInterrupt
+
+    kept = []
+    with pytest.raises(KeyboardInterrupt):
+        for seg in p.run_encoded(iter(pairs), "clip.mp4", src.fps, on_signal=on_signal):
+            kept.append(seg)
+    assert (kept[0].start_frame, kept[0].end_frame) == (full[0].start_frame, full[0].end_frame)  # the closed one
+    assert kept[1].start_frame == first and kept[-1].partial  # then the frames seen, as for any Ctrl-C between frames
+    assert all(b.start_frame == a.end_frame + 1 for a, b in zip(kept, kept[1:]))

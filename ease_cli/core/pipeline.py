@@ -295,6 +295,7 @@ class Perceiver:
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
+        ready: deque = deque()  # segments closed and not yet handed out
         seg: _OpenSegment | None = None
         number = 0
         position = -1  # processed frames so far - 1
@@ -307,8 +308,9 @@ class Perceiver:
             return so_far < self.cfg.min_length
 
         def finalize(sig: FrameSignal, image):
+            """Decide one pending frame; a segment it closes goes to ``ready`` at once, so that an interrupt
+            later in this call (in ``on_signal``, say) cannot lose it."""
             nonlocal seg, number, last_changes
-            closed = None
             if seg is None:
                 sig.is_boundary, sig.level = False, ""
                 seg = _OpenSegment(sig, keyframes=self.cfg.keyframes)
@@ -326,7 +328,7 @@ class Perceiver:
                 sig.start = start  # where the segment it opens starts (outputs.boundary_start reads it)
                 if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(start):
                     # the frames between the last processed one and this boundary belong to the closing segment
-                    closed = seg.close(video, number, end=until(start[0] - 1, start[1] - 1 / native_fps if native_fps else None))
+                    ready.append(seg.close(video, number, end=until(start[0] - 1, start[1] - 1 / native_fps if native_fps else None)))
                     number += 1
                     seg = _OpenSegment(sig, sig.kind, start, self.cfg.keyframes)
                 else:  # finer than asked, a kind the user did not ask for, or too soon: the segment goes on
@@ -339,7 +341,6 @@ class Perceiver:
             seg.add(sig, image if keep_keyframes else None)
             if on_signal:
                 on_signal(sig)
-            return closed
 
         def place(k: int) -> int:
             """Sampled runs: move a boundary marked on pending[k] to the sample whose interval holds
@@ -401,9 +402,9 @@ class Perceiver:
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
             while len(pending) > keep:
-                closed = finalize(*pending.popleft())
-                if closed:
-                    yield closed
+                finalize(*pending.popleft())
+                while ready:
+                    yield ready.popleft()
 
         def decide_the_rest():
             """The boundaries the detectors still hold, decided from the frames seen (the end of a video)."""
@@ -441,6 +442,8 @@ class Perceiver:
             # still hold, as at the end of a video that stopped here, so that no kept segment hides a
             # boundary not yet confirmed.  Inside a frame's detector step their state is half-updated:
             # then only what was already decided is kept.
+            while ready:  # closed by a frame the interrupt came in the middle of
+                yield ready.popleft()
             if not in_step:
                 decide_the_rest()
             yield from release(0)
