@@ -78,11 +78,15 @@ def load(pred_path, gt_path, level=None):
     return preds, truths
 
 
-def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None) -> None:
+def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None, told: str = "as the predictions say",
+                        beyond: str = "the scores count what lies beyond as missed") -> None:
     """One warning per video whose truth lies past the video's end, where the predictions tell
     that end (an `ease segment` table or JSON: its last segment's end_frame / end_time): such
     boundaries can never be found and such frames never covered, so they only lower the scores
-    -- truth for another, longer video, or in other units."""
+    -- truth for another, longer video, or in other units.
+
+    ``told``: who tells the video's end; ``beyond``: what becomes of the truth past it (`ease
+    segment --plot --gt` warns with this too: the video's end as decoded, and what the plot draws)."""
     for v, pred in preds.items():
         if v not in truths or not (pred.length_frames or pred.length_time):
             continue
@@ -94,10 +98,10 @@ def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None) -> 
         slack = 0.5 / rate if rate else 1e-6  # times rounded to the millisecond, a segment's end one frame on
         if last_frame is not None and frames and max(frames) > last_frame:
             _warn(f"{v}: the truth goes past the video's end: its last frame is {max(frames):g}, the video ends at frame "
-                  f"{last_frame:g} (as the predictions say); the scores count what lies beyond as missed")
+                  f"{last_frame:g} ({told}); {beyond}")
         elif duration is not None and times and max(times) > duration + slack:
             _warn(f"{v}: the truth goes past the video's end: its last time is {max(times):g} s, the video ends at "
-                  f"{duration:.3f} s (as the predictions say); the scores count what lies beyond as missed")
+                  f"{duration:.3f} s ({told}); {beyond}")
 
 
 def windows_for(tolerance, gebd):

@@ -287,3 +287,20 @@ def test_ease_segment_json_is_read_as_truth_and_every_message_says_what_gt_takes
         assert r.exit_code == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.output
     r = CliRunner().invoke(cli, ["score", "--help"])
     assert "`ease segment` JSON" in " ".join(r.output.split())  # help text is wrapped
+
+
+@pytest.mark.parametrize("header", ["video,frame\n", "video,time\n", "video,start_frame,end_frame,label\n",
+                                    "\ufeffvideo,frame\n\n\n", "frame\n"])
+def test_a_csv_with_only_a_header_is_an_empty_file_as_truth_and_as_predictions(tmp_path, header):
+    for r in (score(tmp_path, "video,frame\na.mp4,30\n", header),  # truth that names no video
+              score(tmp_path, header, "video,frame\na.mp4,30\n"),  # predictions that name none
+              score(tmp_path, SEGMENT_CSV.splitlines(keepends=True)[0], "video,frame\na.mp4,30\n")):  # `ease segment` CSV
+        assert r.exit_code == 2 and len(r.stderr.strip().splitlines()) == 1, r.output
+        assert "empty file (a header and no rows: it names no video)" in r.stderr and "past the video" not in r.stderr
+
+
+def test_a_named_video_with_no_boundaries_is_still_a_prediction(tmp_path):
+    # no boundaries found is a legitimate answer for a video that is named: scored, not refused
+    for pred, name in (('{"video": "a.mp4", "boundaries": []}', "p.json"), ("video,frame\na.mp4,0\n", "pred.csv")):
+        out = report(score(tmp_path, pred, "video,frame\na.mp4,30\n", "--fps", "25", pred_name=name))
+        assert out["videos"][0]["predicted"] == 0 and out["videos"][0]["true"] == 1

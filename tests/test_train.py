@@ -72,3 +72,76 @@ def test_a_diverging_run_stops_and_keeps_the_last_good_epoch(tmp_path):
     with unittest.mock.patch.object(torch.Tensor, "backward", poisoned), pytest.raises(ValueError, match="training diverged in epoch 2"):
         train_predictor([drift(), drift(seed=1)], out, cfg2, resume=True)
     assert out.read_bytes() == good  # the NaN predictor never replaced it
+
+
+# ---------------------------------------------------------------- --resume and --overwrite
+
+def _lite0_feats(path, n=40, seed=0):
+    np.save(path, drift(n=n, c=320, step=0.2, seed=seed).repeat(3, axis=2).repeat(3, axis=3)[:, :, :7, :7])  # Lite0's shape
+    return str(path)
+
+
+SMALL = ["--seq-len", "8", "--batch", "2", "--hidden", "4", "--lr", "0.01"]
+
+
+def _train(*args):
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    return CliRunner().invoke(cli, ["train", *map(str, args)], catch_exceptions=False)
+
+
+def test_resume_with_other_inputs_or_loss_settings_is_refused_and_keeps_the_run(tmp_path):
+    a, b = _lite0_feats(tmp_path / "a.npy"), _lite0_feats(tmp_path / "b.npy", seed=1)
+    out = tmp_path / "p.pt"
+    r = _train(a, b, "-o", out, "--epochs", "1", *SMALL)
+    assert r.exit_code == 0, r.output
+    before = {p.name: p.read_bytes() for p in (out, tmp_path / "p.pt.state", tmp_path / "p.loss.csv")}
+    r = _train(a, "-o", out, "--epochs", "3", "--resume", *SMALL)  # b.npy left out: other held-out frames
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output
+    assert "saved with other settings (inputs: saved with b.npy, not given now)" in r.output
+    r = _train(a, b, "-o", out, "--epochs", "3", "--resume", *SMALL[:-2], "--lr", "0.01", "--lam", "0.5")
+    assert r.exit_code == 2 and "saved with other settings (--lam 1 then, 0.5 now)" in r.output, r.output
+    np.save(tmp_path / "b.npy", np.load(b) + 1)  # the same name, other contents
+    r = _train(a, b, "-o", out, "--epochs", "3", "--resume", *SMALL)
+    assert r.exit_code == 2 and "b.npy not as when saved" in r.output, r.output
+    assert {p.name: p.read_bytes() for p in (out, tmp_path / "p.pt.state", tmp_path / "p.loss.csv")} == before
+
+
+def test_resume_keeps_the_rows_of_the_epochs_done_and_may_change_the_rate(tmp_path):
+    a, b = _lite0_feats(tmp_path / "a.npy"), _lite0_feats(tmp_path / "b.npy", seed=1)
+    out = tmp_path / "p.pt"
+    assert _train(a, b, "-o", out, "--epochs", "2", *SMALL).exit_code == 0
+    rows = (tmp_path / "p.loss.csv").read_text().splitlines()
+    r = _train(b, a, "-o", out, "--epochs", "3", "--resume", *SMALL[:-2], "--lr", "0.005")  # order does not matter
+    assert r.exit_code == 0, r.output
+    assert "resuming after epoch 2 (--lr 0.01 -> 0.005)" in r.output
+    after = (tmp_path / "p.loss.csv").read_text().splitlines()
+    assert after[:3] == rows and len(after) == 4
+
+
+def test_an_existing_run_is_not_overwritten_without_overwrite(tmp_path):
+    a = _lite0_feats(tmp_path / "a.npy")
+    out = tmp_path / "p.pt"
+    assert _train(a, "-o", out, "--epochs", "1", *SMALL).exit_code == 0
+    saved = out.read_bytes()
+    r = _train(a, "-o", out, "--epochs", "1", *SMALL)
+    assert r.exit_code == 2 and "a training run is saved there" in r.output and "--overwrite" in r.output, r.output
+    r = _train(a, "-o", out, "--resume", "--overwrite", *SMALL)
+    assert r.exit_code == 2 and "give one" in r.output
+    assert out.read_bytes() == saved
+    (tmp_path / "p.pt.state").unlink()  # a predictor alone (no checkpoint): nothing to resume, still not replaced
+    for extra in ([], ["--resume"]):
+        r = _train(a, "-o", out, "--epochs", "1", *SMALL, *extra)
+        assert r.exit_code == 2 and "a predictor is saved there" in r.output, r.output
+    r = _train(a, "-o", out, "--epochs", "1", "--overwrite", *SMALL, "--seed", "3")
+    assert r.exit_code == 0 and out.read_bytes() != saved, r.output
+    assert len((tmp_path / "p.loss.csv").read_text().splitlines()) == 2
+
+
+def test_train_predictor_refuses_to_resume_on_other_arrays(tmp_path):
+    cfg = TrainConfig(epochs=1, seq_len=8, batch=2, hidden=4, steps_per_epoch=2)
+    train_predictor([drift(n=40)], tmp_path / "p.pt", cfg)
+    with pytest.raises(ValueError, match=r"saved with other settings \(inputs: sequence 1 not as when saved \(other contents\)\)"):
+        train_predictor([drift(n=40, seed=5)], tmp_path / "p.pt", TrainConfig(epochs=2, seq_len=8, batch=2, hidden=4), resume=True)

@@ -238,9 +238,13 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         curve_row,
         plot_curve,
         prepare_folder,
+        refuse_folder,
         video_record,
     )
 
+    if output:  # one video and an existing folder (no trailing slash): not a file, and no extension to go by
+        refuse_folder(output, f"{Path(videos[0]).stem}.csv", f" (or -o {str(output).rstrip('/')}/, with the slash, for a batch "
+                                                             "into it: one CSV + JSON per video)")
     kind = output_format(output, ("csv", "json")) if output else None
     distinct_files({"-o": output, "--curve": curve, "--plot": plot},
                    {"--gt": truth, **{f"video {v}": v for v in videos if not str(v).isdigit()}})
@@ -261,12 +265,12 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                          "files could not be told apart; segment them apart")
     if exports:
         export_dir = prepare_folder(export_dir or (Path(output).parent if output else "."))
-    true_frames = {}
+    truths: dict = {}  # {video: {annotator: VideoEvents}}, as `ease score --gt` reads them
     if truth:
         from ..io.annotations import read_truth
 
-        for (name, _ann), ev in read_truth(truth).items():
-            true_frames.setdefault(name, set()).update(int(f) for f in ev.frames)
+        for (name, ann), ev in read_truth(truth).items():
+            truths.setdefault(name, {})[ann] = ev
     for v in videos:  # fail fast on a bad input before spending minutes on the good ones
         open_video(v, kw["fps"]).close()
     perceiver = Perceiver(make_config(kw))
@@ -279,13 +283,26 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         curvew = StreamingCSV(curve, CURVE_COLUMNS)
     table_rows = []
 
-    def draw_plot(signals, name, video, note=""):
-        """--plot for one video (FILE_<video>.png when there are several), true boundaries beside ours; returns its path."""
-        target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))
-        from ..scoring import same_video
+    def draw_plot(signals, name, video, note="", frames=None, fps=None):
+        """--plot for one video (FILE_<video>.png when there are several), true boundaries beside ours; returns its path.
 
-        known = same_video(name, true_frames)  # the truth may spell the name otherwise, as `ease score` allows
-        plot_curve(signals, target, title=name + note, truth=sorted(true_frames.get(known, true_frames.get("", set()))))
+        ``frames``: the video's length, when it was read to its end: truth past it is warned of as
+        `ease score` warns of it.  Truth past the video's last frame (or, cut short, the last one
+        processed) is not drawn: the frame axis stays the video's."""
+        target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))
+        from ..io.annotations import VideoEvents
+        from ..scoring import same_video, warn_truth_past_end
+
+        known = same_video(name, truths)  # the truth may spell the name otherwise, as `ease score` allows
+        mine = truths.get(known, truths.get("", {}))
+        if mine and frames:
+            warn_truth_past_end({name: VideoEvents(name, fps=fps, length_frames=frames)}, {name: mine}, told="as decoded",
+                                beyond="the plot leaves out what lies beyond")
+        true_frames = {int(f) for ev in mine.values() for f in ev.frames}
+        if fps:  # truth in seconds, at the video's rate
+            true_frames |= {round(t * fps) for ev in mine.values() if not ev.frames for t in ev.times}
+        last = frames - 1 if frames else (signals[-1].index if signals else 0)
+        plot_curve(signals, target, title=name + note, truth=sorted(f for f in true_frames if f <= last))
         return target
 
     whole = bool(jsonw or as_json or exports)  # outputs that need every segment at the end; the rest stream
@@ -342,7 +359,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 click.echo(json.dumps(rec))
             table_rows.append(rec if whole else rec | {"segments": seen["head"] + list(seen["tail"]), "count": seen["n"]})
             if plot:
-                draw_plot(signals, src.name, v)
+                draw_plot(signals, src.name, v, frames=result.frames, fps=src.fps)
             if exports:
                 write_exports(rec, v, exports, export_dir)
     finally:
@@ -455,7 +472,9 @@ def split(video, out_dir, ext, **kw):
 @click.option("-o", "--output", "--out", "out_dir", required=True, type=click.Path(file_okay=False),
               help="Folder for keyframes, summary.csv, contact sheet and index.html (several videos: one subfolder each "
                    "and one index.html over all).")
-@click.option("--blur-faces", is_flag=True, help="Blur faces (OpenCV's Haar cascade) in the saved keyframes.")
+@click.option("--blur-faces", is_flag=True,
+              help="Blur faces (OpenCV's Haar cascade: frontal, upright or tilted) in the saved keyframes; it can miss "
+                   "some, and names the keyframes it found none in.")
 @click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
               help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
 @perception_options(json_events=False)
@@ -555,11 +574,12 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     video = videos[0]
     from ..core.encoder import FEATURE_SHAPE, Encoder
     from ..core.pipeline import encode_batches
-    from ..io.outputs import write_features
+    from ..io.outputs import refuse_folder, write_features
 
+    refuse_folder(output, f"{Path(video).stem}.npy")
+    output_format(output, ("npy",))
     enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
-    output_format(output, ("npy",))
     index = Path(output).with_suffix(".frames.csv")
     written: dict = {}
     try:

@@ -21,7 +21,7 @@ from .common import Finite, distinct_files, handle_errors, output_format
 @click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False),
+@click.option("-o", "--output", type=click.Path(),
               help="OUT.csv: per-video rows (as --csv); OUT.json: the whole report (as --json prints it).")
 @click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default=None,
               help="Score only boundaries of this level or coarser (from `ease segment` JSON events or CSV level column).")
@@ -41,6 +41,9 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
     distinct_files({"-o": output, "--csv": csv_out, "--sweep-plot": sweep_plot}, {"PRED": pred, "--gt": gt})
     json_out = None
     if output:
+        from ..io.outputs import refuse_folder
+
+        refuse_folder(output, "scores.csv")
         kind = output_format(output, ("csv", "json"))
         csv_out, json_out = (output, None) if kind == "csv" else (csv_out, output)
     run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level, json_out)

@@ -9,7 +9,7 @@ from .common import Finite, InputError, handle_errors, interactive, output_forma
 
 @click.command()
 @click.argument("inputs", nargs=-1, required=True)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="predictor.pt")
+@click.option("-o", "--output", required=True, type=click.Path(), help="predictor.pt")
 @click.option("--epochs", type=click.IntRange(1, None), default=20, show_default=True,
               help="Passes over the training frames.")
 @click.option("--seq-len", type=click.IntRange(2, None), default=16, show_default=True, help="Truncated BPTT length in frames.")
@@ -27,7 +27,11 @@ from .common import Finite, InputError, handle_errors, interactive, output_forma
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
 @click.option("--weights", type=click.Path(dir_okay=False), default=None,
               help="Encoder weights file (needed for b0).")
-@click.option("--resume", is_flag=True, help="Continue from OUTPUT's checkpoint if it exists.")
+@click.option("--resume", is_flag=True,
+              help="Continue from OUTPUT's checkpoint if it exists (same inputs, --seq-len, --lam, --tau and --hidden; "
+                   "--epochs, --lr, --batch and --seed may change).")
+@click.option("--overwrite", is_flag=True,
+              help="Start afresh where OUTPUT is (its predictor, checkpoint and loss curve are replaced).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of initialisation, shuffling and the held-out split.")
 @handle_errors
@@ -41,40 +45,60 @@ def train(inputs, output, **kw):
     \b
     Examples:
       ease train clip1.mp4 clip2.mp4 -o predictor.pt --epochs 30
-      ease train clip1.mp4 -o predictor.pt --epochs 60 --resume   after Ctrl-C
+      ease train clip1.mp4 -o predictor.pt --epochs 60 --resume   after Ctrl-C (the same inputs)
+      ease train clip3.mp4 -o predictor.pt --overwrite            a new run over the old one
       ease segment talk.mp4 --predictor predictor.pt
     """
-    from ..core.train import TrainConfig, completed_epochs, train_predictor
+    from pathlib import Path
+
+    from ..core.train import TrainConfig, check_resume, input_fingerprints, state_path, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
                       tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
-    from ..io.outputs import check_writable_file
+    from ..io.outputs import check_writable_file, loss_curve_paths
 
+    check_writable_file(output, example="predictor.pt")  # a folder is said to be one before its missing extension
     output_format(output, ("pt", "pth"))
-    check_writable_file(output)
+    resume, overwrite = kw["resume"], kw["overwrite"]
+    state = state_path(output)
+    if resume and overwrite:
+        raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
+    if not resume and not overwrite and state.is_file():
+        raise InputError(f"{output}: a training run is saved there ({state}); --resume to go on with it, "
+                         "--overwrite to start afresh over it, or choose another -o")
+    if not overwrite and not state.is_file() and Path(output).exists():
+        raise InputError(f"{output}: a predictor is saved there (with no training checkpoint {state} to "
+                         f"{'resume' if resume else 'go on with'}); --overwrite to replace it, or choose another -o")
+    fingerprints = input_fingerprints(inputs, kw["encoder"], kw["weights"], kw["fps"])
+    try:  # other inputs or settings are refused before any video is encoded
+        st = check_resume(output, cfg, fingerprints) if resume else None
+    except ValueError as e:
+        raise InputError(str(e)) from None
     from ..io.features import load_training_features
 
     feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
                                    progress=lambda name, total: progress(name, total, interactive()))
     from ..io.outputs import write_loss_curve
 
-    done = completed_epochs(output) if kw["resume"] else 0
+    done = len(st["losses"]) if st else 0
     try:
         with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
             try:
-                result = train_predictor(feats, output, cfg, resume=kw["resume"], on_epoch=lambda e, loss, held, pers: advance(
+                result = train_predictor(feats, output, cfg, resume=resume, on_epoch=lambda e, loss, held, pers: advance(
                     1, rate=f"epoch {e}: loss {loss:.4g}, held out {held:.4g} (persistence {pers:.4g})"),
-                    log=lambda m: click.echo(m, err=True))
+                    log=lambda m: click.echo(m, err=True), inputs=fingerprints,
+                    stale=loss_curve_paths(output))
             except ValueError as e:
                 raise InputError(str(e)) from None
     except KeyboardInterrupt as e:
         res = getattr(e, "result", None)
         msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted"
         if res and res["losses"]:  # the curves of the epochs that finished are kept too
-            msg += f"; loss curve in {write_loss_curve(res['losses'], output, res['heldout'], res['persistence'])}"
+            curve = write_loss_curve(res["losses"], output, res["heldout"], res["persistence_by_epoch"])
+            msg += f"; loss curve in {curve}"
         raise KeyboardInterrupt(msg) from None
 
-    curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence"])
+    curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence_by_epoch"])
     say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
                f"over {len(result['losses'])} epochs; curve in {curve}")
     say(_verdict(result["heldout"], result["persistence"], cfg.holdout))

@@ -11,6 +11,7 @@ it learned anything a frame difference does not already know.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,17 +38,135 @@ class TrainConfig:
     holdout: float = 0.1  # last share of each sequence, never trained on: the held-out loss
 
 
-def _state_path(output: Path) -> Path:
-    return output.with_suffix(output.suffix + ".state")
+# what a resumed run may change: how it learns, not what its losses measure (the inputs, Eq. 1's lam and
+# tau, the held-out share, the windows the training loss is averaged over, the predictor itself)
+RESUMABLE = ("epochs", "lr", "batch", "seed", "steps_per_epoch", "grad_clip")
+OPTION = {"seq_len": "--seq-len", "lam": "--lam", "tau": "--tau", "hidden": "--hidden", "lr": "--lr", "batch": "--batch",
+          "seed": "--seed", "epochs": "--epochs"}  # a config field by the `ease train` option that sets it
 
 
-def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resume=False, on_epoch=None, log=print) -> dict:
+def state_path(output) -> Path:
+    """OUTPUT.state: the checkpoint (with optimiser state and the inputs' fingerprints) that ``--resume`` goes on from."""
+    return Path(output).with_suffix(Path(output).suffix + ".state")
+
+
+def _digest(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def input_fingerprints(paths, encoder: str = "lite0", weights: str | None = None, fps: float | None = None) -> list[dict]:
+    """What each training input is -- its name, a hash of its bytes and, for a video, how it is encoded --
+    so that ``--resume`` can tell the inputs of the interrupted run from others (before any video is encoded)."""
+    from ..io.features import FeatureInputError
+
+    out = []
+    for path in paths:
+        path = Path(path)
+        try:
+            entry = {"name": path.name, "digest": _digest(path)}
+        except OSError as e:
+            raise FeatureInputError(f"{path}: {'no such file' if not path.exists() else e.strerror}") from None
+        if path.suffix.lower() != ".npy":  # the features of a video depend on how it is encoded
+            entry["encoding"] = {"encoder": encoder, "weights": _digest(Path(weights)) if weights and Path(weights).is_file()
+                                 else weights, "fps": fps}
+        out.append(entry)
+    return out
+
+
+def array_fingerprints(sequences) -> list[dict]:
+    """The fingerprints of feature arrays given directly (the Python API): a hash of their values."""
+    import hashlib
+
+    return [{"name": f"sequence {i + 1}", "digest": hashlib.blake2b(np.ascontiguousarray(s, dtype=np.float16).tobytes(),
+                                                                     digest_size=16).hexdigest()}
+            for i, s in enumerate(sequences)]
+
+
+def _inputs_differ(saved: list[dict], given: list[dict]) -> str | None:
+    """None when ``given`` are the inputs ``saved`` (in any order), else a few words naming what differs."""
+    key = lambda e: (e["digest"], json.dumps(e.get("encoding"), sort_keys=True))  # noqa: E731
+    left = [key(e) for e in saved]
+    extra = []
+    for e in given:
+        if key(e) in left:
+            left.remove(key(e))
+        else:
+            extra.append(e)
+    missing = [e for e in saved if key(e) in left]
+    if not missing and not extra:
+        return None
+    names = lambda es: ", ".join(e["name"] for e in es)  # noqa: E731
+    same_names = sorted(e["name"] for e in missing) == sorted(e["name"] for e in extra)
+    if same_names:  # the same names with other contents (or encoded otherwise)
+        how = "other contents or encoding" if any("encoding" in e for e in missing + extra) else "other contents"
+        return f"inputs: {names(extra)} not as when saved ({how})"
+    return "inputs: " + "; ".join(part for part in (f"saved with {names(missing)}, not given now" if missing else "",
+                                                    f"{names(extra)} not in the saved run" if extra else "") if part)
+
+
+def resume_mismatch(st: dict, cfg: TrainConfig, inputs: list[dict]) -> list[str]:
+    """What a resumed run would change that alters what its losses mean: the inputs, then each setting."""
+    diff = []
+    if "inputs" in st:
+        d = _inputs_differ(st["inputs"], inputs)
+        if d:
+            diff.append(d)
+    now = asdict(cfg)
+    for k, v in st["config"].items():
+        if k not in RESUMABLE and now.get(k, v) != v:
+            diff.append(f"{OPTION.get(k, k)} {v:g} then, {now[k]:g} now" if isinstance(v, (int, float)) else OPTION.get(k, k))
+    return diff
+
+
+def load_state(output) -> dict | None:
+    """The checkpoint beside OUTPUT, or None without one; one that cannot be read is a ValueError."""
+    path = state_path(output)
+    if not path.is_file():
+        return None
+    try:
+        st = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001  a truncated or foreign file
+        raise ValueError(f"{path}: not a training checkpoint ease can read ({type(e).__name__}); --overwrite to start afresh") from None
+    if not isinstance(st, dict) or not {"model", "optimizer", "losses", "config"} <= set(st):
+        raise ValueError(f"{path}: not a training checkpoint of `ease train`; --overwrite to start afresh")
+    return st
+
+
+def check_resume(output, cfg: TrainConfig, inputs: list[dict], st: dict | None = None) -> dict | None:
+    """The checkpoint to resume from (None when there is none), or a ValueError naming what differs."""
+    st = load_state(output) if st is None else st
+    if st is None:
+        return None
+    diff = resume_mismatch(st, cfg, inputs)
+    if diff:
+        raise ValueError(f"{output}: saved with other settings ({'; '.join(diff)}); resume with the same inputs and options, "
+                         "or --overwrite to start afresh over it")
+    return st
+
+
+def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resume=False, on_epoch=None, log=print,
+                    inputs: list[dict] | None = None, stale=()) -> dict:
     """sequences: list of (T, C, H, W) float arrays. Saves OUTPUT (predictor) and OUTPUT.state (resume).
+
+    ``inputs``: what the sequences are (``input_fingerprints`` of their files; by default a hash of
+    the arrays), kept in the checkpoint.  ``resume`` goes on only with the same inputs and the same
+    settings that give the losses their meaning (all but RESUMABLE): anything else is a ValueError
+    naming what differs, and the curves of the epochs already done are never recomputed or changed.
+    A fresh run (nothing resumed) first removes OUTPUT, OUTPUT.state and the ``stale`` files of an
+    earlier run there, once its inputs are found usable: nothing of that run is left to mix with this one.
 
     Sequences are held in half precision (a 10-minute video at 25 fps is 0.5 GB of
     features, not 1 GB) and each batch is turned back into float32.
     """
     output = Path(output)
+    inputs = array_fingerprints(sequences) if inputs is None else inputs
+    st = check_resume(output, cfg, inputs) if resume else None  # refused before anything is built
     seqs, held = [], []
     for s in sequences:
         cut = len(s) - int(len(s) * cfg.holdout) if cfg.holdout > 0 else len(s)
@@ -58,6 +177,9 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
     if not seqs:
         raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames "
                          f"(after holding out the last {cfg.holdout:.0%})")
+    if st is None:
+        for old in (output, state_path(output), *map(Path, stale)):
+            old.unlink(missing_ok=True)
     persistence = heldout_loss(None, held, cfg)
     torch.manual_seed(cfg.seed)
     torch.set_flush_denormal(True)  # see OnlinePredictor: denormals slow CPUs badly
@@ -66,21 +188,29 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     losses: list[float] = []
     heldout: list[float] = []
+    pers: list[float] = []  # persistence's held-out loss, per epoch: the rows of epochs done are kept as they were
     start = 0
-    state_file = _state_path(output)
-    if resume and state_file.is_file():
-        st = torch.load(state_file, map_location="cpu", weights_only=True)
-        if st["config"] != asdict(cfg) | {"epochs": st["config"]["epochs"]}:
-            log("warning: resuming with different hyper-parameters than the interrupted run")
+    if st is not None:
         model = EventPredictor(PredictorConfig(**st["predictor_config"]))
         model.load_state_dict(st["model"])
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         opt.load_state_dict(st["optimizer"])
+        for group in opt.param_groups:  # --lr may change on resume: it applies from the next step on
+            group["lr"] = cfg.lr
         losses = list(st["losses"])
         heldout = list(st.get("heldout", []))
         start = len(losses)
+        pers = list(st.get("persistence", [persistence] * start))[:start]
+        heldout += [float("nan")] * (start - len(heldout))
         rng = np.random.default_rng([cfg.seed, start])
-        log(f"resuming after epoch {start}")
+        changed = [f"{OPTION.get(k, k)} {st['config'][k]:g} -> {v:g}" for k, v in asdict(cfg).items()
+                   if k in RESUMABLE and k != "epochs" and k in st["config"] and st["config"][k] != v]
+        log(f"resuming after epoch {start}" + (f" ({', '.join(changed)})" if changed else ""))
+        if "inputs" not in st:
+            log(f"warning: {state_path(output)} is from an older ease and does not record its inputs: "
+                "make sure they are the ones it was trained on")
+    elif resume:
+        log(f"nothing to resume ({state_path(output)} does not exist): training afresh")
     total_frames = sum(len(s) for s in seqs)
     steps = cfg.steps_per_epoch or max(1, total_frames // (cfg.seq_len * cfg.batch))
     weights = np.array([len(s) - cfg.seq_len for s in seqs], dtype=float)
@@ -112,7 +242,8 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                                  + (f"; {output} still holds epoch {saved}" if saved else "; nothing was saved"))
             losses.append(total / steps)
             heldout.append(heldout_loss(model, held, cfg))
-            _checkpoint(model, opt, cfg, losses, output, heldout)
+            pers.append(persistence)
+            _checkpoint(model, opt, cfg, losses, output, heldout, pers, inputs)
             saved = len(losses)
             if on_epoch:
                 on_epoch(epoch + 1, losses[-1], heldout[-1], persistence)
@@ -120,20 +251,10 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
         # the caller says what was kept (one message); it gets the curves of the epochs that finished
         e = KeyboardInterrupt(f"interrupted; checkpoint after epoch {saved} kept in {output} (continue with --resume)" if saved
                               else "interrupted before the first epoch ended: nothing was saved")
-        e.result = {"losses": losses[:saved], "heldout": heldout[:saved], "persistence": persistence, "model": model}
+        e.result = {"losses": losses[:saved], "heldout": heldout[:saved], "persistence": persistence,
+                    "persistence_by_epoch": pers[:saved], "model": model}
         raise e from None
-    return {"losses": losses, "heldout": heldout, "persistence": persistence, "model": model}
-
-
-def completed_epochs(output) -> int:
-    """Epochs finished by the checkpoint beside OUTPUT (0 without one): where ``--resume`` goes on from."""
-    path = _state_path(Path(output))
-    if not path.is_file():
-        return 0
-    try:
-        return len(torch.load(path, map_location="cpu", weights_only=True).get("losses", []))
-    except Exception:
-        return 0
+    return {"losses": losses, "heldout": heldout, "persistence": persistence, "persistence_by_epoch": pers, "model": model}
 
 
 @torch.no_grad()
@@ -158,10 +279,11 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
     return total / n if n else float("nan")
 
 
-def _checkpoint(model, opt, cfg, losses, output: Path, heldout=()):
+def _checkpoint(model, opt, cfg, losses, output: Path, heldout=(), persistence=(), inputs=()):
     save_predictor(model, output, extra={"losses": losses, "heldout": list(heldout), "train_config": asdict(cfg)})
     st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "heldout": list(heldout),
-          "config": asdict(cfg), "predictor_config": asdict(model.cfg)}
-    tmp = _state_path(output).with_suffix(".tmp")
+          "persistence": list(persistence), "inputs": list(inputs), "config": asdict(cfg),
+          "predictor_config": asdict(model.cfg)}
+    tmp = state_path(output).with_suffix(".tmp")
     torch.save(st, tmp)
-    tmp.replace(_state_path(output))
+    tmp.replace(state_path(output))

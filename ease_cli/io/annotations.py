@@ -85,7 +85,15 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
         raise AnnotationError(f"{path}: malformed CSV: {e}") from None
     if not cols:
         raise AnnotationError(f"{path}: empty file (no header row)")
+    _not_json(cols, path)
+    if not rows:  # it names no video: not "no boundaries" (a video named with none is a row, e.g. video,frame 0)
+        raise AnnotationError(f"{path}: empty file (a header and no rows: it names no video)")
     return cols, rows
+
+
+def _not_json(cols: list[str], path) -> None:
+    if cols and cols[0].lstrip().startswith(("{", "[")):
+        raise AnnotationError(f"{path}: looks like JSON, not CSV: give it a .json name (`ease segment` JSON is read as such)")
 
 
 def _layout(cols: list[str], path) -> str:
@@ -98,8 +106,7 @@ def _layout(cols: list[str], path) -> str:
         return "frame"
     if "time" in c:
         return "time"
-    if cols and cols[0].lstrip().startswith(("{", "[")):
-        raise AnnotationError(f"{path}: looks like JSON, not CSV: give it a .json name (`ease segment` JSON is read as such)")
+    _not_json(cols, path)
     raise AnnotationError(
         f"{path}: unknown column layout {cols}: expected video,frame | video,time | "
         "video,start_frame,end_frame[,label] | video,start_time,end_time[,label] (or `ease segment` JSON, named .json)"

@@ -46,11 +46,12 @@ class OutputError(RuntimeError):
     """An output path cannot be written."""
 
 
-def check_writable_file(path: str | Path) -> Path:
+def check_writable_file(path: str | Path, example: str | None = None) -> Path:
+    """A file that can be written, or an OutputError saying why not; ``example``: a file name to
+    suggest inside ``path`` when it is a folder (``-o results`` -> ``results/talk.csv``)."""
+    refuse_folder(path, example)
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise OutputError(f"{path}: is a folder; give a file name")
     if not parent.is_dir():
         raise OutputError(f"{path}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
@@ -64,6 +65,14 @@ def check_writable_file(path: str | Path) -> Path:
     if not existed:
         path.unlink()  # nothing is left behind before something was computed
     return path
+
+
+def refuse_folder(path: str | Path, example: str | None = None, also: str = "") -> None:
+    """An output file given as an existing folder: one line saying so, and what to give instead
+    (checked before its extension, which a folder lacks: "unknown format" would mislead)."""
+    if Path(path).is_dir():
+        hint = f", e.g. {Path(path) / example}" if example else ""
+        raise OutputError(f"{path}: is a folder; give a file name{hint}{also}")
 
 
 PLOT_EXTENSIONS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
@@ -173,13 +182,18 @@ def video_record(video: str, fps: float, frames: int, segments: list[dict], inne
 
 def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int] | None = None,
                keyframes: list[int] | None = None) -> None:
-    """Per-frame L_E (log scale) and detector score, with detected (and true) boundaries and keyframes."""
+    """Per-frame L_E (log scale) and detector score, with detected (and true) boundaries and keyframes.
+
+    The frame axis runs from 0 to the last processed frame (or true boundary): ``truth`` is drawn
+    as given, so a caller leaves out what lies past the video's end (`ease segment --plot --gt`
+    does, and warns of it)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     frames = np.array([s.index for s in signals])
+    last = max([int(frames[-1]) if len(frames) else 0, *(truth or [])])
     err = np.array([s.error for s in signals], dtype=float)
     score = np.array([s.score for s in signals], dtype=float)
     bounds = [boundary_start(s)[0] for s in signals if s.is_boundary]  # on their exact frames, as the segment table
@@ -204,28 +218,37 @@ def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int
     if truth:
         handles.append(plt.Line2D([], [], color="#2ca02c", ls="--", label="true boundary"))
     a1.legend(handles=handles, loc="upper right", fontsize=8)
+    a2.set_xlim(0, max(last, 1))  # shared with a1
     a1.set_title(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
+def loss_curve_paths(checkpoint: str | Path) -> tuple[Path, Path]:
+    """CHECKPOINT.loss.csv and CHECKPOINT.loss.png: where `write_loss_curve` writes."""
+    checkpoint = Path(checkpoint)
+    return checkpoint.with_suffix(".loss.csv"), checkpoint.with_suffix(".loss.png")
+
+
 def write_loss_curve(losses: list[float], checkpoint: str | Path, heldout: list[float] | None = None,
-                     persistence: float | None = None) -> Path:
+                     persistence: float | list[float] | None = None) -> Path:
     """CHECKPOINT.loss.csv and CHECKPOINT.loss.png beside a trained predictor; returns the PNG path.
 
-    With ``heldout`` (per epoch) and ``persistence`` (the persistence predictor's held-out loss),
-    both are written and drawn beside the training loss.
+    With ``heldout`` (per epoch) and ``persistence`` (the persistence predictor's held-out loss:
+    one number, or one per epoch as the checkpoint keeps them), both are written and drawn beside
+    the training loss.
     """
-    checkpoint = Path(checkpoint)
+    csv_path, png = loss_curve_paths(checkpoint)
     heldout = list(heldout or [])
-    with open(checkpoint.with_suffix(".loss.csv"), "w", newline="") as fh:
+    per_epoch = list(persistence) if isinstance(persistence, (list, tuple)) else [persistence] * len(losses)
+    with open(csv_path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["epoch", "loss", "heldout_loss", "persistence_heldout_loss"])
         for i, loss in enumerate(losses, 1):
             h = heldout[i - 1] if i <= len(heldout) else float("nan")
-            w.writerow([i, f"{loss:.6g}", _num(h), _num(persistence) if persistence is not None else ""])
-    png = checkpoint.with_suffix(".loss.png")
-    plot_loss(losses, png, heldout, persistence)
+            p = per_epoch[i - 1] if i <= len(per_epoch) else None
+            w.writerow([i, f"{loss:.6g}", _num(h), _num(p) if p is not None else ""])
+    plot_loss(losses, png, heldout, per_epoch[-1] if per_epoch else None)
     return png
 
 
@@ -278,9 +301,22 @@ def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> 
 # ---------------------------------------------------------------- summaries
 
 class FaceBlur:
-    """Blurs frontal faces found by the Haar cascade that OpenCV ships."""
+    """Blurs the faces that OpenCV's Haar frontal-face cascade finds: upright, and in the picture
+    turned by each of TILTS degrees, for a tilted head (the cascade itself finds few faces tilted
+    more than 15 to 20 degrees).
 
-    def __init__(self):
+    Measured (docs/design.md, "Face blurring"): on the carphone clip the upright pass alone finds
+    the face in 70 of 120 frames and in 2 of its 4 keyframes; with the tilted passes in 109 and 4,
+    with no box on the faceless frames of three other clips.  A tilted pass asks for more
+    neighbouring windows (TILTED_NEIGHBOURS) than the upright one: each extra pass is another
+    chance to take something for a face.  Faces turned to the side, tilted further, smaller than
+    ``min_size`` pixels, dim or partly hidden can still be missed."""
+
+    TILTS = (-20, 20, -35, 35)
+    NEIGHBOURS = 5
+    TILTED_NEIGHBOURS = 16
+
+    def __init__(self, min_size: int = 24):
         if not hasattr(cv2, "CascadeClassifier") or not hasattr(cv2, "data"):
             # OpenCV 5 dropped the Haar cascades; pyproject asks for opencv-python-headless < 5,
             # so this is another OpenCV wheel installed over ours (the CLI warns of that too)
@@ -290,19 +326,70 @@ class FaceBlur:
         self.cascade = cv2.CascadeClassifier(str(path))
         if self.cascade.empty():
             raise OutputError(f"cannot load OpenCV's face cascade from {path}")
+        self.min_size = min_size
+
+    def _pass(self, gray: np.ndarray, angle: float) -> list[tuple[int, int, int, int]]:
+        """Faces found in ``gray`` turned by ``angle`` degrees, as boxes (x0, y0, x1, y1) of ``gray``
+        (for a turned pass: the upright box around the turned face's square)."""
+        if not angle:
+            found = self.cascade.detectMultiScale(gray, scaleFactor=1.1, minNeighbors=self.NEIGHBOURS,
+                                                  minSize=(self.min_size, self.min_size))
+            return [(int(x), int(y), int(x + w), int(y + h)) for x, y, w, h in found]
+        h, w = gray.shape
+        m = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
+        cos, sin = abs(m[0, 0]), abs(m[0, 1])
+        size = (int(h * sin + w * cos + 0.5), int(h * cos + w * sin + 0.5))  # the whole picture, corners too
+        m[0, 2] += size[0] / 2 - w / 2
+        m[1, 2] += size[1] / 2 - h / 2
+        turned = cv2.warpAffine(gray, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        back = cv2.invertAffineTransform(m)
+        boxes = []
+        for x, y, bw, bh in self.cascade.detectMultiScale(turned, scaleFactor=1.1, minNeighbors=self.TILTED_NEIGHBOURS,
+                                                          minSize=(self.min_size, self.min_size)):
+            corners = np.array([[x, y, 1], [x + bw, y, 1], [x, y + bh, 1], [x + bw, y + bh, 1]], dtype=float) @ back.T
+            x0, y0 = np.clip(corners.min(axis=0), 0, [w, h])
+            x1, y1 = np.clip(corners.max(axis=0), 0, [w, h])
+            if x1 > x0 and y1 > y0:
+                boxes.append((int(x0), int(y0), int(np.ceil(x1)), int(np.ceil(y1))))
+        return boxes
+
+    def detect(self, image: np.ndarray) -> list[tuple[int, int, int, int]]:
+        """One box (x0, y0, x1, y1) per face: what several passes found of one face (their centres
+        inside each other's boxes) becomes the box around them all."""
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        faces: list[tuple[int, int, int, int]] = []
+        for angle in (0, *self.TILTS):
+            for b in self._pass(gray, angle):
+                for k, f in enumerate(faces):
+                    if _inside(_centre(b), f) or _inside(_centre(f), b):
+                        faces[k] = (min(b[0], f[0]), min(b[1], f[1]), max(b[2], f[2]), max(b[3], f[3]))
+                        break
+                else:
+                    faces.append(b)
+        return faces
 
     def __call__(self, image: np.ndarray) -> tuple[np.ndarray, int]:
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        faces = self.cascade.detectMultiScale(gray, scaleFactor=1.1, minNeighbors=5, minSize=(24, 24))
+        faces = self.detect(image)
         out = image.copy()
-        for x, y, w, h in faces:
+        for x0, y0, x1, y1 in faces:
             # grow the box a little so hair and chin go too
-            x0, y0 = max(0, x - w // 6), max(0, y - h // 6)
-            x1, y1 = min(out.shape[1], x + w + w // 6), min(out.shape[0], y + h + h // 6)
+            gw, gh = (x1 - x0) // 6, (y1 - y0) // 6
+            x0, y0, x1, y1 = max(0, x0 - gw), max(0, y0 - gh), min(out.shape[1], x1 + gw), min(out.shape[0], y1 + gh)
             roi = out[y0:y1, x0:x1]
             k = max(3, (max(roi.shape[:2]) // 3) | 1)
             out[y0:y1, x0:x1] = cv2.GaussianBlur(roi, (k, k), 0)
         return out, len(faces)
+
+
+def _centre(box) -> tuple[float, float]:
+    return (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+
+
+def _inside(point, box) -> bool:
+    return box[0] <= point[0] <= box[2] and box[1] <= point[1] <= box[3]
+
+
+NO_FACE_NAMED = 10  # keyframes named in the warning; index.html marks every one
 
 
 class SummaryWriter:
@@ -320,6 +407,8 @@ class SummaryWriter:
         self.video = video
         self.blur = FaceBlur() if blur_faces else None
         self.faces = 0
+        self.faceless: list[str] = []  # with blur_faces: the keyframes (file names) in which no face was found
+        self._closed = False
         # one row per keyframe: ``part`` of the segment it is the best of (1 unless -n), ``eq6`` 1 for the segment's Eq. 6 keyframe
         self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe",
                                                               "part", "eq6", "level", "file"])
@@ -355,10 +444,12 @@ class SummaryWriter:
             self.segments.write(seg.row())
         shots = seg.keyframes or [(seg.keyframe, seg.keyframe_time, seg.keyframe_image)]
         for part, (index, _time, image) in enumerate(shots, 1):
+            name = f"keyframes/segment_{seg.segment:04d}_frame_{index:06d}.jpg"
             if self.blur is not None:
                 image, n = self.blur(image)
                 self.faces += n
-            name = f"keyframes/segment_{seg.segment:04d}_frame_{index:06d}.jpg"
+                if not n:
+                    self.faceless.append(name)
             if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
                 raise OutputError(f"cannot write {self.folder / name}")
             row = {"segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
@@ -376,7 +467,11 @@ class SummaryWriter:
             return (f'<figure><a href="{_href(e["file"])}"><img src="{_href(e["file"])}" loading="lazy" '
                     f'alt="keyframe {e["keyframe"]} of segment {e["segment"]}"></a>'
                     f'<figcaption>segment {e["segment"]}: frames {e["start_frame"]}&ndash;{e["end_frame"]} '
-                    f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}</figcaption></figure>')
+                    f'({e["start_time"]:.2f}&ndash;{e["end_time"]:.2f} s), keyframe {e["keyframe"]}'
+                    f'{no_face if e["file"] in faceless else ""}</figcaption></figure>')
+
+        faceless = set(self.faceless)
+        no_face = ' <strong class="noface">&mdash; no face found to blur: check it</strong>'
 
         def span(group):
             return (f'frames {group[0]["start_frame"]}&ndash;{group[-1]["end_frame"]} '
@@ -418,6 +513,22 @@ and the segments inside those (actions, at the finest level asked for).</p>
             self._write_index()
         if self.thumbs:
             cv2.imwrite(str(self.folder / "contact_sheet.jpg"), contact_sheet(self.thumbs), [cv2.IMWRITE_JPEG_QUALITY, 88])
+        if self.faceless and not self._closed:
+            import logging
+
+            logging.getLogger("ease").warning(no_face_warning(self.video, self.faceless, len(self.entries)))
+        self._closed = True
+
+
+def no_face_warning(video: str, faceless: list[str], keyframes: int) -> str:
+    """The line `--blur-faces` ends with when it found no face in some keyframes: they are saved as
+    they are, and a face the detector missed is in them unblurred."""
+    names = [Path(f).name for f in faceless]
+    shown = ", ".join(names[:NO_FACE_NAMED]) + (f" and {len(names) - NO_FACE_NAMED} more (index.html marks each)"
+                                               if len(names) > NO_FACE_NAMED else "")
+    return (f"{video}: --blur-faces found no face in {len(names)} of {plural(keyframes, 'keyframe')}, saved unblurred: {shown}; "
+            "check them before sharing (a face turned to the side, tilted past about 45 degrees, under 24 pixels, "
+            "dim or partly hidden is missed)")
 
 
 def _href(path: str) -> str:
