@@ -180,3 +180,24 @@ def test_summarize_blur_faces_warns_on_the_command_line(tmp_path):
     assert len(warned) == 1 and warned[0].startswith("warning: v.mp4: ") and all(f in warned[0] for f in files), r.stderr
     r = run(["summarize", path, "--out", tmp_path / "s2", *TINY])  # without --blur-faces: nothing to say
     assert r.exit_code == 0 and "no face" not in r.stderr
+
+
+def test_an_interrupt_while_index_html_is_written_leaves_the_page_before_it(tmp_path, monkeypatch):
+    """index.html is rewritten at every segment; Ctrl-C in the middle of a write used to leave it empty."""
+    from pathlib import Path
+
+    from ease_cli.io.outputs import write_whole
+
+    page = tmp_path / "index.html"
+    write_whole(page, "<html>three segments</html>")
+    real = Path.write_text
+
+    def cut_short(self, text, *a, **kw):
+        real(self, text[:3], *a, **kw)  # part of it written, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", cut_short)
+    with pytest.raises(KeyboardInterrupt):
+        write_whole(page, "<html>four segments</html>")
+    monkeypatch.setattr(Path, "write_text", real)
+    assert page.read_text() == "<html>three segments</html>"

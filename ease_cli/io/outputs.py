@@ -156,9 +156,15 @@ class JSONResults:
         self.flush()
 
     def flush(self):
-        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
-        tmp.write_text(json.dumps(self.videos if len(self.videos) != 1 else self.videos[0], indent=2) + "\n")
-        tmp.replace(self.path)
+        write_whole(self.path, json.dumps(self.videos if len(self.videos) != 1 else self.videos[0], indent=2) + "\n")
+
+
+def write_whole(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it: an interrupt or a crash leaves the
+    old file or the new one, never an empty or half-written one (index.html is rewritten at every segment)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def video_record(video: str, fps: float, frames: int, segments: list[dict], inner: list[dict] | None = None) -> dict:
@@ -502,7 +508,7 @@ and the segments inside those (actions, at the finest level asked for).</p>
 {cards}
 </body></html>
 """
-        (self.folder / "index.html").write_text(page)
+        write_whole(self.folder / "index.html", page)
 
     def close(self) -> None:
         self.csv.close()
@@ -555,7 +561,7 @@ img{{max-width:100%;border-radius:4px;border:1px solid #ddd}}</style></head>
 </body></html>
 """
     path = folder / "index.html"
-    path.write_text(page)
+    write_whole(path, page)
     return path
 
 
