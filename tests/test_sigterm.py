@@ -36,8 +36,13 @@ def ctrl_c_default():
 
 
 def sigterm_now():
-    os.kill(os.getpid(), signal.SIGTERM)
-    time.sleep(0.01)  # let the handler run here, not on some later line
+    """What a SIGTERM runs in this process: the handler installed for it, called rather than signalled.
+    A real signal to the pytest process can land in a native thread an earlier test left running, and has
+    crashed the whole run (exit 139) there; the subprocess tests below send real signals."""
+    handler = signal.getsignal(signal.SIGTERM)
+    if not callable(handler):
+        raise RuntimeError(f"no SIGTERM handler installed ({handler!r})")
+    handler(signal.SIGTERM, None)
 
 
 # ---------------------------------------------------------------- the handler (ease_cli.cli.common)
@@ -48,8 +53,7 @@ def test_sigterm_raises_the_keyboard_interrupt_of_ctrl_c_and_a_repeat_is_dropped
         with pytest.raises(KeyboardInterrupt, match="^ease: terminated$"):
             sigterm_now()
         sigterm_now()  # the same request again, at once: dropped
-        os.kill(os.getpid(), signal.SIGINT)  # a Ctrl-C just after it: the same request too
-        time.sleep(0.01)
+        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # a Ctrl-C just after it: the same request too
         monkeypatch.setattr(common, "REPEAT_S", 0.0)
         with pytest.raises(KeyboardInterrupt):  # a later one stops again
             sigterm_now()
