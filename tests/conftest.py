@@ -1,3 +1,6 @@
+import signal
+import sys
+
 import pytest
 
 from ease_cli.synthetic import make_video, write_truth_csv
@@ -36,3 +39,28 @@ def interrupt_on_call():
         return wrapped
 
     return wrap
+
+
+@pytest.fixture
+def sigterm_guard():
+    """A SIGTERM that ease does not catch fails the test instead of killing pytest."""
+    def reached(signum, frame):
+        raise RuntimeError("SIGTERM reached the test: ease did not handle it")
+
+    old = signal.signal(signal.SIGTERM, reached)
+    yield
+    signal.signal(signal.SIGTERM, old)
+
+
+def run_main(monkeypatch, capsys, *args):
+    """`ease ARGS` as the console script runs it (main(): usage errors as one line) -> (exit status, stdout, stderr)."""
+    from ease_cli.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["ease", *args])
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code or 0
+    out, err = capsys.readouterr()
+    return code, out, err

@@ -26,17 +26,6 @@ def camera_file(tmp_path_factory):
     return path
 
 
-@pytest.fixture
-def sigterm_guard():
-    """A SIGTERM that ease does not catch fails the test instead of killing pytest."""
-    def reached(signum, frame):
-        raise RuntimeError("SIGTERM reached the test: ease did not handle it")
-
-    old = signal.signal(signal.SIGTERM, reached)
-    yield
-    signal.signal(signal.SIGTERM, old)
-
-
 def run_device(out, camera, *extra):
     res = CliRunner().invoke(cli, [*DEVICE, "--camera", str(camera), "--policy", "still", "--encoder", "tiny", "--out", str(out),
                                    "--json", *extra])

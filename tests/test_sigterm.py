@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from conftest import run_main
 
 from ease_cli.cli.common import deliver, interrupts_held, sigterm_as_interrupt
 
@@ -28,17 +29,6 @@ def signals_called_not_raised(monkeypatch):
         handler(signum, None)
 
     monkeypatch.setattr(signal, "raise_signal", call_handler)
-
-
-@pytest.fixture
-def sigterm_guard():
-    """A SIGTERM that ease does not catch fails the test instead of killing pytest."""
-    def reached(signum, frame):
-        raise RuntimeError("SIGTERM reached the test: ease did not handle it")
-
-    old = signal.signal(signal.SIGTERM, reached)
-    yield
-    signal.signal(signal.SIGTERM, old)
 
 
 @pytest.fixture
@@ -122,16 +112,6 @@ def test_an_interrupt_held_over_a_write_acts_at_its_end_or_where_it_is_delivered
 
 
 # ---------------------------------------------------------------- every command: the Ctrl-C paths run on SIGTERM
-def run_main(monkeypatch, capsys, *args):
-    from ease_cli.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["ease", *args])
-    with pytest.raises(SystemExit) as e:
-        main()
-    out, err = capsys.readouterr()
-    return e.value.code, out, err
-
-
 def test_segment_on_sigterm_keeps_the_closed_segments_as_ctrl_c_does(clip, tmp_path, monkeypatch, capsys, sigterm_guard):
     import ease_cli.core.pipeline as pipeline
 

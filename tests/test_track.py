@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
+from conftest import run_main
 
 from ease_cli.cli import cli
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
@@ -701,20 +702,6 @@ def test_ctrl_c_in_the_last_step_ends_the_run_and_an_ignored_sigint_stays_ignore
 
 
 # ---------------------------------------------------------------- bad input, in process: one line on stderr, exit 2
-
-def run_main(monkeypatch, capsys, *args):
-    """`ease ARGS` as the console script runs it (main(): usage errors as one line) -> (exit status, stdout, stderr)."""
-    from ease_cli.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["ease", *args])
-    try:
-        main()
-        code = 0
-    except SystemExit as e:
-        code = e.code or 0
-    out, err = capsys.readouterr()
-    return code, out, err
-
 
 SIM = ["track", "--sim", "Room", "--policy", "still", "--steps", "3", "--encoder", "tiny"]
 DEVICE = ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", "0", "--policy", "still"]

@@ -4,30 +4,16 @@
 import csv
 import json
 import signal
-import sys
 
 import pytest
 import torch
+from conftest import run_main
 
 import ease_cli.track.dqn as dqn
 
 # a tiny run: 2 simulators, 32 px views, a small network; TD updates from step 8
 TINY = ["--encoder", "tiny", "--set", "num_envs=2", "--set", "size=32", "--set", "hidden=8", "--set", "reduce=2",
         "--set", "buffer_size=64", "--set", "batch=8", "--set", "align_steps=8", "--set", "target_every=8"]
-
-
-def run_main(monkeypatch, capsys, *args):
-    """`ease ARGS` as the console script runs it -> (exit status, stdout, stderr)."""
-    from ease_cli.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["ease", *args])
-    try:
-        main()
-        code = 0
-    except SystemExit as e:
-        code = e.code or 0
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def log_rows(out):
