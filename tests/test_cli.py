@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import run_main
 
 from ease_cli.cli import cli
 
@@ -161,7 +162,8 @@ def test_demo_runs(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["missing", "empty", "text", "bad-option", "unwritable", "bad-weights"])
-def test_bad_input_is_one_line_and_exit_2(tmp_path, clip, case):
+def test_bad_input_is_one_line_and_exit_2(tmp_path, clip, case, monkeypatch, capfd):
+    # in this process as the console script runs it; capfd also catches what C code (FFmpeg) writes to fd 2
     path, _ = clip
     if case == "missing":
         args = ["segment", str(tmp_path / "nope.mp4")]
@@ -178,11 +180,18 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, clip, case):
     else:
         (tmp_path / "w.pt").write_text("junk")
         args = ["segment", str(path), "--encoder", "b0", "--weights", str(tmp_path / "w.pt")]
-    r = ease_subprocess(args)
-    assert r.returncode == 2, r.stderr
-    lines = [x for x in r.stderr.strip().splitlines() if not x.startswith("warning")]
-    assert len(lines) == 1 and lines[0].startswith("ease: error:"), r.stderr
-    assert "Traceback" not in r.stderr
+    code, _, err = run_main(monkeypatch, capfd, *args)
+    assert code == 2, err
+    lines = [x for x in err.strip().splitlines() if not x.startswith("warning")]
+    assert len(lines) == 1 and lines[0].startswith("ease: error:"), err
+    assert "Traceback" not in err
+
+
+def test_bad_input_in_a_fresh_process_is_one_line_and_exit_2(tmp_path):
+    # the same through `python -m ease_cli`: nothing a first import or a decoder prints gets through
+    (tmp_path / "t.mp4").write_text("not a video\n" * 50)
+    r = ease_subprocess(["segment", str(tmp_path / "t.mp4")])
+    assert r.returncode == 2 and r.stderr.startswith("ease: error:") and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
 def _sigint_default():
@@ -443,11 +452,11 @@ def test_config_file_sets_defaults_and_the_command_line_wins(clip, tmp_path, mon
     ('[segment]\nkinds = ["cut", "flood"]\n', "[segment] kinds = ['cut', 'flood']:"),  # a list, as --kinds cut,flood
     ('threads = "two"\n', "(top level) threads = 'two'"),
 ])
-def test_a_bad_config_file_is_one_line_and_exit_2(tmp_path, text, message):
+def test_a_bad_config_file_is_one_line_and_exit_2(tmp_path, text, message, monkeypatch, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "ease_cli", "--config", str(bad), "segment", "x.mp4"], capture_output=True, text=True)
-    assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    code, _, err = run_main(monkeypatch, capsys, "--config", str(bad), "segment", "x.mp4")
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_every_option_of_every_command_has_a_help_line():
