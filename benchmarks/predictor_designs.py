@@ -20,6 +20,9 @@ real tuning clips), so that nothing here is chosen on the test split.  Streams:
 * ``smooth m ...``: the features averaged over the last m frames, predicted m frames ahead
   by persistence, constant velocity, or the shipped ConvLSTM stepping every m frames: a
   coarser time scale, where motion might outweigh the frame-to-frame noise;
+* ``ease hidden-state change``, ``ease cell-state change``: ||h_t - h_{t-1}||^2 and
+  ||c_t - c_{t-1}||^2 of the shipped ConvLSTM learning online (the issue's "change of the
+  predictor's hidden state"), instead of its error;
 * ``ease / persistence``, ``persistence - linear 8``: the learned predictor's gain over
   persistence as the signal (a change of dynamics is where the gain collapses);
 * ``map 28x28`` / ``map 14x14``: persistence on the encoder's earlier, finer maps (40 and
@@ -72,16 +75,28 @@ def lagged_error(x: np.ndarray, lag: int) -> np.ndarray:
     return out
 
 
-def online_ease(feats: np.ndarray, lr: float = 1e-3, every: int = 1) -> np.ndarray:
+def online_ease(feats: np.ndarray, lr: float = 1e-3, every: int = 1, hidden: dict | None = None) -> np.ndarray:
     """L_E of the shipped predictor learning online; ``every`` > 1 steps it every that many
-    frames (predicting that far ahead) and holds its error over the frames between."""
+    frames (predicting that far ahead) and holds its error over the frames between.  A dict
+    given as ``hidden`` receives the mean squared change of the ConvLSTM's hidden and cell
+    state per step ("h", "c"): the predictor's own state as the signal, which persistence has not."""
     online = OnlinePredictor(load_default_predictor(), lr=lr)
     f = torch.from_numpy(feats.astype(np.float32))
     out = np.zeros(len(f))
+    change = {"h": np.zeros(len(f)), "c": np.zeros(len(f))}
+    before = None
     for t in range(0, len(f), every):
         r = online.observe(f[t:t + 1])
         if r is not None:
             out[t:t + every] = r[0]
+        if online.state is not None:
+            now = tuple(s.detach().clone() for s in online.state[:2])
+            if before is not None:
+                for key, a, b in zip("hc", now, before):
+                    change[key][t:t + every] = float(((a - b) ** 2).mean())
+            before = now
+    if hidden is not None:
+        hidden.update({k: v + 1e-9 for k, v in change.items()})  # a floor: the detector takes logs
     return out
 
 
@@ -138,7 +153,8 @@ def streams(clip: dict) -> dict[str, np.ndarray]:
     f = clip["feats"].astype(np.float32)
     s = {"persistence": np.r_[0.0, [r[0] for r in persistence_errors(clip["feats"])[1:]]],
          "pixel": np.r_[0.0, [r[0] for r in pixel_errors(clip["thumbs"])[1:]]],
-         "ease": online_ease(f)}
+         "ease": online_ease(f, hidden=(state := {}))}
+    s["ease hidden-state change"], s["ease cell-state change"] = state["h"], state["c"]
     for lr in (3e-3, 1e-2, 3e-2):
         s[f"ease lr {lr:g}"] = online_ease(f, lr)
     s["linear 8"] = linear_errors(f)
