@@ -57,11 +57,12 @@ def visible_truth(env: str, camera: str, seed: int) -> dict:
     The simulator's script goes on when the target is out of view (a fixed camera loses it
     as it walks away); frames without it are labelled ``absent``, so leaving and entering
     the view are boundaries and actions nobody can see are not.  Replays the episode
-    (deterministic: same seed, same camera actions) to read ``target_in_view``.
+    (deterministic: same seed, same camera actions) to read ``target_in_view``; the rule is
+    the package's (``visible_segments``), the one ``ease sim render`` writes its truth with.
     """
     import json
 
-    from ease_cli.track.recording import camera_action, make_env
+    from ease_cli.track.recording import camera_action, make_env, visible_segments
 
     path = OUT / f"{env}_{camera}_{seed}.truth.json"
     if path.is_file():
@@ -72,15 +73,9 @@ def visible_truth(env: str, camera: str, seed: int) -> dict:
     for t in range(1, STEPS):
         _obs, _r, _term, _trunc, info = e.step(camera_action(camera, t, info, 224))
         visible.append(info["target_in_view"])
-    label = np.empty(STEPS, object)
-    for s in e.target_spans(STEPS):
-        label[s.start:min(s.end, STEPS)] = s.action
+    segments = visible_segments(e.target_spans(STEPS), visible)
     e.close()
-    label[~np.array(visible)] = "absent"
-    bounds = [t for t in range(1, STEPS) if label[t] != label[t - 1]]
-    starts = [0] + bounds
-    ends = bounds + [STEPS]
-    truth = {"bounds": bounds, "segments": [(a, b - 1, str(label[a])) for a, b in zip(starts, ends)],
+    truth = {"bounds": [a for a, _b, _label in segments[1:]], "segments": segments,
              "visible": float(np.mean(visible))}
     path.write_text(json.dumps(truth))
     return truth

@@ -1,7 +1,7 @@
 """The Table I analogue beside trivial boundaries: what the event scores give guesses on the same episodes.
 
     ease track eval --policy ease --envs Room,City,UrbanCity --episodes 20 --threads 1 --episodes-out ease20.jsonl
-    python benchmarks/track_event_baselines.py ease20.jsonl
+    python benchmarks/track_event_baselines.py ease20.jsonl [more.jsonl ...]
 
 For every episode of an ``--episodes-out`` file, the seed's truth is replayed (the target's
 script does not depend on the camera: ``evaluate.truth_of``) and scored, with the same
@@ -28,9 +28,9 @@ KEYS = ("strict_f1", "relaxed_f1", "mof", "iou", "mof_label", "iou_label")
 
 
 def main():
-    if len(sys.argv) != 2:
+    if len(sys.argv) < 2:
         sys.exit(__doc__.split("\n\n")[1])
-    rows = [json.loads(line) for line in open(sys.argv[1]) if line.strip()]
+    rows = [json.loads(line) for path in sys.argv[1:] for line in open(path) if line.strip()]  # runs made in parts
     scores: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         env = make_env(r["env"], 84)

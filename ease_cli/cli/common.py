@@ -85,6 +85,11 @@ def sigterm_as_interrupt():
     _stops["raised_at"] = None
     try:
         yield
+    except click.exceptions.Abort as e:  # a stop that click caught outside every command (an option's callback
+        if not by_sigterm(e):  # importing torch): main() would say "interrupted", also for a SIGTERM
+            raise
+        click.echo(TERMINATED, err=True)
+        sys.exit(130)
     finally:
         for s, h in old.items():
             if h is not signal.SIG_IGN:
@@ -124,6 +129,25 @@ def deliver(later: list) -> None:
         signal.raise_signal(later.pop())
 
 
+def by_sigterm(e: BaseException) -> bool:
+    """Whether the stop ``e`` came from a SIGTERM: the KeyboardInterrupt it raised (TERMINATED) is ``e``, or
+    the one ``e`` was raised from or while handling (a command's own "ease: interrupted; kept ...")."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt) and e.args == (TERMINATED,):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
+def stop_message(e: KeyboardInterrupt) -> str:
+    """The last line a stop prints: the command's own, or where it has nothing more to say (a bare
+    "ease: interrupted", wherever in the run the signal landed) the signal's: terminated or interrupted."""
+    said = str(e.args[0]) if e.args else "ease: interrupted"
+    return TERMINATED if said in ("ease: interrupted", TERMINATED) and by_sigterm(e) else said
+
+
 def handle_errors(fn):
     @functools.wraps(fn)
     def wrapper(*a, **kw):
@@ -132,7 +156,7 @@ def handle_errors(fn):
                 return fn(*a, **kw)
         except KeyboardInterrupt as e:  # first: telling other errors apart imports modules, which a Ctrl-C may have cut short
             # a command that knows what it kept says so (one line); otherwise the general promise
-            click.echo(str(e.args[0]) if e.args else "ease: interrupted", err=True)
+            click.echo(stop_message(e), err=True)
             sys.exit(130)
         except Exception as e:
             if isinstance(e, _known_errors()):

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -119,9 +120,9 @@ def open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeo
 
 
 def check_box(box, shape, size: int = 84):
-    """--box in camera pixels, refused (one line) when it misses the centred square the policy sees
-    (by less than one of its ``size`` x ``size`` view pixels), with a warning when only part of it
-    is inside (the tracker starts from that part)."""
+    """--box (X,Y,W,H) in camera pixels, refused (one line) when it is smaller than one of the policy's
+    ``size`` x ``size`` view pixels, or misses the centred square the policy sees (overlaps it by less
+    than one view pixel), with a warning when only part of it is inside (the tracker starts from that part)."""
     from ..track.devices.live import centre_square
 
     x0, y0, side = centre_square(shape)
@@ -130,6 +131,11 @@ def check_box(box, shape, size: int = 84):
     where = (f"the policy sees the centred square x {x0}..{x0 + side}, y {y0}..{y0 + side} of the {shape[1]}x{shape[0]} "
              f"camera frame")
     view_px = side / size  # camera pixels in one view pixel: the tracker needs at least one
+    if w < view_px or h < view_px:  # read as X,Y,W,H: 10,10,1,1 is a 1 x 1 box at (10, 10)
+        least = math.ceil(view_px * 100) / 100
+        raise InputError(f"--box {x:g},{y:g},{w:g},{h:g} is {w:g}x{h:g} camera pixels (X,Y,W,H), smaller than one pixel of "
+                         f"the policy's {size}x{size} view, too small to track ({where}, resized to {size}x{size}: "
+                         f"one view pixel is {view_px:.2f} camera pixels); give W and H of at least {least:g}")
     if inside[2] - inside[0] < view_px or inside[3] - inside[1] < view_px:
         raise InputError(f"--box {x:g},{y:g},{w:g},{h:g} is outside what the policy sees: {where}")
     if inside != (x, y, x + w, y + h):
@@ -172,12 +178,13 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     held until the next step: there the event pipeline closes what it holds, as when they come anywhere else."""
     from pathlib import Path
 
-    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
+    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
     from ..track.devices import Mapping, Profile
     from ..track.devices.live import LiveEnv, box_to_view
     from ..track.intrinsic import reading_of
     from ..track.loop import Perception, run_loop
     from ..track.overlay import RunRecorder
+    from ..track.policies.trackers import TrackerStartError
     from .common import _known_errors
     from .track import build_perceiver, build_policy
 
@@ -193,9 +200,11 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
     mapping = Mapping(prof, speed_scale, invert_pan, invert_tilt)
     limits = {k: v for k, v in (("pan", pan_range), ("tilt", tilt_range)) if v}
+    distinct_files({"--out": out_dir, "--record": record},
+                   {"--camera": camera if Path(str(camera)).is_file() else None, "--profile": profile, "--predictor": predictor})
     if record:
+        refuse_folder(record, "run.mp4")
         check_video_file(record)
-        distinct_files({"--record": record}, {"--camera": camera if Path(str(camera)).is_file() else None})
     if out_dir:
         prepare_folder(out_dir)
     require_hardware(device, camera, dry_run)
@@ -285,6 +294,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
             raise
         raise KeyboardInterrupt(f"{why}; {final_line(head, stats())}{kept()}") from None
     except Exception as e:
+        if isinstance(e, TrackerStartError) and box is not None:  # the box as the user gave it, then why it cannot start
+            e.args = (f"--box {','.join(f'{v:g}' for v in box)}: {e}",)
         counts["error"] = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), type(e).__name__)
         said = counts.get("opened") and (counts["steps"] or not head.stopped)  # a bad --box needs no run summary
         if said and isinstance(e, _known_errors()):  # one line: the error, then what the run did
@@ -310,7 +321,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
 
 @click.command("calibrate")
 @head_options(dry_run=False)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="profile.json for `ease track --profile`.")
+@click.option("-o", "--output", required=True, type=click.Path(), help="profile.json for `ease track --profile`.")
 @click.option("--rates", default="0.1,0.25,0.5,0.75,1.0", show_default=True,
               help="Comma-separated speeds to drive, as fractions of the top speed.")
 @click.option("--move-seconds", type=Finite(0.1, 10), default=0.5, show_default=True,
@@ -334,8 +345,8 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
     from ..track.devices.commands import AXES
     from .common import output_format
 
+    check_writable_file(output, example="head.json")  # a folder is said to be one before its missing extension
     output_format(output, ("json",))
-    check_writable_file(output)
     try:
         rate_list = tuple(float(r) for r in rates.split(","))
     except ValueError:
@@ -384,7 +395,7 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
               help="Cut the video stream after this many steps (to test camera loss).")
 @click.option("--linger", type=Finite(0, None), default=10.0, show_default=True,
               help="After the episode, wait this long for the controller to close the port.")
-@click.option("--report", type=click.Path(dir_okay=False), help="Also write the final report (JSON) to this file.")
+@click.option("--report", type=click.Path(), help="Also write the final report (JSON) to this file.")
 @handle_errors
 def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_dead_band, head_delay, head_reversed_pan, port, stream_steps,
               linger, report):
@@ -405,7 +416,7 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
     from ..track.devices.server import HilServer, SimHead
 
     if report:
-        check_writable_file(report)
+        check_writable_file(report, example="report.json")
     address = head_address(protocol, address)  # as `ease track --device` checks it
     server = HilServer(env_id(env), protocol, seed=seed, fps=fps, size=size, steps=steps, address=address, port=port,
                        head=SimHead(head_gain, head_dead_band, head_delay, head_reversed_pan), stream_steps=stream_steps, linger_s=linger)

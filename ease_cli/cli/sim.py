@@ -61,9 +61,13 @@ def view_options(fn):
 @view_options
 @handle_errors
 def sim_render(env, seed, steps, output, camera, size, scene):
-    """Write a clip and its true event boundaries (the target's actions), for `ease segment` and `ease score`.
+    """Write a clip and its true event boundaries, for `ease segment` and `ease score`.
 
     ENV: Room, City or UrbanCity, with a level L0-L4 (Room = Room-L0; see `ease sim list`).
+
+    The truth is what the camera sees (the benchmark's): the target's action while it is in
+    view, `absent` while it is not; a boundary wherever that changes, leaving and entering the
+    view included: -o clip.mp4 writes them to clip.gt.csv, and the labelled segments to clip.segments.csv.
 
     \b
     Example:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .common import LOG, InputError, env_id, handle_errors, interactive, progress, quiet, say
+from .common import LOG, InputError, distinct_files, env_id, handle_errors, interactive, progress, quiet, say
 from .hardware import SEED, head_options, motion_options, refuse_given, run_device, track_calibrate
 
 SIM_ONLY = ("episodes", "seed")  # options of `ease track` that only the simulator has a use for
@@ -18,13 +18,21 @@ POLICY_HELP = ("ease | hybrid | supervised (the shipped DQNs), greedy, mil, cams
 
 
 def build_policy(spec: str, encoder: str):
-    """A policy by name (any case: Greedy is greedy) or from a policy file; a learned one must match the encoder."""
-    from ..track.policies import make_policy, policy_name
+    """A policy by name (any case: Greedy is greedy) or from a policy file; a learned one must match the encoder.
+    Its ``name`` (set by ``make_policy``, the one place that resolves it) is what every table, JSON object and
+    episode line calls it: a registered name in its own case, a file by its path as typed."""
+    from ..track.policies import FILE_LOADERS, make_policy, policy_name
     from ..track.policies.learned import SHIPPED
 
-    spec = policy_name(spec)
-    learned = spec in SHIPPED or spec.endswith(".pt")
+    learned = policy_name(spec) in SHIPPED or Path(spec).suffix.lower() in FILE_LOADERS
     return make_policy(spec, encoder=encoder) if learned else make_policy(spec)
+
+
+def policy_file(spec: str) -> str | None:
+    """``spec`` when it names an existing file (a policy file: an input no output may write over), else None."""
+    from ..track.policies import POLICIES, policy_name
+
+    return spec if policy_name(spec) not in POLICIES and Path(spec).is_file() else None
 
 
 def build_perceiver(encoder: str, predictor=None):
@@ -45,7 +53,7 @@ def build_perceiver(encoder: str, predictor=None):
 @click.option("-o", "--output", "--out", "out_dir", type=click.Path(file_okay=False),
               help="Per episode: segments.csv and keyframes (as `ease summarize`); an earlier run's episode folders "
                    "there are replaced.")
-@click.option("--record", type=click.Path(dir_okay=False), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
+@click.option("--record", type=click.Path(), help="Video of the run: the agent's view with alpha and u_t beside the scene.")
 @click.option("--json", "as_json", is_flag=True,
               help="One JSON object per episode on stdout (on a device: one for the run, at its end).")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
@@ -81,9 +89,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         return
     refuse_given(ctx, hardware, "--device and --camera")  # every hardware option, each only when given
     steps = steps or 500
-    from pathlib import Path
-
-    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder
+    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
     from ..track.evaluate import run_episode, summarize
     from ..track.intrinsic import reading_of
     from ..track.overlay import RunRecorder
@@ -91,8 +97,10 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     if not sim_env:
         raise InputError("say where to track: --sim ENV (see `ease sim list`)")
     eid = env_id(sim_env)
+    distinct_files({"--out": out_dir, "--record": record}, {"--policy": policy_file(policy), "--predictor": predictor})
     pol = build_policy(policy, encoder)
     if record:
+        refuse_folder(record, "run.mp4")
         check_video_file(record)
     if out_dir:
         prepare_folder(out_dir)
@@ -120,6 +128,9 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                     advance(1)
                     so_far["reward"] += step.reward
                     so_far["length"] = step.t
+                    # reached the step cap (without losing the target): a success, as run_episode scores it, also
+                    # when Ctrl-C comes after the last step (while the events are closed and scored)
+                    so_far["success"] = bool(step.truncated and not step.terminated)
                     if recorder:
                         recorder.add(step, env, f"seed {s}")
 
@@ -216,16 +227,27 @@ def _print_episodes(results, summary):
     from rich.console import Console
     from rich.table import Table
 
-    # fits 80 columns (the JSON and --out have every field): SR reached the step cap; F1 strict and relaxed
-    t = Table(title=f"{len(results)} episode(s)", caption="SR reached the step cap; F1, F1 rel: strict and relaxed",
+    # fits 80 columns (the JSON and --out have every field): SR reached the step cap; F1 strict and relaxed; the
+    # events of each episode on a row per Seg. mode: Mode 1 (L_E), and Mode 2 (the controller's hidden state)
+    # on a row below it for the policies that have one (the DQNs).  The run's one policy is named in the title,
+    # as typed (a file's path can be long: a column of it would push the table past 80 columns)
+    events = any(e.scores for e in results)
+    policies = ", ".join(dict.fromkeys(e.policy for e in results))
+    t = Table(title=f"{len(results)} episode(s) of {policies}", caption="SR reached the step cap; F1, F1 rel: strict and relaxed" +
+              (";\nevents: Mode 1 from L_E, Mode 2 from the DQN's hidden state" if events else ""),
               box=box.SIMPLE_HEAD, pad_edge=False, padding=0)
-    for c in ("env", "policy", "seed", "AR", "AL", "SR", "bounds", "F1", "F1 rel", "MoF", "IoU"):
+    for c in ("env", "seed", "AR", "AL", "SR", "events", "bounds", "F1", "F1 rel", "MoF", "IoU"):
         t.add_column(c, justify="right", no_wrap=True)
+
+    def scores(m):
+        return _fmt(m.get("strict_f1"), 2), _fmt(m.get("relaxed_f1"), 2), _fmt(m.get("mof"), 2), _fmt(m.get("iou"), 2)
+
     for e in results:
-        m = e.scores.get("mode1", {})
-        t.add_row(e.env.split("/")[-1].removesuffix("-v0"), Path(e.policy).stem if e.policy.endswith(".pt") else e.policy, str(e.seed),
-                  f"{e.reward:.1f}", str(e.length), "yes" if e.success else "no", str(len(e.boundaries)),
-                  _fmt(m.get("strict_f1"), 2), _fmt(m.get("relaxed_f1"), 2), _fmt(m.get("mof"), 2), _fmt(m.get("iou"), 2))
+        m1, m2 = e.scores.get("mode1"), e.scores.get("mode2")
+        t.add_row(e.env.split("/")[-1].removesuffix("-v0"), str(e.seed), f"{e.reward:.1f}", str(e.length),
+                  "yes" if e.success else "no", "Mode 1" if m1 is not None else "", str(len(e.boundaries)), *scores(m1 or {}))
+        if m2 is not None:
+            t.add_row("", "", "", "", "", "Mode 2", str(len(e.mode2_boundaries)), *scores(m2))
     if not quiet():
         Console().print(t)
     if len(results) > 1:
@@ -237,7 +259,7 @@ def _print_episodes(results, summary):
 @click.option("--sim", "sim_env", default="Room-L4", show_default=True, metavar="ENV", help="Where to train.")
 @click.option("--policy", "kind", type=click.Choice(LEARNED), default="ease", show_default=True,
               help="ease: intrinsic reward only; hybrid: intrinsic + the simulator's; supervised: the simulator's only.")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="policy.pt (log CSV and curve PNG beside it).")
+@click.option("-o", "--output", required=True, type=click.Path(), help="policy.pt (log CSV and curve PNG beside it).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
               help="Environment steps, rounded up to a multiple of the parallel simulators [DQNConfig.total_steps; "
                    "on --resume: the saved run's].")
@@ -269,11 +291,12 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
     """
 
     from ..io.outputs import check_writable_file
-    from ..track.dqn import DQNConfig, checkpoint_path, saved_run, train_dqn, write_learning_curve
+    from ..track.dqn import DQNConfig, checkpoint_path, saved_run, steps_said, train_dqn, write_learning_curve
     from .common import output_format
 
+    check_writable_file(output, example="policy.pt")  # a folder is said to be one before its missing extension
     output_format(output, ("pt", "pth"))
-    check_writable_file(output)
+    distinct_files({"-o": output}, {"--init": policy_file(init) if init else None})
     if resume and overwrite:
         raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
     if resume and not checkpoint_path(output).is_file():
@@ -289,7 +312,8 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         cfg = _resumed(ctx, cfg, done, output, sim_env=sim_env, kind=kind, seed=seed, encoder=encoder, steps=steps,
                        settings=settings)
         if done >= cfg.total_steps:  # nothing to do: said in one line, and no file is touched
-            say(f"{output}: the run is complete ({done:,} of {cfg.total_steps:,} steps): nothing to resume; "
+            said = f"{done:,} of {cfg.total_steps:,} steps" if done == cfg.total_steps else steps_said(done, cfg)
+            say(f"{output}: the run is complete ({said}): nothing to resume; "
                 f"--resume --steps N with N above {done:,} trains it further")
             return
         kind = KINDS[cfg.reward]
@@ -324,7 +348,7 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         finally:
             curve = write_learning_curve(output)
     ended = sum(int(r.get("ended", 0)) for r in result["log"])
-    say(f"{output}: {result['steps']:,} steps, {result['episodes']} episodes started ({ended} finished), {result['updates']:,} TD updates in "
+    say(f"{output}: {steps_said(result['steps'], cfg)}, {result['episodes']} episodes started ({ended} finished), {result['updates']:,} TD updates in "
                f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
 
 
@@ -428,9 +452,9 @@ def _parse_overrides(items) -> dict:
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
               help="Step cap of an episode.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object per (policy, env) on stdout.")
-@click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="The table as CSV.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="The table as OUT.csv (as --csv) or OUT.json (a list of rows).")
-@click.option("--episodes-out", type=click.Path(dir_okay=False), help="Every episode as one JSON line.")
+@click.option("--csv", "csv_out", type=click.Path(), help="The table as CSV.")
+@click.option("-o", "--output", type=click.Path(), help="The table as OUT.csv (as --csv) or OUT.json (a list of rows).")
+@click.option("--episodes-out", type=click.Path(), help="Every episode as one JSON line.")
 @click.option("--no-events", is_flag=True, help="Tracking only (Table II); skip the event scores (Table I).")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
@@ -446,23 +470,28 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     from ..track.evaluate import run_episode, summarize
     from .common import output_format
 
-    json_out = None
-    if output:
-        csv_out, json_out = (output, None) if output_format(output, ("csv", "json")) == "csv" else (csv_out, output)
-    from ..track.policies import policy_name
-
-    env_ids = [env_id(e) for e in _listed(envs, "--envs", "environment")]
-    names = [policy_name(p) for p in _listed(policies, "--policy", "policy")]
-    built = [build_policy(n, encoder) for n in names]  # a bad name fails before any episode runs
-    for path in (csv_out, json_out, episodes_out):
+    outputs = {"--csv": (csv_out, "table.csv"), "-o": (output, "table.csv"), "--episodes-out": (episodes_out, "episodes.jsonl")}
+    for option, (path, example) in outputs.items():  # a folder is said to be one before -o's missing extension
         if path:
-            check_writable_file(path)
+            check_writable_file(path, example=example)
+    csv_paths, json_out = [p for p in (csv_out,) if p], None
+    if output:
+        if output_format(output, ("csv", "json")) == "csv":
+            csv_paths.append(output)
+        else:
+            json_out = output
+    env_ids = [eid for _, eid in _unique([(e, env_id(e)) for e in _listed(envs, "--envs", "environment")], "--envs",
+                                         "environment", shown=str)]
+    specs = [p for p, _ in _unique([(p, _policy_key(p)) for p in _listed(policies, "--policy", "policy")], "--policy", "policy")]
+    for spec in specs:  # no output may write over a policy file, nor two outputs into one file
+        distinct_files({option: path for option, (path, _) in outputs.items()}, {"--policy": policy_file(spec)})
+    built = [build_policy(p, encoder) for p in specs]  # a bad name fails before any episode runs
     perceiver = None
     rows = []
     lines = open(episodes_out, "w") if episodes_out else None
     try:
         with progress("evaluating", len(built) * len(env_ids) * episodes, interactive()) as advance:
-            for name, pol in zip(names, built):
+            for pol in built:
                 for eid in env_ids:
                     eps = []
                     for k in range(episodes):
@@ -475,12 +504,12 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                             lines.write(json.dumps(ep.record()) + "\n")
                             lines.flush()
                         advance(1)
-                    row = {"policy": name, "env": eid, **summarize(eps)}
+                    row = {"policy": pol.name, "env": eid, **summarize(eps)}
                     rows.append(row)
                     if as_json:
                         click.echo(json.dumps(_rounded(row)))
     except KeyboardInterrupt:
-        kept = [f"{p} ({len(rows)} finished rows)" for p in (csv_out, json_out) if p and rows]
+        kept = [f"{p} ({len(rows)} finished rows)" for p in (*csv_paths, json_out) if p and rows]
         if episodes_out:
             kept.append(f"{episodes_out} (every finished episode)")
         raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else
@@ -489,13 +518,41 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     finally:
         if lines:
             lines.close()
-        if csv_out and rows:
-            _write_table(csv_out, rows)
+        for path in csv_paths if rows else ():
+            _write_table(path, rows)
         if json_out and rows:
             with open(json_out, "w") as fh:
                 json.dump([_rounded(r) for r in rows], fh, indent=1)
     if not as_json:
         _print_table(rows)
+
+
+def _policy_key(spec: str):
+    """What makes two --policy names one policy: a registered name in any case (``Greedy`` is ``greedy``), a file
+    by the file itself (``tr/c.pt`` is ``./tr/c.pt``)."""
+    import os
+
+    from ..track.policies import policy_name
+
+    file = policy_file(spec)
+    return ("file", os.path.normcase(Path(file).resolve())) if file else ("name", policy_name(spec))
+
+
+def _unique(items: list[tuple[str, object]], option: str, what: str, shown=None) -> list[tuple[str, object]]:
+    """The first (name as typed, key) of each key, with a warning naming each repeat dropped (a repeat would run
+    the same cells again); ``shown(key)``: what the key is called in the warning, beside the name kept."""
+    first: dict = {}
+    dropped = []
+    for typed, key in items:
+        if key in first:
+            also = f", {shown(key)}" if shown is not None else ""
+            dropped.append(f"{typed} (= {first[key]}{also})")
+        else:
+            first[key] = typed
+    if dropped:
+        LOG.warning(f"{option}: dropped the repeat{'s' if len(dropped) > 1 else ''} {', '.join(dropped)}; "
+                    f"each {what} runs once")
+    return [(typed, key) for key, typed in first.items()]
 
 
 def _listed(value: str, option: str, what: str) -> list[str]:
@@ -534,13 +591,16 @@ def _print_table(rows):
     from rich.console import Console
     from rich.table import Table
 
-    # fits 80 columns; the CSV / JSON have every column
+    # fits 80 columns; the CSV / JSON have every column.  A policy is named as typed (a file by its path), whole:
+    # a long one folds onto more lines of its cell rather than being cut (two policy.pt must stay apart)
     t = Table(title="closed-loop evaluation", caption="AR summed reward, AL episode length, SR reached the step cap; "
-              "events: Mode 1 from L_E, Mode 2 from the controller's hidden state", box=box.SIMPLE_HEAD, pad_edge=False)
-    for c in ("policy", "env", "n", "AR", "AL", "SR", "IoU1", "MoF1", "IoU2", "MoF2"):
+              "events: Mode 1 from L_E, Mode 2 from the controller's hidden state", box=box.SIMPLE_HEAD, pad_edge=False,
+              padding=0)
+    t.add_column("policy", justify="left", overflow="fold", min_width=min(12, max(len(r["policy"]) for r in rows)) if rows else 0)
+    for c in ("env", "n", "AR", "AL", "SR", "IoU1", "MoF1", "IoU2", "MoF2"):
         t.add_column(c, justify="right", no_wrap=True)
     for r in rows:
-        t.add_row(Path(r["policy"]).stem, r["env"].split("/")[-1].removesuffix("-v0"), str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
+        t.add_row(r["policy"], r["env"].split("/")[-1].removesuffix("-v0"), str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
                   f"{r['length_mean']:.0f} ± {r['length_std']:.0f}", f"{r['success_rate']:.0%}", _fmt(r.get("mode1_iou"), 2),
                   _fmt(r.get("mode1_mof"), 2), _fmt(r.get("mode2_iou"), 2), _fmt(r.get("mode2_mof"), 2))
     if not quiet():

@@ -564,17 +564,25 @@ def spatial_spread(loc_err) -> float:
 BOUNDARY_KINDS = ("cut", "drop", "rise")
 
 
-def boundary_kind(before: float, at: float, after: float, spread: float) -> str:
+def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None) -> str:
     """What kind of change a boundary is, from L_E around it.
 
     * ``cut``: a one-frame surprise over the whole picture — at least 3x the level
       before, back below half of it on the next frame, spread >= 0.9: a new view.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).
+
+    ``before``: the level before the boundary; ``at``, ``after``, ``spread``: of the frame it
+    starts on and the next.  ``settled`` (default ``at``) is the error that tells a drop from a
+    rise: in a sampled run, that of the first sample wholly in the new state.  The sample a
+    boundary starts in still predicts across frames from before it (a freeze's first sample
+    sees the motion up to the freeze), so its own error can lie on the wrong side of
+    ``before``; the cut test still reads it, since a cut's spike is there.
     """
     if at >= 3 * before and after <= 0.5 * at and spread >= 0.9:
         return "cut"
-    return "drop" if at < before else "rise"
+    level = at if settled is None else settled
+    return "drop" if level < before else "rise"
 
 
 class BoundaryStream:

@@ -113,6 +113,12 @@ class FrameSignal:
     changes: tuple = field(default=(), repr=False)  # io.video.Frame.changes: the original frames up to this one (sampled runs)
     forced_kind: str = ""  # "cut" when boundaries.ThumbnailCuts found a cut among ``changes``
     start: tuple | None = field(default=None, repr=False)  # sampled runs: (index, time) of the exact frame a boundary here starts on
+    found: int | None = field(default=None, repr=False)  # sampled runs: index of the sample a detector marked it on (place() may move it earlier)
+
+    @property
+    def first_frame(self) -> int:
+        """The first original frame of this sample's interval (its own frame without sampling)."""
+        return self.changes[0][0] if self.changes else self.index
 
     def row(self) -> dict:
         """The columns of `ease segment --curve` (less ``video``) and of the API's ``signals``."""
@@ -299,7 +305,9 @@ class Perceiver:
         seg: _OpenSegment | None = None
         number = 0
         position = -1  # processed frames so far - 1
-        recent: deque = deque(maxlen=8)  # errors of the last finalized frames: the level before a boundary
+        # (first frame of its interval, error) of the last finalized frames: the level before a boundary
+        recent: deque = deque(maxlen=8)
+        last_start = -(10**9)  # the frame the last boundary (of any level, split or not) starts on
         last_changes: tuple = ()  # of the last finalized frame (sampled runs): what place() measures the first jump from
 
         def too_short(start: tuple[int, float]) -> bool:
@@ -310,22 +318,26 @@ class Perceiver:
         def finalize(sig: FrameSignal, image):
             """Decide one pending frame; a segment it closes goes to ``ready`` at once, so that an interrupt
             later in this call (in ``on_signal``, say) cannot lose it."""
-            nonlocal seg, number, last_changes
+            nonlocal seg, number, last_changes, last_start
             if seg is None:
                 sig.is_boundary, sig.level = False, ""
                 seg = _OpenSegment(sig, keyframes=self.cfg.keyframes)
             elif sig.is_boundary:
-                later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
-                # the level before the boundary; right at a video's start, the level after it
-                before = float(np.median(recent)) if recent else (float(np.median(later)) if later else sig.error)
-                after = later[0] if later else sig.error
-                sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread)
                 start = sig.start or (sig.index, sig.time)
+                later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
+                # the level before the boundary: the frames since the last boundary (in a sampled run 8 samples
+                # reach far back, past a short freeze, say); right at a video's start, the level after it
+                since = [e for first, e in recent if first >= last_start]
+                before = (float(np.median(since)) if since else recent[-1][1]) if recent else (
+                    float(np.median(later)) if later else sig.error)
+                after = later[0] if later else sig.error
+                sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]))
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
                         start = max(sig.changes, key=lambda c: c[2])[:2]
                 sig.start = start  # where the segment it opens starts (outputs.boundary_start reads it)
+                last_start = start[0]  # whether it splits the segment or stays an inner event
                 if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(start):
                     # the frames between the last processed one and this boundary belong to the closing segment
                     ready.append(seg.close(video, number, end=until(start[0] - 1, start[1] - 1 / native_fps if native_fps else None)))
@@ -336,11 +348,26 @@ class Perceiver:
                                       "strength": _rounded(sig.strength)})
                     sig.is_boundary = False
             if math.isfinite(sig.error):
-                recent.append(sig.error)
+                recent.append((sig.first_frame, sig.error))
             last_changes = () if sig.is_boundary else sig.changes
             seg.add(sig, image if keep_keyframes else None)
             if on_signal:
                 on_signal(sig)
+
+        def settled_error(sig: FrameSignal, start: int) -> float:
+            """The error that tells a drop from a rise at a boundary on ``sig`` starting on frame ``start``:
+            that of the first sample from the one a detector marked on (where the error showed the change)
+            whose whole interval lies from ``start`` on.  Without sampling: ``sig``'s own.  In a sampled run
+            the sample ``start`` falls in still predicts from a frame before it: a freeze's first sample sees
+            the motion up to the freeze, and place() may have moved the boundary back to a sample before the
+            one where the error changed."""
+            found = sig.index if sig.found is None else sig.found
+            if sig.index >= found and sig.first_frame >= start:
+                return sig.error
+            for other, _img in pending:
+                if other.index >= found and other.first_frame >= start and math.isfinite(other.error):
+                    return other.error
+            return sig.error  # the video ended first: the frame it starts on is all there is
 
         def place(k: int) -> int:
             """Sampled runs: move a boundary marked on pending[k] to the sample whose interval holds
@@ -373,18 +400,20 @@ class Perceiver:
                     strength = actions.strengths.get(p - 1, float("nan"))
                 else:
                     strength = detector.strengths.get(p - 1, float("nan"))  # the score that fired it
+                marked = sig.index  # where the detector saw the error change (boundary_kind reads the kind from there on)
                 if exact:
                     k = place(k)
                     p, sig = first_pos + k, pending[k][0]
                     if level == "fine" and any(abs(p - q) <= gap for q in [*coarser, *(first_pos + j for j, (o, _i) in enumerate(pending)
                                                                                      if o.is_boundary and o.level == "fine")]):
-                        sig.start = None  # moved too near another boundary: the fine one is dropped, as the detector's gap asks
+                        sig.start = sig.found = None  # moved too near another boundary: the fine one is dropped, as the detector's gap asks
                         continue
                 if level != "fine":
                     coarser.append(p)
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
                         if other.level == "fine" and abs(first_pos + j - p) <= gap:
-                            other.is_boundary, other.level, other.start = False, "", None
+                            other.is_boundary, other.level, other.start, other.found = False, "", None, None
+                sig.found = marked if not sig.is_boundary or sig.found is None else max(sig.found, marked)
                 sig.strength = strength
                 sig.is_boundary, sig.level = True, level
 

@@ -42,8 +42,14 @@ checkpoint then also holds the running episodes (each one's seed and moves, whic
 simulator replays, and every per-stream state: the predictor's and the Q-network's hidden
 states, u_t and its template, the controller's PID): the resumed run is the uninterrupted
 one, bit for bit (a test checks it).  The periodic checkpoints hold them too (a run killed
-outright resumes exactly from the last one); a second Ctrl-C stops at once, mid-step, and
-its checkpoint holds no running episodes: they restart with the next seeds.  A fresh run
+outright resumes exactly from the last one), and so does the save at the end of a run that
+reached its ``total_steps``: a resume with a larger ``total_steps`` goes on with the episodes
+that were running and drops the log row the end added (the longer run logs what it held in
+its next row), so that it is the run to the larger total, but for epsilon, whose decay is then
+spread over the longer stage 2.  The steps go in whole lock steps: a ``total_steps`` that is
+no multiple of ``num_envs`` ends past it (300 asked of 8 simulators: 304; ``steps_said``).
+A second Ctrl-C stops at once, mid-step, and its checkpoint holds no running episodes: they
+restart with the next seeds.  A fresh run
 (``resume=False``) first removes what an earlier run left under the same name -- checkpoint,
 replay, log and curve -- so that no row or state of that run is mixed into the new one
 (``ease track train`` refuses to do that unasked: ``--overwrite``).
@@ -392,7 +398,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
         torch.set_rng_state(ck["torch_rng"])
         rng.bit_generator.state = _np_state(ck["numpy_rng"])
         log_rows = _read_log(output)
-        streams = ck.get("streams")  # the running episodes, when the run stopped between two steps
+        streams = ck.get("streams")  # the running episodes, when the run stopped between two steps (or ended)
         replay = replay_path(output)
         if replay.is_file():
             saved = torch.load(replay, weights_only=True)
@@ -401,6 +407,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                 log(f"warning: {replay} is from step {int(saved['step']):,}, the checkpoint from step {step:,}: "
                     "resuming with it, not exactly")
             buffer.load_state_dict(saved)
+        if streams is not None:  # a run that ended logged a row there that the longer run has not: it goes (its
+            log_rows = log_rows[:int(streams.get("rows", len(log_rows)))]  # episodes and losses are counted anew)
         log(f"resumed {output} at step {step:,} ({buffer.n:,} transitions in the replay buffer)")
 
     ep_seeds = [0] * cfg.num_envs  # each stream's episode: its seed and the moves made since (what a resume replays)
@@ -453,9 +461,11 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             raise KeyboardInterrupt
         asked["stop"], asked["at"] = True, now
 
+    rows = len(log_rows)  # the log rows an uninterrupted run has here too (not the row a run's end adds)
+
     def running():  # the running episodes as they are now (read when called)
         return _streams_state(ep_seeds, ep_moves, perception, feats, alpha, q_state, like_now, u_now, guides, locators,
-                              returns, ext_returns, lengths, finished, losses, last_checkpoint)
+                              returns, ext_returns, lengths, finished, losses, last_checkpoint, rows)
 
     # only the main thread may set handlers; a SIGINT the caller ignores (a job started with &) stays ignored
     handle = threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
@@ -526,8 +536,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             # -- sync target
             if step // cfg.target_every != (step - cfg.num_envs) // cfg.target_every:
                 target_net.load_state_dict(q_net.state_dict())
-            # -- report (every log_every steps: the episodes that ended since the last row)
-            if step // cfg.log_every != (step - cfg.num_envs) // cfg.log_every or step >= cfg.total_steps:
+            # -- report (every log_every steps: the episodes that ended since the last row; and at the run's end)
+            at_row = step // cfg.log_every != (step - cfg.num_envs) // cfg.log_every
+            if at_row or step >= cfg.total_steps:
                 f = np.array(finished) if finished else np.full((1, 4), np.nan)
                 row = {"step": step, "episodes": episodes, "ended": len(finished), "epsilon": round(eps, 4),
                        "return": float(f[:, 0].mean()), "intrinsic_return": float(f[:, 1].mean()),
@@ -536,7 +547,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                        "td_loss": float(np.mean(losses)) if losses else float("nan"),
                        "steps_per_s": (step - step0) / max(1e-9, time.perf_counter() - started)}
                 log_rows.append(row)
-                finished, losses = [], []
+                if at_row:  # a row at the run's end only keeps them: a longer run (--resume --steps) counts them next
+                    finished, losses, rows = [], [], len(log_rows)
             if on_step:
                 on_step(step, log_rows[-1] if log_rows else {"epsilon": eps})
             # -- checkpoint
@@ -552,18 +564,36 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
         # between two steps the running episodes are saved too; mid-step they are not (they restart)
         _save(output, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows,
               running() if at_rest else None)
-        later = "" if log_rows else f" (no log row yet: the first comes at step {cfg.log_every:,})"
+        later = "" if log_rows else f" (no log row yet: {_next_row(cfg, step)})"
         # one line, the CLI prints it as the run's last word (a bare "interrupted" would follow otherwise)
         raise KeyboardInterrupt(f"ease: interrupted at step {step:,}: checkpoint saved to {output}; "
                                 f"continue with --resume{later}") from None
     finally:
         if handle:
             signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)  # None: set from C
-    _save(output, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows)
+    # the running episodes too, as at a Ctrl-C: --resume --steps N (a longer run) goes on with them
+    _save(output, cfg, q_net, target_net, opt, perception, step, episodes, updates, rng, buffer, log_rows, running())
     for env in envs:
         env.close()
     return {"output": str(output), "steps": step, "episodes": episodes, "updates": updates, "log": log_rows,
             "seconds": time.perf_counter() - started}
+
+
+def _next_row(cfg: DQNConfig, step: int) -> str:
+    """When the training log's next row comes, said from ``step``: at the next multiple of log_every
+    that a lock step reaches, or at the run's end (its last lock step) if that comes first."""
+    n = cfg.num_envs
+    at = -(-((step // cfg.log_every + 1) * cfg.log_every) // n) * n
+    end = -(-cfg.total_steps // n) * n
+    return f"the first comes at step {at:,}" if at < end else f"the first comes when the run ends, at step {end:,}"
+
+
+def steps_said(step: int, cfg: DQNConfig) -> str:
+    """``step`` environment steps, said with what was asked when the lock step went past it:
+    "304 steps (300 asked; 8 simulators step together)"."""
+    if step <= cfg.total_steps or cfg.num_envs == 1:
+        return f"{step:,} steps"
+    return f"{step:,} steps ({cfg.total_steps:,} asked; {cfg.num_envs} simulators step together)"
 
 
 # ------------------------------------------------------------------ files
@@ -646,7 +676,7 @@ def _loaded(x):
 
 
 def _streams_state(ep_seeds, ep_moves, perception, feats, alpha, q_state, like_now, u_now, guides, locators,
-                   returns, ext_returns, lengths, finished, losses, last_checkpoint) -> dict:
+                   returns, ext_returns, lengths, finished, losses, last_checkpoint, rows) -> dict:
     """What the running episodes hold between two steps, as tensors and numbers (weights_only loads it)."""
     online = perception.online
     return {
@@ -657,7 +687,7 @@ def _streams_state(ep_seeds, ep_moves, perception, feats, alpha, q_state, like_n
         "returns": torch.from_numpy(returns.copy()), "ext_returns": torch.from_numpy(ext_returns.copy()),
         "lengths": torch.from_numpy(lengths.copy()),
         "finished": torch.tensor(finished, dtype=torch.float64).reshape(-1, 4), "losses": torch.tensor(losses, dtype=torch.float64),
-        "last_checkpoint": int(last_checkpoint),
+        "last_checkpoint": int(last_checkpoint), "rows": int(rows),
     }
 
 
@@ -713,9 +743,11 @@ def _curve_path(output: Path) -> Path:
 def _write_log(output: Path, rows: list[dict]) -> None:
     import csv
 
-    if not rows:
-        return
     path = _log_path(output)
+    if not rows:  # none yet (a longer run resumed from an end whose row went): no file of a row it has not
+        path.unlink(missing_ok=True)
+        _curve_path(output).unlink(missing_ok=True)
+        return
     tmp = path.with_suffix(".tmp")
     with open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))

@@ -56,12 +56,40 @@ def _writer(path: Path, size: tuple[int, int], fps: float):
     return w
 
 
+ABSENT = "absent"  # the label of the frames the target is not in view in
+
+
+def visible_segments(spans, in_view) -> list[tuple[int, int, str]]:
+    """The truth a viewer of the clip can see: (start_frame, end_frame inclusive, label) tiling its frames.
+
+    ``in_view[t]`` is ``info["target_in_view"]`` at frame t (frame 0: what ``reset`` gave), so the
+    clip has ``len(in_view)`` frames; ``spans`` are the target's scripted actions over them
+    (``env.target_spans(len(in_view))``).  A frame the target is in view in is labelled with its
+    action, any other ``absent``: the script goes on out of view (a fixed camera loses the target
+    as it walks off), but actions nobody can see are not in the truth, and leaving and entering
+    the view are boundaries.  The boundaries are the segments' starts after frame 0 (where the
+    label changes), each of the kind of the segment it starts.  The benchmark's truth
+    (benchmarks/event_clips.py, ``visible_truth``) is this function's."""
+    seen = np.asarray(in_view, dtype=bool)
+    n = len(seen)
+    if not n:
+        return []
+    label = np.empty(n, object)
+    for s in spans:
+        label[s.start:min(s.end, n)] = s.action
+    label[~seen] = ABSENT
+    starts = [0] + [t for t in range(1, n) if label[t] != label[t - 1]]
+    return [(a, b - 1, str(label[a])) for a, b in zip(starts, starts[1:] + [n])]
+
+
 def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str = "follow", size: int = 224,
                 scene: str | None = None, on_step=None, written: dict | None = None) -> Path:
-    """Write OUT (mp4), OUT.gt.csv (the target's true action boundaries: video,frame,kind) and
-    OUT.segments.csv (its actions as labelled segments: video,start_frame,end_frame,label).
+    """Write OUT (mp4), OUT.gt.csv (the true boundaries of what the camera sees of the target:
+    video,frame,kind) and OUT.segments.csv (the same as labelled segments: video,start_frame,end_frame,label).
 
-    The truth covers the frames the clip holds: all ``steps`` of them, or, when a Ctrl-C (or an
+    The truth is the visible one (``visible_segments``): the target's action in the frames it is in
+    view in, ``absent`` in the others; a boundary wherever that label changes (``kind``: the new label).
+    It covers the frames the clip holds: all ``steps`` of them, or, when a Ctrl-C (or an
     error) cuts the rendering short, the frames written until then.  ``written["frames"]`` (when
     given) counts them as they are written, for the caller to say what was kept."""
     out = Path(out)
@@ -71,29 +99,32 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
     truth = out.with_suffix(".gt.csv")
     written = {} if written is None else written
     written["frames"] = 0
+    in_view = [info["target_in_view"]]  # frame t's, read before the frame is written: never shorter than the clip
     try:
         writer.write(obs[..., ::-1])
         written["frames"] = 1
         for t in range(1, steps):  # a clip is as long as asked, not an episode: truncation is ignored
             obs, _r, _term, _trunc, info = env.step(camera_action(camera, t, info, size))
+            in_view.append(info["target_in_view"])
             writer.write(obs[..., ::-1])
             written["frames"] = t + 1
             if on_step:
                 on_step(t)
     finally:
         writer.release()
-        env.close()  # a scene video's capture; the truth below needs only the scripts
+        env.close()  # a scene video's capture; the truth below needs only the scripts and in_view
         n = written["frames"]  # the frames in the file: the truth says nothing of frames it does not hold
+        segments = visible_segments(env.target_spans(n), in_view[:n]) if n else []
         with open(truth, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["video", "frame", "kind"])
-            for frame, action in (env.target_boundaries(n) if n else []):
-                w.writerow([out.name, frame, action])
+            for start, _end, label in segments[1:]:
+                w.writerow([out.name, start, label])
         with open(out.with_suffix(".segments.csv"), "w", newline="") as fh:  # labelled, for MoF / IoU
             w = csv.writer(fh)
             w.writerow(["video", "start_frame", "end_frame", "label"])
-            for s in (env.target_spans(n) if n else []):
-                w.writerow([out.name, s.start, min(s.end, n) - 1, s.action])
+            for start, end, label in segments:
+                w.writerow([out.name, start, end, label])
     return truth
 
 

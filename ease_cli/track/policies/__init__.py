@@ -48,19 +48,25 @@ POLICIES.update({name: partial(_learned, name) for name in ("ease", "hybrid", "s
 FILE_LOADERS: dict[str, Callable[..., Policy]] = {".pt": _learned}
 
 
+NOT_A_POLICY = "not a policy file written by `ease track train`"  # how every file that is no policy is refused (tracking.md)
+
+
 def load_policy_file(path: str | Path, **kw) -> Policy:
-    """A learned policy from its checkpoint file, by the file's suffix."""
-    path = Path(path)
-    loader = FILE_LOADERS.get(path.suffix.lower())
+    """A learned policy from its checkpoint file, by the file's suffix.  The loader gets ``path`` as given, so
+    the policy is named by the path as typed (``runs/a/policy.pt`` and ``runs/b/policy.pt`` stay two names)."""
+    suffix = Path(path).suffix.lower()
+    loader = FILE_LOADERS.get(suffix)
     if loader is None:
         known = ", ".join(FILE_LOADERS) or "none yet"
-        raise PolicyError(f"{path}: no loader for {path.suffix or 'suffix-less'} policy files (known: {known})")
+        raise PolicyError(f"{path}: {NOT_A_POLICY} (no loader for {suffix or 'suffix-less'} policy files; known: {known})")
     return loader(path, **kw)
 
 
 def policy_name(spec: str) -> str:
     """The registered name ``spec`` spells in any case (``Greedy``, ``EASE``), else ``spec`` as it is: a name
-    as typed first, then an existing file of that name, then the name in lower case (file paths keep their case)."""
+    as typed first, then an existing file of that name, then the name in lower case (file paths keep their case).
+    ``make_policy`` applies it, and the policy it makes carries the result as its ``name``: the one name of a
+    policy in every table, JSON object and episode line."""
     if spec in POLICIES or Path(spec).is_file():
         return spec
     return spec.lower() if spec.lower() in POLICIES else spec
@@ -81,6 +87,6 @@ def make_policy(name: str, **kw) -> Policy:
     raise PolicyError(f"unknown policy {name!r}: choose {', '.join(POLICIES)}, or a policy file")
 
 
-__all__ = ["FILE_LOADERS", "PID", "POLICIES", "PIDConfig", "Policy", "State", "TRACKERS", "GreedyPolicy",
+__all__ = ["FILE_LOADERS", "NOT_A_POLICY", "PID", "POLICIES", "PIDConfig", "Policy", "State", "TRACKERS", "GreedyPolicy",
            "OraclePolicy", "RandomPolicy", "StillPolicy", "TrackerPolicy", "load_policy_file", "make_policy", "policy_name",
            "to_action"]

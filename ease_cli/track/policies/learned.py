@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from ..dqn import load_dqn, locator_state
+from . import NOT_A_POLICY
 from .base import State
 from .greedy import GreedyPolicy
 
@@ -35,7 +36,7 @@ class DQNPolicy:
         # a state with u_t reads it off the same controller's locator
         uses_u = self.cfg.state != "features"
         self.guide = GreedyPolicy(how=self.cfg.location) if self.cfg.follow or uses_u else None
-        self.name = name or self.path.stem
+        self.name = name or str(path)  # a file is named by its path as given (two policy.pt in two folders are two names)
         self.location = self.cfg.location  # how it reads u_t (its reward and its guide): what --record draws
         self.report: dict = {}
         self.state = None
@@ -62,13 +63,35 @@ class DQNPolicy:
         return follow if choice == self.n_actions and self.cfg.follow else choice
 
 
-def load_learned(spec: str, **kw) -> DQNPolicy:
-    """``ease`` / ``hybrid`` / ``supervised`` (the shipped files) or a path to a policy file."""
+def load_learned(spec: str | Path, **kw) -> DQNPolicy:
+    """``ease`` / ``hybrid`` / ``supervised`` (the shipped files) or a path to a policy file (named as given)."""
     from ...errors import PolicyError
 
-    if spec in SHIPPED:
+    if isinstance(spec, str) and spec in SHIPPED:
         path = shipped_path(spec)
         if not path.is_file():
             raise PolicyError(f"no shipped {spec} policy in this install ({path.name}); train one with `ease track train`")
         return DQNPolicy(path, name=spec, **kw)
-    return DQNPolicy(spec, **kw)
+    try:
+        return DQNPolicy(spec, **kw)
+    except PolicyError:
+        other = _other_torch_file(Path(spec))
+        if other is None:
+            raise
+        raise PolicyError(f"{spec}: {NOT_A_POLICY} ({other})") from None
+
+
+def _other_torch_file(path: Path) -> str | None:
+    """What a file that torch reads but that holds no policy is, in words (for the error that refuses it, in the
+    words a text file gets); None for a policy file (its error was another) or a file torch cannot read."""
+    from ..dqn import FORMAT
+
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # noqa: BLE001  not a torch file: the loader's own message says so
+        return None
+    if isinstance(ck, dict) and ck.get("format") == FORMAT:
+        return None
+    if isinstance(ck, dict) and {"config", "state_dict"} <= set(ck):
+        return "it is an event predictor, as `ease train` writes: `ease track --predictor` takes those"
+    return "torch reads it, but it holds no ease policy"

@@ -132,6 +132,34 @@ DEFAULTS = {"mil": (3, False), "camshift": (2, True), "kcf": (3, False), "csrt":
             "tld": (2, True)}
 
 
+class TrackerStartError(PolicyError):
+    """A tracker that cannot start from the initial box it was given (OpenCV refused it)."""
+
+
+# The smallest box side a tracker starts from, in its (upsampled) pixels.  OpenCV's MIL never returns from
+# init on a smaller patch (4 x 4, 3 x 5, 2 x 9: its random Haar features find no valid place in it and it
+# draws again forever); 6 x 6 and larger start.  A smaller box is grown about its centre to this.
+MIN_SIDE = 6
+
+
+def start_rect(box, shape) -> tuple[int, int, int, int]:
+    """(x, y, w, h) in whole pixels of a frame of ``shape`` from a box (x, y, w, h) in its pixels: at least
+    ``MIN_SIDE`` on a side (grown about its centre) and kept inside the frame."""
+    x, y, bw, bh = box
+    rows, cols = shape[:2]
+    w, h = max(MIN_SIDE, int(bw)), max(MIN_SIDE, int(bh))
+    w, h = min(w, cols), min(h, rows)
+    left = int(x) if int(bw) >= MIN_SIDE else int(round(x + bw / 2 - w / 2))
+    top = int(y) if int(bh) >= MIN_SIDE else int(round(y + bh / 2 - h / 2))
+    return min(max(0, left), cols - w), min(max(0, top), rows - h), w, h
+
+
+def _assertion(e: cv2.error) -> str:
+    """The failed check of an OpenCV error (``!posSamples.empty()``), without its source path."""
+    text = getattr(e, "err", "") or str(e)
+    return text.strip().splitlines()[0] if text.strip() else "error"
+
+
 class TrackerPolicy:
     needs_truth = False
     needs_perception = False
@@ -170,9 +198,16 @@ class TrackerPolicy:
         if x1 - x0 < 1 or y1 - y0 < 1:
             raise PolicyError(f"tracker {self.name}: the initial box {tuple(box)} is outside the {w}x{h} view")
         k = self.upsample
-        rect = (int(x0 * k), int(y0 * k), max(2, int((x1 - x0) * k)), max(2, int((y1 - y0) * k)))
+        frame = self._frame(state.image)
+        rect = start_rect((x0 * k, y0 * k, (x1 - x0) * k, (y1 - y0) * k), frame.shape)
         self.tracker = TRACKERS[self.name]()
-        self.tracker.init(self._frame(state.image), rect)
+        try:
+            self.tracker.init(frame, rect)
+        except cv2.error as e:  # OpenCV's assertion, as a traceback, says nothing a user can act on
+            raise TrackerStartError(
+                f"tracker {self.name} cannot start from the box ({x0:g}, {y0:g})-({x1:g}, {y1:g}) of the {w}x{h} view: it "
+                "learns the target against what is around the box, and this box leaves too little of the view around it "
+                f"(OpenCV: {_assertion(e)}); give a box around the target alone, not (nearly) the whole view") from None
         self.control.reset()
         self.box = (x0, y0, x1, y1)
         self.last, self.failed = STAY, 0
