@@ -52,6 +52,21 @@ def sigterm_guard():
     signal.signal(signal.SIGTERM, old)
 
 
+@pytest.fixture
+def signals_called_not_raised(monkeypatch):
+    """interrupts_held / deliver re-raise a held signal with signal.raise_signal; in this process, after the
+    OpenVINO tests have run, a real signal has crashed pytest (exit 139; not seen in a fresh process, which
+    the subprocess tests use), so the handler it would reach is called instead."""
+    def call_handler(signum):
+        handler = signal.getsignal(signum)
+        if not callable(handler):
+            raise RuntimeError(f"no handler installed for signal {signum} ({handler!r})")
+        handler(signum, None)
+
+    monkeypatch.setattr(signal, "raise_signal", call_handler)
+    return call_handler
+
+
 def run_main(monkeypatch, capsys, *args):
     """`ease ARGS` as the console script runs it (main(): usage errors as one line) -> (exit status, stdout, stderr)."""
     from ease_cli.cli import main

@@ -3,7 +3,6 @@ the camera's errors, -q and the run's JSON object."""
 
 import csv
 import json
-import os
 import signal
 import time
 
@@ -48,7 +47,7 @@ def assert_everything_kept(out, run, rows):
 
 
 def test_sigterm_while_a_segment_is_written_keeps_every_segment_and_a_whole_index(camera_file, tmp_path, monkeypatch,
-                                                                                   sigterm_guard):
+                                                                                   sigterm_guard, signals_called_not_raised):
     from ease_cli.io.outputs import SummaryWriter
 
     add = SummaryWriter.add
@@ -56,9 +55,9 @@ def test_sigterm_while_a_segment_is_written_keeps_every_segment_and_a_whole_inde
 
     def add_while_signalled(self, seg):
         calls["n"] += 1
-        os.kill(os.getpid(), signal.SIGTERM)  # arrives while this segment's row, keyframe and index.html are written ...
+        signal.raise_signal(signal.SIGTERM)  # arrives while this segment's row, keyframe and index.html are written ...
         if calls["n"] == 1:
-            os.kill(os.getpid(), signal.SIGTERM)  # ... twice, as `timeout` (the child, then its group) sends it
+            signal.raise_signal(signal.SIGTERM)  # ... twice, as `timeout` (the child, then its group) sends it
         add(self, seg)
 
     monkeypatch.setattr(SummaryWriter, "add", add_while_signalled)
@@ -71,14 +70,16 @@ def test_sigterm_while_a_segment_is_written_keeps_every_segment_and_a_whole_inde
     assert_everything_kept(out, run, rows)
 
 
-def test_sigterm_while_a_boundary_is_printed_keeps_the_segment_it_closes(camera_file, tmp_path, monkeypatch, sigterm_guard):
+def test_sigterm_while_a_boundary_is_printed_keeps_the_segment_it_closes(camera_file, tmp_path, monkeypatch, sigterm_guard,
+                                                                         signals_called_not_raised):
+    # signal.raise_signal calls the installed handler here (conftest): a real signal in the pytest process has crashed it
     import ease_cli.cli.hardware as hardware
 
     class SignallingJson:  # hardware's json, whose boundary line is printed as SIGTERM comes
         @staticmethod
         def dumps(obj, **kw):
             if "boundary" in obj:
-                os.kill(os.getpid(), signal.SIGTERM)
+                signal.raise_signal(signal.SIGTERM)
             return json.dumps(obj, **kw)
 
     monkeypatch.setattr(hardware, "json", SignallingJson)

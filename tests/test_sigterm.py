@@ -18,17 +18,8 @@ EASE = [sys.executable, "-m", "ease_cli"]
 
 
 @pytest.fixture(autouse=True)
-def signals_called_not_raised(monkeypatch):
-    """interrupts_held / deliver re-raise a held signal with signal.raise_signal; in this process, after the
-    OpenVINO tests have run, a real signal has crashed pytest (exit 139; not seen in a fresh process, which
-    the subprocess tests below use), so here the handler it would reach is called instead."""
-    def call_handler(signum):
-        handler = signal.getsignal(signum)
-        if not callable(handler):
-            raise RuntimeError(f"no handler installed for signal {signum} ({handler!r})")
-        handler(signum, None)
-
-    monkeypatch.setattr(signal, "raise_signal", call_handler)
+def _signals_called(signals_called_not_raised):
+    """Every test here: a held signal reaches its handler by a call, not a real signal (conftest)."""
 
 
 @pytest.fixture
