@@ -63,7 +63,7 @@ def test_sigterm_goes_to_a_commands_own_ctrl_c_handler(sigterm_guard, ctrl_c_def
             sigterm_now()  # e.g. "stop after this step"
         finally:
             signal.signal(signal.SIGINT, old)
-    assert seen == [signal.SIGINT]
+    assert seen == [signal.SIGTERM]  # with the signal's number, so that it can say "terminated"
 
 
 def test_sigterm_stops_a_job_whose_ctrl_c_is_ignored_but_not_a_save_that_ignores_it(sigterm_guard, monkeypatch):
@@ -121,7 +121,7 @@ def test_segment_on_sigterm_keeps_the_closed_segments_as_ctrl_c_does(clip, tmp_p
     assert code == 130 and "Traceback" not in err, err
     rec = json.loads(out.read_text())  # not the [] a killed run leaves
     assert rec["partial"] is True and rec["boundaries"][0] == 30 and rec["segments"][-1]["end_frame"] == 69, rec  # to the last frame seen
-    assert err.strip().splitlines()[-1].startswith("ease: interrupted; kept ") and str(out) in err, err
+    assert err.strip().splitlines()[-1].startswith("ease: terminated; kept ") and str(out) in err, err
 
 
 def test_track_train_on_sigterm_stops_after_the_step_and_saves_a_checkpoint(tmp_path, monkeypatch, capsys, sigterm_guard,
@@ -144,7 +144,7 @@ def test_track_train_on_sigterm_stops_after_the_step_and_saves_a_checkpoint(tmp_
                             "--encoder", "tiny", "--steps", "400", "--set", "align_steps=64", "--set", "batch=8",
                             "--set", "log_every=100000", "--set", "size=64")
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 130 and len(lines) == 1 and lines[0].startswith("ease: interrupted at step ") and "--resume" in lines[0], err
+    assert code == 130 and len(lines) == 1 and lines[0].startswith("ease: terminated at step ") and "--resume" in lines[0], err
     ck = torch.load(str(dqn.checkpoint_path(out)), weights_only=True)
     assert "streams" in ck  # saved between two steps, as the first Ctrl-C does: --resume goes on exactly
 
@@ -246,7 +246,7 @@ def test_a_batch_stopped_by_sigterm_to_its_group_stops_its_workers_quietly(tmp_p
     os.killpg(p.pid, signal.SIGTERM)  # as `timeout`, systemd or Slurm stop a job: every process of it
     _, err = p.communicate(timeout=30)
     assert p.returncode == 130 and "Traceback" not in err, err
-    assert err.strip().splitlines()[-1].startswith("ease: interrupted"), err
+    assert err.strip().splitlines()[-1].startswith("ease: terminated"), err
     gone, alive = psutil.wait_procs(workers, timeout=5)
     assert not alive
     assert '"status": "partial"' in (out / "manifest.jsonl").read_text()  # the videos in flight, for a re-run

@@ -129,8 +129,9 @@ def test_the_last_line_names_the_signal_where_the_command_has_nothing_more_to_sa
     assert stop_message(raised(KeyboardInterrupt(TERMINATED), KeyboardInterrupt("ease: interrupted"))) == TERMINATED
     assert stop_message(raised(KeyboardInterrupt(), KeyboardInterrupt("ease: interrupted"))) == "ease: interrupted"
     assert stop_message(KeyboardInterrupt()) == "ease: interrupted"
-    kept = "ease: interrupted; kept x.csv (3 segments)"  # a command's own line stays its own
-    assert stop_message(raised(KeyboardInterrupt(TERMINATED), KeyboardInterrupt(kept))) == kept
+    kept = "ease: interrupted; kept x.csv (3 segments)"  # a command's own line, said with the signal's word
+    assert stop_message(raised(KeyboardInterrupt(TERMINATED), KeyboardInterrupt(kept))) == "ease: terminated; kept x.csv (3 segments)"
+    assert stop_message(KeyboardInterrupt(kept)) == kept
 
 
 # a real signal, raised in a fresh process where the user's would land: while click parses the options (an

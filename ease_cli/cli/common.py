@@ -60,7 +60,7 @@ def _stop_signal(signum, frame):
         if ctrl_c is signal.SIG_IGN and not _stops["sigint_ignored"]:
             return  # a command ignores Ctrl-C for now (a save that must not be cut short): this too
         if callable(ctrl_c) and ctrl_c not in (_stop_signal, signal.default_int_handler):
-            return ctrl_c(signal.SIGINT, frame)  # a command's own Ctrl-C (track train: stop after this step)
+            return ctrl_c(signal.SIGTERM, frame)  # a command's own Ctrl-C (track train: stop after this step); it may tell
         raise KeyboardInterrupt(TERMINATED)
     raise KeyboardInterrupt
 
@@ -142,10 +142,13 @@ def by_sigterm(e: BaseException) -> bool:
 
 
 def stop_message(e: KeyboardInterrupt) -> str:
-    """The last line a stop prints: the command's own, or where it has nothing more to say (a bare
-    "ease: interrupted", wherever in the run the signal landed) the signal's: terminated or interrupted."""
+    """The last line a stop prints: the command's own ("ease: interrupted; kept ..."), or where it has
+    nothing more to say "ease: interrupted" -- with "terminated" for "interrupted" when a SIGTERM
+    stopped it, wherever in the run the signal landed."""
     said = str(e.args[0]) if e.args else "ease: interrupted"
-    return TERMINATED if said in ("ease: interrupted", TERMINATED) and by_sigterm(e) else said
+    if said.startswith("ease: interrupted") and by_sigterm(e):
+        return TERMINATED + said[len("ease: interrupted"):]
+    return said
 
 
 def handle_errors(fn):

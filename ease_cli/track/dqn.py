@@ -451,15 +451,16 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     # Ctrl-C asks the loop to stop after the step it is in, so that everything is saved at one
     # instant and --resume goes on exactly; a second Ctrl-C stops at once (the episodes then restart) --
     # unless it comes within SAME_SIGNAL_S of the first: `timeout` and a kill of the process group send one twice
-    asked = {"stop": False, "at": 0.0}
+    asked = {"stop": False, "at": 0.0, "word": "interrupted"}
 
-    def on_sigint(signum, frame):
+    def on_sigint(signum, frame):  # also SIGTERM's, through cli.common (signum says which)
         now = time.monotonic()
         if asked["stop"]:
             if now - asked["at"] < SAME_SIGNAL_S:
                 return
             raise KeyboardInterrupt
         asked["stop"], asked["at"] = True, now
+        asked["word"] = "terminated" if signum == signal.SIGTERM else "interrupted"
 
     rows = len(log_rows)  # the log rows an uninterrupted run has here too (not the row a run's end adds)
 
@@ -566,7 +567,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
               running() if at_rest else None)
         later = "" if log_rows else f" (no log row yet: {_next_row(cfg, step)})"
         # one line, the CLI prints it as the run's last word (a bare "interrupted" would follow otherwise)
-        raise KeyboardInterrupt(f"ease: interrupted at step {step:,}: checkpoint saved to {output}; "
+        raise KeyboardInterrupt(f"ease: {asked['word']} at step {step:,}: checkpoint saved to {output}; "
                                 f"continue with --resume{later}") from None
     finally:
         if handle:
