@@ -325,11 +325,12 @@ class Perceiver:
             elif sig.is_boundary:
                 start = sig.start or (sig.index, sig.time)
                 later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
-                # the level before the boundary: the frames since the last boundary (in a sampled run 8 samples
-                # reach far back, past a short freeze, say); right at a video's start, the level after it
-                since = [e for first, e in recent if first >= last_start]
-                before = (float(np.median(since)) if since else recent[-1][1]) if recent else (
-                    float(np.median(later)) if later else sig.error)
+                # the level before the boundary: the last 8 frames; in a sampled run only those since the last
+                # boundary, when there are 2 or more (8 samples reach far back, past a short freeze, say; fewer
+                # would be the last boundary's own spike); right at a video's start, the level after it
+                since = [e for first, e in recent if first >= last_start] if sig.changes else []
+                level = since if len(since) >= 2 else [e for _first, e in recent]
+                before = float(np.median(level)) if level else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]))
                 if sig.kind == "cut":
@@ -365,6 +366,8 @@ class Perceiver:
             if sig.index >= found and sig.first_frame >= start:
                 return sig.error
             for other, _img in pending:
+                if other.is_boundary:  # the next boundary's error is not this one's level
+                    break
                 if other.index >= found and other.first_frame >= start and math.isfinite(other.error):
                     return other.error
             return sig.error  # the video ended first: the frame it starts on is all there is
