@@ -42,6 +42,15 @@ def interrupt_on_call():
 
 
 @pytest.fixture
+def python_ctrl_c():
+    """Python's own Ctrl-C handler, as in a terminal, whatever the test process started with or a test left
+    (a job started with & ignores SIGINT)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+@pytest.fixture
 def sigterm_guard():
     """A SIGTERM that ease does not catch fails the test instead of killing pytest."""
     def reached(signum, frame):

@@ -22,14 +22,6 @@ def _signals_called(signals_called_not_raised):
     """Every test here: a held signal reaches its handler by a call, not a real signal (conftest)."""
 
 
-@pytest.fixture
-def ctrl_c_default():
-    """Python's own Ctrl-C handler, whatever the test process started with (a job started with & ignores SIGINT)."""
-    old = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, old)
-
-
 def sigterm_now():
     """What a SIGTERM runs in this process: the handler installed for it, called rather than signalled.
     A real signal to the pytest process can land in a native thread an earlier test left running, and has
@@ -41,7 +33,7 @@ def sigterm_now():
 
 
 # ---------------------------------------------------------------- the handler (ease_cli.cli.common)
-def test_sigterm_raises_the_keyboard_interrupt_of_ctrl_c_and_a_repeat_is_dropped(sigterm_guard, ctrl_c_default, monkeypatch):
+def test_sigterm_raises_the_keyboard_interrupt_of_ctrl_c_and_a_repeat_is_dropped(sigterm_guard, python_ctrl_c, monkeypatch):
     import ease_cli.cli.common as common
 
     with sigterm_as_interrupt():
@@ -55,7 +47,7 @@ def test_sigterm_raises_the_keyboard_interrupt_of_ctrl_c_and_a_repeat_is_dropped
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back as they were
 
 
-def test_sigterm_goes_to_a_commands_own_ctrl_c_handler(sigterm_guard, ctrl_c_default):
+def test_sigterm_goes_to_a_commands_own_ctrl_c_handler(sigterm_guard, python_ctrl_c):
     seen = []
     with sigterm_as_interrupt():
         old = signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))  # as `ease track train` installs
@@ -86,7 +78,7 @@ def test_sigterm_stops_a_job_whose_ctrl_c_is_ignored_but_not_a_save_that_ignores
         signal.signal(signal.SIGINT, old)
 
 
-def test_an_interrupt_held_over_a_write_acts_at_its_end_or_where_it_is_delivered(sigterm_guard, ctrl_c_default):
+def test_an_interrupt_held_over_a_write_acts_at_its_end_or_where_it_is_delivered(sigterm_guard, python_ctrl_c):
     with sigterm_as_interrupt():
         with pytest.raises(KeyboardInterrupt, match="terminated"):
             with interrupts_held():
@@ -125,7 +117,7 @@ def test_segment_on_sigterm_keeps_the_closed_segments_as_ctrl_c_does(clip, tmp_p
 
 
 def test_track_train_on_sigterm_stops_after_the_step_and_saves_a_checkpoint(tmp_path, monkeypatch, capsys, sigterm_guard,
-                                                                           ctrl_c_default):
+                                                                           python_ctrl_c):
     import torch
 
     import ease_cli.track.dqn as dqn

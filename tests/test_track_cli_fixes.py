@@ -34,13 +34,6 @@ def ctrl_c_in_step(monkeypatch, n):
     monkeypatch.setattr(dqn.BatchPerception, "__call__", perceive)
 
 
-@pytest.fixture
-def python_ctrl_c():
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever a test left
-    yield
-    signal.signal(signal.SIGINT, previous)
-
-
 # ---------------------------------------------------------------- 1. --resume goes on with the saved run's settings
 
 def test_resume_without_options_goes_on_with_the_saved_runs_steps_and_settings(tmp_path, monkeypatch, capsys, python_ctrl_c):

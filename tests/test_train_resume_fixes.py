@@ -30,13 +30,6 @@ def checkpoint(out):
     return torch.load(dqn.checkpoint_path(out), weights_only=True)
 
 
-@pytest.fixture
-def python_ctrl_c():
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever a test left
-    yield
-    signal.signal(signal.SIGINT, previous)
-
-
 # ---------------------------------------------------------------- 1. a run to its --steps, then --resume --steps M
 
 def test_a_finished_run_resumed_to_more_steps_is_one_run_to_those_steps(tmp_path, monkeypatch, capsys, python_ctrl_c):
