@@ -18,6 +18,9 @@ class PolicyError(EaseError):
     """An unknown policy, a policy file that is corrupt or made for another setup."""
 
 
+NOT_A_POLICY = "not a policy file written by `ease track train`"  # how every file that is no policy is refused (tracking.md)
+
+
 class DeviceError(EaseError):
     """A camera or pan/tilt head that cannot be opened or stops answering."""
 

@@ -74,7 +74,7 @@ from torch import nn
 from ..core.energy import uncertainty
 from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
-from ..errors import PolicyError
+from ..errors import NOT_A_POLICY, PolicyError
 from .intrinsic import DEFAULT_LOCATION, LOCATIONS, Locator, reward_at
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
@@ -787,7 +787,7 @@ def _load_checkpoint(path: Path) -> dict:
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # a text file, another program's file, a truncated download: torch's own error says little
-        raise PolicyError(f"{path}: not a policy file written by `ease track train` (torch cannot read it as saved "
+        raise PolicyError(f"{path}: {NOT_A_POLICY} (torch cannot read it as saved "
                           "weights: is it the right file, and whole?)") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise PolicyError(f"{path}: not an ease policy file (made by `ease track train`)")

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
-from ...errors import PolicyError
+from ...errors import NOT_A_POLICY, PolicyError
 from .base import Policy, State
 from .greedy import GreedyPolicy
 from .oracle import OraclePolicy
@@ -46,9 +46,6 @@ POLICIES.update({name: partial(_learned, name) for name in ("ease", "hybrid", "s
 
 # suffix -> loader(path, **kw) -> Policy, for learned policies saved as files
 FILE_LOADERS: dict[str, Callable[..., Policy]] = {".pt": _learned}
-
-
-NOT_A_POLICY = "not a policy file written by `ease track train`"  # how every file that is no policy is refused (tracking.md)
 
 
 def load_policy_file(path: str | Path, **kw) -> Policy:
