@@ -307,8 +307,11 @@ def test_bad_policy_files(tmp_path, trained):
 
     pred = tmp_path / "predictor.pt"
     save_predictor(EventPredictor(), pred)
-    with pytest.raises(PolicyError, match="not an ease policy file"):
+    with pytest.raises(PolicyError, match="not a policy file written by `ease track train` \\(it is an event predictor"):
         load_dqn(pred)
+    torch.save({"x": torch.zeros(2)}, tmp_path / "numbers.pt")
+    with pytest.raises(PolicyError, match="holds no ease policy"):
+        load_dqn(tmp_path / "numbers.pt")
     out = trained[0]
     with pytest.raises(PolicyError, match="tiny encoder"):
         load_dqn(out, encoder="lite0")

@@ -790,7 +790,11 @@ def _load_checkpoint(path: Path) -> dict:
         raise PolicyError(f"{path}: {NOT_A_POLICY} (torch cannot read it as saved "
                           "weights: is it the right file, and whole?)") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
-        raise PolicyError(f"{path}: not an ease policy file (made by `ease track train`)")
+        if isinstance(ck, dict) and {"config", "state_dict"} <= set(ck):
+            what = "it is an event predictor, as `ease train` writes: `ease track --predictor` takes those"
+        else:
+            what = "torch reads it, but it holds no ease policy"
+        raise PolicyError(f"{path}: {NOT_A_POLICY} ({what})")
     return ck
 
 

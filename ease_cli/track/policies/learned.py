@@ -12,7 +12,6 @@ import numpy as np
 import torch
 
 from ..dqn import load_dqn, locator_state
-from . import NOT_A_POLICY
 from .base import State
 from .greedy import GreedyPolicy
 
@@ -72,26 +71,4 @@ def load_learned(spec: str | Path, **kw) -> DQNPolicy:
         if not path.is_file():
             raise PolicyError(f"no shipped {spec} policy in this install ({path.name}); train one with `ease track train`")
         return DQNPolicy(path, name=spec, **kw)
-    try:
-        return DQNPolicy(spec, **kw)
-    except PolicyError:
-        other = _other_torch_file(Path(spec))
-        if other is None:
-            raise
-        raise PolicyError(f"{spec}: {NOT_A_POLICY} ({other})") from None
-
-
-def _other_torch_file(path: Path) -> str | None:
-    """What a file that torch reads but that holds no policy is, in words (for the error that refuses it, in the
-    words a text file gets); None for a policy file (its error was another) or a file torch cannot read."""
-    from ..dqn import FORMAT
-
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # noqa: BLE001  not a torch file: the loader's own message says so
-        return None
-    if isinstance(ck, dict) and ck.get("format") == FORMAT:
-        return None
-    if isinstance(ck, dict) and {"config", "state_dict"} <= set(ck):
-        return "it is an event predictor, as `ease train` writes: `ease track --predictor` takes those"
-    return "torch reads it, but it holds no ease policy"
+    return DQNPolicy(spec, **kw)
