@@ -448,6 +448,18 @@ def test_the_follow_choice_is_the_greedy_controllers_move(tiny, tmp_path):
             assert s.action == expected
 
 
+def test_the_training_seed_sets_where_the_q_network_starts(tiny, tmp_path):
+    # the perception seeds torch with its own seed: every --seed used to start from seed 0's network
+    small = dict(num_envs=2, buffer_size=64, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,
+                 hidden=8, reduce=2, size=64, total_steps=8, align_steps=8)  # stage 1 only: the saved net is the start
+    nets = []
+    for k, seed in enumerate((0, 1, 1)):
+        train_dqn(DQNConfig(seed=seed, **small), tmp_path / f"s{k}.pt", perceiver=tiny, log=lambda m: None)
+        nets.append(load_dqn(tmp_path / f"s{k}.pt")[0].state_dict())
+    assert all(torch.equal(a, b) for a, b in zip(nets[1].values(), nets[2].values()))  # a seed repeats
+    assert not any(torch.equal(a, b) for a, b in zip(nets[0].values(), nets[1].values()) if a.numel() > 1)
+
+
 def test_training_can_start_from_another_policy(tiny, tmp_path):
     small = dict(num_envs=2, buffer_size=128, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,
                  hidden=8, reduce=2, size=64, follow=True, location="peak")

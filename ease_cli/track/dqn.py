@@ -366,6 +366,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     envs = [make_env(cfg.env, cfg.size) for _ in range(cfg.num_envs)]
     n_actions = int(envs[0].action_space.n)
     choices = n_actions + int(cfg.follow)  # the Q-network's outputs: the camera's actions (+ "follow")
+    # the perception seeds torch with its own seed (so that its streams repeat): seed again, or every
+    # --seed would start from the same Q-network (seed 0's, which this leaves as it was)
+    torch.manual_seed(cfg.seed)
     q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state)
     target_net = copy.deepcopy(q_net)
     opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
