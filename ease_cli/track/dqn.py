@@ -98,6 +98,11 @@ class DQNConfig:
     align_steps: int = 4_000  # stage 1: only the predictor learns; random actions fill the buffer
     buffer_size: int = 30_000  # transitions kept (features in fp16: ~62 KB each)
     batch: int = 32  # transitions per TD update
+    # replay whole stretches of one stream: each TD update unrolls the LSTM over seq_len steps from the
+    # state stored with the first, the first burn_in of them without a gradient (R2D2), so that the
+    # recurrence itself is trained; seq_len 1 updates one step from the stored state (the shipped files)
+    seq_len: int = 1
+    burn_in: int = 0
     gamma: float = 0.9  # discount per step (25 steps = 1 s; 0.9 looks ~0.4 s ahead)
     lr: float = 2.5e-4  # Adam, Q-network
     train_every: int = 4  # environment steps per TD update (SB3's default train_freq)
@@ -139,6 +144,9 @@ class DQNConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise PolicyError(f"{name} must be at least 1, not {getattr(self, name)}")
+        if self.seq_len < 1 or not 0 <= self.burn_in < self.seq_len:
+            raise PolicyError(f"seq_len must be at least 1 and burn_in in [0, seq_len) (seq_len {self.seq_len}, "
+                              f"burn_in {self.burn_in})")
         if self.batch > self.buffer_size:
             raise PolicyError(f"batch ({self.batch}) must not exceed buffer_size ({self.buffer_size})")
         if self.size < 32:
@@ -210,8 +218,8 @@ class ReplayBuffer:
     """Preallocated: features in fp16, alpha and the likeness map in fp32, u_t, recurrent states before and after."""
 
     KEYS = ("feats", "alpha", "like", "u", "state", "action", "reward", "next_feats", "next_alpha", "next_like", "next_u",
-            "next_state", "done")
-    BYTES = 2 * 320 * 49 * 2 + 4 * 49 * 4 + 2 * 2 * 4 + 2 * 2 * 256 * 4 + 16  # a transition at the default sizes
+            "next_state", "done", "cut")
+    BYTES = 2 * 320 * 49 * 2 + 4 * 49 * 4 + 2 * 2 * 4 + 2 * 2 * 256 * 4 + 20  # a transition at the default sizes
 
     def __init__(self, size: int, feat_shape=(320, 7, 7), hidden: int = 256):
         self.size, self.n, self.pos = size, 0, 0
@@ -229,10 +237,12 @@ class ReplayBuffer:
         self.action = torch.zeros(size, dtype=torch.long)
         self.reward = torch.zeros(size)
         self.done = torch.zeros(size)
+        self.cut = torch.zeros(size)  # the stream's episode ended after this transition (the next one is another's)
 
     def add(self, feats, alpha, state, action, reward, next_feats, next_alpha, next_state, done,
-            like=None, u=None, next_like=None, next_u=None):
-        """Each argument is a batch (one row per simulator); the likeness maps and u_t may be left out (zeros)."""
+            like=None, u=None, next_like=None, next_u=None, cut=None):
+        """Each argument is a batch (one row per simulator, always the same number and order: a stream's next
+        transition lies that many rows on); the likeness maps, u_t and the episode ends may be left out (zeros)."""
         for k in range(len(action)):
             i = self.pos
             self.feats[i], self.alpha[i], self.state[i] = feats[k], alpha[k], state[k]
@@ -240,11 +250,33 @@ class ReplayBuffer:
             for name, value in (("like", like), ("u", u), ("next_like", next_like), ("next_u", next_u)):
                 getattr(self, name)[i] = 0 if value is None else value[k]
             self.action[i], self.reward[i], self.done[i] = int(action[k]), float(reward[k]), float(done[k])
+            self.cut[i] = 0 if cut is None else float(cut[k])
             self.pos = (self.pos + 1) % self.size
             self.n = min(self.n + 1, self.size)
 
     def sample(self, n: int, rng: np.random.Generator) -> dict:
         idx = torch.from_numpy(rng.integers(0, self.n, size=n))
+        return {k: getattr(self, k)[idx] for k in self.KEYS}
+
+    def sample_sequences(self, n: int, length: int, stride: int, rng: np.random.Generator) -> dict | None:
+        """``n`` runs of ``length`` consecutive transitions of one stream (rows ``stride`` apart: the number of
+        simulators), none crossing an episode's end or the newest row; each value is n x length x ...
+        None while the buffer holds too few."""
+        span = (length - 1) * stride
+        if self.n <= span:
+            return None
+        starts: list[int] = []
+        for _ in range(50 * n):  # episodes are hundreds of steps long: few draws are refused
+            age = int(rng.integers(span, self.n))  # rows newer than the start (0: the newest)
+            first = (self.pos - 1 - age) % self.size
+            rows = [(first + j * stride) % self.size for j in range(length)]
+            if not any(self.cut[r] for r in rows[:-1]):
+                starts.append(first)
+                if len(starts) == n:
+                    break
+        if not starts:
+            return None
+        idx = (torch.as_tensor(starts).unsqueeze(1) + torch.arange(length) * stride) % self.size
         return {k: getattr(self, k)[idx] for k in self.KEYS}
 
     def state_dict(self) -> dict:
@@ -261,6 +293,16 @@ class ReplayBuffer:
         self.n, self.pos = n, int(d["pos"])
 
 
+def learn_loss(cfg: DQNConfig, q_net: QNetwork, target_net: QNetwork, buffer: ReplayBuffer, rng) -> torch.Tensor | None:
+    """One TD update's loss on a batch from ``buffer``: ``batch`` transitions, or (seq_len > 1) runs whose
+    trained steps add up to about ``batch``; None while the buffer holds no whole run."""
+    if cfg.seq_len == 1:
+        return td_loss(q_net, target_net, buffer.sample(cfg.batch, rng), cfg.gamma)
+    runs = max(1, cfg.batch // (cfg.seq_len - cfg.burn_in))
+    b = buffer.sample_sequences(runs, cfg.seq_len, cfg.num_envs, rng)
+    return None if b is None else td_loss_sequences(q_net, target_net, b, cfg.gamma, cfg.burn_in)
+
+
 def td_loss(q_net: QNetwork, target_net: QNetwork, b: dict, gamma: float) -> torch.Tensor:
     """Eq. 3: (Q(s_t, a_t) - (r_t + gamma * max_a' Q_target(s_{t+1}, a')))^2, as a Huber loss."""
     with torch.no_grad():
@@ -271,6 +313,41 @@ def td_loss(q_net: QNetwork, target_net: QNetwork, b: dict, gamma: float) -> tor
     q, _ = q_net(b["feats"].float(), b["alpha"], s, b.get("like"), b.get("u"))
     q_taken = q.gather(1, b["action"].unsqueeze(1)).squeeze(1)
     return F.smooth_l1_loss(q_taken, target)
+
+
+def td_loss_sequences(q_net: QNetwork, target_net: QNetwork, b: dict, gamma: float, burn_in: int) -> torch.Tensor:
+    """The same loss over runs of one stream (``ReplayBuffer.sample_sequences``): both networks unroll from the
+    state stored with the run's first transition, the first ``burn_in`` steps without a gradient, and every
+    later step is a TD term -- so the LSTM learns from what it carried, not from states an older network made."""
+    n, length = b["action"].shape
+    opt = {k: b.get(k) for k in ("like", "u", "next_like", "next_u")}
+
+    def inputs(j, nxt=False):
+        p = "next_" if nxt else ""
+        like, u = opt[p + "like"], opt[p + "u"]
+        return (b[p + "feats"][:, j].float(), b[p + "alpha"][:, j], None if like is None else like[:, j],
+                None if u is None else u[:, j])
+
+    first = (b["state"][:, 0, 0], b["state"][:, 0, 1])
+    with torch.no_grad():  # targets: the target network over the run and the frame after its last step
+        state, q_next = first, []
+        for j in range(length):
+            f, a, like, u = inputs(j)
+            _, state = target_net(f, a, state, like, u)  # the state after step j's frame
+            f, a, like, u = inputs(j, nxt=True)
+            q, _ = target_net(f, a, state, like, u)
+            q_next.append(q.max(dim=1).values)
+        target = b["reward"] + gamma * (1 - b["done"]) * torch.stack(q_next, 1)
+    state, taken = first, []
+    for j in range(length):
+        f, a, like, u = inputs(j)
+        if j < burn_in:
+            with torch.no_grad():
+                _, state = q_net(f, a, state, like, u)
+            continue
+        q, state = q_net(f, a, state, like, u)
+        taken.append(q.gather(1, b["action"][:, j].unsqueeze(1)).squeeze(1))
+    return F.smooth_l1_loss(torch.stack(taken, 1), target[:, burn_in:])
 
 
 # ------------------------------------------------------------------ perception on N streams
@@ -510,7 +587,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
                 ext_returns[k] += r_ext[k]
                 lengths[k] += 1
             buffer.add(feats.half(), alpha, torch.stack(q_state, 1), actions, rewards, next_feats.half(), next_alpha,
-                       torch.stack(new_q_state, 1), terminal, like=like_now, u=u_now, next_like=next_like, next_u=next_u)
+                       torch.stack(new_q_state, 1), terminal, like=like_now, u=u_now, next_like=next_like, next_u=next_u,
+                       cut=cut)
             step += cfg.num_envs
             # -- episodes that ended start anew (the predictor forgets their past)
             q_state = tuple(s.clone() for s in new_q_state)
@@ -530,7 +608,9 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             # -- learn
             n_updates = step // cfg.train_every - (step - cfg.num_envs) // cfg.train_every
             for _ in range(n_updates if step >= cfg.align_steps and buffer.n >= cfg.batch else 0):
-                loss = td_loss(q_net, target_net, buffer.sample(cfg.batch, rng), cfg.gamma)
+                loss = learn_loss(cfg, q_net, target_net, buffer, rng)
+                if loss is None:
+                    break
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 nn.utils.clip_grad_norm_(q_net.parameters(), 10.0)
