@@ -14,7 +14,7 @@ from conftest import run_main
 from ease_cli.cli import cli
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.errors import PolicyError
-from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, td_loss, train_dqn
+from ease_cli.track.dqn import DQNConfig, QNetwork, ReplayBuffer, linear_schedule, load_dqn, replay_path, td_loss, train_dqn
 from ease_cli.track.evaluate import event_scores, run_episode, tiles, truth_of
 from ease_cli.track.intrinsic import FOLLOW_SIGMA, KEEP_WEIGHT, Locator, intrinsic_reward, likeness, uncertainty_location
 from ease_cli.track.loop import Perception, run_loop
@@ -458,6 +458,21 @@ def test_the_training_seed_sets_where_the_q_network_starts(tiny, tmp_path):
         nets.append(load_dqn(tmp_path / f"s{k}.pt")[0].state_dict())
     assert all(torch.equal(a, b) for a, b in zip(nets[1].values(), nets[2].values()))  # a seed repeats
     assert not any(torch.equal(a, b) for a, b in zip(nets[0].values(), nets[1].values()) if a.numel() > 1)
+
+
+@pytest.mark.parametrize("follow_label", [False, True])
+def test_guided_exploration_is_kept_as_the_follow_choice_when_asked(tiny, tmp_path, follow_label):
+    cfg = DQNConfig(total_steps=32, num_envs=2, align_steps=32, buffer_size=64, encoder="tiny", checkpoint_every=10**9,
+                    log_every=32, target_every=32, hidden=8, reduce=2, size=64, follow=True, location="peak", guide=1.0,
+                    follow_label=follow_label)
+    out = tmp_path / "g.pt"
+    train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
+    actions = torch.load(replay_path(out), weights_only=True)["action"]
+    assert len(actions) == 32
+    if follow_label:  # every move came from the guide: every one is the "follow" choice (index 11)
+        assert (actions == 11).all()
+    else:  # the primitive moves the guide resolved to
+        assert (actions < 11).all()
 
 
 def test_training_can_start_from_another_policy(tiny, tmp_path):

@@ -115,6 +115,9 @@ class DQNConfig:
     location: str = DEFAULT_LOCATION  # how u_t is read off alpha (track/intrinsic.py)
     guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
     follow: bool = False  # one more action: "follow the surprise" (the greedy controller's move on u_t); the rest stay primitive
+    # with follow: an exploratory move taken from the guide is kept in the buffer as the "follow" choice (the same
+    # move), not as the primitive action it resolved to -- else "follow" gets ~1/12 of the exploratory data
+    follow_label: bool = False
     # what the Q-network reads: "features" = f_t and alpha_t (the paper's s_t); "features+u" adds the
     # likeness map and u_t that the reward is read from (track/intrinsic.py); "maps" = alpha_t, the
     # likeness map and u_t without the raw f_t channels (what they do not depend on: the scene's look)
@@ -564,7 +567,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
             guided = np.array([g.steer(locators[k].u) for k, g in enumerate(guides)])
             explore = rng.random(cfg.num_envs) < eps
             random_actions = rng.integers(0, choices, cfg.num_envs)
-            exploratory = np.where(rng.random(cfg.num_envs) < cfg.guide, guided, random_actions)
+            guided_choice = np.full(cfg.num_envs, n_actions) if cfg.follow and cfg.follow_label else guided
+            exploratory = np.where(rng.random(cfg.num_envs) < cfg.guide, guided_choice, random_actions)
             actions = np.where(explore, exploratory, greedy)  # what the buffer keeps: the choice made
             moves = np.where(actions == n_actions, guided, actions)  # what the camera does ("follow" -> greedy's move)
             # -- step
