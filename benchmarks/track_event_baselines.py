@@ -5,7 +5,8 @@
 
 For every episode of an ``--episodes-out`` file, the seed's truth is replayed (the target's
 script does not depend on the camera: ``evaluate.truth_of``) and scored, with the same
-``evaluate.event_scores`` as `ease track eval`, for the episode's own boundaries (ease, Mode 1),
+``evaluate.event_scores`` as `ease track eval`, for the episode's own boundaries (Mode 1, and
+Mode 2 where the policy has one),
 the truth's own boundaries (the ceiling of each score), one segment per episode, and a
 boundary every k frames.  Prints the episode means per environment: strict / relaxed F1,
 MoF and IoU matched to true segments, and by label.
@@ -13,6 +14,7 @@ MoF and IoU matched to true segments, and by label.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -28,9 +30,13 @@ KEYS = ("strict_f1", "relaxed_f1", "mof", "iou", "mof_label", "iou_label")
 
 
 def main():
-    if len(sys.argv) < 2:
-        sys.exit(__doc__.split("\n\n")[1])
-    rows = [json.loads(line) for path in sys.argv[1:] for line in open(path) if line.strip()]  # runs made in parts
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("files", nargs="+", type=Path, help="--episodes-out files of `ease track eval` (runs made in parts)")
+    args = ap.parse_args()
+    missing = [str(p) for p in args.files if not p.is_file()]
+    if missing:
+        ap.error(f"no such file: {', '.join(missing)}")
+    rows = [json.loads(line) for path in args.files for line in open(path) if line.strip()]
     scores: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         env = make_env(r["env"], 84)
@@ -38,7 +44,10 @@ def main():
         n = r["length"] + 1
         true_b, true_s = truth_of(env, n)
         env.close()
-        guesses = {"ease (the episode's own)": r["boundaries"], "the true boundaries": true_b, "one segment": []}
+        guesses = {"Mode 1 (the episode's own)": r["boundaries"]}
+        if r.get("mode2_boundaries") is not None:  # the policy's own Seg. Mode 2, where it has one
+            guesses["Mode 2 (the episode's own)"] = r["mode2_boundaries"]
+        guesses.update({"the true boundaries": true_b, "one segment": []})
         guesses.update({f"every {k} frames": list(range(k, n, k)) for k in KS})
         for name, b in guesses.items():
             scores.setdefault((r["env"], name), []).append(event_scores(b, true_b, tiles(b, n), true_s))
