@@ -92,7 +92,7 @@ def test_sigterm_mid_run_leaves_the_head_stopped(rig):
     r = rig("--protocol", "visca")
     proc = subprocess.Popen([*EASE, "track", "--device", r.pty, "--camera", r.camera, "--protocol", "visca", "--policy", "random",
                              "--no-events"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    time.sleep(4.0)  # moving by now: random actions
+    time.sleep(8.0)  # moving by now (random actions), also on a loaded machine: 4 s gave 6 steps beside two other jobs
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
