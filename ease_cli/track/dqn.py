@@ -26,9 +26,11 @@ Huber loss on r + gamma * max_a' Q_target(s', a')) with epsilon-greedy explorati
 the predictor goes on adapting.  ``num_envs`` simulators run in lock step so that the
 encoder and predictor see a batch per call.
 
-The LSTM-QVal is trained from stored states (R2D2's "stored state", no burn-in): each
-transition keeps the recurrent state the acting network had before and after it, and a
-TD update unrolls one step from it.
+The LSTM-QVal is trained from stored states (R2D2's "stored state"): each transition keeps
+the recurrent state the acting network had before and after it, and a TD update unrolls one
+step from it -- or, with ``seq_len`` > 1, a run of ``seq_len`` steps of one stream from the
+state stored with its first, the first ``burn_in`` without a gradient, so that the
+recurrence itself is trained (``td_loss_sequences``).
 
 Files (``torch.save`` of tensors and plain values, loaded with ``weights_only=True``):
 ``OUTPUT`` is the policy -- config, Q-network and adapted predictor (fp16 storage): a few
