@@ -325,22 +325,22 @@ def td_loss_sequences(q_net: QNetwork, target_net: QNetwork, b: dict, gamma: flo
     state stored with the run's first transition, the first ``burn_in`` steps without a gradient, and every
     later step is a TD term -- so the LSTM learns from what it carried, not from states an older network made."""
     n, length = b["action"].shape
-    opt = {k: b.get(k) for k in ("like", "u", "next_like", "next_u")}
+    maps = {k: b.get(k) for k in ("like", "u", "next_like", "next_u")}
 
     def inputs(j, nxt=False):
         p = "next_" if nxt else ""
-        like, u = opt[p + "like"], opt[p + "u"]
+        like, u = maps[p + "like"], maps[p + "u"]
         return (b[p + "feats"][:, j].float(), b[p + "alpha"][:, j], None if like is None else like[:, j],
                 None if u is None else u[:, j])
 
     first = (b["state"][:, 0, 0], b["state"][:, 0, 1])
-    with torch.no_grad():  # targets: the target network over the run and the frame after its last step
-        state, q_next = first, []
-        for j in range(length):
-            f, a, like, u = inputs(j)
-            _, state = target_net(f, a, state, like, u)  # the state after step j's frame
-            f, a, like, u = inputs(j, nxt=True)
-            q, _ = target_net(f, a, state, like, u)
+    with torch.no_grad():  # targets: the target network over the run and the frame after its last step, once
+        f, a, like, u = inputs(0)
+        _, state = target_net(f, a, first, like, u)
+        q_next = []
+        for j in range(length):  # within a run step j's next frame is step j + 1's frame
+            f, a, like, u = inputs(j + 1) if j + 1 < length else inputs(j, nxt=True)
+            q, state = target_net(f, a, state, like, u)
             q_next.append(q.max(dim=1).values)
         target = b["reward"] + gamma * (1 - b["done"]) * torch.stack(q_next, 1)
     state, taken = first, []
