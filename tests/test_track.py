@@ -183,6 +183,25 @@ def test_qnetwork_shapes_and_state():
 
 # ---------------------------------------------------------------- the loop
 
+def test_dueling_heads_split_value_and_advantage(tiny, tmp_path):
+    torch.manual_seed(0)
+    net = QNetwork(11, hidden=16, reduce=4, dueling=True)
+    feats, alpha = torch.randn(3, 320, 7, 7), torch.full((3, 7, 7), 1 / 49)
+    q, (h, _) = net(feats, alpha, net.initial_state(3))
+    z = net.head[:-1](h)
+    adv = net.head[-1](z)
+    # Q = V + A - mean A: the mean over actions is V, the differences between actions are A's
+    assert torch.allclose(q.mean(dim=1, keepdim=True), net.value(z), atol=1e-6)
+    assert torch.allclose(q - q[:, :1], adv - adv[:, :1], atol=1e-6)
+    # a dueling run saves, loads as dueling and acts as it was saved
+    cfg = DQNConfig(total_steps=48, num_envs=2, align_steps=16, buffer_size=64, encoder="tiny", checkpoint_every=10**9,
+                    log_every=16, target_every=16, train_every=1, hidden=8, reduce=2, size=64, dueling=True)
+    train_dqn(cfg, tmp_path / "d.pt", perceiver=tiny, log=lambda m: None)
+    loaded, loaded_cfg, _ = load_dqn(tmp_path / "d.pt")
+    assert loaded_cfg.dueling and loaded.value is not None and "value.weight" in loaded.state_dict()
+    assert QNetwork(11, hidden=8, reduce=2).value is None  # the default is the plain head of the shipped files
+
+
 def test_loop_shares_one_encoder_pass_and_prediction(tiny):
     env = make_env("ease/Room-L0-v0", 64)
     steps = list(run_loop(env, make_policy("still"), Perception(tiny), seed=3, steps=12))

@@ -124,6 +124,10 @@ class DQNConfig:
     # likeness map and u_t that the reward is read from (track/intrinsic.py); "maps" = alpha_t, the
     # likeness map and u_t without the raw f_t channels (what they do not depend on: the scene's look)
     state: str = "features"
+    # dueling heads (Wang et al. 2016): Q = V(s) + A(s, a) - mean_a A(s, a).  The actions' values here differ by a
+    # few hundredths against a value near -3 (the camera moves little in one step), so learning V apart lets the
+    # advantage head spend its capacity on what separates the actions
+    dueling: bool = False
     encoder: str = "lite0"  # phi; the policy only runs with the encoder it was trained on
     size: int = 84  # view side in px
     hidden: int = 256  # LSTM-QVal units (the paper: 1024)
@@ -187,7 +191,7 @@ class QNetwork(nn.Module):
     """
 
     def __init__(self, n_actions: int, channels: int = 320, hidden: int = 256, reduce: int = 32, cells: int = 49,
-                 state: str = "features"):
+                 state: str = "features", dueling: bool = False):
         super().__init__()
         self.hidden, self.state = hidden, state
         self.uses_features, self.uses_u = state != "maps", state != "features"
@@ -195,6 +199,7 @@ class QNetwork(nn.Module):
         self.reduce = nn.Conv2d(channels * int(self.uses_features) + maps, reduce, 1)
         self.lstm = nn.LSTMCell(reduce * cells + 2 * int(self.uses_u), hidden)  # LSTM-QVal
         self.head = nn.Sequential(nn.Linear(hidden, 256), nn.ReLU(), nn.Linear(256, 64), nn.ReLU(), nn.Linear(64, n_actions))
+        self.value = nn.Linear(64, 1) if dueling else None  # with dueling the head's last layer gives advantages
 
     def initial_state(self, batch: int):
         z = torch.zeros(batch, self.hidden)
@@ -210,7 +215,11 @@ class QNetwork(nn.Module):
         if self.uses_u:
             x = torch.cat([x, u], dim=1)
         h, c = self.lstm(x, state)
-        return self.head(h), (h, c)
+        if self.value is None:
+            return self.head(h), (h, c)
+        z = self.head[:-1](h)
+        adv = self.head[-1](z)
+        return self.value(z) + adv - adv.mean(dim=1, keepdim=True), (h, c)
 
 
 def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
@@ -402,7 +411,7 @@ def load_init(cfg: DQNConfig):
 
     path = shipped_path(cfg.init) if cfg.init in SHIPPED else Path(cfg.init)
     net, init_cfg, predictor = load_dqn(path, encoder=cfg.encoder)
-    differ = [k for k in ("state", "hidden", "reduce", "follow", "location", "size") if getattr(init_cfg, k) != getattr(cfg, k)]
+    differ = [k for k in ("state", "hidden", "reduce", "follow", "dueling", "location", "size") if getattr(init_cfg, k) != getattr(cfg, k)]
     if differ:
         raise PolicyError(f"--init {cfg.init}: trained with other {', '.join(differ)} "
                           f"({', '.join(f'{k}={getattr(init_cfg, k)!r}' for k in differ)}); use the same settings")
@@ -451,7 +460,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     # the perception seeds torch with its own seed (so that its streams repeat): seed again, or every
     # --seed would start from the same Q-network (seed 0's, which this leaves as it was)
     torch.manual_seed(cfg.seed)
-    q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state)
+    q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state, dueling=cfg.dueling)
     target_net = copy.deepcopy(q_net)
     opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
     try:
@@ -893,7 +902,8 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
     names = {f.name for f in fields(DQNConfig)}
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
-        q_net = QNetwork(int(ck["n_actions"]) + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state)
+        q_net = QNetwork(int(ck["n_actions"]) + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state,
+                         dueling=cfg.dueling)
         q_net.load_state_dict(_float(ck["q_net"]))
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(_float(ck["predictor"]))
