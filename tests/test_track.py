@@ -467,6 +467,28 @@ def test_the_follow_choice_is_the_greedy_controllers_move(tiny, tmp_path):
             assert s.action == expected
 
 
+def test_training_on_several_layouts_shares_the_simulators_among_them(tmp_path, monkeypatch):
+    import ease_cli.track.dqn as dqn
+
+    made = []
+    real_make_env = dqn.make_env
+    monkeypatch.setattr(dqn, "make_env", lambda env, size: made.append(env) or real_make_env(env, size))
+    out = tmp_path / "mixed.pt"
+    r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--sim", "Room-L4, city-l0", "--steps", "8", "-o", str(out),
+                                 "--set", "num_envs=4", "--set", "align_steps=8", "--set", "hidden=8", "--set", "reduce=2",
+                                 "--set", "size=64", "--set", "buffer_size=64"])
+    assert r.exit_code == 0, r.output
+    assert made == ["ease/Room-L4-v0", "ease/City-L0-v0"] * 2  # simulator i on the i-th layout, in turn
+    assert load_dqn(out)[1].envs == ["ease/Room-L4-v0", "ease/City-L0-v0"]
+    # a resume with the same list goes on; an unknown name or more layouts than simulators is one line, exit 2
+    r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--sim", "Room-L4,City-L0", "--steps", "16", "-o", str(out),
+                                 "--resume"])
+    assert r.exit_code == 0, r.output
+    for sim, said in (("Room-L4,Nowhere", "unknown environment 'Nowhere'"), ("Room,City,UrbanCity", "3 environments for 2")):
+        r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--sim", sim, "-o", str(tmp_path / "x.pt"),
+                                     "--set", "num_envs=2"])
+        assert r.exit_code == 2 and said in r.output and "Traceback" not in r.output, r.output
+
 def test_the_training_seed_sets_where_the_q_network_starts(tiny, tmp_path):
     # the perception seeds torch with its own seed: every --seed used to start from seed 0's network
     small = dict(num_envs=2, buffer_size=64, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,

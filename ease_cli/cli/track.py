@@ -256,7 +256,8 @@ def _print_episodes(results, summary):
 
 
 @track.command("train")
-@click.option("--sim", "sim_env", default="Room-L4", show_default=True, metavar="ENV", help="Where to train.")
+@click.option("--sim", "sim_env", default="Room-L4", show_default=True, metavar="ENV",
+              help="Where to train; several, comma-separated (Room-L4,City-L4), share the parallel simulators in turn.")
 @click.option("--policy", "kind", type=click.Choice(LEARNED), default="ease", show_default=True,
               help="ease: intrinsic reward only; hybrid: intrinsic + the simulator's; supervised: the simulator's only.")
 @click.option("-o", "--output", required=True, type=click.Path(), help="policy.pt (log CSV and curve PNG beside it).")
@@ -318,7 +319,7 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
             return
         kind = KINDS[cfg.reward]
     else:
-        fields = {"env": env_id(sim_env), "reward": REWARD[kind], "seed": seed, "encoder": encoder, **settings}
+        fields = {"env": train_env_ids(sim_env), "reward": REWARD[kind], "seed": seed, "encoder": encoder, **settings}
         if steps is not None:
             fields["total_steps"] = steps
         if init is not None:
@@ -363,6 +364,11 @@ def _typed(ctx, name: str) -> bool:
     return ctx.get_parameter_source(name) in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)
 
 
+def train_env_ids(sim_env: str) -> str:
+    """--sim of `ease track train`: one name or several, comma-separated -> the ids, comma-separated."""
+    return ",".join(env_id(name.strip()) for name in sim_env.split(","))
+
+
 def _resumed(ctx, saved, done: int, output, *, sim_env, kind, seed, encoder, steps, settings):
     """The config a resume runs with: ``saved`` (the run's own) with what was typed for it.  --steps and
     --set log_every / checkpoint_every change it; any other option or --set typed with another value
@@ -375,7 +381,7 @@ def _resumed(ctx, saved, done: int, output, *, sim_env, kind, seed, encoder, ste
         return _typed(ctx, name)
 
     keep = "a resume goes on with its settings: only --steps and --set log_every=N / checkpoint_every=N may change"
-    own = (("sim_env", "--sim", sim_env, "trained on", env_id(sim_env) if typed("sim_env") else None, "env"),
+    own = (("sim_env", "--sim", sim_env, "trained on", train_env_ids(sim_env) if typed("sim_env") else None, "env"),
            ("kind", "--policy", kind, "trained as", REWARD[kind], "reward"),
            ("seed", "--seed", seed, "trained with seed", seed, "seed"),
            ("encoder", "--encoder", encoder, "trained with encoder", encoder, "encoder"))

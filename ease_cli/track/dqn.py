@@ -93,7 +93,9 @@ SAME_SIGNAL_S = 1.0  # a second Ctrl-C this soon after the first is the same req
 
 @dataclass
 class DQNConfig:
-    env: str = "ease/Room-L4-v0"  # where it trains (the paper: Random Room at the hardest augmentation)
+    # where it trains (the paper: Random Room at the hardest augmentation); several ids, comma-separated, put the
+    # parallel simulators on them in turn (simulator i on the i-th mod their number)
+    env: str = "ease/Room-L4-v0"
     reward: str = "intrinsic"  # intrinsic (EASE) | hybrid | extrinsic (EASE-Supervised)
     total_steps: int = 60_000  # environment steps, summed over the parallel simulators
     num_envs: int = 8  # simulators in lock step (one encoder batch per step)
@@ -139,6 +141,11 @@ class DQNConfig:
     # predictor this run starts from instead of from scratch: e.g. hybrid fine-tuned from a trained ease
     init: str = ""
 
+    @property
+    def envs(self) -> list[str]:
+        """The simulator ids it trains on, in the order the parallel simulators take them."""
+        return [e.strip() for e in self.env.split(",")]
+
     def __post_init__(self):
         from . import ENV_IDS
 
@@ -146,8 +153,12 @@ class DQNConfig:
             value = getattr(self, f.name)
             if f.type == "int" and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
                 raise PolicyError(f"{f.name} takes an integer, not {value!r}")
-        if self.env not in ENV_IDS:
-            raise PolicyError(f"unknown environment {self.env!r}: see `ease sim list` (ids like ease/Room-L4-v0)")
+        for env in self.envs:
+            if env not in ENV_IDS:
+                raise PolicyError(f"unknown environment {env!r}: see `ease sim list` (ids like ease/Room-L4-v0)")
+        if len(self.envs) > self.num_envs:
+            raise PolicyError(f"{len(self.envs)} environments for {self.num_envs} parallel simulators: give at most "
+                              f"num_envs ({self.num_envs})")
         positive = ("total_steps", "num_envs", "buffer_size", "batch", "train_every", "target_every", "checkpoint_every",
                     "log_every", "hidden", "reduce", "size")
         for name in positive:
@@ -454,7 +465,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     # -- build
     perceiver = perceiver or Perceiver(PerceptionConfig(encoder=cfg.encoder))
     perception = BatchPerception(perceiver)
-    envs = [make_env(cfg.env, cfg.size) for _ in range(cfg.num_envs)]
+    envs = [make_env(cfg.envs[i % len(cfg.envs)], cfg.size) for i in range(cfg.num_envs)]
     n_actions = int(envs[0].action_space.n)
     choices = n_actions + int(cfg.follow)  # the Q-network's outputs: the camera's actions (+ "follow")
     # the perception seeds torch with its own seed (so that its streams repeat): seed again, or every
