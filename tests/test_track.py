@@ -193,12 +193,19 @@ def test_dueling_heads_split_value_and_advantage(tiny, tmp_path):
     # Q = V + A - mean A: the mean over actions is V, the differences between actions are A's
     assert torch.allclose(q.mean(dim=1, keepdim=True), net.value(z), atol=1e-6)
     assert torch.allclose(q - q[:, :1], adv - adv[:, :1], atol=1e-6)
-    # a dueling run saves, loads as dueling and acts as it was saved
+    # a dueling run saves and loads as dueling
     cfg = DQNConfig(total_steps=48, num_envs=2, align_steps=16, buffer_size=64, encoder="tiny", checkpoint_every=10**9,
                     log_every=16, target_every=16, train_every=1, hidden=8, reduce=2, size=64, dueling=True)
     train_dqn(cfg, tmp_path / "d.pt", perceiver=tiny, log=lambda m: None)
     loaded, loaded_cfg, _ = load_dqn(tmp_path / "d.pt")
     assert loaded_cfg.dueling and loaded.value is not None and "value.weight" in loaded.state_dict()
+    q, (h, _) = loaded(feats, alpha, loaded.initial_state(3))  # the loaded network computes Q from its own two heads
+    z = loaded.head[:-1](h)
+    assert torch.allclose(q, loaded.value(z) + loaded.head[-1](z) - loaded.head[-1](z).mean(dim=1, keepdim=True), atol=1e-6)
+    # --init from a dueling file into a plain run is refused in one line
+    with pytest.raises(PolicyError, match="other dueling"):
+        train_dqn(DQNConfig(**{**cfg.__dict__, "dueling": False, "init": str(tmp_path / "d.pt")}), tmp_path / "p.pt",
+                  perceiver=tiny, log=lambda m: None)
     assert QNetwork(11, hidden=8, reduce=2).value is None  # the default is the plain head of the shipped files
 
 
@@ -481,12 +488,15 @@ def test_training_on_several_layouts_shares_the_simulators_among_them(tmp_path, 
     assert made == ["ease/Room-L4-v0", "ease/City-L0-v0"] * 2  # simulator i on the i-th layout, in turn
     assert load_dqn(out)[1].envs == ["ease/Room-L4-v0", "ease/City-L0-v0"]
     # a resume with the same list goes on; an unknown name or more layouts than simulators is one line, exit 2
+    made.clear()
     r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--sim", "Room-L4,City-L0", "--steps", "16", "-o", str(out),
                                  "--resume"])
     assert r.exit_code == 0, r.output
+    assert made == ["ease/Room-L4-v0", "ease/City-L0-v0"] * 2
+    assert DQNConfig(env="ease/Room-L4-v0, ease/City-L0-v0").env == "ease/Room-L4-v0,ease/City-L0-v0"  # one spelling
     for sim, said in (("Room-L4,Nowhere", "unknown environment 'Nowhere'"), ("Room,City,UrbanCity", "3 environments for 2")):
         r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--sim", sim, "-o", str(tmp_path / "x.pt"),
-                                     "--set", "num_envs=2"])
+                                     "--steps", "8", "--set", "num_envs=2"])
         assert r.exit_code == 2 and said in r.output and "Traceback" not in r.output, r.output
 
 def test_the_training_seed_sets_where_the_q_network_starts(tiny, tmp_path):

@@ -156,14 +156,15 @@ class DQNConfig:
         for env in self.envs:
             if env not in ENV_IDS:
                 raise PolicyError(f"unknown environment {env!r}: see `ease sim list` (ids like ease/Room-L4-v0)")
-        if len(self.envs) > self.num_envs:
-            raise PolicyError(f"{len(self.envs)} environments for {self.num_envs} parallel simulators: give at most "
-                              f"num_envs ({self.num_envs})")
+        self.env = ",".join(self.envs)  # one spelling, so that a resume compares like with like
         positive = ("total_steps", "num_envs", "buffer_size", "batch", "train_every", "target_every", "checkpoint_every",
                     "log_every", "hidden", "reduce", "size")
         for name in positive:
             if getattr(self, name) < 1:
                 raise PolicyError(f"{name} must be at least 1, not {getattr(self, name)}")
+        if len(self.envs) > self.num_envs:
+            raise PolicyError(f"{len(self.envs)} environments for {self.num_envs} parallel simulators: give at most "
+                              f"num_envs ({self.num_envs})")
         if self.seq_len < 1 or not 0 <= self.burn_in < self.seq_len:
             raise PolicyError(f"seq_len must be at least 1 and burn_in in [0, seq_len) (seq_len {self.seq_len}, "
                               f"burn_in {self.burn_in})")
