@@ -103,6 +103,17 @@ def test_levels_nest_and_every_boundary_carries_its_level_and_strength(clip):
     assert set(coarse["boundaries"]) == {e["frame"] for e in coarse["events"] if e["level"] == "coarse"}
 
 
+def test_action_threshold_sets_how_many_fine_boundaries_there_are(action_clip):
+    path, _truth = action_clip
+    runs = {th: segment_json(path, *(["--action-threshold", th] if th else []), *TINY)["events"] for th in (None, "0.3", "100")}
+    fine = {th: {e["frame"] for e in ev if e["level"] == "fine"} for th, ev in runs.items()}
+    coarser = {th: [(e["frame"], e["level"]) for e in ev if e["level"] != "fine"] for th, ev in runs.items()}
+    assert fine["0.3"] and fine[None] <= fine["0.3"] and fine["100"] == set()  # lower finds more; a huge bar none
+    assert coarser[None] and coarser[None] == coarser["0.3"] == coarser["100"]  # the coarser levels do not depend on it
+    r = CliRunner().invoke(cli, ["segment", str(path), "--action-threshold", "0", *TINY])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+
+
 def test_score_level_filters_the_events_of_one_run(clip, tmp_path):
     path, truth = clip
     pred = tmp_path / "pred.json"

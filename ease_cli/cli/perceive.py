@@ -92,6 +92,10 @@ def perception_options(fn=None, *, json_events: bool = True):
         click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default="fine", show_default=True,
                      help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
                           "Eq. 4-5), fine (+ actions inside a shot)." + kept),
+        click.option("--action-threshold", type=Finite(0, None, min_open=True), default=None,
+                     help="The fine level's sensitivity: the change of the error's level, in pooled standard deviations, "
+                          "that an action boundary needs; higher finds fewer (slow footage, below ~15 fps, fires more "
+                          "often) [0.75, chosen on the tuning clips of benchmarks/actions.py]."),
         click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
         click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
                      help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
@@ -131,6 +135,7 @@ def make_config(kw):
             device=kw["device"], runtime=kw["runtime"], encoder=kw["encoder"], weights=kw["weights"], precision=kw["precision"], predictor=kw["predictor"],
             adapt=not kw["no_adapt"], lr=kw["lr"], lam=kw["lam"], tau=kw["tau"], mode=kw["mode"], window=kw["window"],
             threshold=kw["threshold"], min_gap=kw["min_gap"], fps=kw["fps"], kinds=kw["kinds"], level=kw["level"],
+            **({} if kw["action_threshold"] is None else {"action_threshold": kw["action_threshold"]}),
             min_length=kw["min_length"][0], min_length_unit=kw["min_length"][1],
         )
     except ValueError as e:
