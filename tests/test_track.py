@@ -499,6 +499,7 @@ def test_training_on_several_layouts_shares_the_simulators_among_them(tmp_path, 
                                      "--steps", "8", "--set", "num_envs=2"])
         assert r.exit_code == 2 and said in r.output and "Traceback" not in r.output, r.output
 
+
 def test_the_training_seed_sets_where_the_q_network_starts(tiny, tmp_path):
     # the perception seeds torch with its own seed: every --seed used to start from seed 0's network
     small = dict(num_envs=2, buffer_size=64, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,

@@ -213,6 +213,11 @@ class QNetwork(nn.Module):
         self.head = nn.Sequential(nn.Linear(hidden, 256), nn.ReLU(), nn.Linear(256, 64), nn.ReLU(), nn.Linear(64, n_actions))
         self.value = nn.Linear(64, 1) if dueling else None  # with dueling the head's last layer gives advantages
 
+    @classmethod
+    def for_config(cls, cfg: DQNConfig, n_actions: int) -> QNetwork:
+        """The network a run with ``cfg`` trains, for a camera with ``n_actions`` actions (+ "follow")."""
+        return cls(n_actions + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state, dueling=cfg.dueling)
+
     def initial_state(self, batch: int):
         z = torch.zeros(batch, self.hidden)
         return z, z.clone()
@@ -472,7 +477,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     # the perception seeds torch with its own seed (so that its streams repeat): seed again, or every
     # --seed would start from the same Q-network (seed 0's, which this leaves as it was)
     torch.manual_seed(cfg.seed)
-    q_net = QNetwork(choices, hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state, dueling=cfg.dueling)
+    q_net = QNetwork.for_config(cfg, n_actions)
     target_net = copy.deepcopy(q_net)
     opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
     try:
@@ -914,8 +919,7 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
     names = {f.name for f in fields(DQNConfig)}
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
-        q_net = QNetwork(int(ck["n_actions"]) + int(cfg.follow), hidden=cfg.hidden, reduce=cfg.reduce, state=cfg.state,
-                         dueling=cfg.dueling)
+        q_net = QNetwork.for_config(cfg, int(ck["n_actions"]))
         q_net.load_state_dict(_float(ck["q_net"]))
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(_float(ck["predictor"]))
