@@ -362,3 +362,19 @@ def test_an_interrupt_while_a_boundary_is_reported_keeps_the_segment_it_closes(c
     assert (kept[0].start_frame, kept[0].end_frame) == (full[0].start_frame, full[0].end_frame)  # the closed one
     assert kept[1].start_frame == first and kept[-1].partial  # then the frames seen, as for any Ctrl-C between frames
     assert all(b.start_frame == a.end_frame + 1 for a, b in zip(kept, kept[1:]))
+
+
+def test_a_perceiver_is_seeded_without_touching_the_callers_torch_rng():
+    import torch
+
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    p = Perceiver(PerceptionConfig(encoder="tiny"))
+    p.online_predictor()
+    assert torch.equal(torch.get_rng_state(), before)
+    torch.rand(5)  # the caller's draws do not change what the next perceiver starts from
+    q = Perceiver(PerceptionConfig(encoder="tiny"))
+    r = Perceiver(PerceptionConfig(encoder="tiny", seed=1))
+    same = [torch.equal(a, b) for a, b in zip(p.initial_predictor.state_dict().values(), q.initial_predictor.state_dict().values())]
+    other = [torch.equal(a, b) for a, b in zip(p.initial_predictor.state_dict().values(), r.initial_predictor.state_dict().values())]
+    assert all(same) and not all(other)

@@ -302,3 +302,34 @@ def test_the_episode_table_labels_mode_1_and_shows_mode_2_for_a_dqn(policy_files
     code, out, err = run_main(monkeypatch, capsys, *SIM, "--policy", "greedy")  # no controller: Mode 1 alone
     assert code == 0, err
     assert "Mode 1" in out and "Mode 2 " not in out.split("events:")[0]
+
+
+def test_eval_starts_every_episode_from_the_predictor_given(tmp_path, monkeypatch, capsys):
+    """`ease track eval --predictor FILE`, as `ease track --predictor`: greedy (which brings no predictor of its
+    own) then watches through that predictor instead of the shipped one."""
+    import importlib
+
+    import torch
+
+    from ease_cli.core.predictor import EventPredictor, save_predictor
+
+    cli_track = importlib.import_module("ease_cli.cli.track")  # the module, not the click group the package exports
+    model = EventPredictor()
+    with torch.no_grad():  # far from persistence, so that it cannot be mistaken for the default start
+        for p in model.out.parameters():
+            p.normal_(0, 0.5, generator=torch.Generator().manual_seed(3))
+    save_predictor(model, tmp_path / "pred.pt")
+    built = []
+    build = cli_track.build_perceiver
+    monkeypatch.setattr(cli_track, "build_perceiver", lambda enc, pred=None: built.append(build(enc, pred)) or built[-1])
+    starts = []
+    perception = evaluate.Perception
+    monkeypatch.setattr(evaluate, "Perception", lambda perceiver, predictor=None: starts.append(predictor) or perception(perceiver, predictor))
+    monkeypatch.chdir(tmp_path)
+    for extra in ([], ["--predictor", "pred.pt"]):
+        code, _, err = run_main(monkeypatch, capsys, "track", "eval", "--envs", "Room", "--episodes", "2", "--steps", "5",
+                                "--encoder", "tiny", "--policy", "greedy", "--no-events", *extra)
+        assert code == 0, err
+    default, given = (b.initial_predictor.out.weight for b in built)
+    assert len(built) == 2 and not torch.equal(default, model.out.weight) and torch.equal(given, model.out.weight)
+    assert starts == [None] * 4  # each episode starts from its perceiver's predictor (greedy has none of its own)

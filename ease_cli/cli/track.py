@@ -464,8 +464,10 @@ def _parse_overrides(items) -> dict:
 @click.option("--no-events", is_flag=True, help="Tracking only (Table II); skip the event scores (Table I).")
 @click.option("--encoder", type=click.Choice(["lite0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
+@click.option("--predictor", type=click.Path(dir_okay=False, exists=True),
+              help="Initial event predictor of every episode [each policy's own, else the shipped one].")
 @handle_errors
-def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, episodes_out, no_events, encoder):
+def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, episodes_out, no_events, encoder, predictor):
     """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment.
 
     \b
@@ -490,7 +492,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                                          "environment", shown=str)]
     specs = [p for p, _ in _unique([(p, _policy_key(p)) for p in _listed(policies, "--policy", "policy")], "--policy", "policy")]
     for spec in specs:  # no output may write over a policy file, nor two outputs into one file
-        distinct_files({option: path for option, (path, _) in outputs.items()}, {"--policy": policy_file(spec)})
+        distinct_files({option: path for option, (path, _) in outputs.items()}, {"--policy": policy_file(spec), "--predictor": predictor})
     built = [build_policy(p, encoder) for p in specs]  # a bad name fails before any episode runs
     perceiver = None
     rows = []
@@ -502,9 +504,10 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                     eps = []
                     for k in range(episodes):
                         if perceiver is None and (pol.needs_perception or not no_events):
-                            perceiver = build_perceiver(encoder)
+                            perceiver = build_perceiver(encoder, predictor)
                         ep = run_episode(eid, pol, perceiver if (pol.needs_perception or not no_events) else None, seed + k,
-                                         max_steps=steps, events=not no_events, predictor=getattr(pol, "predictor", None))
+                                         max_steps=steps, events=not no_events,
+                                         predictor=getattr(pol, "predictor", None) if predictor is None else None)
                         eps.append(ep)
                         if lines:
                             lines.write(json.dumps(ep.record()) + "\n")

@@ -216,14 +216,16 @@ class Perceiver:
 
     def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None):
         self.cfg = cfg or PerceptionConfig()
-        torch.manual_seed(self.cfg.seed)
-        self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device, self.cfg.runtime)
-        if self.cfg.predictor:
-            self.initial_predictor = load_predictor(self.cfg.predictor)[0]
-        elif self.cfg.encoder == "tiny":
-            self.initial_predictor = EventPredictor()  # the shipped predictor was trained on Lite0 features
-        else:
-            self.initial_predictor = load_default_predictor()
+        # seeded so that runs repeat, on a forked generator so that the caller's torch RNG is left as it was
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.cfg.seed)
+            self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device, self.cfg.runtime)
+            if self.cfg.predictor:
+                self.initial_predictor = load_predictor(self.cfg.predictor)[0]
+            elif self.cfg.encoder == "tiny":
+                self.initial_predictor = EventPredictor()  # the shipped predictor was trained on Lite0 features
+            else:
+                self.initial_predictor = load_default_predictor()
 
     def _detector(self, rate: float):
         gap = max(1, int(round(self.cfg.min_gap * rate)))
@@ -266,8 +268,8 @@ class Perceiver:
         return self.run_observed(observed(), video, rate, keep_keyframes, on_signal, source=source)
 
     def online_predictor(self, initial: EventPredictor | None = None) -> OnlinePredictor:
-        """A fresh online predictor for one stream, from ``initial`` or the configured one (seeded: runs repeat)."""
-        torch.manual_seed(self.cfg.seed)
+        """A fresh online predictor for one stream, from ``initial`` or the configured one (a copy: nothing
+        random happens here, so every stream from the same start repeats and torch's RNG is left alone)."""
         model = copy.deepcopy(initial if initial is not None else self.initial_predictor)
         return OnlinePredictor(model, self.cfg.lr, self.cfg.lam, self.cfg.tau, self.cfg.adapt)
 

@@ -474,8 +474,8 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     envs = [make_env(cfg.envs[i % len(cfg.envs)], cfg.size) for i in range(cfg.num_envs)]
     n_actions = int(envs[0].action_space.n)
     choices = n_actions + int(cfg.follow)  # the Q-network's outputs: the camera's actions (+ "follow")
-    # the perception seeds torch with its own seed (so that its streams repeat): seed again, or every
-    # --seed would start from the same Q-network (seed 0's, which this leaves as it was)
+    # seeded here, after the simulators and the perception are built, so that the Q-network a --seed
+    # starts from does not depend on what building them drew
     torch.manual_seed(cfg.seed)
     q_net = QNetwork.for_config(cfg, n_actions)
     target_net = copy.deepcopy(q_net)
