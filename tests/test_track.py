@@ -563,7 +563,10 @@ def test_training_can_start_from_another_policy(tiny, tmp_path):
                   perceiver=tiny, log=lambda m: None)
     r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--steps", "16", "-o", str(tmp_path / "y.pt"),
                                  "--init", str(tmp_path / "missing.pt")])
-    assert r.exit_code == 2 and "policy file not found" in r.output and "Traceback" not in r.output
+    assert r.exit_code == 2 and "missing.pt: no such policy file" in r.output and "Traceback" not in r.output
+    r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--steps", "16", "-o", str(tmp_path / "y.pt"),
+                                 "--init", str(tmp_path)])
+    assert r.exit_code == 2 and "no such policy file (it is a folder)" in r.output
     r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "-o", str(tuned), "--resume", "--init", str(first)])
     assert r.exit_code == 2 and "--init starts a new run" in r.output
 

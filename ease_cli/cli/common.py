@@ -323,6 +323,20 @@ def verbosity_flags() -> list[str]:
     return ["-q"] if v < 0 else ["-v"] * v
 
 
+def check_run_output(output, checkpoint: Path, resume: bool, overwrite: bool, what: str) -> None:
+    """-o of a training command: a saved run there is gone on with (--resume) or started afresh over
+    (--overwrite), never either unasked; a file there with no run to go on from (``what``) is replaced only
+    with --overwrite."""
+    if resume and overwrite:
+        raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
+    if not resume and not overwrite and checkpoint.is_file():
+        raise InputError(f"{output}: a training run is saved there ({checkpoint}); --resume to go on with it, "
+                         "--overwrite to start afresh over it, or choose another -o")
+    if not overwrite and not checkpoint.is_file() and Path(output).exists():
+        raise InputError(f"{output}: {what} is saved there (with no training checkpoint {checkpoint} to "
+                         f"{'resume' if resume else 'go on with'}); --overwrite to replace it, or choose another -o")
+
+
 def distinct_files(outputs: dict, inputs: dict | None = None) -> None:
     """Refuse (InputError) an output file that is an input or another output: writing it would
     destroy the input, or two outputs would write into one file.  ``outputs`` and ``inputs``:
@@ -393,6 +407,7 @@ def env_id(name: str) -> str:
     from ..track import ENV_IDS
 
     by_lower = {e.lower(): e for e in ENV_IDS}  # room-l2 and ROOM work as Room-L2 and Room
+    name = name.strip()
     for candidate in (name, f"ease/{name}-v0", f"ease/{name}-L0-v0", f"ease/{name}"):
         if candidate.lower() in by_lower:
             return by_lower[candidate.lower()]

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from pathlib import Path
 
 import click
 
-from .common import LOG, InputError, distinct_files, env_id, handle_errors, interactive, progress, quiet, say
+from .common import LOG, InputError, check_run_output, distinct_files, env_id, handle_errors, interactive, progress, quiet, say
 from .hardware import SEED, head_options, motion_options, refuse_given, run_device, track_calibrate
 
 SIM_ONLY = ("episodes", "seed")  # options of `ease track` that only the simulator has a use for
@@ -39,6 +40,27 @@ def build_perceiver(encoder: str, predictor=None):
     from ..core.pipeline import Perceiver, PerceptionConfig
 
     return Perceiver(PerceptionConfig(encoder=encoder, predictor=predictor))
+
+
+def check_predictor(predictor, used: bool) -> None:
+    """--predictor is read before anything runs or is written, so that a file that cannot serve is one line
+    whether or not this run needs it; one that no policy here reads, with the events off, is said to be unused."""
+    if not predictor:
+        return
+    from ..core.predictor import load_predictor
+
+    load_predictor(predictor)
+    if not used:
+        LOG.warning(f"--predictor {predictor}: not used (no policy here reads the predictor, and --no-events)")
+
+
+def predictor_said(predictor, pol, encoder: str) -> str:
+    """Which predictor an episode of ``pol`` starts from, as -v says it."""
+    if predictor:
+        return str(predictor)
+    if getattr(pol, "predictor", None) is not None:
+        return "the policy file's own"
+    return "the shipped one" if encoder != "tiny" else "persistence (the tiny encoder has no shipped predictor)"
 
 
 @click.group(invoke_without_command=True)
@@ -99,12 +121,16 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     eid = env_id(sim_env)
     distinct_files({"--out": out_dir, "--record": record}, {"--policy": policy_file(policy), "--predictor": predictor})
     pol = build_policy(policy, encoder)
+    events = not no_events
+    check_predictor(predictor, events or pol.needs_perception)
     if record:
         refuse_folder(record, "run.mp4")
         check_video_file(record)
     if out_dir:
         prepare_folder(out_dir)
-    events = not no_events
+    LOG.info(f"policy {pol.name} on {eid}, seeds {seed}-{seed + episodes - 1}, {steps} steps at most; encoder {encoder}, "
+             f"predictor {predictor_said(predictor, pol, encoder)}; events {'on' if events else 'off'}")
+    started = time.perf_counter()
     perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
     initial = getattr(pol, "predictor", None) if predictor is None else None
     recorder = RunRecorder(record, location=reading_of(pol)) if record else None
@@ -167,6 +193,11 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
             with open(Path(out_dir) / "episodes.jsonl", "w") as fh:
                 for ep in results:
                     fh.write(json.dumps(ep.record()) + "\n")
+    from ..io.outputs import plural
+
+    took = time.perf_counter() - started
+    done = sum(ep.length for ep in results)
+    LOG.info(f"{plural(len(results), 'episode')}, {done} steps in {took:.1f} s ({done / max(took, 1e-9):.1f} steps/s)")
     if not as_json:
         _print_episodes(results, summarize(results))
         for path, what in ((record, "run video"), (out_dir, "segments and keyframes")):
@@ -298,13 +329,9 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
     check_writable_file(output, example="policy.pt")  # a folder is said to be one before its missing extension
     output_format(output, ("pt", "pth"))
     distinct_files({"-o": output}, {"--init": policy_file(init) if init else None})
-    if resume and overwrite:
-        raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
+    check_run_output(output, checkpoint_path(output), resume, overwrite, "a file")
     if resume and not checkpoint_path(output).is_file():
         raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
-    if not resume and not overwrite and checkpoint_path(output).is_file():
-        raise InputError(f"{output}: a training run is saved there ({checkpoint_path(output)}); --resume to go on with it, "
-                         "--overwrite to start afresh over it, or choose another -o")
     if resume and init is not None and _typed(ctx, "init"):
         raise InputError("--init starts a new run; --resume goes on from the checkpoint (which knows where it started from)")
     settings = _parse_overrides(overrides)
@@ -327,6 +354,9 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         cfg = DQNConfig(**fields)
         done = 0
     no_td = cfg.total_steps <= cfg.align_steps  # stage 1 is all there is: no TD update ever runs
+    LOG.info(f"{'resuming' if resume else 'training'} {kind} on {cfg.env}: {cfg.total_steps:,} steps, seed {cfg.seed}, "
+             f"encoder {cfg.encoder}" + (f", from {cfg.init}" if cfg.init else "") + "; other settings: " +
+             (", ".join(f"{k}={v}" for k, v in _non_defaults(cfg).items()) or "the defaults"))
     shown = interactive()
     with progress(f"training {kind}", cfg.total_steps, shown, completed=done) as advance:
         state = {"last": done, "row": None}
@@ -353,6 +383,14 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
                f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
 
 
+def _non_defaults(cfg) -> dict:
+    """The settings of ``cfg`` that differ from DQNConfig's defaults, but for those with an option of their own."""
+    from dataclasses import MISSING, fields
+
+    return {f.name: getattr(cfg, f.name) for f in fields(cfg)
+            if f.name not in OWN_OPTIONS and f.default is not MISSING and getattr(cfg, f.name) != f.default}
+
+
 REWARD = {"ease": "intrinsic", "hybrid": "hybrid", "supervised": "extrinsic"}  # --policy -> DQNConfig.reward
 KINDS = {v: k for k, v in REWARD.items()}
 
@@ -365,8 +403,9 @@ def _typed(ctx, name: str) -> bool:
 
 
 def train_env_ids(sim_env: str) -> str:
-    """--sim of `ease track train`: one name or several, comma-separated -> the ids, comma-separated."""
-    return ",".join(env_id(name.strip()) for name in sim_env.split(","))
+    """--sim of `ease track train`: one name or several, comma-separated -> the ids, comma-separated.  Read as
+    `ease track eval --envs` reads its list, but a layout named twice stays: it takes two shares of the simulators."""
+    return ",".join(env_id(name) for name in _listed(sim_env, "--sim", "environment"))
 
 
 def _resumed(ctx, saved, done: int, output, *, sim_env, kind, seed, encoder, steps, settings):
@@ -414,7 +453,7 @@ def _train_status(row) -> str:
 # DQNConfig fields that `ease track train` sets through an option of their own: --set must not override them
 OWN_OPTIONS = {"env": "--sim", "reward": "--policy ease | hybrid | supervised", "seed": "--seed", "total_steps": "--steps",
                "encoder": "--encoder", "init": "--init"}
-TAKES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+TAKES = {int: "an integer", float: "a number", str: "a string", bool: "true or false (or yes / no, 1 / 0)"}
 
 
 def _parse_overrides(items) -> dict:
@@ -424,9 +463,12 @@ def _parse_overrides(items) -> dict:
 
     types = {f.name: f.type for f in fields(DQNConfig)}
     settable = [name for name in types if name not in OWN_OPTIONS]
-    out = {}
+    out, given = {}, {}
     for item in items:
         key, sep, value = item.partition("=")
+        if sep and key in given:  # the last would win without a word
+            raise InputError(f"--set {key} given twice ({given[key]!r}, {value!r}): give it once")
+        given[key] = value
         if sep and key in OWN_OPTIONS:
             raise InputError(f"--set {item!r}: {key} has an option of its own: use {OWN_OPTIONS[key]}")
         if not sep or key not in types:
@@ -474,7 +516,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     Example:
       ease track eval --policy ease,greedy,mil --envs Room,City,UrbanCity --episodes 100 --csv table.csv
     """
-    from ..io.outputs import check_writable_file
+    from ..io.outputs import check_writable_file, plural
     from ..track.evaluate import run_episode, summarize
     from .common import output_format
 
@@ -494,6 +536,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     for spec in specs:  # no output may write over a policy file, nor two outputs into one file
         distinct_files({option: path for option, (path, _) in outputs.items()}, {"--policy": policy_file(spec), "--predictor": predictor})
     built = [build_policy(p, encoder) for p in specs]  # a bad name fails before any episode runs
+    check_predictor(predictor, not no_events or any(pol.needs_perception for pol in built))
     perceiver = None
     rows = []
     lines = open(episodes_out, "w") if episodes_out else None
@@ -501,6 +544,9 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
         with progress("evaluating", len(built) * len(env_ids) * episodes, interactive()) as advance:
             for pol in built:
                 for eid in env_ids:
+                    LOG.info(f"policy {pol.name} on {eid}: seeds {seed}-{seed + episodes - 1}, {steps} steps at most; encoder "
+                             f"{encoder}, predictor {predictor_said(predictor, pol, encoder)}; events {'off' if no_events else 'on'}")
+                    started = time.perf_counter()
                     eps = []
                     for k in range(episodes):
                         if perceiver is None and (pol.needs_perception or not no_events):
@@ -513,6 +559,8 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                             lines.write(json.dumps(ep.record()) + "\n")
                             lines.flush()
                         advance(1)
+                    took = time.perf_counter() - started
+                    LOG.info(f"policy {pol.name} on {eid}: {plural(episodes, 'episode')}, {sum(ep.length for ep in eps)} steps in {took:.1f} s")
                     row = {"policy": pol.name, "env": eid, **summarize(eps)}
                     rows.append(row)
                     if as_json:
@@ -570,7 +618,7 @@ def _listed(value: str, option: str, what: str) -> list[str]:
     names = [v.strip() for v in value.split(",") if v.strip()]
     if not names:
         raise InputError(f"{option} {value!r}: name at least one {what}, e.g. {option} " +
-                         ("Room,City" if option == "--envs" else "greedy,still"))
+                         ("Room,City" if option in ("--envs", "--sim") else "greedy,still"))
     return names
 
 

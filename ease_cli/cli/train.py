@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import Finite, InputError, handle_errors, interactive, output_format, progress, say
+from .common import Finite, InputError, check_run_output, handle_errors, interactive, output_format, progress, say
 
 
 @click.command()
@@ -49,7 +49,6 @@ def train(inputs, output, **kw):
       ease train clip3.mp4 -o predictor.pt --overwrite            a new run over the old one
       ease segment talk.mp4 --predictor predictor.pt
     """
-    from pathlib import Path
 
     from ..core.train import TrainConfig, check_resume, input_fingerprints, state_path, train_predictor
 
@@ -61,14 +60,7 @@ def train(inputs, output, **kw):
     output_format(output, ("pt", "pth"))
     resume, overwrite = kw["resume"], kw["overwrite"]
     state = state_path(output)
-    if resume and overwrite:
-        raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
-    if not resume and not overwrite and state.is_file():
-        raise InputError(f"{output}: a training run is saved there ({state}); --resume to go on with it, "
-                         "--overwrite to start afresh over it, or choose another -o")
-    if not overwrite and not state.is_file() and Path(output).exists():
-        raise InputError(f"{output}: a predictor is saved there (with no training checkpoint {state} to "
-                         f"{'resume' if resume else 'go on with'}); --overwrite to replace it, or choose another -o")
+    check_run_output(output, state, resume, overwrite, "a predictor")
     fingerprints = input_fingerprints(inputs, kw["encoder"], kw["weights"], kw["fps"])
     try:  # other inputs or settings are refused before any video is encoded
         st = check_resume(output, cfg, fingerprints) if resume else None

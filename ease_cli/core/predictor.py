@@ -77,21 +77,40 @@ class CheckpointError(RuntimeError):
 
 
 def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
+    """The predictor saved at ``path`` by ``ease train`` (weights only), checked to fit the encoders' features."""
+    from .encoder import FEATURE_SHAPE
+
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"predictor checkpoint not found: {path}")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # not a torch file at all, truncated, or pickled objects weights_only refuses
-        raise CheckpointError(f"{path}: not a predictor file from `ease train` (torch cannot read it: {e.__class__.__name__})") from e
+        raise CheckpointError(f"{path}: not a predictor file from `ease train` "
+                              "(torch cannot read it as saved weights: is it the right file, and whole?)") from e
     if not isinstance(payload, dict) or "config" not in payload or "state_dict" not in payload:
-        hint = " (a training checkpoint? give OUTPUT, not OUTPUT.state)" if isinstance(payload, dict) and "optimizer" in payload else ""
+        hint = ""
+        if isinstance(payload, dict) and "optimizer" in payload:
+            hint = " (a training checkpoint? give OUTPUT, not OUTPUT.state)"
+        elif isinstance(payload, dict) and "n_actions" in payload:
+            hint = " (it is a camera policy from `ease track train`: give it to --policy)"
         raise CheckpointError(f"{path}: not a predictor file from `ease train`{hint}")
     try:
-        model = EventPredictor(PredictorConfig(**payload["config"]))
+        cfg = PredictorConfig(**payload["config"])
+    except TypeError as e:
+        raise CheckpointError(f"{path}: not a predictor file from `ease train` (its config: {e})") from e
+    if cfg.channels != FEATURE_SHAPE[0]:
+        raise CheckpointError(f"{path}: a predictor of {cfg.channels}-channel features; the encoders here give "
+                              f"{FEATURE_SHAPE[0]} channels")
+    try:
+        model = EventPredictor(cfg)
         model.load_state_dict(payload["state_dict"])
     except Exception as e:
-        raise CheckpointError(f"cannot load predictor {path}: {e.__class__.__name__}: {str(e).splitlines()[0] if str(e) else ''}") from e
+        # torch's message is a header line, then one line per tensor that does not fit: say the first of those
+        lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+        detail = lines[1] if len(lines) > 1 else (lines[0] if lines else e.__class__.__name__)
+        raise CheckpointError(f"cannot load predictor {path}: its weights do not fit its config "
+                              f"(channels {cfg.channels}, hidden {cfg.hidden}, kernel {cfg.kernel}): {detail}") from e
     if not all(bool(torch.isfinite(p).all()) for p in model.parameters()):
         raise CheckpointError(f"{path}: the predictor's weights are NaN or infinite (its training diverged); retrain it")
     return model, payload.get("extra", {})

@@ -91,6 +91,9 @@ RESUMABLE = (*CHANGEABLE, "init")  # settings a resumed run may differ in (init 
 SAME_SIGNAL_S = 1.0  # a second Ctrl-C this soon after the first is the same request (cli.common.REPEAT_S)
 
 
+MAX_ENVS = 64  # parallel simulators a run may ask for (--set num_envs)
+
+
 @dataclass
 class DQNConfig:
     # where it trains (the paper: Random Room at the hardest augmentation); several ids, comma-separated, put the
@@ -158,10 +161,12 @@ class DQNConfig:
                 raise PolicyError(f"unknown environment {env!r}: see `ease sim list` (ids like ease/Room-L4-v0)")
         self.env = ",".join(self.envs)  # one spelling, so that a resume compares like with like
         positive = ("total_steps", "num_envs", "buffer_size", "batch", "train_every", "target_every", "checkpoint_every",
-                    "log_every", "hidden", "reduce", "size")
+                    "log_every", "hidden", "reduce")
         for name in positive:
             if getattr(self, name) < 1:
                 raise PolicyError(f"{name} must be at least 1, not {getattr(self, name)}")
+        if self.num_envs > MAX_ENVS:  # each holds its own scene and frames: a typo of 1e6 would fill the memory
+            raise PolicyError(f"num_envs must be at most {MAX_ENVS} (parallel simulators in this process), not {self.num_envs}")
         if len(self.envs) > self.num_envs:
             raise PolicyError(f"{len(self.envs)} environments for {self.num_envs} parallel simulators: give at most "
                               f"num_envs ({self.num_envs})")
@@ -176,13 +181,15 @@ class DQNConfig:
                              ("guide", 0.0, 1.0)):
             if not lo <= getattr(self, name) <= hi:
                 raise PolicyError(f"{name} must be in [{lo:g}, {hi:g}], not {getattr(self, name)}")
-        if not self.lr > 0 or self.align_steps < 0:
-            raise PolicyError(f"lr must be positive and align_steps at least 0 (lr {self.lr}, align_steps {self.align_steps})")
+        if not (self.lr > 0 and math.isfinite(self.lr)):
+            raise PolicyError(f"lr must be a positive finite number, not {self.lr}")
+        if self.align_steps < 0:
+            raise PolicyError(f"align_steps must be at least 0, not {self.align_steps}")
         if self.seed < 0:
             raise PolicyError(f"seed must be at least 0, not {self.seed}")
         if self.location not in LOCATIONS:
             raise PolicyError(f"unknown u_t reading {self.location!r}: choose {', '.join(LOCATIONS)}")
-        for name in ("int_coef", "ext_coef", "lr"):
+        for name in ("int_coef", "ext_coef"):
             if not math.isfinite(getattr(self, name)):
                 raise PolicyError(f"{name} must be a finite number, not {getattr(self, name)}")
         if self.reward not in REWARDS:
@@ -898,7 +905,7 @@ def _read_log(output: Path) -> list[dict]:
 def _load_checkpoint(path: Path) -> dict:
     path = Path(path)
     if not path.is_file():
-        raise PolicyError(f"policy file not found: {path}")
+        raise PolicyError(f"{path}: no such policy file" + (" (it is a folder)" if path.is_dir() else ""))
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # a text file, another program's file, a truncated download: torch's own error says little
