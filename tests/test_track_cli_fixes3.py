@@ -119,3 +119,17 @@ def test_sim_lists_read_as_eval_reads_them():
     assert train_env_ids("Room-L4,Room-L4") == "ease/Room-L4-v0,ease/Room-L4-v0"  # a repeat is a second share
     with pytest.raises(InputError, match="name at least one environment"):
         train_env_ids(" , ")
+
+
+def test_eval_csv_into_a_json_name_is_refused(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_main(monkeypatch, capsys, *EVAL, "--policy", "still", "--no-events", "--csv", "t.json")
+    one_error_line(code, err, "--csv t.json: --csv writes CSV", "-o t.json")
+    assert not (tmp_path / "t.json").exists()
+
+
+def test_level_names_match_in_any_case(clip, monkeypatch, capsys):
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(clip[0]), "--encoder", "tiny", "--level", "COARSE", "--json")
+    assert code == 0, err
+    code, out2, err = run_main(monkeypatch, capsys, "segment", str(clip[0]), "--encoder", "tiny", "--level", "coarse", "--json")
+    assert code == 0 and out == out2

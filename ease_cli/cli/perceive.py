@@ -89,7 +89,7 @@ def perception_options(fn=None, *, json_events: bool = True):
         click.option("--kinds", default="cut,drop,rise", show_default=True, callback=_parse_kinds,
                      help="Which boundaries split segments: cut (a new view), drop (motion stops, a freeze), "
                           "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
-        click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default="fine", show_default=True,
+        click.option("--level", type=click.Choice(["coarse", "medium", "fine"], case_sensitive=False), default="fine", show_default=True,
                      help="Which boundaries split segments: coarse (shot cuts), medium (+ freezes and large changes, "
                           "Eq. 4-5), fine (+ actions inside a shot)." + kept),
         click.option("--action-threshold", type=Finite(0, None, min_open=True), default=None,

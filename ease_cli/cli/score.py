@@ -23,7 +23,7 @@ from .common import Finite, distinct_files, handle_errors, output_format
 @click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
 @click.option("-o", "--output", type=click.Path(),
               help="OUT.csv: per-video rows (as --csv); OUT.json: the whole report (as --json prints it).")
-@click.option("--level", type=click.Choice(["coarse", "medium", "fine"]), default=None,
+@click.option("--level", type=click.Choice(["coarse", "medium", "fine"], case_sensitive=False), default=None,
               help="Score only boundaries of this level or coarser (from `ease segment` JSON events or CSV level column).")
 @handle_errors
 def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, output, level):

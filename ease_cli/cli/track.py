@@ -524,6 +524,8 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     for option, (path, example) in outputs.items():  # a folder is said to be one before -o's missing extension
         if path:
             check_writable_file(path, example=example)
+    if csv_out and Path(csv_out).suffix.lower() in (".json", ".jsonl"):  # CSV in a file named for JSON: a slip
+        raise InputError(f"--csv {csv_out}: --csv writes CSV; for the table as JSON give -o {csv_out}")
     csv_paths, json_out = [p for p in (csv_out,) if p], None
     if output:
         if output_format(output, ("csv", "json")) == "csv":
