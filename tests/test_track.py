@@ -343,7 +343,7 @@ def test_bad_policy_files(tmp_path, trained):
         load_dqn(out, encoder="lite0")
     with pytest.raises(PolicyError, match="actions"):
         load_dqn(out, n_actions=3)
-    with pytest.raises(PolicyError, match="not found"):
+    with pytest.raises(PolicyError, match="missing.pt: no such policy file"):
         load_dqn(tmp_path / "missing.pt")
     # resuming from a policy file is refused: it holds no optimiser
     (tmp_path / "x.pt.ckpt").write_bytes(out.read_bytes())
