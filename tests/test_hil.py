@@ -57,6 +57,22 @@ def track(r: Rig, *args, timeout=180) -> subprocess.CompletedProcess:
                           timeout=timeout, env=ENV)
 
 
+def wait_until_open(proc: subprocess.Popen, path: str, timeout: float = 90.0) -> None:
+    """Until ``proc`` holds ``path`` open (its serial port): how long it takes to start depends on the machine's load,
+    so a fixed sleep before pulling the port could pull it before the run began."""
+    real = os.path.realpath(path)
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        assert proc.poll() is None, proc.communicate()[1]
+        try:
+            if any(os.path.realpath(f"/proc/{proc.pid}/fd/{fd}") == real for fd in os.listdir(f"/proc/{proc.pid}/fd")):
+                return
+        except OSError:  # an fd closed while listing
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"the run did not open {path} within {timeout:.0f} s")
+
+
 def well_formed_and_stopped(report: dict) -> None:
     assert report["frames_bad"] == 0, report["bad"]
     assert report["frames_ok"] > 0
@@ -92,7 +108,8 @@ def test_sigterm_mid_run_leaves_the_head_stopped(rig):
     r = rig("--protocol", "visca")
     proc = subprocess.Popen([*EASE, "track", "--device", r.pty, "--camera", r.camera, "--protocol", "visca", "--policy", "random",
                              "--no-events"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    time.sleep(8.0)  # moving by now (random actions), also on a loaded machine: 4 s gave 6 steps beside two other jobs
+    wait_until_open(proc, r.pty)
+    time.sleep(5.0)  # moving by now (random actions), also on a loaded machine
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
@@ -163,7 +180,8 @@ def test_head_unplugged_mid_run_is_one_clear_line_and_exit_1(rig):
     r = rig()
     proc = subprocess.Popen([*EASE, "track", "--device", r.pty, "--camera", r.camera, "--policy", "random", "--no-events",
                              "--camera-timeout", "10"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    time.sleep(4.0)
+    wait_until_open(proc, r.pty)
+    time.sleep(3.0)  # moving by now
     r.proc.kill()  # the port (and the stream) vanish, as when the USB adapter is pulled
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
