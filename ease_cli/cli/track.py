@@ -54,13 +54,22 @@ def check_predictor(predictor, used: bool) -> None:
         LOG.warning(f"--predictor {predictor}: not used (no policy here reads the predictor, and --no-events)")
 
 
-def predictor_said(predictor, pol, encoder: str) -> str:
-    """Which predictor an episode of ``pol`` starts from, as -v says it."""
+def episode_predictor(pol, predictor):
+    """What an episode of ``pol`` starts from beyond the perceiver's predictor: the policy file's own, unless
+    --predictor (the perceiver's then) overrides it."""
+    return getattr(pol, "predictor", None) if predictor is None else None
+
+
+def say_run(pol, eid: str, seed: int, episodes: int, steps: int, encoder: str, predictor, events: bool) -> None:
+    """-v: what a run of ``pol`` on ``eid`` is about to do, and which predictor its episodes start from."""
     if predictor:
-        return str(predictor)
-    if getattr(pol, "predictor", None) is not None:
-        return "the policy file's own"
-    return "the shipped one" if encoder != "tiny" else "persistence (the tiny encoder has no shipped predictor)"
+        start = str(predictor)
+    elif episode_predictor(pol, predictor) is not None:
+        start = "the policy file's own"
+    else:
+        start = "the shipped one" if encoder != "tiny" else "persistence (the tiny encoder has no shipped predictor)"
+    LOG.info(f"policy {pol.name} on {eid}: seeds {seed}-{seed + episodes - 1}, {steps} steps at most; encoder {encoder}, "
+             f"predictor {start}; events {'on' if events else 'off'}")
 
 
 @click.group(invoke_without_command=True)
@@ -111,7 +120,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         return
     refuse_given(ctx, hardware, "--device and --camera")  # every hardware option, each only when given
     steps = steps or 500
-    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
+    from ..io.outputs import SummaryWriter, check_video_file, plural, prepare_folder, refuse_folder
     from ..track.evaluate import run_episode, summarize
     from ..track.intrinsic import reading_of
     from ..track.overlay import RunRecorder
@@ -128,11 +137,10 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         check_video_file(record)
     if out_dir:
         prepare_folder(out_dir)
-    LOG.info(f"policy {pol.name} on {eid}, seeds {seed}-{seed + episodes - 1}, {steps} steps at most; encoder {encoder}, "
-             f"predictor {predictor_said(predictor, pol, encoder)}; events {'on' if events else 'off'}")
+    say_run(pol, eid, seed, episodes, steps, encoder, predictor, events)
     started = time.perf_counter()
     perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None
-    initial = getattr(pol, "predictor", None) if predictor is None else None
+    initial = episode_predictor(pol, predictor)
     recorder = RunRecorder(record, location=reading_of(pol)) if record else None
     if out_dir:  # the folder holds this run: an earlier run's episodes go (only what this command writes)
         _drop_earlier_episodes(Path(out_dir))
@@ -193,8 +201,6 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
             with open(Path(out_dir) / "episodes.jsonl", "w") as fh:
                 for ep in results:
                     fh.write(json.dumps(ep.record()) + "\n")
-    from ..io.outputs import plural
-
     took = time.perf_counter() - started
     done = sum(ep.length for ep in results)
     LOG.info(f"{plural(len(results), 'episode')}, {done} steps in {took:.1f} s ({done / max(took, 1e-9):.1f} steps/s)")
@@ -546,8 +552,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
         with progress("evaluating", len(built) * len(env_ids) * episodes, interactive()) as advance:
             for pol in built:
                 for eid in env_ids:
-                    LOG.info(f"policy {pol.name} on {eid}: seeds {seed}-{seed + episodes - 1}, {steps} steps at most; encoder "
-                             f"{encoder}, predictor {predictor_said(predictor, pol, encoder)}; events {'off' if no_events else 'on'}")
+                    say_run(pol, eid, seed, episodes, steps, encoder, predictor, not no_events)
                     started = time.perf_counter()
                     eps = []
                     for k in range(episodes):
@@ -555,7 +560,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                             perceiver = build_perceiver(encoder, predictor)
                         ep = run_episode(eid, pol, perceiver if (pol.needs_perception or not no_events) else None, seed + k,
                                          max_steps=steps, events=not no_events,
-                                         predictor=getattr(pol, "predictor", None) if predictor is None else None)
+                                         predictor=episode_predictor(pol, predictor))
                         eps.append(ep)
                         if lines:
                             lines.write(json.dumps(ep.record()) + "\n")

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from .encoder import FEATURE_SHAPE
 from .energy import free_energy_loss, location_error
 
 
@@ -78,8 +79,6 @@ class CheckpointError(RuntimeError):
 
 def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
     """The predictor saved at ``path`` by ``ease train`` (weights only), checked to fit the encoders' features."""
-    from .encoder import FEATURE_SHAPE
-
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"predictor checkpoint not found: {path}")
