@@ -82,11 +82,11 @@ def well_formed_and_stopped(report: dict) -> None:
 @pytest.mark.slow
 def test_shipped_ease_policy_tracks_through_the_rig(rig):
     r = rig("--seed", "10000")
-    done = track(r, "--policy", "ease", "--steps", "500")
+    done = track(r, "--policy", "ease", "--steps", "300")  # the rig runs in real time: 12 s
     assert done.returncode == 0, done.stderr
     report = r.report()
     well_formed_and_stopped(report)
-    assert report["steps"] >= 450 and report["success"] and report["in_view"] > 0.9, report  # as `ease track --sim`
+    assert report["steps"] >= 270 and report["success"] and report["in_view"] > 0.9, report  # as `ease track --sim`
     lines = [json.loads(ln) for ln in done.stdout.splitlines()]
     assert lines and all({"boundary", "time", "kind", "level"} <= set(ln) for ln in lines)  # each boundary as found
     assert [ln["boundary"] for ln in lines] == sorted(ln["boundary"] for ln in lines)
@@ -96,7 +96,7 @@ def test_shipped_ease_policy_tracks_through_the_rig(rig):
 def test_tracker_and_pid_baseline_through_the_rig(rig):
     r = rig("--seed", "10000")
     box = ",".join(str(v) for v in r.banner["box"])
-    done = track(r, "--policy", "mil", "--box", box, "--steps", "500", "--no-events")
+    done = track(r, "--policy", "mil", "--box", box, "--steps", "300", "--no-events")
     assert done.returncode == 0, done.stderr
     report = r.report()
     well_formed_and_stopped(report)
@@ -150,8 +150,8 @@ def test_calibration_finds_the_head_and_its_profile_beats_none(rig, tmp_path):
         assert 0.04 <= axes[axis]["latency_s"] <= 0.4 and axes[axis]["sign"] == sign, axes[axis]
     reports = {}
     for name, extra in (("without", []), ("with", ["--profile", str(prof_path)])):
-        r = rig(*head, "--seed", "10000", "--steps", "250")
-        done = track(r, "--policy", "greedy", "--no-events", "--steps", "250", *extra)
+        r = rig(*head, "--seed", "10000", "--steps", "120")
+        done = track(r, "--policy", "greedy", "--no-events", "--steps", "120", *extra)
         assert done.returncode == 0, done.stderr
         reports[name] = r.report()
     # without it every pan correction pushes the target further out: measured lost at step 29-30, AR -193 to -206
@@ -179,7 +179,7 @@ def test_dry_run_logs_the_bytes_and_ends_on_a_stop(tmp_path):
 def test_head_unplugged_mid_run_is_one_clear_line_and_exit_1(rig):
     r = rig()
     proc = subprocess.Popen([*EASE, "track", "--device", r.pty, "--camera", r.camera, "--policy", "random", "--no-events",
-                             "--camera-timeout", "10"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+                             "--camera-timeout", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     wait_until_open(proc, r.pty)
     time.sleep(3.0)  # moving by now
     r.proc.kill()  # the port (and the stream) vanish, as when the USB adapter is pulled

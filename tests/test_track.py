@@ -296,12 +296,12 @@ def test_resume_goes_on_from_the_checkpoint(trained, tiny, tmp_path):
 
 @pytest.mark.slow
 def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
-    # 4,096 steps of the real training loop on the tiny encoder, with the "follow" choice the shipped
+    # 2,048 steps of the real training loop on the tiny encoder, with the "follow" choice the shipped
     # policy has, then the greedy Q-policy against random actions on held-out seeds: mean intrinsic
-    # reward per step (Eq. 3).  Measured on an AMD EPYC, training seeds 0 / 1 / 2 all beat random's
-    # -0.625: -0.579 / -0.597 / -0.550 (without "follow", seed 0 gave -0.557 on an Intel Xeon and
-    # -0.603 on the EPYC).  One seed runs here (a run takes 1.5-2.5 minutes on 2 cores); halving the
-    # work instead (8 simulators, a TD update every 2 steps) left seed 2 below random (-0.633).
+    # reward per step (Eq. 3).  Measured on an AMD EPYC, training seeds 0 / 1 / 2 / 3 all beat random's
+    # -0.625: -0.591 / -0.565 / -0.531 / -0.568 (4,096 steps: seeds 0 / 1 / 2 gave -0.579 / -0.597 /
+    # -0.550, in twice the time).  One seed runs here (about 30 s on 2 cores); halving the work the
+    # other way (8 simulators, a TD update every 2 steps) left seed 2 below random (-0.633).
     # u_t is read with "peak": the tiny encoder's alpha is nearly flat, and "follow" then
     # stays at the centre whatever the camera does (nothing to learn from).
     def per_step(policy, predictor=None):
@@ -313,8 +313,8 @@ def test_short_training_beats_a_random_policy_on_its_own_reward(tiny, tmp_path):
         return float(np.mean(means))
 
     random_return = per_step(make_policy("random"))
-    cfg = DQNConfig(total_steps=4096, num_envs=4, align_steps=256, buffer_size=4096, follow=True, encoder="tiny",
-                    checkpoint_every=10**9, log_every=512, target_every=256, hidden=16, reduce=4, size=64, eps_fraction=0.5,
+    cfg = DQNConfig(total_steps=2048, num_envs=4, align_steps=128, buffer_size=4096, follow=True, encoder="tiny",
+                    checkpoint_every=10**9, log_every=512, target_every=128, hidden=16, reduce=4, size=64, eps_fraction=0.5,
                     lr=1e-3, train_every=1, location="peak", seed=2)
     out = tmp_path / "short.pt"
     train_dqn(cfg, out, perceiver=tiny, log=lambda m: None)
