@@ -324,6 +324,18 @@ def test_train_from_video_and_b0_weights_from_cli(clip, tmp_path):
     r = run(["features", str(path), "-o", str(tmp_path / "f.npy"), "--fps", "5", "--encoder", "b0", "--weights", str(tmp_path / "b0.pth")])
     assert r.exit_code == 0, r.output
     assert np.load(tmp_path / "f.npy").shape[1:] == (320, 7, 7)
+    # the predictor file says which encoder's features it learned: another encoder is refused, before any frame
+    assert torch.load(tmp_path / "p.pt", weights_only=True)["extra"]["encoder"] == "tiny"
+    r = run(["segment", str(path), "--encoder", "b0", "--weights", str(tmp_path / "b0.pth"), "--predictor", str(tmp_path / "p.pt")])
+    assert r.exit_code == 2 and r.output.strip().splitlines() == [
+        f"ease: error: {tmp_path / 'p.pt'}: a predictor of the tiny encoder's features; this run encodes with b0 "
+        "(give --encoder tiny, or a predictor trained with --encoder b0)"], r.output
+    assert run(["segment", str(path), "--predictor", str(tmp_path / "p.pt"), "-q", *TINY]).exit_code == 0
+    # from a .npy the encoder is not known: nothing is recorded and nothing refused
+    r = run(["train", str(tmp_path / "f.npy"), "-o", str(tmp_path / "q.pt"), "--epochs", "1", "--seq-len", "4", "--batch", "2"])
+    assert r.exit_code == 0, r.output
+    assert "encoder" not in torch.load(tmp_path / "q.pt", weights_only=True)["extra"]
+    assert run(["segment", str(path), "--predictor", str(tmp_path / "q.pt"), "-q", *TINY]).exit_code == 0
 
 
 def test_kinds_cut_makes_a_shot_detector(clip, tmp_path):

@@ -27,6 +27,7 @@ def predictors(tmp_path):
     """good.pt, one of 100-channel features, one whose weights do not fit its config, a text file, a policy file."""
     save_predictor(EventPredictor(), tmp_path / "good.pt")
     save_predictor(EventPredictor(PredictorConfig(channels=100)), tmp_path / "c100.pt")
+    save_predictor(EventPredictor(), tmp_path / "lite0.pt", extra={"encoder": "lite0"})  # as `ease train` records it
     torch.save({"config": {"channels": 320, "hidden": 16, "kernel": 3}, "state_dict": EventPredictor().state_dict(), "extra": {}},
                tmp_path / "hidden16.pt")
     (tmp_path / "notes.pt").write_text("not weights")
@@ -55,6 +56,11 @@ def test_eval_and_segment_refuse_a_predictor_of_other_features_before_writing_an
     assert not (predictors / "t.jsonl").exists() and not (predictors / "t.csv").exists()
     code, _, err = run_main(monkeypatch, capsys, "segment", str(clip[0]), "--encoder", "tiny", "--predictor", "c100.pt")
     one_error_line(code, err, "100-channel")
+    # features of the right shape from another encoder: refused the same way, by eval, track and segment
+    for base in (EVAL + ["--policy", "greedy"], ["track", "--sim", "Room", "--steps", "3", "--encoder", "tiny", "--policy", "greedy"],
+                 ["segment", str(clip[0]), "--encoder", "tiny"]):
+        code, _, err = run_main(monkeypatch, capsys, *base, "--predictor", "lite0.pt")
+        one_error_line(code, err, "lite0.pt: a predictor of the lite0 encoder's features; this run encodes with tiny")
 
 
 @pytest.mark.parametrize("command", ["track", "eval"])

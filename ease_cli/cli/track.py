@@ -42,14 +42,14 @@ def build_perceiver(encoder: str, predictor=None):
     return Perceiver(PerceptionConfig(encoder=encoder, predictor=predictor))
 
 
-def check_predictor(predictor, used: bool) -> None:
+def check_predictor(predictor, used: bool, encoder: str) -> None:
     """--predictor is read before anything runs or is written, so that a file that cannot serve is one line
     whether or not this run needs it; one that no policy here reads, with the events off, is said to be unused."""
     if not predictor:
         return
     from ..core.predictor import load_predictor
 
-    load_predictor(predictor)
+    load_predictor(predictor, encoder)
     if not used:
         LOG.warning(f"--predictor {predictor}: not used (no policy here reads the predictor, and --no-events)")
 
@@ -131,7 +131,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     distinct_files({"--out": out_dir, "--record": record}, {"--policy": policy_file(policy), "--predictor": predictor})
     pol = build_policy(policy, encoder)
     events = not no_events
-    check_predictor(predictor, events or pol.needs_perception)
+    check_predictor(predictor, events or pol.needs_perception, encoder)
     if record:
         refuse_folder(record, "run.mp4")
         check_video_file(record)
@@ -544,7 +544,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     for spec in specs:  # no output may write over a policy file, nor two outputs into one file
         distinct_files({option: path for option, (path, _) in outputs.items()}, {"--policy": policy_file(spec), "--predictor": predictor})
     built = [build_policy(p, encoder) for p in specs]  # a bad name fails before any episode runs
-    check_predictor(predictor, not no_events or any(pol.needs_perception for pol in built))
+    check_predictor(predictor, not no_events or any(pol.needs_perception for pol in built), encoder)
     perceiver = None
     rows = []
     lines = open(episodes_out, "w") if episodes_out else None

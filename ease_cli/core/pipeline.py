@@ -221,7 +221,7 @@ class Perceiver:
             torch.manual_seed(self.cfg.seed)
             self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device, self.cfg.runtime)
             if self.cfg.predictor:
-                self.initial_predictor = load_predictor(self.cfg.predictor)[0]
+                self.initial_predictor = load_predictor(self.cfg.predictor, self.cfg.encoder)[0]
             elif self.cfg.encoder == "tiny":
                 self.initial_predictor = EventPredictor()  # the shipped predictor was trained on Lite0 features
             else:

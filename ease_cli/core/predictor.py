@@ -77,8 +77,9 @@ class CheckpointError(RuntimeError):
     pass
 
 
-def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
-    """The predictor saved at ``path`` by ``ease train`` (weights only), checked to fit the encoders' features."""
+def load_predictor(path: str | Path, encoder: str | None = None) -> tuple[EventPredictor, dict]:
+    """The predictor saved at ``path`` by ``ease train`` (weights only), checked to fit the encoders' features
+    and, given ``encoder``, to have learned that encoder's features (where the file records which)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"predictor checkpoint not found: {path}")
@@ -112,7 +113,12 @@ def load_predictor(path: str | Path) -> tuple[EventPredictor, dict]:
                               f"(channels {cfg.channels}, hidden {cfg.hidden}, kernel {cfg.kernel}): {detail}") from e
     if not all(bool(torch.isfinite(p).all()) for p in model.parameters()):
         raise CheckpointError(f"{path}: the predictor's weights are NaN or infinite (its training diverged); retrain it")
-    return model, payload.get("extra", {})
+    extra = payload.get("extra", {})
+    learned = extra.get("encoder") if isinstance(extra, dict) else None
+    if encoder is not None and learned is not None and learned != encoder:
+        raise CheckpointError(f"{path}: a predictor of the {learned} encoder's features; this run encodes with {encoder} "
+                              f"(give --encoder {learned}, or a predictor trained with --encoder {encoder})")
+    return model, extra
 
 
 def default_predictor_path() -> Path:

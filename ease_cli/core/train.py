@@ -279,8 +279,18 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
     return total / n if n else float("nan")
 
 
+def trained_encoder(inputs) -> str | None:
+    """The encoder whose features the predictor learned: known when every input is a video encoded here
+    (a .npy feature file does not say which encoder made it)."""
+    names = {(e.get("encoding") or {}).get("encoder") for e in inputs}
+    return names.pop() if len(names) == 1 and None not in names else None
+
+
 def _checkpoint(model, opt, cfg, losses, output: Path, heldout=(), persistence=(), inputs=()):
-    save_predictor(model, output, extra={"losses": losses, "heldout": list(heldout), "train_config": asdict(cfg)})
+    extra = {"losses": losses, "heldout": list(heldout), "train_config": asdict(cfg)}
+    if trained_encoder(inputs):
+        extra["encoder"] = trained_encoder(inputs)  # so that a run with another encoder is refused
+    save_predictor(model, output, extra=extra)
     st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "heldout": list(heldout),
           "persistence": list(persistence), "inputs": list(inputs), "config": asdict(cfg),
           "predictor_config": asdict(model.cfg)}
