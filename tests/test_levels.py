@@ -183,3 +183,25 @@ def test_an_unknown_level_in_a_prediction_file_is_an_error(tmp_path):
     for extra in (["--level", "fine"], []):
         r = CliRunner().invoke(cli, ["score", str(table), "--gt", str(gt), *extra])
         assert r.exit_code == 2 and "row 3, column 'level': unknown level 'superfine'" in r.output, r.output
+
+
+def test_min_gap_holds_at_every_level_and_moves_no_boundary(clip):
+    # cuts at 30 and 60, a freeze 45-60: by default [30, 45, 61, 75] (tiny encoder, 25 fps).  With --min-gap 1
+    # (25 frames) no two boundaries of any level lie closer, and every one left is one the default run has:
+    # a boundary the gap suppresses is gone, not moved to the gap's end (it once came back 25 frames on, as a "drop")
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    def events(*args):
+        r = CliRunner().invoke(cli, ["segment", str(clip[0]), "--encoder", "tiny", "--json", *args])
+        assert r.exit_code == 0, r.output
+        return sorted(e["frame"] for e in json.loads(r.stdout)["events"])
+
+    every = events()
+    assert len(every) >= 4
+    for level in ("coarse", "medium", "fine"):
+        gapped = events("--min-gap", "1", "--level", level)
+        assert gapped and all(b - a >= 25 for a, b in zip(gapped, gapped[1:])), (level, gapped)
+        assert set(gapped) <= set(every), (level, gapped, every)
+    assert events("--min-gap", "1e9") == [every[0]]  # one boundary: the first, where it was

@@ -168,10 +168,12 @@ class EntropyDetector(BoundaryDetector):
         self.armed = False
         values = list(self.errors)  # already lifted by the floor
         first = self.t - len(values) + 1  # position of values[0]
-        lo = max(len(values) - self.window, self.last + self.min_gap - first, 0)
+        lo = max(len(values) - self.window, self.last + 1 - first, 0)
         if lo >= len(values):
             return []
         b = first + change_position(values, lo, skip={m - first for m in self.masked})
+        if self.fired and b - self.last < self.min_gap:  # too near the last boundary: none (not one moved to the gap's end)
+            return []
         self.last = b
         self.fired.append(b)
         self.strengths[b] = self._score  # the score that fired it
@@ -210,7 +212,7 @@ class ErrorGateDetector(BoundaryDetector):
             mad = float(np.median(np.abs(h - med))) * 1.4826
             self._z = (x - med) / max(mad, self.floor)
             if abs(self._z) >= self.threshold:
-                if self.armed and self.t - self.last >= self.min_gap:
+                if self.armed and (not self.fired or self.t - self.last >= self.min_gap):
                     out.append(self.t)
                     self.last = self.t
                     self.fired.append(self.t)

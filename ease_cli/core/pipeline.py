@@ -289,12 +289,14 @@ class Perceiver:
             total = getattr(source, "total_frames", None)
             return until(total - 1, None) if total else None
         detector = self._detector(rate)
-        gap = max(1, int(round(self.cfg.action_gap * rate)))
+        action_gap = max(1, int(round(self.cfg.action_gap * rate)))
+        # a fine boundary keeps the action gap from any other and --min-gap too: it holds at every level
+        gap = max(action_gap, int(round(min(self.cfg.min_gap * rate, 1e9))))
         window = max(2, int(round(self.cfg.action_window * rate)))
         stream = BoundaryStream(detector, self._glitch_filter(rate))
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         actions = LevelDetector(window=window, threshold=self.cfg.action_threshold * sampled_scale(window, self.cfg.action_window, native_fps),
-                                min_gap=gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
+                                min_gap=action_gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
         split_rank = LEVELS.index(self.cfg.level)
@@ -302,6 +304,7 @@ class Perceiver:
         sampled = bool(native_fps) and rate < native_fps * 0.999
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
+        last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         ready: deque = deque()  # segments closed and not yet handed out
         seg: _OpenSegment | None = None
@@ -393,6 +396,7 @@ class Perceiver:
             return k
 
         def mark(positions, level, exact=True):
+            nonlocal last_fine
             first_pos = position - len(pending) + 1
             for p in positions:
                 k = p - first_pos
@@ -400,7 +404,7 @@ class Perceiver:
                     continue
                 sig = pending[k][0]
                 if level == "fine":
-                    if sig.is_boundary or any(abs(p - q) <= gap for q in coarser):
+                    if sig.is_boundary or p - last_fine <= gap or any(abs(p - q) <= gap for q in coarser):
                         continue
                     strength = actions.strengths.get(p - 1, float("nan"))
                 else:
@@ -421,6 +425,8 @@ class Perceiver:
                 sig.found = marked if not sig.is_boundary or sig.found is None else max(sig.found, marked)
                 sig.strength = strength
                 sig.is_boundary, sig.level = True, level
+                if level == "fine":
+                    last_fine = p
 
         def mark_cuts(frames):
             """Cuts ThumbnailCuts found between samples: a coarse boundary at the processed frame after each."""
