@@ -18,6 +18,7 @@ too, so the two always agree.  Modelled on PySceneDetect's ``detect()``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -53,7 +54,7 @@ def parse_min_length(value) -> tuple[float, str]:
         n = float(text[:-1] if unit == "s" else text)
     except ValueError:
         n = -1.0
-    if not n >= 0 or (unit == "frames" and n != int(n)):
+    if not 0 <= n < math.inf or (unit == "frames" and n != int(n)):
         raise ValueError(f"min_length {value!r}: give a whole number of frames (15) or seconds with an s (0.6s)")
     return n, unit
 

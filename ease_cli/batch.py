@@ -355,10 +355,14 @@ def _ray(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict]:
         raise EaseError("--ray needs Ray: pip install -e \".[ray]\" (or pip install ray)") from None
     started_here = not ray.is_initialized()
     if started_here:
-        kwargs = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True}
+        import logging
+
+        # Ray's own INFO lines ("Started a local Ray instance") are not the run's to say
+        kwargs = {"include_dashboard": False, "log_to_driver": False, "ignore_reinit_error": True, "logging_level": logging.WARNING}
         if address in (None, "", "local"):
             ray.init(num_cpus=workers, **kwargs)
         else:
+            _check_reachable(address)
             ray.init(address=address, **kwargs)
     refs: dict = {}
     try:
@@ -380,6 +384,22 @@ def _ray(spec, todo, workers, on_frames, address, inflight) -> Iterator[dict]:
             ray.cancel(ref, force=True)
         if started_here:
             ray.shutdown()
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """An address of a cluster (HOST:PORT, or ray://HOST:PORT) that takes no connection is one line now:
+    Ray itself would retry for minutes and fill the terminal with its log."""
+    import socket
+
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if address == "auto" or not sep or not port.isdigit():
+        return  # "auto", or a form Ray resolves itself
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise EaseError(f"--ray {address}: no Ray cluster answers there ({e.strerror or e}); start one with "
+                        "`ray start --head`, or give --ray alone for a local instance") from None
 
 
 EXECUTORS = {"serial": _serial, "process": _process, "ray": _ray}

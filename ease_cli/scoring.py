@@ -60,6 +60,8 @@ def load(pred_path, gt_path, level=None):
     if set(preds) == {""} and len(truths) == 1:
         only = next(iter(truths))
         preds = {only: preds[""]}
+        if only:  # said, since nothing checks that they are of one video (a summary.csv of another scores too)
+            _warn(f"{pred_path}: the predictions name no video: scored as {only}, the only video of the truth")
     # A predicted name that the truth spells otherwise -- in another case (Clip.MP4), or without its
     # extension (clip for clip.mp4) -- is scored as the truth's name when that is unambiguous.
     for v in list(preds):

@@ -222,6 +222,24 @@ def test_ray_missing_says_how_to_install(archive, tmp_path, monkeypatch):
     assert res.exit_code == 2 and "pip install" in res.output
 
 
+def test_a_ray_address_nobody_answers_is_one_line_at_once(archive, tmp_path, monkeypatch):
+    import socket
+    import types
+
+    def init(**kw):  # Ray itself would retry for minutes, printing its log
+        raise AssertionError("ray.init was reached")
+
+    monkeypatch.setitem(sys.modules, "ray", types.SimpleNamespace(is_initialized=lambda: False, init=init))
+    with socket.socket() as s:  # a port that was free a moment ago: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "o"
+    res = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), "--ray", f"127.0.0.1:{port}", "-o", str(out), *TINY])
+    assert res.exit_code == 2 and res.output.strip().splitlines() == [
+        f"ease: error: --ray 127.0.0.1:{port}: no Ray cluster answers there (Connection refused); start one with "
+        "`ray start --head`, or give --ray alone for a local instance"], res.output
+
+
 def test_several_videos_into_a_folder_are_a_batch(archive, tmp_path):
     out = tmp_path / "res"
     r = CliRunner().invoke(cli, ["segment", str(archive / "a.mp4"), str(archive / "b.avi"), "-o", f"{out}/", *TINY])

@@ -121,6 +121,32 @@ def test_resume_keeps_the_rows_of_the_epochs_done_and_may_change_the_rate(tmp_pa
     assert after[:3] == rows and len(after) == 4
 
 
+def test_a_resumed_run_is_the_unbroken_run_and_a_finished_one_touches_nothing(tmp_path):
+    a, b = _lite0_feats(tmp_path / "a.npy"), _lite0_feats(tmp_path / "b.npy", seed=1)
+    (tmp_path / "whole").mkdir()
+    (tmp_path / "split").mkdir()
+    assert _train(a, b, "-o", tmp_path / "whole" / "p.pt", "--epochs", "3", *SMALL).exit_code == 0
+    assert _train(a, b, "-o", tmp_path / "split" / "p.pt", "--epochs", "1", *SMALL).exit_code == 0
+    assert _train(a, b, "-o", tmp_path / "split" / "p.pt", "--epochs", "3", "--resume", *SMALL).exit_code == 0
+    # the same windows are drawn after the break as without it: the same losses, to the last digit
+    assert (tmp_path / "split" / "p.loss.csv").read_text() == (tmp_path / "whole" / "p.loss.csv").read_text()
+    files = [tmp_path / "split" / n for n in ("p.pt", "p.pt.state", "p.loss.csv", "p.loss.png")]
+    before = {f: (f.read_bytes(), f.stat().st_mtime_ns) for f in files}
+    r = _train(a, b, "-o", tmp_path / "split" / "p.pt", "--epochs", "3", "--resume", *SMALL)
+    assert r.exit_code == 0 and "nothing to train: " in r.output and "already holds 3 epochs" in r.output, r.output
+    assert "saved" not in r.output
+    assert {f: (f.read_bytes(), f.stat().st_mtime_ns) for f in files} == before
+
+
+def test_a_batch_beyond_the_inputs_windows_is_one_line(tmp_path):
+    a = _lite0_feats(tmp_path / "a.npy")  # 40 frames: 36 trained, 28 windows of 8
+    r = _train(a, "-o", tmp_path / "p.pt", "--epochs", "1", *SMALL[:2], "--batch", "100000")
+    assert r.exit_code == 2 and r.output.strip().splitlines() == [
+        "ease: error: --batch 100000: the inputs hold 28 distinct windows of 8 frames; use --batch 28 or less "
+        "(or a shorter --seq-len)"], r.output
+    assert not (tmp_path / "p.pt").exists()
+
+
 def test_an_existing_run_is_not_overwritten_without_overwrite(tmp_path):
     a = _lite0_feats(tmp_path / "a.npy")
     out = tmp_path / "p.pt"

@@ -102,6 +102,8 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
                                on_plan=lambda todo, skipped: (advance(skipped), on_plan(todo, skipped)), on_skipped=on_skipped)
     except KeyboardInterrupt:
         index = task == "summarize" and _write_index(out_dir, spec)  # over the videos finished so far
+        if not (Path(out_dir) / MANIFEST).is_file():
+            raise KeyboardInterrupt("ease: interrupted before any video was begun: nothing to keep") from None
         raise KeyboardInterrupt(f"ease: interrupted; the videos finished so far are kept ({Path(out_dir) / MANIFEST}"
                                 + (f", {index}" if index else "") + "); run the same command again to go on") from None
     took = max(result.seconds, 1e-9)

@@ -85,7 +85,7 @@ def perception_options(fn=None, *, json_events: bool = True):
                      help="Boundary detector: entropy window (Eq. 4-5) or error gating."),
         click.option("--window", type=click.IntRange(2, 1000), default=None, help="Window N in processed frames [mode default]."),
         click.option("--threshold", type=Finite(), default=None, help="Detector sensitivity: lower finds more boundaries [mode default]."),
-        click.option("--min-gap", type=Finite(0, None), default=0.3, show_default=True, help="Seconds between two boundaries."),
+        click.option("--min-gap", type=Finite(0, None), default=0.3, show_default=True, help="Seconds between two boundaries, at every level."),
         click.option("--kinds", default="cut,drop,rise", show_default=True, callback=_parse_kinds,
                      help="Which boundaries split segments: cut (a new view), drop (motion stops, a freeze), "
                           "rise (motion or an action starts). --kinds cut is a shot-cut detector."),
@@ -114,7 +114,7 @@ def perception_options(fn=None, *, json_events: bool = True):
                      "(slower; what the fast default is measured against)."),
         click.option("--lam", type=Finite(0, None), default=1.0, show_default=True, help="lambda of Eq. 1."),
         click.option("--tau", type=Finite(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2."),
-        click.option("--lr", type=Finite(0, None), default=1e-3, show_default=True, help="Online learning rate."),
+        click.option("--lr", type=Finite(0, 1), default=1e-3, show_default=True, help="Online learning rate (0: no learning)."),
     ]
     return apply_options(fn, opts)
 
@@ -265,6 +265,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if truth and not plot:
         raise InputError("--gt draws the true boundaries on --plot: give --plot FILE.png too (to score, use `ease score`)")
     stems = [Path(v).name.lower() for v in videos]
+    twice = next((v for i, v in enumerate(videos) if any(_same_file(v, w) for w in videos[:i])), None)
+    if twice is not None:
+        raise InputError(f"{twice} is given twice: segment it once")
     if len(set(stems)) < len(stems):
         raise InputError("two videos share a file name (" + next(s for s in stems if stems.count(s) > 1) + "): their rows and "
                          "files could not be told apart; segment them apart")
@@ -276,6 +279,13 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
 
         for (name, ann), ev in read_truth(truth).items():
             truths.setdefault(name, {})[ann] = ev
+        from ..scoring import same_video
+
+        for v in videos:
+            if "" not in truths and same_video(Path(v).name, truths) is None:
+                named = sorted(truths)
+                LOG.warning(f"--gt {truth}: no truth for {Path(v).name} (it names {', '.join(named[:3])}"
+                            f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
     for v in videos:  # fail fast on a bad input before spending minutes on the good ones
         open_video(v, kw["fps"]).close()
     perceiver = Perceiver(make_config(kw))
@@ -599,3 +609,11 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     if rows == 0:
         raise InputError(f"{video}: no decodable frames")
     say(f"{rows} x {FEATURE_SHAPE} features written to {output}")
+
+
+def _same_file(a, b) -> bool:
+    """Whether two video arguments are one file (a URL or a camera is compared as given)."""
+    try:
+        return Path(a).samefile(b)
+    except OSError:
+        return str(a) == str(b)

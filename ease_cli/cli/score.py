@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import Finite, distinct_files, handle_errors, output_format
+from .common import Finite, InputError, distinct_files, handle_errors, output_format
 
 
 @click.command()
@@ -45,5 +45,8 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
 
         refuse_folder(output, "scores.csv")
         kind = output_format(output, ("csv", "json"))
+        if kind == "csv" and csv_out:
+            raise InputError(f"-o {output} and --csv {csv_out} both ask for the per-video rows: give one "
+                             "(or -o OUT.json for the whole report beside --csv)")
         csv_out, json_out = (output, None) if kind == "csv" else (csv_out, output)
     run_score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, csv_out, level, json_out)

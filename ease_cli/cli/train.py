@@ -15,7 +15,7 @@ from .common import Finite, InputError, check_run_output, handle_errors, interac
 @click.option("--seq-len", type=click.IntRange(2, None), default=16, show_default=True, help="Truncated BPTT length in frames.")
 @click.option("--batch", type=click.IntRange(1, None), default=8, show_default=True,
               help="Sequences per optimiser step.")
-@click.option("--lr", type=Finite(0, None, min_open=True), default=1e-3, show_default=True,
+@click.option("--lr", type=Finite(0, 1, min_open=True), default=1e-3, show_default=True,
               help="Adam learning rate.")
 @click.option("--lam", type=Finite(0, None), default=1.0, show_default=True, help="lambda of Eq. 1.")
 @click.option("--tau", type=Finite(0, None, min_open=True), default=0.1, show_default=True, help="tau of Eq. 2.")
@@ -32,8 +32,8 @@ from .common import Finite, InputError, check_run_output, handle_errors, interac
                    "--epochs, --lr, --batch and --seed may change).")
 @click.option("--overwrite", is_flag=True,
               help="Start afresh where OUTPUT is (its predictor, checkpoint and loss curve are replaced).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of initialisation, shuffling and the held-out split.")
+@click.option("--seed", type=click.IntRange(0, None), default=0, show_default=True,
+              help="Seed of the initial weights and of the windows each batch draws (the held-out part is always each input's end).")
 @handle_errors
 def train(inputs, output, **kw):
     """Train the predictor with the free-energy loss on videos or feature .npy files.
@@ -90,6 +90,10 @@ def train(inputs, output, **kw):
             msg += f"; loss curve in {curve}"
         raise KeyboardInterrupt(msg) from None
 
+    if not result["trained"]:  # a finished run resumed to no more epochs: nothing was trained, nothing rewritten
+        say(f"nothing to train: {output} already holds {len(result['losses'])} epochs (--epochs {cfg.epochs}); "
+            "ask for more with a larger --epochs and --resume")
+        return
     curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence_by_epoch"])
     say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
                f"over {len(result['losses'])} epochs; curve in {curve}")

@@ -90,6 +90,8 @@ class PerceptionConfig:
         for name in ("min_gap", "min_length", "lr", "lam", "action_window", "action_gap", "action_warmup"):
             if not 0 <= getattr(self, name) < math.inf:
                 bad(f"{name} {getattr(self, name)}: must be a finite number, 0 or more")
+        if self.lr > 1:
+            bad(f"lr {self.lr}: an online learning rate above 1 only makes the predictor diverge")
         for name in ("tau", "fps"):
             value = getattr(self, name)
             if value is not None and not 0 < value < math.inf:

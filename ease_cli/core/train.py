@@ -103,6 +103,13 @@ def _inputs_differ(saved: list[dict], given: list[dict]) -> str | None:
         return None
     names = lambda es: ", ".join(e["name"] for e in es)  # noqa: E731
     same_names = sorted(e["name"] for e in missing) == sorted(e["name"] for e in extra)
+    was = {e["digest"]: e.get("encoding") or {} for e in missing}
+    if same_names and all(e["digest"] in was for e in extra):  # the same files, encoded otherwise: say how
+        option = {"encoder": "--encoder", "weights": "--weights", "fps": "--fps"}
+        changes = sorted({f"{option.get(k, k)} {was[e['digest']].get(k) or 'none'} then, {(e.get('encoding') or {}).get(k) or 'none'} now"
+                          for e in extra for k in option if was[e["digest"]].get(k) != (e.get("encoding") or {}).get(k)})
+        if changes:
+            return f"inputs: {names(extra)} encoded otherwise ({'; '.join(changes)})"
     if same_names:  # the same names with other contents (or encoded otherwise)
         how = "other contents or encoding" if any("encoding" in e for e in missing + extra) else "other contents"
         return f"inputs: {names(extra)} not as when saved ({how})"
@@ -177,6 +184,10 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
     if not seqs:
         raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames "
                          f"(after holding out the last {cfg.holdout:.0%})")
+    windows = sum(len(q) - cfg.seq_len for q in seqs)  # distinct training windows: a batch larger only repeats them
+    if cfg.batch > windows:
+        raise ValueError(f"--batch {cfg.batch}: the inputs hold {windows} distinct windows of {cfg.seq_len} frames; "
+                         f"use --batch {windows} or less (or a shorter --seq-len)")
     if st is None:
         for old in (output, state_path(output), *map(Path, stale)):
             old.unlink(missing_ok=True)
@@ -203,6 +214,8 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
         pers = list(st.get("persistence", [persistence] * start))[:start]
         heldout += [float("nan")] * (start - len(heldout))
         rng = np.random.default_rng([cfg.seed, start])
+        if st.get("rng") and cfg.seed == st["config"].get("seed"):  # the sampling goes on as if never stopped
+            rng.bit_generator.state = st["rng"]
         changed = [f"{OPTION.get(k, k)} {st['config'][k]:g} -> {v:g}" for k, v in asdict(cfg).items()
                    if k in RESUMABLE and k != "epochs" and k in st["config"] and st["config"][k] != v]
         log(f"resuming after epoch {start}" + (f" ({', '.join(changed)})" if changed else ""))
@@ -211,6 +224,9 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 "make sure they are the ones it was trained on")
     elif resume:
         log(f"nothing to resume ({state_path(output)} does not exist): training afresh")
+    if start >= cfg.epochs:  # nothing to train, and nothing on disk is touched
+        return {"losses": losses, "heldout": heldout, "persistence": persistence, "persistence_by_epoch": pers, "model": model,
+                "trained": 0}
     total_frames = sum(len(s) for s in seqs)
     steps = cfg.steps_per_epoch or max(1, total_frames // (cfg.seq_len * cfg.batch))
     weights = np.array([len(s) - cfg.seq_len for s in seqs], dtype=float)
@@ -243,7 +259,7 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
             losses.append(total / steps)
             heldout.append(heldout_loss(model, held, cfg))
             pers.append(persistence)
-            _checkpoint(model, opt, cfg, losses, output, heldout, pers, inputs)
+            _checkpoint(model, opt, cfg, losses, output, heldout, pers, inputs, rng)
             saved = len(losses)
             if on_epoch:
                 on_epoch(epoch + 1, losses[-1], heldout[-1], persistence)
@@ -254,7 +270,8 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
         e.result = {"losses": losses[:saved], "heldout": heldout[:saved], "persistence": persistence,
                     "persistence_by_epoch": pers[:saved], "model": model}
         raise e from None
-    return {"losses": losses, "heldout": heldout, "persistence": persistence, "persistence_by_epoch": pers, "model": model}
+    return {"losses": losses, "heldout": heldout, "persistence": persistence, "persistence_by_epoch": pers, "model": model,
+            "trained": len(losses) - start}
 
 
 @torch.no_grad()
@@ -286,14 +303,14 @@ def trained_encoder(inputs) -> str | None:
     return names.pop() if len(names) == 1 and None not in names else None
 
 
-def _checkpoint(model, opt, cfg, losses, output: Path, heldout=(), persistence=(), inputs=()):
+def _checkpoint(model, opt, cfg, losses, output: Path, heldout=(), persistence=(), inputs=(), rng=None):
     extra = {"losses": losses, "heldout": list(heldout), "train_config": asdict(cfg)}
     if trained_encoder(inputs):
         extra["encoder"] = trained_encoder(inputs)  # so that a run with another encoder is refused
     save_predictor(model, output, extra=extra)
     st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "heldout": list(heldout),
           "persistence": list(persistence), "inputs": list(inputs), "config": asdict(cfg),
-          "predictor_config": asdict(model.cfg)}
+          "predictor_config": asdict(model.cfg), "rng": rng.bit_generator.state if rng is not None else None}
     tmp = state_path(output).with_suffix(".tmp")
     torch.save(st, tmp)
     tmp.replace(state_path(output))
