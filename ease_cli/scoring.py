@@ -10,6 +10,7 @@ from pathlib import Path
 
 from .io.annotations import read_predictions, read_truth
 from .io.inputs import VIDEO_EXTENSIONS
+from .io.outputs import plural
 from .metrics import GEBD, RELAXED, STRICT, ScoreError, WindowSet, evaluate, parse_tolerance, sweep
 
 
@@ -199,7 +200,7 @@ def print_report(report, windows, sweep_rows):
                 "'annotator mean' averages over all of them")
     if "segments" in report:
         s = report["segments"]
-        c.print(f"segments: MoF {_fmt(s['mof'])}, IoU {_fmt(s['iou'])} over {s['videos']} videos "
+        c.print(f"segments: MoF {_fmt(s['mof'])}, IoU {_fmt(s['iou'])} over {plural(s['videos'], 'video')} "
                 f"(matched to true segments; to true labels: MoF {_fmt(s['mof_label'])}, IoU {_fmt(s['iou_label'])})")
     if len(report["videos"]) > 1:
         v = Table(title="per video")

@@ -77,3 +77,30 @@ def test_a_resume_with_the_video_encoded_otherwise_names_the_option(clip, tmp_pa
     assert code == 0, err
     code, _, err = run_main(monkeypatch, capsys, *base, "--epochs", "2", "--resume", "--fps", "5")
     one_error_line(code, err, "inputs: clip.mp4 encoded otherwise (--fps none then, 5.0 now)")
+
+
+def test_messages_say_what_is_wrong_with_the_input(clip, tmp_path, monkeypatch, capsys):
+    import json
+
+    import numpy as np
+
+    np.save(tmp_path / "objects.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    code, _, err = run_main(monkeypatch, capsys, "train", str(tmp_path / "objects.npy"), "-o", str(tmp_path / "p.pt"))
+    line = one_error_line(code, err, "not a .npy feature file (it holds no plain array of numbers")
+    assert "allow_pickle" not in line and "pickle.load" not in line  # no advice to load what may run code
+    (tmp_path / "runs").mkdir()
+    code, _, err = run_main(monkeypatch, capsys, "train", str(tmp_path / "runs"), "-o", str(tmp_path / "p.pt"))
+    one_error_line(code, err, "runs: is a folder: give the videos or .npy feature files in it")
+    half = tmp_path / "half.json"
+    half.write_text(json.dumps({"video": "clip.mp4"}))
+    code, _, err = run_main(monkeypatch, capsys, "score", str(half), "--gt", str(clip[0].with_name("clip.gt.csv")))
+    one_error_line(code, err, "object 1 has no 'boundaries' key")
+
+
+def test_an_option_without_its_value_points_to_its_own_command_help(clip):
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "ease_cli", "segment", str(clip[0]), "--level"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip() == \
+        "ease: error: Option '--level' requires an argument. (see `ease segment --help`)", done.stderr

@@ -89,6 +89,8 @@ def main():
         sys.exit(2)
     except click.UsageError as e:
         cmd = e.ctx.command_path if e.ctx else "ease"
+        if cmd == "ease" and len(sys.argv) > 1 and sys.argv[1] in cli.commands:  # an option's missing value: the parser's
+            cmd = f"ease {sys.argv[1]}"  # context is the group's, the option the subcommand's
         fail(f"{e.format_message()} (see `{cmd} --help`)")
     except click.exceptions.Abort:
         click.echo("ease: interrupted", err=True)

@@ -68,6 +68,8 @@ def input_fingerprints(paths, encoder: str = "lite0", weights: str | None = None
     out = []
     for path in paths:
         path = Path(path)
+        if path.is_dir():
+            raise FeatureInputError(f"{path}: is a folder: give the videos or .npy feature files in it (e.g. {path}/*.mp4)")
         try:
             entry = {"name": path.name, "digest": _digest(path)}
         except OSError as e:

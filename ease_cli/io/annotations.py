@@ -326,7 +326,9 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
     repeats = []
     for k, o in enumerate(objs):
         if not isinstance(o, dict) or "video" not in o or "boundaries" not in o:
-            raise AnnotationError(f"{path}: object {k + 1} has no 'video' and 'boundaries' keys")
+            lacks = [key for key in ("video", "boundaries") if not isinstance(o, dict) or key not in o]
+            raise AnnotationError(f"{path}: object {k + 1} has no {' and no '.join(repr(key) for key in lacks)} key"
+                                  " (each object: one video's 'video' and 'boundaries', as `ease segment --json` writes)")
         ev = VideoEvents(video_key(o["video"]))
         if "events" in o and not isinstance(o["events"], list):
             raise AnnotationError(f"{path}: object {k + 1}: 'events' is not a list")

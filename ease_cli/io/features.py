@@ -33,9 +33,10 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
             if not Path(path).is_file():
                 raise FeatureInputError(f"{path}: no such file")
             try:
-                arr = np.load(path, mmap_mode="r")
+                arr = np.load(path, mmap_mode="r")  # allow_pickle stays off: a feature file holds numbers, never objects
             except Exception as e:
-                raise FeatureInputError(f"{path}: not a .npy feature file ({e})") from None
+                why = "it holds no plain array of numbers" if "pickle" in str(e) or "objects" in str(e) else str(e)
+                raise FeatureInputError(f"{path}: not a .npy feature file ({why}; `ease features` writes them)") from None
             if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
                 raise FeatureInputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")
             arr = np.asarray(arr, dtype=np.float16)
