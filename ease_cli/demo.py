@@ -43,4 +43,11 @@ def run_demo(out_dir: str, encoder: str = "lite0") -> None:
 
 def _invoke(group, args):
     # Call the command in-process; a failure surfaces through the demo's own error handling.
-    group.main(args=args, standalone_mode=False)
+    import click
+
+    try:
+        group.main(args=args, standalone_mode=False)
+    except click.exceptions.Abort as e:  # click turns Ctrl-C into Abort: the step's own word on what it kept is its cause
+        if isinstance(e.__cause__, KeyboardInterrupt):
+            raise e.__cause__ from None
+        raise

@@ -29,6 +29,7 @@ def test_segment_csv_curve_plot(clip, tmp_path):
     out, curve, plot = tmp_path / "seg.csv", tmp_path / "curve.csv", tmp_path / "p.png"
     r = run(["segment", str(path), "-o", str(out), "--curve", str(curve), "--plot", str(plot), *TINY])
     assert r.exit_code == 0, r.output
+    assert f"written: segments in {out}, per-frame signals in {curve}, the plot in {plot}" in r.stdout.replace("\n", ""), r.stdout
     rows = list(csv.DictReader(open(out)))
     assert list(rows[0]) == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "start_timecode", "end_timecode",
                              "frames", "keyframe", "mean_error", "kind", "level", "strength"]

@@ -104,3 +104,21 @@ def test_an_option_without_its_value_points_to_its_own_command_help(clip):
     done = subprocess.run([sys.executable, "-m", "ease_cli", "segment", str(clip[0]), "--level"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.strip() == \
         "ease: error: Option '--level' requires an argument. (see `ease segment --help`)", done.stderr
+
+
+def test_ctrl_c_in_a_demo_step_says_what_the_step_kept():
+    import click
+    import pytest
+
+    from ease_cli.demo import _invoke
+
+    @click.group()
+    def group():
+        pass
+
+    @group.command()
+    def step():
+        raise KeyboardInterrupt("ease: interrupted; kept segments.csv (3 segments, frames 0-79)")
+
+    with pytest.raises(KeyboardInterrupt, match=r"kept segments.csv \(3 segments"):  # click alone would make it a bare Abort
+        _invoke(group, ["step"])

@@ -382,10 +382,14 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
             if w:
                 w.close()
     if not as_json and not quiet():
-        _print_segments(table_rows, output)
+        written = [f"segments in {output}"] if output else []
+        written += [f"per-frame signals in {curve}"] if curve else []
+        written += [f"the plot in {plot if len(videos) == 1 else Path(plot).with_name(Path(plot).stem + '_<video>' + Path(plot).suffix)}"] \
+            if plot else []
+        _print_segments(table_rows, output, written)
 
 
-def _print_segments(records, output):
+def _print_segments(records, output, written=()):
     from rich import box
     from rich.console import Console
     from rich.table import Table
@@ -408,8 +412,8 @@ def _print_segments(records, output):
                              + (f"; every one is in {output}" if output else "; -o OUT.csv keeps every one"))
             t.add_row(*(str(s[c]) if s.get(c) is not None else "" for c in cols))
         console.print(t)
-    if output:
-        console.print(f"segments written to [bold]{output}[/bold]")
+    if written:
+        console.print("written: " + ", ".join(written), markup=False, highlight=False, soft_wrap=True)
 
 
 @click.command()
