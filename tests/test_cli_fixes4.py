@@ -122,3 +122,8 @@ def test_ctrl_c_in_a_demo_step_says_what_the_step_kept():
 
     with pytest.raises(KeyboardInterrupt, match=r"kept segments.csv \(3 segments"):  # click alone would make it a bare Abort
         _invoke(group, ["step"])
+
+
+def test_a_stream_url_is_not_called_a_missing_file(monkeypatch, capsys):
+    code, _, err = run_main(monkeypatch, capsys, "segment", "rtsp://127.0.0.1:1/x", "--encoder", "tiny")
+    one_error_line(code, err, "rtsp://127.0.0.1:1/x: a stream URL; this command reads video files")

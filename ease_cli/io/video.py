@@ -55,6 +55,9 @@ class VideoSource:
         self.sample_fps = fps
         if not self.is_camera:
             p = Path(path)
+            if not p.exists() and "://" in str(path):
+                raise VideoError(f"{path}: a stream URL; this command reads video files and cameras by index "
+                                 "(record the stream to a file first; `ease track --camera` takes streams)")
             if not p.exists():
                 raise VideoError(f"{path}: no such file")
             if p.is_dir():
