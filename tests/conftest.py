@@ -88,3 +88,13 @@ def run_main(monkeypatch, capsys, *args):
         code = e.code or 0
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def one_error_line(code, err, *parts):
+    """Bad input as the project says it must end: exit 2 and one line "ease: error: ..." holding each of ``parts``."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("ease: error: "), (code, err)
+    for part in parts:
+        assert part in lines[0], lines[0]
+    assert "Traceback" not in err
+    return lines[0]

@@ -2,15 +2,7 @@
 `ease score` where one was written, predictions that name no video, a --gt that names other videos, one file
 given twice, rates that only make a predictor diverge, --min-length inf and a negative training --seed."""
 
-from conftest import run_main
-
-
-def one_error_line(code, err, *parts):
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("ease: error: "), (code, err)
-    for part in parts:
-        assert part in lines[0], lines[0]
-    return lines[0]
+from conftest import one_error_line, run_main
 
 
 def test_score_refuses_two_csv_outputs_and_says_when_the_predictions_name_no_video(clip, tmp_path, monkeypatch, capsys):

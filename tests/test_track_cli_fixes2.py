@@ -9,7 +9,7 @@ import sys
 
 import pytest
 from click.testing import CliRunner
-from conftest import run_main
+from conftest import one_error_line, run_main
 
 import ease_cli.track.evaluate as evaluate
 
@@ -40,13 +40,6 @@ def policy_files(tmp_path_factory):
     return root, "a/c.pt", "b/c.pt"
 
 
-def one_error_line(code, err, *parts):
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("ease: error: "), (code, err)
-    for part in parts:
-        assert part in lines[0], lines[0]
-    assert "Traceback" not in err
-    return lines[0]
 
 
 # ---------------------------------------------------------------- 1. no output is an input or another output

@@ -4,7 +4,7 @@ run behind it, and --set values: a huge num_envs, a repeated field, the messages
 
 import pytest
 import torch
-from conftest import run_main
+from conftest import one_error_line, run_main
 
 from ease_cli.cli.common import InputError
 from ease_cli.core.predictor import CheckpointError, EventPredictor, PredictorConfig, load_predictor, save_predictor
@@ -14,12 +14,6 @@ TRAIN = ["track", "train", "--sim", "Room-L4", "--encoder", "tiny", "--steps", "
 EVAL = ["track", "eval", "--envs", "Room", "--episodes", "1", "--steps", "3", "--encoder", "tiny"]
 
 
-def one_error_line(code, err, *parts):
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert code == 2 and len(lines) == 1 and lines[0].startswith("ease: error: "), (code, err)
-    for part in parts:
-        assert part in lines[0], lines[0]
-    return lines[0]
 
 
 @pytest.fixture
