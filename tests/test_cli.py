@@ -62,7 +62,12 @@ def test_segment_json_stdout_and_file(clip, long_clip, tmp_path):
     assert obj["boundaries"] == [s["start_frame"] for s in obj["segments"][1:]]
     saved = json.loads((tmp_path / "s.json").read_text())
     assert isinstance(saved, list) and saved[0]["boundaries"] == obj["boundaries"] and saved[1]["video"] == "long.mp4"
-    r = run(["segment", str(path), str(path), "--json", *TINY])  # one name twice: rows could not be told apart
+    r = run(["segment", str(path), str(path), "--json", *TINY])  # one file twice
+    assert r.exit_code == 2 and f"{path} is given twice" in r.output
+    twin = tmp_path / "twin"
+    twin.mkdir()
+    (twin / path.name).write_bytes(path.read_bytes())
+    r = run(["segment", str(path), str(twin / path.name), "--json", *TINY])  # one name, two files: rows could not be told apart
     assert r.exit_code == 2 and "two videos share a file name" in r.output
 
 
