@@ -337,11 +337,19 @@ def test_train_from_video_and_b0_weights_from_cli(clip, tmp_path):
         f"ease: error: {tmp_path / 'p.pt'}: a predictor of the tiny encoder's features; this run encodes with b0 "
         "(give --encoder tiny, or a predictor trained with --encoder b0)"], r.output
     assert run(["segment", str(path), "--predictor", str(tmp_path / "p.pt"), "-q", *TINY]).exit_code == 0
-    # from a .npy the encoder is not known: nothing is recorded and nothing refused
+    # a .npy from `ease features` is named by its F.frames.csv, which says which encoder made it
+    assert {row["encoder"] for row in csv.DictReader(open(tmp_path / "f.frames.csv"))} == {"b0"}
     r = run(["train", str(tmp_path / "f.npy"), "-o", str(tmp_path / "q.pt"), "--epochs", "1", "--seq-len", "4", "--batch", "2"])
     assert r.exit_code == 0, r.output
-    assert "encoder" not in torch.load(tmp_path / "q.pt", weights_only=True)["extra"]
-    assert run(["segment", str(path), "--predictor", str(tmp_path / "q.pt"), "-q", *TINY]).exit_code == 0
+    assert torch.load(tmp_path / "q.pt", weights_only=True)["extra"]["encoder"] == "b0"
+    assert run(["segment", str(path), "--predictor", str(tmp_path / "q.pt"), "-q", *TINY]).exit_code == 2
+    # a .npy with no index beside it does not say: nothing is recorded and nothing refused
+    (tmp_path / "bare").mkdir()
+    (tmp_path / "bare" / "f.npy").write_bytes((tmp_path / "f.npy").read_bytes())
+    r = run(["train", str(tmp_path / "bare" / "f.npy"), "-o", str(tmp_path / "r.pt"), "--epochs", "1", "--seq-len", "4", "--batch", "2"])
+    assert r.exit_code == 0, r.output
+    assert "encoder" not in torch.load(tmp_path / "r.pt", weights_only=True)["extra"]
+    assert run(["segment", str(path), "--predictor", str(tmp_path / "r.pt"), "-q", *TINY]).exit_code == 0
 
 
 def test_kinds_cut_makes_a_shot_detector(clip, tmp_path):

@@ -603,7 +603,7 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
-            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written)
+            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}) "

@@ -77,8 +77,23 @@ def input_fingerprints(paths, encoder: str = "lite0", weights: str | None = None
         if path.suffix.lower() != ".npy":  # the features of a video depend on how it is encoded
             entry["encoding"] = {"encoder": encoder, "weights": _digest(Path(weights)) if weights and Path(weights).is_file()
                                  else weights, "fps": fps}
+        elif _features_encoder(path):  # `ease features` names its encoder in the index beside the .npy
+            entry["encoding"] = {"encoder": _features_encoder(path)}
         out.append(entry)
     return out
+
+
+def _features_encoder(npy: Path) -> str | None:
+    """The encoder that `ease features` says made ``npy`` (its F.frames.csv's encoder column); None when unsaid."""
+    import csv
+
+    index = npy.with_suffix(".frames.csv")
+    try:
+        with open(index, newline="") as fh:
+            names = {row.get("encoder") or None for row in csv.DictReader(fh)}
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return None
+    return names.pop() if len(names) == 1 else None
 
 
 def array_fingerprints(sequences) -> list[dict]:
