@@ -265,9 +265,11 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if truth and not plot:
         raise InputError("--gt draws the true boundaries on --plot: give --plot FILE.png too (to score, use `ease score`)")
     stems = [Path(v).name.lower() for v in videos]
-    twice = next((v for i, v in enumerate(videos) if any(_same_file(v, w) for w in videos[:i])), None)
-    if twice is not None:
-        raise InputError(f"{twice} is given twice: segment it once")
+    seen = set()
+    for v in videos:
+        if _file_key(v) in seen:
+            raise InputError(f"{v} is given twice: segment it once")
+        seen.add(_file_key(v))
     if len(set(stems)) < len(stems):
         raise InputError("two videos share a file name (" + next(s for s in stems if stems.count(s) > 1) + "): their rows and "
                          "files could not be told apart; segment them apart")
@@ -279,10 +281,8 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
 
         for (name, ann), ev in read_truth(truth).items():
             truths.setdefault(name, {})[ann] = ev
-        from ..scoring import same_video
-
         for v in videos:
-            if "" not in truths and same_video(Path(v).name, truths) is None:
+            if not _truth_of(Path(v).name, truths):
                 named = sorted(truths)
                 LOG.warning(f"--gt {truth}: no truth for {Path(v).name} (it names {', '.join(named[:3])}"
                             f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
@@ -304,12 +304,11 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         ``frames``: the video's length, when it was read to its end: truth past it is warned of as
         `ease score` warns of it.  Truth past the video's last frame (or, cut short, the last one
         processed) is not drawn: the frame axis stays the video's."""
-        target = plot if len(videos) == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))
+        target = _plot_path(plot, video, len(videos))
         from ..io.annotations import VideoEvents
-        from ..scoring import same_video, warn_truth_past_end
+        from ..scoring import warn_truth_past_end
 
-        known = same_video(name, truths)  # the truth may spell the name otherwise, as `ease score` allows
-        mine = truths.get(known, truths.get("", {}))
+        mine = _truth_of(name, truths)
         if mine and frames:
             warn_truth_past_end({name: VideoEvents(name, fps=fps, length_frames=frames)}, {name: mine}, told="as decoded",
                                 beyond="the plot leaves out what lies beyond")
@@ -384,8 +383,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if not as_json and not quiet():
         written = [f"segments in {output}"] if output else []
         written += [f"per-frame signals in {curve}"] if curve else []
-        written += [f"the plot in {plot if len(videos) == 1 else Path(plot).with_name(Path(plot).stem + '_<video>' + Path(plot).suffix)}"] \
-            if plot else []
+        written += [f"the plot in {_plot_path(plot, '<video>', len(videos))}"] if plot else []
         _print_segments(table_rows, output, written)
 
 
@@ -615,9 +613,23 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     say(f"{rows} x {FEATURE_SHAPE} features written to {output}")
 
 
-def _same_file(a, b) -> bool:
-    """Whether two video arguments are one file (a URL or a camera is compared as given)."""
+def _file_key(video):
+    """What a video argument is, to tell one file given twice: its device and inode (a URL or a camera: as given)."""
     try:
-        return Path(a).samefile(b)
+        st = Path(video).stat()
+        return st.st_dev, st.st_ino
     except OSError:
-        return str(a) == str(b)
+        return str(video)
+
+
+def _truth_of(name: str, truths: dict) -> dict:
+    """The truth --gt gives video ``name``, spelled as `ease score` allows ({} if none): a truth file without a
+    video column is every video's."""
+    from ..scoring import same_video
+
+    return truths.get(same_video(name, truths), truths.get("", {}))
+
+
+def _plot_path(plot: str, video: str, n_videos: int) -> str:
+    """--plot FILE for ``video``: FILE itself for one video, FILE_<video stem>.png for each of several."""
+    return plot if n_videos == 1 else str(Path(plot).with_name(f"{Path(plot).stem}_{Path(video).stem}{Path(plot).suffix}"))

@@ -77,8 +77,8 @@ def input_fingerprints(paths, encoder: str = "lite0", weights: str | None = None
         if path.suffix.lower() != ".npy":  # the features of a video depend on how it is encoded
             entry["encoding"] = {"encoder": encoder, "weights": _digest(Path(weights)) if weights and Path(weights).is_file()
                                  else weights, "fps": fps}
-        elif _features_encoder(path):  # `ease features` names its encoder in the index beside the .npy
-            entry["encoding"] = {"encoder": _features_encoder(path)}
+        elif made_by := _features_encoder(path):  # `ease features` names its encoder in the index beside the .npy
+            entry["encoding"] = {"encoder": made_by}
         out.append(entry)
     return out
 
@@ -314,16 +314,16 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
 
 
 def trained_encoder(inputs) -> str | None:
-    """The encoder whose features the predictor learned: known when every input is a video encoded here
-    (a .npy feature file does not say which encoder made it)."""
+    """The encoder whose features the predictor learned: known when every input says the same one (a video
+    encoded here, or a .npy whose F.frames.csv from `ease features` names it), else None."""
     names = {(e.get("encoding") or {}).get("encoder") for e in inputs}
     return names.pop() if len(names) == 1 and None not in names else None
 
 
 def _checkpoint(model, opt, cfg, losses, output: Path, heldout=(), persistence=(), inputs=(), rng=None):
     extra = {"losses": losses, "heldout": list(heldout), "train_config": asdict(cfg)}
-    if trained_encoder(inputs):
-        extra["encoder"] = trained_encoder(inputs)  # so that a run with another encoder is refused
+    if learned := trained_encoder(inputs):
+        extra["encoder"] = learned  # so that a run with another encoder is refused
     save_predictor(model, output, extra=extra)
     st = {"model": model.state_dict(), "optimizer": opt.state_dict(), "losses": losses, "heldout": list(heldout),
           "persistence": list(persistence), "inputs": list(inputs), "config": asdict(cfg),
