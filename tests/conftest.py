@@ -6,6 +6,16 @@ import pytest
 from ease_cli.synthetic import make_video, write_truth_csv
 
 
+@pytest.fixture(autouse=True)
+def signal_handlers_restored():
+    """Each test leaves SIGINT and SIGTERM as it found them: main() ends by making a late stop exit at once,
+    which the test process must not keep."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, h in saved.items():
+        signal.signal(s, h)
+
+
 @pytest.fixture(scope="session")
 def clip(tmp_path_factory):
     """A 3-shot clip with a freeze: (path, truth)."""
@@ -74,6 +84,20 @@ def signals_called_not_raised(monkeypatch):
 
     monkeypatch.setattr(signal, "raise_signal", call_handler)
     return call_handler
+
+
+def ease_ok(*args):
+    """`ease ARGS` through main(), outside any test's monkeypatch (a module fixture's setup); it must succeed."""
+    from ease_cli.cli import main
+
+    argv = sys.argv
+    sys.argv = ["ease", *args]
+    try:
+        main()
+    except SystemExit as e:
+        assert not e.code, e.code
+    finally:
+        sys.argv = argv
 
 
 def run_main(monkeypatch, capsys, *args):

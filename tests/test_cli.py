@@ -617,7 +617,8 @@ def test_quiet_says_nothing_but_errors_and_verbose_says_what_runs(clip, tmp_path
     r = ease_subprocess(["segment", str(path), "-v", "-o", str(tmp_path / "s.csv"), *TINY])
     lines = r.stderr.strip().splitlines()
     assert lines[0].startswith("ease: encoder tiny") and "105 frames, 105 processed in" in lines[1] and "5 segments" in lines[1]
-    assert ease_subprocess(["segment", str(path), "-q", "-v", *TINY]).stderr == ""  # quiet wins
+    r = ease_subprocess(["segment", str(path), "-q", "-v", *TINY])  # a contradiction: said, not settled silently
+    assert r.returncode == 2 and r.stderr.startswith("ease: error: -q and -v contradict") and len(r.stderr.splitlines()) == 1
     r = ease_subprocess(["segment", str(path), "-q", "-o", str(tmp_path / "nowhere" / "x" / "s.csv"), *TINY])
     assert r.returncode == 2 and r.stderr.startswith("ease: error:")  # errors are never silenced
 

@@ -794,7 +794,7 @@ EVAL = ["track", "eval", "--episodes", "1", "--steps", "3", "--no-events"]
 
 @pytest.mark.parametrize("args, message", [
     # a negative seed, everywhere the simulator takes one (it was Gymnasium's traceback, exit 1)
-    ([*SIM, "--seed", "-5"], "'--seed': -5 is not in the range x>=0"),
+    ([*SIM, "--seed", "-5"], "'--seed': -5 is not in the range 0<=x<="),
     ([*EVAL, "--policy", "still", "--envs", "Room", "--seed", "-1"], "'--seed': -1 is not in the range"),
     (["sim", "render", "Room", "--seed", "-1", "--steps", "3", "-o", "neg.mp4"], "'--seed': -1 is not in the range"),
     (["sim", "play", "Room", "--seed", "-1", "--steps", "3", "-o", "neg.mp4"], "'--seed': -1 is not in the range"),
@@ -803,7 +803,7 @@ EVAL = ["track", "eval", "--episodes", "1", "--steps", "3", "--no-events"]
     ([*EVAL, "--policy", "still", "--envs", ","], "--envs ',': name at least one environment"),
     ([*EVAL, "--policy", ",", "--envs", "Room"], "--policy ',': name at least one policy"),
     ([*EVAL, "--policy", "", "--envs", "Room"], "--policy '': name at least one policy"),
-    ([*SIM, "--policy", ""], "no policy given"),
+    (["track", "--sim", "Room", "--steps", "3", "--encoder", "tiny", "--policy", ""], "no policy given"),
     # every hardware option is refused with --sim when given, in one shape (some were silently ignored)
     *[([*SIM, opt, value], f"{opt} only applies with --device and --camera") for opt, value in (
         ("--protocol", "visca"), ("--protocol", "pelco-d"), ("--speed-scale", "0.5"), ("--watchdog", "1"),

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 from click.testing import CliRunner
-from conftest import one_error_line, run_main
+from conftest import ease_ok, one_error_line, run_main
 
 import ease_cli.track.evaluate as evaluate
 
@@ -23,19 +23,10 @@ NOT_A_POLICY = "not a policy file written by `ease track train`"
 @pytest.fixture(scope="module")
 def policy_files(tmp_path_factory):
     """Two tiny DQN policy files of one name in two folders: (folder, "a/c.pt", "b/c.pt")."""
-    from ease_cli.cli import main
-
     root = tmp_path_factory.mktemp("policies")
     (root / "a").mkdir()
     (root / "b").mkdir()
-    argv = sys.argv
-    sys.argv = ["ease", "track", "train", "--sim", "Room-L4", "--steps", "8", *TINY, "-q", "-o", str(root / "a" / "c.pt")]
-    try:
-        main()
-    except SystemExit as e:
-        assert not e.code, e.code
-    finally:
-        sys.argv = argv
+    ease_ok("track", "train", "--sim", "Room-L4", "--steps", "8", *TINY, "-q", "-o", str(root / "a" / "c.pt"))
     shutil.copy(root / "a" / "c.pt", root / "b" / "c.pt")
     return root, "a/c.pt", "b/c.pt"
 
@@ -221,7 +212,7 @@ def test_an_episode_interrupted_after_its_last_step_is_a_success_and_one_cut_sho
 def test_repeated_policies_and_environments_run_once_with_a_warning(policy_files, monkeypatch, capsys):
     root, a, _ = policy_files
     monkeypatch.chdir(root)
-    code, out, err = run_main(monkeypatch, capsys, *EVAL, "--policy", f"greedy,Greedy,{a},./{a}", "--envs",
+    code, out, err = run_main(monkeypatch, capsys, *EVAL[:2], *EVAL[4:], "--policy", f"greedy,Greedy,{a},./{a}", "--envs",
                               "Room,room,ROOM-L0", "--json")
     assert code == 0, err
     assert [(r["policy"], r["env"]) for r in map(json.loads, out.splitlines())] == \
@@ -231,7 +222,8 @@ def test_repeated_policies_and_environments_run_once_with_a_warning(policy_files
                for ln in warnings), err
     assert any(ln.startswith("warning: --envs: dropped the repeats room (= Room, ease/Room-L0-v0), ROOM-L0 (= Room")
                for ln in warnings), err
-    code, out, err = run_main(monkeypatch, capsys, *EVAL, "--policy", "greedy,still", "--envs", "Room,City", "--json")
+    code, out, err = run_main(monkeypatch, capsys, *EVAL[:2], *EVAL[4:], "--policy", "greedy,still", "--envs", "Room,City",
+                              "--json")
     assert code == 0 and len(out.splitlines()) == 4 and "warning" not in err, err  # nothing repeated: nothing said
 
 

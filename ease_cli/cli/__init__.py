@@ -14,7 +14,15 @@ from pathlib import Path
 import click
 
 from .. import __version__
-from .common import add_verbosity_options, fail, handle_errors, opencv_clash, sigterm_as_interrupt
+from .common import (
+    add_verbosity_options,
+    fail,
+    handle_errors,
+    opencv_clash,
+    refuse_repeated_options,
+    sigterm_as_interrupt,
+    stop_at_once_from_now,
+)
 from .perceive import features, segment, split, summarize
 from .score import score
 from .sim import sim
@@ -74,6 +82,7 @@ def demo(out_dir, encoder):
 for command in (segment, split, summarize, features, train, score, sim, track):
     cli.add_command(command)
 add_verbosity_options(cli)  # -q / -v on every command
+refuse_repeated_options(cli)
 
 
 def main():
@@ -99,6 +108,8 @@ def main():
         fail(e.format_message())
     except click.exceptions.Exit as e:
         sys.exit(e.exit_code)
+    finally:
+        stop_at_once_from_now()
 
 
 if __name__ == "__main__":

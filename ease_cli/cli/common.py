@@ -96,6 +96,15 @@ def sigterm_as_interrupt():
                 signal.signal(s, h if h is not None else signal.SIG_DFL)  # None: set from C; the default is all we can do
 
 
+def stop_at_once_from_now() -> None:
+    """From here to the process's exit a Ctrl-C or SIGTERM ends it at once, with the exit status of a stop:
+    the run has said its last line, and a second Ctrl-C landing in the interpreter's shutdown would print a
+    traceback from its threading module instead."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            signal.signal(s, lambda signum, frame: os._exit(130))
+
+
 @contextmanager
 def interrupts_held(later: list | None = None):
     """Ctrl-C and SIGTERM wait for the end of the block, so that what it writes is written whole.  Then they
@@ -243,6 +252,33 @@ def _set_threads(ctx, param, value):
 
     torch.set_num_threads(value)
     cv2.setNumThreads(value)
+
+
+def refuse_repeated_options(cmd: click.Command) -> None:
+    """On ``cmd`` and every command under it: an option that takes one value, given twice, is refused (click
+    would keep the last silently: ``--sim Room --sim City`` ran City), and so are -q and -v together."""
+    if isinstance(cmd, click.Group):
+        for sub in cmd.commands.values():
+            refuse_repeated_options(sub)
+    parse = cmd.parse_args
+
+    def parse_args(ctx: click.Context, args: list[str]) -> list[str]:
+        if not ctx.resilient_parsing:  # shell completion parses half-typed lines: no verdict on those
+            _, _, order = cmd.make_parser(ctx).parse_args(args=list(args))
+            named = [p for p in order if isinstance(p, click.Option)]
+            for opt in dict.fromkeys(named):
+                if named.count(opt) > 1 and not (opt.multiple or opt.count or opt.is_flag):
+                    raise click.UsageError(f"{_spelled(opt)} given twice: give it once", ctx)
+            if {"quiet", "verbose"} <= {p.name for p in named}:
+                raise click.UsageError("-q and -v contradict each other: give one", ctx)
+        return parse(ctx, args)
+
+    cmd.parse_args = parse_args
+
+
+def _spelled(opt: click.Option) -> str:
+    """An option as its help shows it: its long name where it has one."""
+    return max(opt.opts, key=len)
 
 
 def add_verbosity_options(group: click.Group) -> None:

@@ -13,7 +13,8 @@ import click
 from .common import LOG, Finite, InputError, apply_options, deliver, distinct_files, env_id, handle_errors, interrupts_held, quiet, say
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
-SEED = click.IntRange(0, None)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none below 0)
+SEED = click.IntRange(0, 2**63 - 1)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none
+# below 0; torch.manual_seed, which `ease track train` seeds, none of 2**64 or more)
 
 
 def refuse_given(ctx: click.Context, names, where: str) -> None:

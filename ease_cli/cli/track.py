@@ -68,7 +68,7 @@ def say_run(pol, eid: str, seed: int, episodes: int, steps: int, encoder: str, p
         start = "the policy file's own"
     else:
         start = "the shipped one" if encoder != "tiny" else "persistence (the tiny encoder has no shipped predictor)"
-    LOG.info(f"policy {pol.name} on {eid}: seeds {seed}-{seed + episodes - 1}, {steps} steps at most; encoder {encoder}, "
+    LOG.info(f"policy {pol.name} on {eid}: {f'seed {seed}' if episodes == 1 else f'seeds {seed}-{seed + episodes - 1}'}, {steps} steps at most; encoder {encoder}, "
              f"predictor {start}; events {'on' if events else 'off'}")
 
 
@@ -127,6 +127,10 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
 
     if not sim_env:
         raise InputError("say where to track: --sim ENV (see `ease sim list`)")
+    for option, value, what in (("--sim", sim_env, "environment"), ("--policy", policy, "policy")):
+        if "," in value and not Path(value).exists():
+            raise InputError(f"{option} {value}: one {what} at a time here; `ease track eval --policy P,Q --envs A,B` "
+                             "runs several")
     eid = env_id(sim_env)
     distinct_files({"--out": out_dir, "--record": record}, {"--policy": policy_file(policy), "--predictor": predictor})
     pol = build_policy(policy, encoder)
@@ -190,7 +194,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
             click.echo(json.dumps(so_far | {"reward": round(so_far["reward"], 4)}))
         kept = ([f"{record} (the run so far)"] if record else []) + \
                (["the open episode's partial JSON line on stdout"] if partial else []) + \
-               ([f"{Path(out_dir) / 'episodes.jsonl'} ({len(results)} finished episodes)"] if out_dir and results else []) + \
+               ([f"{Path(out_dir) / 'episodes.jsonl'} ({plural(len(results), 'finished episode')})"] if out_dir and results else []) + \
                ([f"the open episode's segments ({writer.segments.rows}) and keyframes in {writer.folder}"]
                 if out_dir and writer is not None and writer.entries else [])
         raise KeyboardInterrupt("ease: interrupted" + ("; kept " + ", ".join(kept) if kept else "")) from None
@@ -282,7 +286,8 @@ def _print_episodes(results, summary):
     for e in results:
         m1, m2 = e.scores.get("mode1"), e.scores.get("mode2")
         t.add_row(e.env.split("/")[-1].removesuffix("-v0"), str(e.seed), f"{e.reward:.1f}", str(e.length),
-                  "yes" if e.success else "no", "Mode 1" if m1 is not None else "", str(len(e.boundaries)), *scores(m1 or {}))
+                  "yes" if e.success else "no", "Mode 1" if m1 is not None else "",
+                  str(len(e.boundaries)) if m1 is not None else "–", *scores(m1 or {}))  # –: not looked for (--no-events)
         if m2 is not None:
             t.add_row("", "", "", "", "", "Mode 2", str(len(e.mode2_boundaries)), *scores(m2))
     if not quiet():
@@ -295,7 +300,7 @@ def _print_episodes(results, summary):
 @track.command("train")
 @click.option("--sim", "sim_env", default="Room-L4", show_default=True, metavar="ENV",
               help="Where to train; several, comma-separated (Room-L4,City-L4), share the parallel simulators in turn.")
-@click.option("--policy", "kind", type=click.Choice(LEARNED), default="ease", show_default=True,
+@click.option("--policy", "kind", type=click.Choice(LEARNED, case_sensitive=False), default="ease", show_default=True,
               help="ease: intrinsic reward only; hybrid: intrinsic + the simulator's; supervised: the simulator's only.")
 @click.option("-o", "--output", required=True, type=click.Path(), help="policy.pt (log CSV and curve PNG beside it).")
 @click.option("--steps", type=click.IntRange(1, None), default=None,
@@ -334,6 +339,8 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
 
     check_writable_file(output, example="policy.pt")  # a folder is said to be one before its missing extension
     output_format(output, ("pt", "pth"))
+    if init is not None:
+        init = _init_name(init)
     distinct_files({"-o": output}, {"--init": policy_file(init) if init else None})
     check_run_output(output, checkpoint_path(output), resume, overwrite, "a file")
     if resume and not checkpoint_path(output).is_file():
@@ -387,6 +394,19 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
     ended = sum(int(r.get("ended", 0)) for r in result["log"])
     say(f"{output}: {steps_said(result['steps'], cfg)}, {result['episodes']} episodes started ({ended} finished), {result['updates']:,} TD updates in "
                f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
+
+
+def _init_name(spec: str) -> str:
+    """--init as named in any case (``EASE``); a built-in policy that learns nothing is refused."""
+    from ..track.policies import POLICIES, policy_name
+    from ..track.policies.learned import SHIPPED
+
+    name = policy_name(spec)
+    if name in SHIPPED or Path(spec).is_file():
+        return name
+    if name in POLICIES:
+        raise InputError(f"--init {spec}: {name} learns nothing to start from; give ease, hybrid, supervised or a policy file")
+    return spec
 
 
 def _non_defaults(cfg) -> dict:
@@ -573,7 +593,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
                     if as_json:
                         click.echo(json.dumps(_rounded(row)))
     except KeyboardInterrupt:
-        kept = [f"{p} ({len(rows)} finished rows)" for p in (*csv_paths, json_out) if p and rows]
+        kept = [f"{p} ({plural(len(rows), 'finished row')})" for p in (*csv_paths, json_out) if p and rows]
         if episodes_out:
             kept.append(f"{episodes_out} (every finished episode)")
         raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else

@@ -431,15 +431,26 @@ def locator_state(loc: Locator) -> tuple[torch.Tensor, torch.Tensor]:
 
 def load_init(cfg: DQNConfig):
     """``cfg.init``'s (Q-network, adapted predictor), its settings checked against ``cfg``'s."""
+    from .policies import policy_suffix
     from .policies.learned import SHIPPED, shipped_path
 
-    path = shipped_path(cfg.init) if cfg.init in SHIPPED else Path(cfg.init)
-    net, init_cfg, predictor = load_dqn(path, encoder=cfg.encoder)
+    if cfg.init in SHIPPED:
+        path = shipped_path(cfg.init)
+    else:
+        path = Path(cfg.init)
+        if path.is_file():  # a file that is no policy, refused in the words `ease track --policy` uses
+            policy_suffix(path)
+    net, init_cfg, predictor = load_dqn(path, encoder=cfg.encoder, name=f"--init {cfg.init}")
     differ = [k for k in ("state", "hidden", "reduce", "follow", "dueling", "location", "size") if getattr(init_cfg, k) != getattr(cfg, k)]
     if differ:
-        raise PolicyError(f"--init {cfg.init}: trained with other {', '.join(differ)} "
-                          f"({', '.join(f'{k}={getattr(init_cfg, k)!r}' for k in differ)}); use the same settings")
+        sets = " ".join(f"--set {k}={_typed(getattr(init_cfg, k))}" for k in differ)
+        raise PolicyError(f"--init {cfg.init}: trained with other {', '.join(differ)}; train with its settings: {sets}")
     return net, predictor
+
+
+def _typed(v) -> str:
+    """A setting as ``--set`` takes it (``true``, ``4000``, ``keep``)."""
+    return str(v).lower() if isinstance(v, bool) else str(v)
 
 
 def start_from(cfg: DQNConfig, init, n_actions: int, q_net: QNetwork, target_net: QNetwork, perception) -> None:
@@ -471,7 +482,7 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
     # -- seed
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
-    ck = _load_checkpoint(checkpoint_path(output)) if resume else None
+    ck = _load_checkpoint(checkpoint_path(output), checkpoint=True) if resume else None
     if ck is not None:  # the run goes on from its checkpoint: where it started from is the checkpoint's to say
         cfg = replace(cfg, init=str(ck["config"].get("init", "")))
     init = load_init(cfg) if cfg.init and not resume else None  # a file that does not fit fails before anything is built
@@ -519,12 +530,18 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
         streams = ck.get("streams")  # the running episodes, when the run stopped between two steps (or ended)
         replay = replay_path(output)
         if replay.is_file():
-            saved = torch.load(replay, weights_only=True)
-            if int(saved.get("step", step)) != step:  # a save cut short: the replay is newer than the checkpoint
-                streams = None  # the running episodes would not match it: they restart
-                log(f"warning: {replay} is from step {int(saved['step']):,}, the checkpoint from step {step:,}: "
-                    "resuming with it, not exactly")
-            buffer.load_state_dict(saved)
+            try:
+                saved = torch.load(replay, weights_only=True)
+                if int(saved.get("step", step)) != step:  # a save cut short: the replay is newer than the checkpoint
+                    streams = None  # the running episodes would not match it: they restart
+                    log(f"warning: {replay} is from step {int(saved['step']):,}, the checkpoint from step {step:,}: "
+                        "resuming with it, not exactly")
+                buffer.load_state_dict(saved)
+            except Exception as e:  # truncated, or another file under its name
+                raise PolicyError(f"{replay}: damaged replay buffer ({e.__class__.__name__}); delete it to resume "
+                                  "with an empty one, not exactly") from None
+        else:  # every save writes it beside the checkpoint: someone removed it
+            log(f"warning: {replay} is missing: resuming with an empty replay buffer, not exactly")
         if streams is not None:  # a run that ended logged a row there that the longer run has not: it goes (its
             log_rows = log_rows[:int(streams.get("rows", len(log_rows)))]  # episodes and losses are counted anew)
         log(f"resumed {output} at step {step:,} ({buffer.n:,} transitions in the replay buffer)")
@@ -837,7 +854,7 @@ def saved_run(output: str | Path) -> tuple[DQNConfig, int]:
     """(the settings, the step) of the run whose training checkpoint is beside ``output``: what
     ``--resume`` goes on with when it is given no setting of its own."""
     path = checkpoint_path(output)
-    ck = _load_checkpoint(path)
+    ck = _load_checkpoint(path, checkpoint=True)
     if "optimizer" not in ck:
         raise PolicyError(f"{path}: a policy file, not a training checkpoint")
     names = {f.name for f in fields(DQNConfig)}
@@ -902,27 +919,31 @@ def _read_log(output: Path) -> list[dict]:
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
-def _load_checkpoint(path: Path) -> dict:
+def _load_checkpoint(path: Path, checkpoint: bool = False) -> dict:
+    """A policy file, or (``checkpoint``) the training checkpoint beside one, as saved; refused in one line."""
     path = Path(path)
     if not path.is_file():
-        raise PolicyError(f"{path}: no such policy file" + (" (it is a folder)" if path.is_dir() else ""))
+        raise PolicyError(f"{path}: no such {'checkpoint' if checkpoint else 'policy file'}" + (" (it is a folder)" if path.is_dir() else ""))
+    not_one = "not a training checkpoint written by `ease track train`" if checkpoint else NOT_A_POLICY
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception:  # a text file, another program's file, a truncated download: torch's own error says little
-        raise PolicyError(f"{path}: {NOT_A_POLICY} (torch cannot read it as saved "
+        raise PolicyError(f"{path}: {not_one} (torch cannot read it as saved "
                           "weights: is it the right file, and whole?)") from None
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         if isinstance(ck, dict) and {"config", "state_dict"} <= set(ck):
             what = "it is an event predictor, as `ease train` writes: `ease track --predictor` takes those"
         else:
             what = "torch reads it, but it holds no ease policy"
-        raise PolicyError(f"{path}: {NOT_A_POLICY} ({what})")
+        raise PolicyError(f"{path}: {not_one} ({what})")
     return ck
 
 
-def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None = None):
-    """-> (QNetwork, DQNConfig, EventPredictor the policy was trained with)."""
+def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None = None, name: str | None = None):
+    """-> (QNetwork, DQNConfig, EventPredictor the policy was trained with).  ``name``: what messages call it (a
+    shipped policy by its name, not by where the install put it)."""
     ck = _load_checkpoint(Path(path))
+    said = name or path
     names = {f.name for f in fields(DQNConfig)}
     try:
         cfg = DQNConfig(**{k: v for k, v in ck["config"].items() if k in names})
@@ -931,13 +952,13 @@ def load_dqn(path: str | Path, n_actions: int | None = None, encoder: str | None
         predictor = EventPredictor(PredictorConfig(**ck["predictor_config"]))
         predictor.load_state_dict(_float(ck["predictor"]))
     except PolicyError as e:
-        raise PolicyError(f"{path}: {e}") from None
+        raise PolicyError(f"{said}: {e}") from None
     except Exception as e:
-        raise PolicyError(f"{path}: damaged policy file ({e.__class__.__name__}: {e})") from None
+        raise PolicyError(f"{said}: damaged policy file ({e.__class__.__name__}: {e})") from None
     if n_actions is not None and int(ck["n_actions"]) != n_actions:
-        raise PolicyError(f"{path}: made for {ck['n_actions']} actions, this camera has {n_actions}")
+        raise PolicyError(f"{said}: made for {ck['n_actions']} actions, this camera has {n_actions}")
     if encoder is not None and cfg.encoder != encoder:
-        raise PolicyError(f"{path}: trained on the {cfg.encoder} encoder, not {encoder}")
+        raise PolicyError(f"{said}: trained on the {cfg.encoder} encoder, not {encoder}: run it with --encoder {cfg.encoder}")
     q_net.eval()
     return q_net, cfg, predictor
 

@@ -50,8 +50,9 @@ class Episode:
     def record(self) -> dict:
         """One JSON object (``ease track --json``)."""
         out = {"env": self.env, "policy": self.policy, "seed": self.seed, "reward": round(self.reward, 4), "length": self.length,
-               "success": self.success, "boundaries": self.boundaries, "steps_per_s": round(self.length / max(self.seconds, 1e-9), 2)}
-        if self.mode2_boundaries:
+               "success": self.success, "boundaries": self.boundaries if self.scores else None,  # null: not looked for (--no-events)
+               "steps_per_s": round(self.length / max(self.seconds, 1e-9), 2)}
+        if "mode2" in self.scores:  # a policy with a Seg. Mode 2 (the DQNs): its boundaries, also when there are none
             out["mode2_boundaries"] = self.mode2_boundaries
         for mode, sc in self.scores.items():
             out[mode] = {k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in sc.items()}

@@ -273,15 +273,15 @@ class HilServer:
         return r.record()
 
     def close(self) -> None:
+        try:  # the port first, as a pulled plug takes it: the stream's shutdown may take half a second more
+            os.close(self.master)
+        except OSError:
+            pass
         with self.frames.cond:
             self.frames.closing = True
             self.frames.cond.notify_all()
         self.http.shutdown()
         self.http.server_close()
-        try:
-            os.close(self.master)
-        except OSError:
-            pass
         self.env.close()
 
     def banner(self) -> dict:

@@ -51,12 +51,16 @@ FILE_LOADERS: dict[str, Callable[..., Policy]] = {".pt": _learned}
 def load_policy_file(path: str | Path, **kw) -> Policy:
     """A learned policy from its checkpoint file, by the file's suffix.  The loader gets ``path`` as given, so
     the policy is named by the path as typed (``runs/a/policy.pt`` and ``runs/b/policy.pt`` stay two names)."""
+    return FILE_LOADERS[policy_suffix(path)](path, **kw)
+
+
+def policy_suffix(path: str | Path) -> str:
+    """``path``'s suffix, where a policy loader knows it; else the one line that refuses a file that is no policy."""
     suffix = Path(path).suffix.lower()
-    loader = FILE_LOADERS.get(suffix)
-    if loader is None:
+    if suffix not in FILE_LOADERS:
         known = ", ".join(FILE_LOADERS) or "none yet"
         raise PolicyError(f"{path}: {NOT_A_POLICY} (no loader for {suffix or 'suffix-less'} policy files; known: {known})")
-    return loader(path, **kw)
+    return suffix
 
 
 def policy_name(spec: str) -> str:

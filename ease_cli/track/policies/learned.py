@@ -29,7 +29,8 @@ class DQNPolicy:
 
     def __init__(self, path: str | Path, name: str | None = None, n_actions: int = 11, encoder: str | None = None):
         self.path = Path(path)
-        self.q_net, self.cfg, self.predictor = load_dqn(self.path, n_actions=n_actions, encoder=encoder)
+        self.q_net, self.cfg, self.predictor = load_dqn(self.path, n_actions=n_actions, encoder=encoder,
+                                                        name=f"the shipped {name} policy" if name in SHIPPED else None)
         self.n_actions = n_actions
         # a policy trained with the "follow" choice resolves it with the same controller as in training;
         # a state with u_t reads it off the same controller's locator

@@ -1,0 +1,154 @@
+"""`ease track` defects from a third user trial (tiny encoder, a few steps: fast): a damaged or missing replay
+buffer on --resume, a late Ctrl-C, --init's hint and names, seeds torch cannot take, messages that named the
+install path, options given twice, what --no-events and a policy without boundaries print, comma lists."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import pytest
+from conftest import ease_ok, one_error_line, run_main
+
+TINY = ["--encoder", "tiny", "--set", "num_envs=2", "--set", "size=32", "--set", "hidden=8", "--set", "reduce=2",
+        "--set", "buffer_size=64", "--set", "batch=8", "--set", "align_steps=8", "--set", "target_every=8"]
+SIM = ["track", "--sim", "Room", "--encoder", "tiny", "--steps", "5"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A stopped tiny training run (8 of 32 steps): the folder and the policy's name in it."""
+    root = tmp_path_factory.mktemp("run")
+    ease_ok("track", "train", "--sim", "Room-L4", "--steps", "8", *TINY, "-q", "-o", str(root / "p.pt"))
+    return root, "p.pt"
+
+
+def copy_run(run, to):
+    import shutil
+
+    root, name = run
+    for f in root.iterdir():
+        shutil.copy(f, to / f.name)
+    return name
+
+
+def test_a_damaged_replay_buffer_is_one_line_and_a_missing_one_a_warning(run, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    name = copy_run(run, tmp_path)
+    replay = tmp_path / f"{name}.replay.pt"
+    whole = replay.read_bytes()
+    for damaged in (whole[: len(whole) // 2], b"a text file\n"):
+        replay.write_bytes(damaged)
+        code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", name, "--resume", "--steps", "16")
+        one_error_line(code, err, f"{name}.replay.pt: damaged replay buffer", "delete it to resume with an empty one")
+    replay.unlink()
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", name, "--resume", "--steps", "16")
+    assert code == 0, err
+    assert f"warning: {name}.replay.pt is missing: resuming with an empty replay buffer, not exactly" in err
+    assert "resumed p.pt at step 8 (" in err and replay.is_file()  # saved anew at the end
+
+
+def test_a_damaged_checkpoint_is_called_a_checkpoint(run, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    name = copy_run(run, tmp_path)
+    ck = tmp_path / f"{name}.ckpt"
+    ck.write_bytes(ck.read_bytes()[:1000])
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", name, "--resume", "--steps", "16")
+    one_error_line(code, err, f"{name}.ckpt: not a training checkpoint written by `ease track train`")
+
+
+def test_init_names_the_settings_to_pass_and_takes_names_in_any_case(run, tmp_path, monkeypatch, capsys):
+    root, name = run
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "h.pt", "--policy", "HYBRID", "--init",
+                            str(root / name), "--steps", "8", *TINY, "--set", "follow=true")
+    one_error_line(code, err, "trained with other follow; train with its settings: --set follow=false")
+    # EASE is the shipped ease (a lite0 policy): the hint names the encoder, and the policy by its name
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "h.pt", "--policy", "Hybrid", "--init", "EASE",
+                            "--steps", "8", *TINY)
+    one_error_line(code, err, "--init ease: trained on the lite0 encoder, not tiny: run it with --encoder lite0")
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "h.pt", "--init", "Greedy", "--steps", "8", *TINY)
+    one_error_line(code, err, "--init Greedy: greedy learns nothing to start from")
+    (tmp_path / "talk.txt").write_text("hello\n")
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "h.pt", "--init", "talk.txt", "--steps", "8", *TINY)
+    said = one_error_line(code, err, "talk.txt: not a policy file written by `ease track train` (no loader for .txt")
+    code, _, err = run_main(monkeypatch, capsys, *SIM, "--policy", "talk.txt")
+    assert one_error_line(code, err) == said  # one wording for --init and --policy
+    assert list(p.name for p in tmp_path.iterdir()) == ["talk.txt"]
+
+
+def test_the_shipped_policy_is_named_by_its_name_with_the_encoder_to_use(monkeypatch, capsys):
+    code, _, err = run_main(monkeypatch, capsys, *SIM, "--policy", "ease")
+    line = one_error_line(code, err, "the shipped ease policy: trained on the lite0 encoder, not tiny: run it with --encoder lite0")
+    assert "ease_cli/data" not in line
+
+
+def test_a_seed_torch_cannot_take_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "s.pt", "--steps", "8", *TINY,
+                            "--seed", str(2**64))
+    one_error_line(code, err, "--seed")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, said", [
+    (SIM + ["--sim", "City"], "--sim given twice: give it once"),
+    (["track", "eval", "--policy", "still", "--envs", "Room", "--csv", "a.csv", "--csv", "b.csv"], "--csv given twice"),
+    (["segment", "v.mp4", "--plot", "a.png", "--plot", "b.png"], "--plot given twice"),
+    (["segment", "v.mp4", "-q", "-v"], "-q and -v contradict each other"),
+])
+def test_an_option_given_twice_is_refused(args, said, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_main(monkeypatch, capsys, *args)
+    one_error_line(code, err, said)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_repeatable_options_and_flags_may_still_repeat(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_main(monkeypatch, capsys, *SIM, "--policy", "still", "--no-events", "--no-events", "-vv", "--json")
+    assert code == 0, err
+    assert "seed 10000," in err and "seeds 10000-10000" not in err  # -v: one seed is not a range
+
+
+def test_no_events_prints_not_looked_for_and_mode2_is_always_in_a_dqns_lines(run, monkeypatch, capsys):
+    root, name = run
+    code, out, err = run_main(monkeypatch, capsys, *SIM, "--policy", "still", "--no-events", "--json")
+    assert code == 0, err
+    rec = json.loads(out)
+    assert rec["boundaries"] is None and "mode1" not in rec and "mode2_boundaries" not in rec
+    code, out, err = run_main(monkeypatch, capsys, *SIM, "--policy", "still", "--no-events")
+    row = next(ln for ln in out.splitlines() if ln.lstrip().startswith("Room"))
+    assert row.split()[5] == "–", row  # env seed AR AL SR bounds: not 0, which would read "none found"
+    code, out, err = run_main(monkeypatch, capsys, *SIM, "--policy", str(root / name), "--json")
+    assert code == 0, err
+    rec = json.loads(out)
+    assert rec["boundaries"] == [] and rec["mode2_boundaries"] == [] and "mode2" in rec
+
+
+@pytest.mark.parametrize("option, value, what", [("--sim", "Room,City", "environment"), ("--policy", "ease,greedy", "policy")])
+def test_a_list_on_plain_track_points_to_track_eval(option, value, what, monkeypatch, capsys):
+    args = ["track", "--sim", "Room", "--encoder", "tiny", "--steps", "3"] if option == "--policy" else \
+           ["track", "--encoder", "tiny", "--steps", "3"]
+    code, _, err = run_main(monkeypatch, capsys, *args, option, value)
+    one_error_line(code, err, f"{option} {value}: one {what} at a time here", "ease track eval")
+
+
+def test_a_ctrl_c_after_the_last_line_exits_quietly(tmp_path):
+    """A second Ctrl-C that lands while the interpreter shuts down (here: while it waits for a thread) ends the
+    process at once with 130; Python's own handler would print a traceback from its threading module."""
+    script = textwrap.dedent("""
+        import os, signal, sys, threading, time
+        from ease_cli.cli import main
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+        def late():
+            time.sleep(0.5)
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)
+        sys.argv = ["ease", "--version"]
+        threading.Thread(target=late).start()  # not a daemon: the shutdown waits for it
+        main()
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert r.returncode == 130 and "Traceback" not in r.stderr and "KeyboardInterrupt" not in r.stderr, r.stderr
+    assert "ease, version" in r.stdout
