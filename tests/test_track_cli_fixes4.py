@@ -152,3 +152,110 @@ def test_a_ctrl_c_after_the_last_line_exits_quietly(tmp_path):
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert r.returncode == 130 and "Traceback" not in r.stderr and "KeyboardInterrupt" not in r.stderr, r.stderr
     assert "ease, version" in r.stdout
+
+
+# ---------------------------------------------------------------- the hardware path (a user trial on the rig)
+
+@pytest.fixture
+def rig():
+    import threading
+
+    from ease_cli.track.devices.server import HilServer
+
+    servers = []
+
+    def start(protocol="pelco-d", **kw):
+        srv = HilServer("ease/Room-L0-v0", protocol, **kw).start()
+        result = {}
+        thread = threading.Thread(target=lambda: result.update(srv.run()), daemon=True)
+        thread.start()
+        servers.append((srv, thread))
+        return srv, thread, result
+
+    yield start
+    for srv, thread in servers:
+        srv.stopping.set()
+        thread.join(timeout=5)
+
+
+def pull_the_plug_after(srv, steps):
+    import threading
+    import time
+
+    def pull():  # once the run is under way, the rig goes away: the port and the stream with it
+        deadline = time.monotonic() + 60
+        while srv.report.steps < steps and time.monotonic() < deadline:
+            time.sleep(0.05)
+        srv.stopping.set()
+
+    threading.Thread(target=pull, daemon=True).start()
+
+
+def test_calibration_refuses_a_video_file_before_the_head_moves(tmp_path, monkeypatch, capsys):
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(5,), size=(64, 64), fps=10.0)
+    # the port does not exist: the file is refused first, so nothing was opened, let alone moved
+    code, _, err = run_main(monkeypatch, capsys, "track", "calibrate", "--device", "/dev/ttyUSB9", "--camera", str(video),
+                            "-o", str(tmp_path / "head.json"))
+    one_error_line(code, err, f"--camera {video}: calibration needs a live camera")
+    assert not (tmp_path / "head.json").exists()
+
+
+def test_a_calibration_whose_rig_dies_names_the_lost_head_first_and_the_missing_profile(rig, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    import ease_cli.track.devices as devices
+    from ease_cli.cli import cli
+
+    real_open_head = devices.open_head
+    monkeypatch.setattr(devices, "open_head", lambda *a, **kw: real_open_head(*a, **kw, reconnect_s=0.5))  # give up soon
+    srv, thread, result = rig("pelco-d", steps=100_000)
+    pull_the_plug_after(srv, 20)
+    out = tmp_path / "head.json"
+    res = CliRunner().invoke(cli, ["track", "calibrate", "--device", srv.pty_path, "--camera", srv.url, "-o", str(out),
+                                   "--axes", "pan", "--rates", "1", "--move-seconds", "2", "--camera-timeout", "1"])
+    assert res.exit_code == 1, res.output
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("ease: error: lost the head (") and "THE HEAD MAY STILL BE MOVING" in last, res.stderr
+    assert f"no profile written to {out}" in last and not out.exists()
+
+
+def test_the_json_of_a_run_whose_rig_dies_names_the_lost_head_as_its_error(rig, monkeypatch):
+    from click.testing import CliRunner
+
+    import ease_cli.track.devices as devices
+    from ease_cli.cli import cli
+
+    real_open_head = devices.open_head
+    monkeypatch.setattr(devices, "open_head", lambda *a, **kw: real_open_head(*a, **kw, reconnect_s=0.5))
+    srv, thread, result = rig("pelco-d", steps=100_000)
+    pull_the_plug_after(srv, 10)
+    res = CliRunner().invoke(cli, ["track", "--device", srv.pty_path, "--camera", srv.url, "--policy", "random", "--no-events",
+                                   "--camera-timeout", "1", "--json"])
+    assert res.exit_code == 1, res.output
+    rec = json.loads(res.stdout.strip().splitlines()[-1])
+    assert rec["head_lost"] and rec["error"].startswith("lost the head ("), rec
+    assert res.stderr.strip().splitlines()[-1].startswith("ease: error: " + rec["error"].split(":")[0])
+
+
+def test_a_ctrl_c_while_the_models_load_still_gives_the_json_object(tmp_path, monkeypatch, capsys):
+    import importlib
+
+    from ease_cli.synthetic import make_video
+
+    track_cli = importlib.import_module("ease_cli.cli.track")  # the module (the package's `track` is its click group)
+
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(5,), size=(64, 64), fps=10.0)
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(track_cli, "build_perceiver", interrupted)
+    code, out, err = run_main(monkeypatch, capsys, "track", "--device", "/dev/ttyUSB0", "--dry-run", "--camera", str(video),
+                              "--policy", "still", "--encoder", "tiny", "--json")
+    assert code == 130, err
+    rec = json.loads(out)
+    assert rec["ended_by"] == "interrupted" and rec["steps"] == 0 and rec["commands"] == 0, rec

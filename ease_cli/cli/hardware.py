@@ -10,7 +10,21 @@ import time
 
 import click
 
-from .common import LOG, Finite, InputError, apply_options, deliver, distinct_files, env_id, handle_errors, interrupts_held, quiet, say
+from .common import (
+    LOG,
+    Finite,
+    InputError,
+    apply_options,
+    deliver,
+    distinct_files,
+    env_id,
+    handle_errors,
+    interactive,
+    interrupts_held,
+    progress,
+    quiet,
+    say,
+)
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
 SEED = click.IntRange(0, 2**63 - 1)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none
@@ -210,9 +224,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         prepare_folder(out_dir)
     require_hardware(device, camera, dry_run)
     events = not no_events
-    perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None  # before a file camera plays
-    initial = getattr(pol, "predictor", None) if predictor is None else None
-    perception = Perception(perceiver, initial) if perceiver is not None else None
+    perceiver = perception = None
     cam = head = recorder = writer = None
     size = 84
     counts = {"steps": 0, "boundaries": []}
@@ -253,12 +265,16 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         return "; kept " + ", ".join(what) if what else ""
 
     ended_by = "error"
-    try:
+    try:  # from the models' loading on: a Ctrl-C there still gives --json its object
+        perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None  # before a file camera plays
+        initial = getattr(pol, "predictor", None) if predictor is None else None
+        perception = Perception(perceiver, initial) if perceiver is not None else None
         cam, head = open_hardware(device, camera, protocol, baud, address, dry_run, camera_timeout, mapping=mapping,
                                   command_rate=command_rate, watchdog=watchdog, limits=limits)
         if out_dir:  # segments.csv too, row by row, so a run ended by Ctrl-C or a lost camera keeps its segments
             writer = SummaryWriter(Path(out_dir), f"{camera} via {device}", segments=True)
-        with head, cam:  # the port first: a missing head fails before the camera is opened
+        # the port first: a missing head fails before the camera is opened; a bar of steps on a terminal
+        with progress("tracking", steps, interactive()) as advance, head, cam:
             counts["opened"] = True
             env = LiveEnv(cam, head, size)
             if box is not None and hasattr(pol, "init_box"):
@@ -270,6 +286,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
             def loop():
                 for step in run_loop(env, pol, perception, steps=steps, fps=fps, truth=False):
                     counts["steps"] = step.t + 1
+                    advance()
                     if recorder:
                         recorder.add(step, None, camera)
                     yield step
@@ -297,7 +314,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     except Exception as e:
         if isinstance(e, TrackerStartError) and box is not None:  # the box as the user gave it, then why it cannot start
             e.args = (f"--box {','.join(f'{v:g}' for v in box)}: {e}",)
-        counts["error"] = next((ln.strip() for ln in str(e).splitlines() if ln.strip()), type(e).__name__)
+        what = head.failure if head is not None and head.failure is not None else e  # the lost head first, as the last line
+        counts["error"] = next((ln.strip() for ln in str(what).splitlines() if ln.strip()), type(what).__name__)
         said = counts.get("opened") and (counts["steps"] or not head.stopped)  # a bad --box needs no run summary
         if said and isinstance(e, _known_errors()):  # one line: the error, then what the run did
             e.args = (final_line(head, stats(), e) + kept(),)
@@ -340,11 +358,13 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
       ease track calibrate --device /dev/ttyUSB0 --camera 0 -o head.json
       ease track --device /dev/ttyUSB0 --camera 0 --profile head.json --policy ease
     """
+    from pathlib import Path
+
     from ..io.outputs import check_writable_file
     from ..track.devices import codec_for
     from ..track.devices.calibrate import CalibrationConfig, calibrate
     from ..track.devices.commands import AXES
-    from .common import output_format
+    from .common import _known_errors, output_format
 
     check_writable_file(output, example="head.json")  # a folder is said to be one before its missing extension
     output_format(output, ("json",))
@@ -357,16 +377,27 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
     axis_list = tuple(a.strip() for a in axes.split(",") if a.strip())
     if not axis_list or any(a not in AXES for a in axis_list):
         raise InputError(f"--axes {axes!r}: a comma-separated choice of {', '.join(AXES)}")
+    if Path(str(camera)).is_file():  # refused before the head moves: a recording cannot see it move
+        raise InputError(f"--camera {camera}: calibration needs a live camera watching the head move, not a video file")
     cam, head = open_hardware(device, camera, protocol, baud, address, None, camera_timeout, watchdog=max(1.0, move_seconds))
     cfg = CalibrationConfig(rates=rate_list, move_s=move_seconds, axes=axis_list)
+    codec = codec_for(protocol)
+    moves = sum(1 if codec.TOP[a] == 1 else len(rate_list) for a in axis_list)  # one step per speed measured, both ways
+    unwritten = f"no profile written to {output}"
     try:
-        with head, cam:  # the port first, as `ease track`: a missing head fails before the camera opens
-            profile = calibrate(cam, head, codec_for(protocol), cfg,
-                                on_move=lambda axis, rate, speed: LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s"))
+        with progress("calibrating", moves, interactive()) as advance, head, cam:  # the port first, as `ease track`
+            def on_move(axis, rate, speed):
+                LOG.info(f"{axis} at {rate:.2f}: {speed:.3f}/s")
+                advance(rate=f"{axis} {rate:.2f}")
+
+            profile = calibrate(cam, head, codec, cfg, on_move=on_move)
     except KeyboardInterrupt as e:  # the head has had its stop (on the way out of the block): say whether it took it
         why = e.args[0] if e.args else "ease: interrupted"
-        raise KeyboardInterrupt(f"{why}; {head_state(head)}; no profile written to {output}: a partial calibration is "
-                                "not a profile") from None
+        raise KeyboardInterrupt(f"{why}; {head_state(head)}; {unwritten}: a partial calibration is not a profile") from None
+    except Exception as e:  # a lost camera or head: one line, the lost head first (it may still be moving)
+        if isinstance(e, _known_errors()):
+            e.args = (final_line(head, unwritten, e),)
+        raise
     profile.save(output)
     for axis, fit in profile.axes.items():
         unit = "log-scale/s" if axis == "zoom" else "views/s"
