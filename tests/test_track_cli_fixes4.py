@@ -259,3 +259,43 @@ def test_a_ctrl_c_while_the_models_load_still_gives_the_json_object(tmp_path, mo
     assert code == 130, err
     rec = json.loads(out)
     assert rec["ended_by"] == "interrupted" and rec["steps"] == 0 and rec["commands"] == 0, rec
+
+
+def test_a_few_frames_dropped_while_the_loop_starts_are_counted_not_warned_of(tmp_path):
+    import time
+
+    from ease_cli.synthetic import make_video
+    from ease_cli.track.devices.camera import Camera
+
+    path = tmp_path / "cam.mp4"
+    make_video(path, scenes=(30, 30), size=(64, 48), fps=50.0)
+    warnings = []
+    with Camera(str(path), timeout_s=2, warn=warnings.append) as cam:
+        cam.read()
+        time.sleep(0.12)  # the first step is slow (the models warm up): a few frames go by
+        while cam.read() is not None:
+            pass  # then the loop keeps pace
+    st = cam.stats()
+    assert 1 <= st["dropped"] < 10, st
+    assert not [w for w in warnings if "dropped" in w], warnings
+
+
+@pytest.mark.parametrize("extra, said", [
+    (["--baud", "abc"], "'abc' is not a baud rate (a whole number, e.g. 9600)"),
+    (["--speed-scale", "0"], "--speed-scale"),
+])
+def test_a_baud_rate_that_is_no_number_and_a_speed_scale_of_0_are_refused(extra, said, tmp_path, monkeypatch, capsys):
+    code, _, err = run_main(monkeypatch, capsys, "track", "--device", "/dev/ttyUSB0", "--dry-run", "--camera", "0",
+                            "--policy", "still", "--encoder", "tiny", *extra)
+    one_error_line(code, err, said)
+
+
+def test_an_unusual_baud_rate_is_warned_of(tmp_path, monkeypatch, capsys):
+    from ease_cli.synthetic import make_video
+
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(5,), size=(64, 64), fps=10.0)
+    code, _, err = run_main(monkeypatch, capsys, "track", "--device", "/dev/ttyUSB0", "--dry-run", "--camera", str(video),
+                            "--policy", "still", "--encoder", "tiny", "--no-events", "--steps", "2", "--baud", "9601")
+    assert code == 0, err
+    assert "warning: --baud 9601 is not a standard rate" in err

@@ -31,6 +31,27 @@ SEED = click.IntRange(0, 2**63 - 1)  # a simulator seed: every --seed of `ease t
 # below 0; torch.manual_seed, which `ease track train` seeds, none of 2**64 or more)
 
 
+STANDARD_BAUDS = (300, 600, 1200, 2400, 4800, 9600, 14400, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000,
+                  921600, 1000000, 2000000)
+
+
+class BaudRate(click.IntRange):
+    """A whole number of bauds within the range; one that no serial port commonly uses (9601) is warned of."""
+
+    name = "baud rate"
+
+    def convert(self, value, param, ctx):
+        try:
+            v = int(str(value).strip())
+        except ValueError:
+            self.fail(f"{value!r} is not a baud rate (a whole number, e.g. 9600)", param, ctx)
+        v = super().convert(v, param, ctx)
+        if v not in STANDARD_BAUDS:
+            LOG.warning(f"--baud {v} is not a standard rate ({', '.join(map(str, STANDARD_BAUDS[3:11]))}, ...): "
+                        "check it against the head's manual")
+        return v
+
+
 def refuse_given(ctx: click.Context, names, where: str) -> None:
     """Refuse (one line) the options among ``names`` (parameter names) that the user gave -- on the command
     line or through an environment variable -- where they do nothing: "--baud only applies with --device and
@@ -78,7 +99,7 @@ def head_options(fn=None, *, dry_run: bool = True):
         click.option("--camera", metavar="SRC", help="Camera: an index (0), /dev/video0, rtsp://..., http://.../stream.mjpg or a video file."),
         click.option("--protocol", type=click.Choice(PROTOCOL_NAMES), default="pelco-d", show_default=True,
                      help="Head protocol: pelco-d (2400 baud), visca (9600) or ascii (115200; examples/pan_tilt_ascii)."),
-        click.option("--baud", type=click.IntRange(300, 4_000_000), default=None, help="Baud rate [the protocol's]."),
+        click.option("--baud", type=BaudRate(300, 4_000_000), default=None, help="Baud rate [the protocol's]."),
         click.option("--address", type=click.IntRange(0, 255), default=None, help="Head address [1; pelco-d 1-255, visca 1-7]."),
         *([click.option("--dry-run", is_flag=True, help="Do not open the port: log the bytes that would be sent.")] if dry_run else []),
         click.option("--camera-timeout", type=Finite(0.1, None), default=5.0, show_default=True,
@@ -93,7 +114,7 @@ def motion_options(fn):
         click.option("--profile", type=click.Path(dir_okay=False), help="Device profile from `ease track calibrate`."),
         click.option("--invert-pan", is_flag=True, help="Swap left and right."),
         click.option("--invert-tilt", is_flag=True, help="Swap up and down."),
-        click.option("--speed-scale", type=Finite(0, 1), default=1.0, show_default=True,
+        click.option("--speed-scale", type=Finite(0, 1, min_open=True), default=1.0, show_default=True,
                      help="Scale every speed (after the profile)."),
         click.option("--command-rate", type=Finite(1, 100), default=20.0, show_default=True,
                      help="At most this many commands a second."),

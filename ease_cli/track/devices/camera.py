@@ -30,6 +30,9 @@ from ...errors import DeviceError, DeviceLost
 URL_SCHEMES = ("rtsp://", "rtsps://", "http://", "https://", "udp://", "tcp://")
 DEFAULT_PORTS = {"rtsp": 554, "rtsps": 322, "http": 80, "https": 443}
 FALLBACK_FPS = 25.0  # a source that neither reports nor shows its rate (io.video.VideoSource assumes the same)
+# frames dropped before the loop keeps pace (the models' first step is slow) are counted, not warned of: the
+# warning comes once drops are both many and a share of what came
+DROPS_TO_WARN, DROP_SHARE_TO_WARN = 10, 0.1
 
 
 class Camera:
@@ -211,8 +214,9 @@ class Camera:
                 self.frames += 1
                 if self._latest is not None and self._latest[0] > self._consumed:
                     self.dropped += 1
-                    self._once("dropped", "camera: frames come faster than the loop takes them; the newest is used, "
-                                          "the rest are counted as dropped")
+                    if self.dropped >= DROPS_TO_WARN and self.dropped > DROP_SHARE_TO_WARN * self.frames:  # not the start's few
+                        self._once("dropped", f"camera: frames come faster than the loop takes them ({self.dropped} of "
+                                              f"{self.frames} so far); the newest is used, the rest are counted as dropped")
                 if len(self._gaps) >= 10 and gap > 2.5 * float(np.median(self._gaps)):
                     self.late += 1
                     self._once("late", f"camera: a frame came {gap * 1000:.0f} ms after the one before; late frames are counted")
