@@ -35,7 +35,7 @@ TUNING_SEEDS = (0,)
 TEST_SEEDS = (1, 2, 3)
 STEPS = 500
 # Real single-shot clips of people or hands acting; split by clip (kept fixed).
-REAL_TUNING = ("cup.mp4", "carphone_pristine.mp4")
+REAL_TUNING = ("cup.mp4", "carphone_pristine.mp4", "sports2d_demo.mp4", "node_opencv_motion.mov")
 REAL_TEST = ("box.mp4", "vtest.avi", "tree.avi")
 
 
