@@ -248,7 +248,7 @@ class LevelDetector(BoundaryDetector):
 
     window: int = 12  # the pipeline's defaults at 25 fps (PerceptionConfig.action_*, in seconds)
     threshold: float = 0.75
-    min_gap: int = 10
+    min_gap: int = 6
     floor: float = 0.05
     spread: float = 0.1
     context: int = 250

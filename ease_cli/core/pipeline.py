@@ -57,7 +57,7 @@ class PerceptionConfig:
     # the action detector (boundaries.LevelDetector); chosen on the tuning split of benchmarks/actions.py
     action_window: float = 0.48  # seconds each side of a level change (a whole 12-frame codec GOP at 25 fps)
     action_threshold: float = 0.75
-    action_gap: float = 0.4  # seconds between two action boundaries
+    action_gap: float = 0.24  # seconds between two action boundaries (0.4 until the real tuning clips grew)
     action_warmup: float = 1.0  # seconds at a video's start while the adapting predictor settles: no action boundary
     fps: float | None = None  # sampling rate; None processes every frame
     min_length: float = 0.0  # the shortest segment a boundary may close (PySceneDetect's --min-scene-len) ...
