@@ -379,16 +379,19 @@ class Perceiver:
                     return other.error
             return sig.error  # the video ended first: the frame it starts on is all there is
 
-        def place(k: int) -> int:
+        def place(k: int, level: str) -> int:
             """Sampled runs: move a boundary marked on pending[k] to the sample whose interval holds
             its exact frame (boundaries.exact_frame), and pin that frame as the segment's start."""
-            if not pending[k][0].changes or not PLACE_BETWEEN_SAMPLES or pending[k][0].is_boundary:
+            def taken(sig) -> bool:  # a sample that opens a segment already; a fine one yields to a coarser boundary
+                return sig.is_boundary and not (level != "fine" and sig.level == "fine")
+
+            if not pending[k][0].changes or not PLACE_BETWEEN_SAMPLES or taken(pending[k][0]):
                 return k  # not a sampled run, or the sample opens a segment already (a cut ThumbnailCuts placed)
             first = k
-            while first > 0 and k - first < PLACE_REACH and not pending[first - 1][0].is_boundary:
+            while first > 0 and k - first < PLACE_REACH and not taken(pending[first - 1][0]):
                 first -= 1  # back over samples that open no segment already
             # the frame before them, unless it is a boundary's (a cut's spike falling back is no new boundary)
-            before = (() if pending[first - 1][0].is_boundary else pending[first - 1][0].changes) if first > 0 else last_changes
+            before = (() if taken(pending[first - 1][0]) else pending[first - 1][0].changes) if first > 0 else last_changes
             hit = exact_frame([pending[j][0].changes for j in range(first, k + 1)], before[-1] if before else None)
             if hit is None:
                 return k
@@ -413,7 +416,7 @@ class Perceiver:
                     strength = detector.strengths.get(p - 1, float("nan"))  # the score that fired it
                 marked = sig.index  # where the detector saw the error change (boundary_kind reads the kind from there on)
                 if exact:
-                    k = place(k)
+                    k = place(k, level)
                     p, sig = first_pos + k, pending[k][0]
                     if level == "fine" and any(abs(p - q) <= gap for q in [*coarser, *(first_pos + j for j, (o, _i) in enumerate(pending)
                                                                                      if o.is_boundary and o.level == "fine")]):
@@ -422,7 +425,7 @@ class Perceiver:
                 if level != "fine":
                     coarser.append(p)
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
-                        if other.level == "fine" and abs(first_pos + j - p) <= gap:
+                        if other.level == "fine" and abs(first_pos + j - p) <= gap and other is not sig:  # sig: its own
                             other.is_boundary, other.level, other.start, other.found = False, "", None, None
                 sig.found = marked if not sig.is_boundary or sig.found is None else max(sig.found, marked)
                 sig.strength = strength
