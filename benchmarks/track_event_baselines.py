@@ -37,6 +37,8 @@ def main():
     if missing:
         ap.error(f"no such file: {', '.join(missing)}")
     rows = [json.loads(line) for path in args.files for line in open(path) if line.strip()]
+    if any(r.get("boundaries") is None for r in rows):
+        ap.error("some episodes were recorded with --no-events: they have no boundaries to score")
     scores: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         env = make_env(r["env"], 84)

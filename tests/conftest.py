@@ -5,14 +5,15 @@ import pytest
 
 from ease_cli.synthetic import make_video, write_truth_csv
 
+SESSION_HANDLERS = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}  # pytest's own
+
 
 @pytest.fixture(autouse=True)
 def signal_handlers_restored():
-    """Each test leaves SIGINT and SIGTERM as it found them: main() ends by making a late stop exit at once,
-    which the test process must not keep."""
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    """Each test ends with SIGINT and SIGTERM as the session began: main() ends by making a late stop exit at
+    once, which the test process must not keep (also when a module fixture ran main() before this one)."""
     yield
-    for s, h in saved.items():
+    for s, h in SESSION_HANDLERS.items():
         signal.signal(s, h)
 
 
@@ -90,7 +91,7 @@ def ease_ok(*args):
     """`ease ARGS` through main(), outside any test's monkeypatch (a module fixture's setup); it must succeed."""
     from ease_cli.cli import main
 
-    argv = sys.argv
+    argv, handlers = sys.argv, {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     sys.argv = ["ease", *args]
     try:
         main()
@@ -98,6 +99,8 @@ def ease_ok(*args):
         assert not e.code, e.code
     finally:
         sys.argv = argv
+        for s, h in handlers.items():  # main() ends by making a late stop exit at once: not this process's
+            signal.signal(s, h)
 
 
 def run_main(monkeypatch, capsys, *args):
@@ -105,11 +108,15 @@ def run_main(monkeypatch, capsys, *args):
     from ease_cli.cli import main
 
     monkeypatch.setattr(sys, "argv", ["ease", *args])
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         main()
         code = 0
     except SystemExit as e:
         code = e.code or 0
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
     out, err = capsys.readouterr()
     return code, out, err
 

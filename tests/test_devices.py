@@ -562,7 +562,7 @@ def test_device_json_is_one_object_for_the_run_and_steps_never_exceed_frames(tmp
                                    "--no-events", "--json"])
     assert res.exit_code == 0, res.output
     run = json.loads(res.stdout.strip().splitlines()[-1])
-    assert run["steps"] == run["frames"] == 20 and run["boundaries"] == [] and run["ended_by"] == "the camera's end"
+    assert run["steps"] == run["frames"] == 20 and run["boundaries"] is None and run["ended_by"] == "the camera's end"
     assert run["head_stopped"] and not run["head_lost"] and run["dry_run"] and run["policy"] == "still"
     assert "ease: 20 steps, 0 boundaries; camera: 20 frames" in res.stderr, res.stderr
 

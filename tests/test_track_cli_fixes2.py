@@ -268,7 +268,7 @@ def test_tracking_md_quotes_the_wording_the_cli_gives():
     from pathlib import Path
 
     text = " ".join((Path(__file__).parents[1] / "docs" / "tracking.md").read_text().split())
-    assert f'"talk.gt.csv: {NOT_A_POLICY} (no loader for .csv policy files; known: .pt)"' in text
+    assert f'"talk.gt.csv: {NOT_A_POLICY} (no loader for .csv policy files; known: .pt, .pth)"' in text
 
 
 # ---------------------------------------------------------------- 8. the episode table labels Mode 1 and Mode 2

@@ -299,3 +299,20 @@ def test_an_unusual_baud_rate_is_warned_of(tmp_path, monkeypatch, capsys):
                             "--policy", "still", "--encoder", "tiny", "--no-events", "--steps", "2", "--baud", "9601")
     assert code == 0, err
     assert "warning: --baud 9601 is not a standard rate" in err
+
+
+def test_a_line_that_asks_for_help_gets_it_whatever_else_it_repeats(monkeypatch, capsys):
+    code, out, err = run_main(monkeypatch, capsys, "segment", "v.mp4", "--plot", "a.png", "--plot", "b.png", "--help")
+    assert code == 0 and out.startswith("Usage: ") and err == "", err
+
+
+def test_a_policy_saved_as_pth_runs_and_starts_a_run(run, tmp_path, monkeypatch, capsys):
+    import shutil
+
+    root, name = run
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(root / name, tmp_path / "p.pth")  # `ease track train -o p.pth` writes this suffix too
+    code, out, err = run_main(monkeypatch, capsys, *SIM, "--policy", "p.pth", "--json")
+    assert code == 0 and json.loads(out)["policy"] == "p.pth", err
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "q.pt", "--init", "p.pth", "--steps", "8", *TINY, "-q")
+    assert code == 0, err

@@ -263,7 +263,7 @@ def refuse_repeated_options(cmd: click.Command) -> None:
     parse = cmd.parse_args
 
     def parse_args(ctx: click.Context, args: list[str]) -> list[str]:
-        if not ctx.resilient_parsing:  # shell completion parses half-typed lines: no verdict on those
+        if not ctx.resilient_parsing and not set(args) & set(ctx.help_option_names):  # completion; a line asking for help
             _, _, order = cmd.make_parser(ctx).parse_args(args=list(args))
             named = [p for p in order if isinstance(p, click.Option)]
             for opt in dict.fromkeys(named):

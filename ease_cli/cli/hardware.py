@@ -32,7 +32,7 @@ SEED = click.IntRange(0, 2**63 - 1)  # a simulator seed: every --seed of `ease t
 
 
 STANDARD_BAUDS = (300, 600, 1200, 2400, 4800, 9600, 14400, 19200, 38400, 57600, 115200, 230400, 250000, 460800, 500000,
-                  921600, 1000000, 2000000)
+                  576000, 921600, 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000)
 
 
 class BaudRate(click.IntRange):
@@ -271,7 +271,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         st = cam.stats() if cam is not None else {"frames": 0, "dropped": 0, "late": 0}
         seconds = time.monotonic() - started
         rec = {"policy": pol.name, "camera": str(camera), "device": device, "protocol": protocol, "steps": counts["steps"],
-               "boundaries": counts["boundaries"], "steps_per_s": round(counts["steps"] / max(seconds, 1e-9), 2),
+               "boundaries": counts["boundaries"] if events else None, "steps_per_s": round(counts["steps"] / max(seconds, 1e-9), 2),
                "frames": st["frames"], "dropped": st["dropped"], "late": st["late"],
                "commands": head.sent_count if head is not None else 0, "dry_run": bool(dry_run),
                "watchdog_stops": head.watchdog_stops if head is not None else 0,

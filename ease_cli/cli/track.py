@@ -160,7 +160,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                 writer = SummaryWriter(folder, f"{eid} seed {s}", segments=True) if out_dir else None
 
                 so_far = {"env": eid, "policy": pol.name, "seed": s, "reward": 0.0, "length": 0, "success": False,
-                          "boundaries": [], "partial": True}  # what --json prints if Ctrl-C ends this episode
+                          "boundaries": [] if events else None, "partial": True}  # what --json prints if Ctrl-C ends this episode
 
                 def on_step(step, env, s=s, so_far=so_far):
                     advance(1)

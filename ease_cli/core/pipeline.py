@@ -390,6 +390,10 @@ class Perceiver:
             first = k
             while first > 0 and k - first < PLACE_REACH and not taken(pending[first - 1][0]):
                 first -= 1  # back over samples that open no segment already
+            for j in range(first, k + 1):  # a fine boundary there yields to this coarser one, and keeps nothing
+                other = pending[j][0]
+                if level != "fine" and other.is_boundary and other.level == "fine" and abs(j - k) <= gap:
+                    other.is_boundary, other.level, other.start, other.found = False, "", None, None
             # the frame before them, unless it is a boundary's (a cut's spike falling back is no new boundary)
             before = (() if taken(pending[first - 1][0]) else pending[first - 1][0].changes) if first > 0 else last_changes
             hit = exact_frame([pending[j][0].changes for j in range(first, k + 1)], before[-1] if before else None)
@@ -425,7 +429,7 @@ class Perceiver:
                 if level != "fine":
                     coarser.append(p)
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
-                        if other.level == "fine" and abs(first_pos + j - p) <= gap and other is not sig:  # sig: its own
+                        if other.level == "fine" and abs(first_pos + j - p) <= gap:
                             other.is_boundary, other.level, other.start, other.found = False, "", None, None
                 sig.found = marked if not sig.is_boundary or sig.found is None else max(sig.found, marked)
                 sig.strength = strength

@@ -45,7 +45,7 @@ def _learned(spec: str, **kw) -> Policy:
 POLICIES.update({name: partial(_learned, name) for name in ("ease", "hybrid", "supervised")})
 
 # suffix -> loader(path, **kw) -> Policy, for learned policies saved as files
-FILE_LOADERS: dict[str, Callable[..., Policy]] = {".pt": _learned}
+FILE_LOADERS: dict[str, Callable[..., Policy]] = {".pt": _learned, ".pth": _learned}  # both as `ease track train -o` writes
 
 
 def load_policy_file(path: str | Path, **kw) -> Policy:
