@@ -1,5 +1,8 @@
 import signal
 import sys
+import threading
+import time
+from contextlib import contextmanager
 
 import pytest
 
@@ -87,20 +90,64 @@ def signals_called_not_raised(monkeypatch):
     return call_handler
 
 
+@contextmanager
+def handlers_kept():
+    """SIGINT and SIGTERM as they were once the block ends: main() ends by making a late stop exit at once,
+    which the test process must not keep."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+
+
+@pytest.fixture
+def rig():
+    """``start(protocol, **HilServer options)`` -> (server, its thread, its report when it ends): the HIL rig in
+    process, over a real pty and HTTP; every rig started is stopped after the test."""
+    from ease_cli.track.devices.server import HilServer
+
+    servers = []
+
+    def start(protocol="pelco-d", **kw):
+        srv = HilServer("ease/Room-L0-v0", protocol, **kw).start()
+        result = {}
+        thread = threading.Thread(target=lambda: result.update(srv.run()), daemon=True)
+        thread.start()
+        servers.append((srv, thread))
+        return srv, thread, result
+
+    yield start
+    for srv, thread in servers:
+        srv.stopping.set()
+        thread.join(timeout=5)
+
+
+def pull_the_plug_after(srv, steps: int) -> None:
+    """Once the rig ``srv`` has run ``steps`` steps, it goes away: the port and the stream with it."""
+    def pull():
+        deadline = time.monotonic() + 60
+        while srv.report.steps < steps and time.monotonic() < deadline:
+            time.sleep(0.05)
+        srv.stopping.set()
+
+    threading.Thread(target=pull, daemon=True).start()
+
+
 def ease_ok(*args):
     """`ease ARGS` through main(), outside any test's monkeypatch (a module fixture's setup); it must succeed."""
     from ease_cli.cli import main
 
-    argv, handlers = sys.argv, {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    argv = sys.argv
     sys.argv = ["ease", *args]
     try:
-        main()
+        with handlers_kept():
+            main()
     except SystemExit as e:
         assert not e.code, e.code
     finally:
         sys.argv = argv
-        for s, h in handlers.items():  # main() ends by making a late stop exit at once: not this process's
-            signal.signal(s, h)
 
 
 def run_main(monkeypatch, capsys, *args):
@@ -108,15 +155,12 @@ def run_main(monkeypatch, capsys, *args):
     from ease_cli.cli import main
 
     monkeypatch.setattr(sys, "argv", ["ease", *args])
-    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        main()
+        with handlers_kept():
+            main()
         code = 0
     except SystemExit as e:
         code = e.code or 0
-    finally:
-        for s, h in handlers.items():
-            signal.signal(s, h)
     out, err = capsys.readouterr()
     return code, out, err
 

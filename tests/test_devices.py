@@ -2,12 +2,12 @@
 
 import errno
 import json
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import pull_the_plug_after
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -293,25 +293,7 @@ def test_serial_errors_say_what_to_do(tmp_path):
     assert "busy" in explain_open_error("/dev/ttyUSB0", OSError(errno.EBUSY, "Device or resource busy"))
 
 
-# ---------------------------------------------------------------- the HIL rig, in process, over a real pty and HTTP
-@pytest.fixture
-def rig():
-    from ease_cli.track.devices.server import HilServer
-
-    servers = []
-
-    def start(protocol="pelco-d", **kw):
-        srv = HilServer("ease/Room-L0-v0", protocol, **kw).start()
-        result = {}
-        thread = threading.Thread(target=lambda: result.update(srv.run()), daemon=True)
-        thread.start()
-        servers.append((srv, thread))
-        return srv, thread, result
-
-    yield start
-    for srv, thread in servers:
-        srv.stopping.set()
-        thread.join(timeout=5)
+# ---------------------------------------------------------------- the HIL rig, in process, over a real pty and HTTP (conftest.rig)
 
 
 @pytest.mark.parametrize("protocol", sorted(PROTOCOLS))
@@ -598,13 +580,7 @@ def test_a_rig_that_dies_mid_run_ends_it_with_one_line_naming_the_lost_head_firs
     monkeypatch.setattr(devices, "open_head", lambda *a, **kw: real_open_head(*a, **kw, reconnect_s=0.5))  # give up soon
     srv, thread, result = rig("pelco-d", steps=100_000)
 
-    def pull_the_plug():  # once the run is under way, the rig goes away: the port and the stream with it
-        deadline = time.monotonic() + 60
-        while srv.report.steps < 10 and time.monotonic() < deadline:
-            time.sleep(0.05)
-        srv.stopping.set()
-
-    threading.Thread(target=pull_the_plug, daemon=True).start()
+    pull_the_plug_after(srv, 10)  # once the run is under way, the rig goes away: the port and the stream with it
     res = CliRunner().invoke(cli, ["track", "--device", srv.pty_path, "--camera", srv.url, "--policy", "random", "--no-events",
                                    "--camera-timeout", "1"])
     assert res.exit_code == 1, res.output

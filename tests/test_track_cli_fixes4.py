@@ -8,7 +8,7 @@ import sys
 import textwrap
 
 import pytest
-from conftest import ease_ok, one_error_line, run_main
+from conftest import ease_ok, one_error_line, pull_the_plug_after, run_main
 
 TINY = ["--encoder", "tiny", "--set", "num_envs=2", "--set", "size=32", "--set", "hidden=8", "--set", "reduce=2",
         "--set", "buffer_size=64", "--set", "batch=8", "--set", "align_steps=8", "--set", "target_every=8"]
@@ -155,41 +155,6 @@ def test_a_ctrl_c_after_the_last_line_exits_quietly(tmp_path):
 
 
 # ---------------------------------------------------------------- the hardware path (a user trial on the rig)
-
-@pytest.fixture
-def rig():
-    import threading
-
-    from ease_cli.track.devices.server import HilServer
-
-    servers = []
-
-    def start(protocol="pelco-d", **kw):
-        srv = HilServer("ease/Room-L0-v0", protocol, **kw).start()
-        result = {}
-        thread = threading.Thread(target=lambda: result.update(srv.run()), daemon=True)
-        thread.start()
-        servers.append((srv, thread))
-        return srv, thread, result
-
-    yield start
-    for srv, thread in servers:
-        srv.stopping.set()
-        thread.join(timeout=5)
-
-
-def pull_the_plug_after(srv, steps):
-    import threading
-    import time
-
-    def pull():  # once the run is under way, the rig goes away: the port and the stream with it
-        deadline = time.monotonic() + 60
-        while srv.report.steps < steps and time.monotonic() < deadline:
-            time.sleep(0.05)
-        srv.stopping.set()
-
-    threading.Thread(target=pull, daemon=True).start()
-
 
 def test_calibration_refuses_a_video_file_before_the_head_moves(tmp_path, monkeypatch, capsys):
     from ease_cli.synthetic import make_video
