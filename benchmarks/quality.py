@@ -87,7 +87,13 @@ def encode_all(perceiver: Perceiver, paths):
     return cache
 
 
-def baselines(cache, sets, gts, fps_of) -> dict:
+def by_split(preds: dict, names, truth_csv: Path, fps_of) -> dict:
+    """Scores of the tuning and of the test videos among names, against truth_csv."""
+    return {part: score({n: preds[n] for n in names if n in videos}, truth_csv, fps_of)
+            for part, videos in (("tuning", TUNING), ("test", TEST))}
+
+
+def baselines(cache, sets, gts, fps_of, gts_all) -> dict:
     """ease's stream beside the three baselines of the action benchmark, every level, in the same run.
 
     ease, persistence and pixel go through the same pipeline code as `ease segment`
@@ -96,7 +102,7 @@ def baselines(cache, sets, gts, fps_of) -> dict:
     per = Perceiver(PerceptionConfig(), encoder=object())
     clips = {n: {"name": n, "feats": np.stack([feat.float().numpy() for _, feat in pairs]), "thumbs": np.stack(THUMBS[n]),
                  "times": np.array([f.time for f, _ in pairs]), "fps": fps} for n, (pairs, fps, _) in cache.items()}
-    out = {"streams": {}, "every_k": {}, "split": {}, "medium_boundaries": {}, "inside_frozen": {}}
+    out = {"streams": {}, "every_k": {}, "split": {}, "medium_boundaries": {}, "inside_frozen": {}, "streams_all": {}, "every_k_all": {}}
     spans = {}  # freeze video -> [(first frozen frame, first moving frame after it)]
     for (v, _a), ev in read_events_csv(gts["within"]).items():
         b = sorted(int(f) for f in ev.frames)
@@ -110,6 +116,9 @@ def baselines(cache, sets, gts, fps_of) -> dict:
         out["inside_frozen"][variant] = {v: [f for f in runs[v]["fine"] for a, e in spans[v] if a + 2 < f < e - 2] for v in spans}
         out["split"][variant] = {lv: {s: score({p.name: runs[p.name][lv] for p in sets[s] if p.name in TEST}, gts[s], fps_of)
                                       ["strict"]["f1"] for s in sets} for lv in LEVELS}
+        # against the truth with every event inside a shot annotated (dataset.py's *.all.gt.csv)
+        out["streams_all"][variant] = {lv: {s: by_split({n: r[lv] for n, r in runs.items()}, [p.name for p in sets[s]], gts_all[s], fps_of)
+                                            for s in sets} for lv in LEVELS}
 
     def every(names, k):
         return {n: list(range(k, len(clips[n]["times"]), k)) for n in names}
@@ -123,6 +132,12 @@ def baselines(cache, sets, gts, fps_of) -> dict:
             k_tuned = max(KS, key=lambda k: score(every(tuning, k), gts[s], fps_of)[w]["f1"])
             test = score(every([n for n in names if n in TEST], k_tuned), gts[s], fps_of)[w]["f1"]
             out["every_k"].setdefault(s, {})[w] = {"best_k": best, "f1": f1[best], "k_from_tuning": k_tuned, "test_f1": test}
+            test_names = [n for n in names if n in TEST]
+            k_all = max(KS, key=lambda k: score(every(tuning, k), gts_all[s], fps_of)[w]["f1"])
+            k_best = max(KS, key=lambda k: score(every(test_names, k), gts_all[s], fps_of)[w]["f1"])
+            out["every_k_all"].setdefault(s, {})[w] = {
+                "k_from_tuning": k_all, "test_f1": score(every(test_names, k_all), gts_all[s], fps_of)[w]["f1"],
+                "best_k_on_test": k_best, "best_test_f1": score(every(test_names, k_best), gts_all[s], fps_of)[w]["f1"]}
     return out
 
 
@@ -190,7 +205,10 @@ def main():
     args = ap.parse_args()
     sets = {"cuts": dataset.videos("cuts"), "within": dataset.videos("within")}
     gts = {"cuts": dataset.EDITED / "cuts.gt.csv", "within": dataset.EDITED / "within.gt.csv"}
+    gts_all = {s_: dataset.EDITED / f"{s_}.all.gt.csv" for s_ in gts}  # + every event inside a shot
     missing = [p for ps in sets.values() for p in ps if not p.is_file()]
+    if not all(g.is_file() for g in gts_all.values()):
+        raise SystemExit("truth with the events inside shots missing: run benchmarks/dataset.py --truth-only")
     if missing or not all(g.is_file() for g in gts.values()):
         raise SystemExit("benchmark videos missing: run benchmarks/fetch.py and benchmarks/dataset.py first")
     t0 = time.time()
@@ -283,6 +301,8 @@ def main():
         keep = LEVELS[:LEVELS.index(lv) + 1]
         at = {v: sorted(f for f, level in LEVELED[v] if level in keep) for v in LEVELED}
         results["levels"][lv] = {s: score({p.name: at[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
+        results.setdefault("levels_all", {})[lv] = {s: by_split(at, [p.name for p in sets[s]], gts_all[s], fps_of) | {
+            "all": score({p.name: at[p.name] for p in sets[s]}, gts_all[s], fps_of)} for s in sets}
     preds = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"])
     truth_rows = {}
     for s in sets:
@@ -293,7 +313,7 @@ def main():
     no_glitch = boundaries_from(default_errors, "entropy", cur["entropy"]["window"], cur["entropy"]["threshold"], transient=0)
     results["split"]["current_default_without_glitch_filter"] = split_scores(no_glitch, TEST)
     results["split"]["cut_labelled_only_test"] = split_scores(cut_only, TEST)
-    results["baselines"] = baselines(cache, sets, gts, fps_of)
+    results["baselines"] = baselines(cache, sets, gts, fps_of, gts_all)
     results["seconds"] = round(time.time() - t0, 1)
     (HERE / "out" / "quality.json").write_text(json.dumps(results, indent=1, default=float))
     print(f"\nTop settings (objective = mean strict F1 of the two sets), {len(sweep_rows)} tried:")
@@ -307,6 +327,11 @@ def main():
     for lv, block in results["levels"].items():
         print(f"{'default run, level ' + lv:34s} cuts strict F1 {block['cuts']['strict']['f1']:.3f} relaxed {block['cuts']['relaxed']['f1']:.3f}"
               f" | within strict {block['within']['strict']['f1']:.3f} relaxed {block['within']['relaxed']['f1']:.3f}")
+    print("Each level against the truth with every event inside a shot annotated (*.all.gt.csv), strict / relaxed F1:")
+    for lv, block in results["levels_all"].items():
+        print(f"  level {lv:7s}" + "".join(
+            f" | {s_} {part} {block[s_][part]['strict']['f1']:.3f} / {block[s_][part]['relaxed']['f1']:.3f}"
+            for s_ in block for part in ("all", "tuning", "test")))
     for name, block in results["ablation"].items():
         print(f"ablation {name:50s} cuts strict {block['cuts']['strict']['f1']:.3f} | within strict {block['within']['strict']['f1']:.3f}")
     k = results["kinds"]["cut-labelled boundaries only"]
@@ -345,6 +370,16 @@ def main():
         for w, r in by_tol.items():
             print(f"  every k, {s_:6s} {w:7s}: best k {r['best_k']} gives {r['f1']:.3f} (an upper bound); "
                   f"k {r['k_from_tuning']} from the tuning videos gives {r['test_f1']:.3f} on the test videos")
+    print("\nThe same streams against the truth with every event inside a shot annotated (strict / relaxed F1):")
+    for variant, by_level in b["streams_all"].items():
+        for lv, block in by_level.items():
+            print(f"  {variant:12s} level {lv:7s}" + "".join(
+                f" | {s_} {part} {block[s_][part]['strict']['f1']:.3f} / {block[s_][part]['relaxed']['f1']:.3f}"
+                for s_ in block for part in ("tuning", "test")))
+    for s_, by_tol in b["every_k_all"].items():
+        for w, r in by_tol.items():
+            print(f"  every k, {s_:6s} {w:7s}: k {r['k_from_tuning']} from the tuning videos gives {r['test_f1']:.3f} on the test videos; "
+                  f"the best k there, {r['best_k_on_test']}, {r['best_test_f1']:.3f} (an upper bound)")
     print(f"({results['seconds']} s)")
 
 
