@@ -43,7 +43,7 @@ def table(actions: dict, quality: dict, part: str) -> dict[str, dict[str, float]
 
 
 def old_reading(actions: dict, quality: dict) -> dict[str, float]:
-    return {lv: (mean_f1(actions[f"sim/tuning"][f"ease {lv}"]) + mean_f1(actions["real/tuning"][f"ease {lv}"])
+    return {lv: (mean_f1(actions["sim/tuning"][f"ease {lv}"]) + mean_f1(actions["real/tuning"][f"ease {lv}"])
                  + mean_f1(quality["levels"][lv]["cuts"]) + mean_f1(quality["levels"][lv]["within"])) / 4 for lv in LEVELS}
 
 
