@@ -8,7 +8,7 @@ and the shipped predictor adapting online, on tuning seeds 1000+ (500-step cap),
 read each way of ``--readings``: ``peak`` (the arg-max neighbourhood), ``follow:SIGMA``
 (alpha times a Gaussian of the distance to u_{t-1}), ``keep:WEIGHT`` (``follow`` at its default
 sigma with the likeness to the first frame's centre added, at that weight); ``keepraw:WEIGHT``
-as ``keep``, likening the raw cells (each frame's mean cell left in, as before KEEP_CENTRED).
+as ``keep``, likening the raw cells (each frame's mean cell left in, as before KEEP_CENTRED; Locator(centred=False)).
 Prints AR (mean summed reward), AL (mean length) and SR (share reaching 500 steps) per
 env and reading.
 """
@@ -41,20 +41,21 @@ def main():
     print(platform.processor() or platform.machine(), file=sys.stderr)
     perception = Perception(Perceiver(PerceptionConfig()))
     readings = [(r.partition(":")[0], r.partition(":")[2]) for r in args.readings.split(",")]
-    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_CENTRED
+    defaults = intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT
     for env_name in args.envs.split(","):
         for name, value in readings:
             how = name
-            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT, intrinsic.KEEP_CENTRED = defaults
+            intrinsic.FOLLOW_SIGMA, intrinsic.KEEP_WEIGHT = defaults
+            centred = None  # the default reading
             if value and how == "follow":
                 intrinsic.FOLLOW_SIGMA = float(value)
             if how == "keepraw":  # keep, likening the raw cells (each frame's mean cell left in)
-                how, intrinsic.KEEP_CENTRED = "keep", False
+                how, centred = "keep", False
             if value and how == "keep":
                 intrinsic.KEEP_WEIGHT = float(value)
             ar, al = [], []
             for seed in range(1000, 1000 + args.seeds):
-                steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how), perception, seed=seed, truth=False))
+                steps = list(run_loop(make_env(f"ease/{env_name}-v0", 84), GreedyPolicy(how=how, centred=centred), perception, seed=seed, truth=False))
                 ar.append(sum(s.reward for s in steps))
                 al.append(len(steps) - 1)
             ar, al = np.array(ar), np.array(al)

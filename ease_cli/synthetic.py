@@ -101,16 +101,19 @@ def write_truth_csv(truth: Truth, path: str | Path, video: str) -> None:
 
 
 def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("move", 40), ("turn", 40)),
-                      size=(160, 120), fps: float = 25.0, seed: int = 0, speed: float = 1.0) -> Truth:
-    """One continuous shot: a still background, and a small square that acts in one part of the view.
+                      size=(160, 120), fps: float = 25.0, seed: int = 0, speed: float = 1.0, pan: float = 0.0) -> Truth:
+    """One continuous shot: a background, and a small square that acts in one part of the view.
 
     ``phases``: (what, frames) in order.  ``move`` goes right at ``speed`` px per frame,
-    ``turn`` goes the other way, ``still`` stands.  No cut, no freeze: the only events are
-    the square's changes of motion, at the first frame of each phase after the first.
+    ``turn`` goes the other way, ``still`` stands.  ``pan``: the background slides left at
+    that many px per frame all through the clip, as under a camera that pans steadily (0: a
+    still background).  No cut, no freeze: the only events are the square's changes of
+    motion, at the first frame of each phase after the first.
     """
     rng = np.random.default_rng(seed)
     w, h = size
-    bg = _texture(rng, h, w)
+    total = sum(n for _, n in phases)
+    bg = _texture(rng, h, w + int(np.ceil(abs(pan) * total)) + 2)
     r = max(4, int(0.07 * min(w, h)))
     x, y = 0.3 * w, 0.5 * h
     color = tuple(int(c) for c in rng.integers(0, 255, 3))
@@ -124,7 +127,8 @@ def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("m
             kinds.append(what)
         for _ in range(n):
             x += {"move": speed, "turn": -speed, "still": 0.0}[what]
-            img = bg.copy()
+            shift = abs(pan) * t  # sub-pixel: a steady slide, not a jump every few frames
+            img = cv2.warpAffine(bg, np.float32([[1, 0, -shift], [0, 1, 0]]), (w, h), flags=cv2.INTER_LINEAR)
             cv2.rectangle(img, (int(x) - r, int(y) - r), (int(x) + r, int(y) + r), color, -1)
             writer.write(img)
             t += 1

@@ -141,8 +141,10 @@ def test_bad_level_is_one_line_and_exit_2(clip):
 
 
 @pytest.mark.slow
-def test_online_adaptation_is_what_sees_a_learned_motion_stop(tmp_path):
+def test_adapting_online_is_what_lets_the_shipped_predictor_see_a_learned_motion_stop(tmp_path):
     # the square moves for 80 frames (the predictor learns the scene and the motion), stands for 60, moves again
+    from ease_cli.core.predictor import EventPredictor, save_predictor
+
     path = tmp_path / "stop.mp4"
     truth = make_action_video(path, phases=(("move", 80), ("still", 60), ("move", 60)), speed=0.5)
     assert truth.boundaries == [80, 140]
@@ -151,6 +153,12 @@ def test_online_adaptation_is_what_sees_a_learned_motion_stop(tmp_path):
     assert any(abs(b - 80) <= 5 for b in adapting) and any(abs(b - 140) <= 5 for b in adapting), adapting
     # without learning, the shipped predictor's error on this unseen scene swamps the square's motion: deaf to both
     assert not any(abs(b - 80) <= 5 or abs(b - 140) <= 5 for b in frozen), frozen
+    # the control (docs/benchmarks.md, "Ablations"): persistence f_hat = f_t, which never learns, sees the stop too --
+    # adapting takes the shipped predictor's bias away; it is not what makes the stop visible
+    persistence = tmp_path / "persistence.pt"
+    save_predictor(EventPredictor(), persistence)
+    plain = [e["frame"] for e in segment_json(path, "--predictor", str(persistence), "--no-adapt")["events"]]
+    assert any(abs(b - 80) <= 5 for b in plain), plain
 
 
 def test_strength_is_the_score_that_fired_the_boundary(clip, tmp_path):

@@ -124,10 +124,12 @@ def test_keep_likens_cells_without_what_the_whole_view_shares(monkeypatch):
     # the raw cosine of the distractor to the template is 100/101: the shared part hides the difference
     assert likeness(g, f[:, 3, 3])[3, 5] == pytest.approx(100 / 101, abs=1e-4)
     for centred, winner in ((False, 5), (True, 4)):
-        monkeypatch.setattr(intrinsic, "KEEP_CENTRED", centred)
-        loc = Locator("keep")
+        loc = Locator("keep", centred=centred)
         loc(one_hot(3, 3), f)
         assert loc(a, g)[0] == pytest.approx(cell(winner), abs=0.1), centred
+    for default in (False, True):  # no reading named: the default one, intrinsic.KEEP_CENTRED
+        monkeypatch.setattr(intrinsic, "KEEP_CENTRED", default)
+        assert Locator("keep").centred is default
 
 
 # ---------------------------------------------------------------- DQN pieces
@@ -525,6 +527,25 @@ def test_guided_exploration_is_kept_as_the_follow_choice_when_asked(tiny, tmp_pa
         assert (actions == 11).all()
     else:  # the primitive moves the guide resolved to
         assert (actions < 11).all()
+
+
+def test_the_training_reward_can_liken_raw_cells_as_the_shipped_ease_file_was_trained(tiny, tmp_path):
+    # stage 1 only (random moves from the same seed, so the same frames): only how u_t 'keep' likens cells differs
+    small = dict(num_envs=2, buffer_size=64, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,
+                 hidden=8, reduce=2, size=64, total_steps=32, align_steps=32, location="keep", follow=True)
+    rewards = {}
+    for reading in ("centred", "raw"):
+        out = tmp_path / f"{reading}.pt"
+        train_dqn(DQNConfig(train_likeness=reading, **small), out, perceiver=tiny, log=lambda m: None)
+        buffer = torch.load(replay_path(out), weights_only=True)
+        rewards[reading] = (buffer["action"], buffer["reward"])
+        assert load_dqn(out)[1].train_likeness == reading  # the file says how it was trained
+    assert torch.equal(rewards["centred"][0], rewards["raw"][0])  # the same moves
+    assert not torch.allclose(rewards["centred"][1], rewards["raw"][1])  # another u_t, another reward
+    with pytest.raises(PolicyError, match="train_likeness"):
+        DQNConfig(train_likeness="whitened")
+    # a policy runs with the default reading whatever it was trained with: its guide likens centred cells
+    assert DQNPolicy(tmp_path / "raw.pt", encoder="tiny").guide.locate.centred
 
 
 def test_training_can_start_from_another_policy(tiny, tmp_path):

@@ -77,7 +77,7 @@ from ..core.energy import uncertainty
 from ..core.pipeline import Perceiver, PerceptionConfig
 from ..core.predictor import EventPredictor, PredictorConfig
 from ..errors import NOT_A_POLICY, PolicyError
-from .intrinsic import DEFAULT_LOCATION, LOCATIONS, Locator, reward_at
+from .intrinsic import DEFAULT_LOCATION, LIKENESS, LOCATIONS, Locator, reward_at
 from .policies.greedy import GreedyPolicy
 from .recording import make_env
 
@@ -120,6 +120,10 @@ class DQNConfig:
     ext_coef: float = 1.0  # weight of the simulator's reward (hybrid, extrinsic)
     int_coef: float = 1.0  # weight of the intrinsic reward (intrinsic, hybrid)
     location: str = DEFAULT_LOCATION  # how u_t is read off alpha (track/intrinsic.py)
+    # how u_t 'keep' likens cells while training (the reward and the guide): "centred" (the default reading) or
+    # "raw" (the cosines as they are: how the shipped ease file was trained, before centring became the default).
+    # A trained policy always runs with the default reading, whatever it was trained with.
+    train_likeness: str = "centred"
     guide: float = 0.0  # share of exploratory actions taken from the greedy controller on u_t (no truth) instead of at random
     follow: bool = False  # one more action: "follow the surprise" (the greedy controller's move on u_t); the rest stay primitive
     # with follow: an exploratory move taken from the guide is kept in the buffer as the "follow" choice (the same
@@ -189,6 +193,8 @@ class DQNConfig:
             raise PolicyError(f"seed must be at least 0, not {self.seed}")
         if self.location not in LOCATIONS:
             raise PolicyError(f"unknown u_t reading {self.location!r}: choose {', '.join(LOCATIONS)}")
+        if self.train_likeness not in LIKENESS:
+            raise PolicyError(f"unknown train_likeness {self.train_likeness!r}: choose {', '.join(LIKENESS)}")
         for name in ("int_coef", "ext_coef"):
             if not math.isfinite(getattr(self, name)):
                 raise PolicyError(f"{name} must be a finite number, not {getattr(self, name)}")
@@ -556,9 +562,10 @@ def train_dqn(cfg: DQNConfig, output: str | Path, *, resume: bool = False, perce
         episodes += 1
         return obs
 
-    guides = [GreedyPolicy(how=cfg.location) for _ in range(cfg.num_envs)]  # truth-free: it steers onto u_t
+    centred = cfg.train_likeness == "centred"
+    guides = [GreedyPolicy(how=cfg.location, centred=centred) for _ in range(cfg.num_envs)]  # truth-free: steers onto u_t
     # u_t of each stream, read once per frame: the reward r_t, the guide's target and the state's "u"
-    locators = [Locator(cfg.location) for _ in range(cfg.num_envs)]
+    locators = [Locator(cfg.location, centred=centred) for _ in range(cfg.num_envs)]
     finished: list[tuple] = []  # (mixed return, intrinsic return, extrinsic return, length)
     losses: list[float] = []
 

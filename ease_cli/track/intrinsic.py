@@ -23,6 +23,9 @@ KEEP_WEIGHT = 40.0
 # (light, ground) makes every raw cosine near 1 and hides what tells the target from the rest.
 # Chosen on tuning seeds 1000-1015 with the greedy controller (docs/tracking.md).
 KEEP_CENTRED = True
+# how ``keep``'s likeness may be read: "centred" (KEEP_CENTRED) or "raw" (the cosines as they are: the reading the
+# shipped ease policy was trained with, before centring became the default; `ease track train --set train_likeness=raw`)
+LIKENESS = ("centred", "raw")
 
 
 def reward_at(u: tuple[float, float]) -> float:
@@ -104,10 +107,11 @@ class Locator:
     An episode starts with u = c_t = (0, 0): the camera starts on what it is to follow.
     """
 
-    def __init__(self, how: str = DEFAULT_LOCATION):
+    def __init__(self, how: str = DEFAULT_LOCATION, centred: bool | None = None):
         if how not in LOCATIONS:
             raise ValueError(f"unknown uncertainty location {how!r}: choose {', '.join(LOCATIONS)}")
         self.how = how
+        self.centred = KEEP_CENTRED if centred is None else bool(centred)  # None: the default reading
         self.reset()
 
     @property
@@ -133,7 +137,7 @@ class Locator:
             if features is None:
                 raise ValueError("u_t 'keep' needs the features f_t")
             f = np.asarray(features, dtype=np.float32)
-            if KEEP_CENTRED:
+            if self.centred:
                 f = f - f.mean(axis=(1, 2), keepdims=True)
             if self.template is None:
                 self.template = f[:, f.shape[1] // 2, f.shape[2] // 2].copy()

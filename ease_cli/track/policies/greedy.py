@@ -32,12 +32,13 @@ class GreedyPolicy:
     needs_truth = False
     needs_perception = True
 
-    def __init__(self, cfg: PIDConfig | None = None, how: str = DEFAULT_LOCATION, smooth: float = 1.0):
+    def __init__(self, cfg: PIDConfig | None = None, how: str = DEFAULT_LOCATION, smooth: float = 1.0,
+                 centred: bool | None = None):
         if not 0 < smooth <= 1:
             raise ValueError("smooth must be in (0, 1]")
         self.cfg = cfg or PIDConfig(kd=0.0)  # no derivative: u_t jumps between cells
         self.how, self.smooth = how, float(smooth)
-        self.locate = Locator(how)
+        self.locate = Locator(how, centred=centred)
         c = self.cfg
         self.pan = PID(c.kp, c.ki, c.kd, c.i_limit)
         self.tilt = PID(c.kp, c.ki, c.kd, c.i_limit)
