@@ -113,7 +113,7 @@ def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("m
     rng = np.random.default_rng(seed)
     w, h = size
     total = sum(n for _, n in phases)
-    bg = _texture(rng, h, w + int(np.ceil(abs(pan) * total)) + 2)
+    bg = _texture(rng, h, w + int(np.ceil(abs(pan) * total)) + 2) if pan else _texture(rng, h, w)
     r = max(4, int(0.07 * min(w, h)))
     x, y = 0.3 * w, 0.5 * h
     color = tuple(int(c) for c in rng.integers(0, 255, 3))
@@ -127,8 +127,10 @@ def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("m
             kinds.append(what)
         for _ in range(n):
             x += {"move": speed, "turn": -speed, "still": 0.0}[what]
-            shift = abs(pan) * t  # sub-pixel: a steady slide, not a jump every few frames
-            img = cv2.warpAffine(bg, np.float32([[1, 0, -shift], [0, 1, 0]]), (w, h), flags=cv2.INTER_LINEAR)
+            if pan:  # sub-pixel: a steady slide, not a jump every few frames
+                img = cv2.warpAffine(bg, np.float32([[1, 0, -abs(pan) * t], [0, 1, 0]]), (w, h), flags=cv2.INTER_LINEAR)
+            else:
+                img = bg.copy()
             cv2.rectangle(img, (int(x) - r, int(y) - r), (int(x) + r, int(y) + r), color, -1)
             writer.write(img)
             t += 1

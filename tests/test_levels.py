@@ -103,6 +103,22 @@ def test_levels_nest_and_every_boundary_carries_its_level_and_strength(clip):
     assert set(coarse["boundaries"]) == {e["frame"] for e in coarse["events"] if e["level"] == "coarse"}
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("extra", [[], ["--min-gap", "1"], ["--fps", "10"]], ids=["default", "min-gap", "sampled"])
+def test_levels_nest_where_there_are_fine_boundaries_too(tmp_path_factory, extra):
+    # the clip of the adaptation test: a fine boundary where the square stops, a medium one where it starts again
+    path = tmp_path_factory.getbasetemp() / "nest_stop.mp4"
+    if not path.exists():
+        make_action_video(path, phases=(("move", 80), ("still", 60), ("move", 60)), speed=0.5)
+    by_level = {lv: segment_json(path, "--level", lv, *extra)["boundaries"] for lv in ("coarse", "medium", "fine")}
+    assert set(by_level["coarse"]) <= set(by_level["medium"]) <= set(by_level["fine"]), by_level
+    assert set(by_level["fine"]) - set(by_level["medium"]), by_level  # not vacuous: some boundary is fine only
+    events = segment_json(path, *extra)["events"]
+    for lv in ("coarse", "medium", "fine"):  # each level splits at its own boundaries and every coarser one
+        keep = ("coarse", "medium", "fine")[:("coarse", "medium", "fine").index(lv) + 1]
+        assert sorted(e["frame"] for e in events if e["level"] in keep) == by_level[lv], (lv, events)
+
+
 def test_action_threshold_sets_how_many_fine_boundaries_there_are(action_clip):
     path, _truth = action_clip
     runs = {th: segment_json(path, *(["--action-threshold", th] if th else []), *TINY)["events"] for th in (None, "0.3", "100")}

@@ -404,6 +404,31 @@ def test_track_cli_policy_file_for_another_encoder(trained):
     assert r.returncode == 2 and "tiny encoder" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
+def test_track_runs_as_a_subprocess_and_prints_its_json_lines(tmp_path):
+    # as a user runs it: the console entry, exit 0, one JSON object per episode on stdout, no traceback on stderr
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "track", "--sim", "Room-L0", "--policy", "greedy", "--encoder", "tiny",
+                        "--episodes", "2", "--steps", "30", "--seed", "7", "--json", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [(e["env"], e["policy"], e["seed"], e["length"]) for e in lines] == [("ease/Room-L0-v0", "greedy", 7, 30),
+                                                                               ("ease/Room-L0-v0", "greedy", 8, 30)]
+    # success: the episode lasted to its step cap (--steps), which greedy keeps the target in view for in the Room
+    assert all(isinstance(e["reward"], float) and isinstance(e["success"], bool) and isinstance(e["boundaries"], list)
+               for e in lines)
+    assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["Room-L0-v0-seed7", "Room-L0-v0-seed8", "episodes.jsonl"]
+    assert [json.loads(line)["seed"] for line in (out / "episodes.jsonl").read_text().splitlines()] == [7, 8]
+    r = subprocess.run([sys.executable, "-m", "ease_cli", "track", "eval", "--policy", "still,greedy", "--envs", "Room",
+                        "--encoder", "tiny", "--episodes", "1", "--steps", "20", "--no-events", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]  # one object per policy and layout
+    assert [(row["policy"], row["env"], row["episodes"], row["length_mean"]) for row in rows] == [
+        ("still", "ease/Room-L0-v0", 1, 20.0), ("greedy", "ease/Room-L0-v0", 1, 20.0)]
+
+
 def test_track_eval_table(tmp_path):
     csv_out = tmp_path / "t.csv"
     r = CliRunner().invoke(cli, ["track", "eval", "--policy", "still,oracle", "--envs", "Room", "--episodes", "2", "--steps", "40",
@@ -905,6 +930,12 @@ def test_train_never_overwrites_a_resumable_run_unasked_and_a_fresh_one_starts_a
     assert code == 0, err
     log = out.with_suffix(".log.csv")
     assert [r["step"] for r in csv.DictReader(open(log))] == ["4", "8"]
+    curve = out.with_suffix(".curve.png")  # the learning curve beside the output, drawn from those rows
+    assert curve.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import cv2
+
+    picture = cv2.imread(str(curve))
+    assert picture.shape[0] >= 300 and picture.shape[1] >= 500 and picture.std() > 10  # a drawn plot, not a blank
     saved = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     # again without --resume: refused, nothing touched
     code, _, err = run_main(monkeypatch, capsys, *first, "--steps", "16")
