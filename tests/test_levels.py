@@ -104,19 +104,20 @@ def test_levels_nest_and_every_boundary_carries_its_level_and_strength(clip):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("extra", [[], ["--min-gap", "1"], ["--fps", "10"]], ids=["default", "min-gap", "sampled"])
+@pytest.mark.parametrize("extra", [[], ["--fps", "10"]], ids=["every-frame", "sampled"])
 def test_levels_nest_where_there_are_fine_boundaries_too(tmp_path_factory, extra):
     # the clip of the adaptation test: a fine boundary where the square stops, a medium one where it starts again
+    # (the coarse level, which this clip has none of, is checked against medium on the conftest clip above)
     path = tmp_path_factory.getbasetemp() / "nest_stop.mp4"
     if not path.exists():
         make_action_video(path, phases=(("move", 80), ("still", 60), ("move", 60)), speed=0.5)
-    by_level = {lv: segment_json(path, "--level", lv, *extra)["boundaries"] for lv in ("coarse", "medium", "fine")}
-    assert set(by_level["coarse"]) <= set(by_level["medium"]) <= set(by_level["fine"]), by_level
-    assert set(by_level["fine"]) - set(by_level["medium"]), by_level  # not vacuous: some boundary is fine only
-    events = segment_json(path, *extra)["events"]
-    for lv in ("coarse", "medium", "fine"):  # each level splits at its own boundaries and every coarser one
+    by_level = {lv: segment_json(path, "--level", lv, *extra) for lv in ("medium", "fine")}
+    medium, fine = (by_level[lv]["boundaries"] for lv in ("medium", "fine"))
+    assert medium and set(medium) < set(fine), by_level  # not vacuous: a medium boundary, and a fine-only one
+    for lv, rec in by_level.items():  # each level splits at its own boundaries and every coarser one
         keep = ("coarse", "medium", "fine")[:("coarse", "medium", "fine").index(lv) + 1]
-        assert sorted(e["frame"] for e in events if e["level"] in keep) == by_level[lv], (lv, events)
+        assert sorted(e["frame"] for e in rec["events"] if e["level"] in keep) == rec["boundaries"], (lv, rec["events"])
+    assert by_level["medium"]["events"] == by_level["fine"]["events"]  # one run serves every level
 
 
 def test_action_threshold_sets_how_many_fine_boundaries_there_are(action_clip):

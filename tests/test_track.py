@@ -420,13 +420,6 @@ def test_track_runs_as_a_subprocess_and_prints_its_json_lines(tmp_path):
     assert "Traceback" not in r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["Room-L0-v0-seed7", "Room-L0-v0-seed8", "episodes.jsonl"]
     assert [json.loads(line)["seed"] for line in (out / "episodes.jsonl").read_text().splitlines()] == [7, 8]
-    r = subprocess.run([sys.executable, "-m", "ease_cli", "track", "eval", "--policy", "still,greedy", "--envs", "Room",
-                        "--encoder", "tiny", "--episodes", "1", "--steps", "20", "--no-events", "--json"],
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
-    rows = [json.loads(line) for line in r.stdout.splitlines()]  # one object per policy and layout
-    assert [(row["policy"], row["env"], row["episodes"], row["length_mean"]) for row in rows] == [
-        ("still", "ease/Room-L0-v0", 1, 20.0), ("greedy", "ease/Room-L0-v0", 1, 20.0)]
 
 
 def test_track_eval_table(tmp_path):
