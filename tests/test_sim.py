@@ -164,7 +164,7 @@ def test_sim_render_round_trips_through_score(tmp_path):
 
 def test_sim_play_and_list(tmp_path):
     out = tmp_path / "run.mp4"
-    r = CliRunner().invoke(cli, ["sim", "play", "UrbanCity-L2", "--policy", "scripted", "-o", str(out), "--steps", "40", "--size", "96"])
+    r = CliRunner().invoke(cli, ["sim", "play", "UrbanCity-L2", "--policy", "follow", "-o", str(out), "--steps", "40", "--size", "96"])
     assert r.exit_code == 0, r.output
     cap = cv2.VideoCapture(str(out))
     ok, frame = cap.read()

@@ -906,9 +906,9 @@ def test_train_warns_when_no_td_update_would_run(tmp_path, monkeypatch, capsys):
     args = ["track", "train", "--sim", "Room-L4", "-o", str(tmp_path / "p.pt"), *TINY_TRAIN[:-1], "--steps", "4"]  # no -q
     code, out, err = run_main(monkeypatch, capsys, *args)
     assert code == 0, err
-    assert "warning: --steps 4 is within align_steps (4000): the Q-network will not learn" in err, err
+    assert "warning: --steps 4 is below align_steps (4000): the Q-network will not learn" in err, err
     code, out, err = run_main(monkeypatch, capsys, *args[:-2], "--steps", "8", "--set", "align_steps=4", "--overwrite")
-    assert code == 0 and "within align_steps" not in err, err
+    assert code == 0 and "below align_steps" not in err, err
 
 
 def test_train_never_overwrites_a_resumable_run_unasked_and_a_fresh_one_starts_a_fresh_log(tmp_path, monkeypatch, capsys,

@@ -451,10 +451,20 @@ def env_id(name: str) -> str:
     raise InputError(f"unknown environment {name!r}: choose {', '.join(names)}, with a level -L0 .. -L4 (see `ease sim list`)")
 
 
-def output_format(path: str, known: tuple[str, ...]) -> str:
+MAX_SEED = 2**63 - 1  # every --seed of `ease track` and `ease sim`: what torch's and NumPy's generators all take
+
+
+def check_seeds(seed: int, episodes: int) -> None:
+    """Episodes take the seeds SEED, SEED+1, ...: the last must be a seed too."""
+    if seed + episodes - 1 > MAX_SEED:
+        raise InputError(f"--seed {seed} with --episodes {episodes}: the episodes' seeds would pass {MAX_SEED} (2^63 - 1); "
+                         f"give --seed {MAX_SEED - episodes + 1} or lower")
+
+
+def output_format(path: str, known: tuple[str, ...], option: str = "") -> str:
     """The format named by an output file's extension; an unknown one is an error, never a silent default."""
     ext = Path(path).suffix.lower().lstrip(".")
     if ext not in known:
-        raise InputError(f"{path}: unknown output format {('.' + ext) if ext else '(no extension)'}; use " +
-                         " or ".join(f".{k}" for k in known))
+        raise InputError(f"{option + ' ' if option else ''}{path}: unknown output format {('.' + ext) if ext else '(no extension)'}; "
+                         "use " + " or ".join(f".{k}" for k in known))
     return ext

@@ -12,6 +12,7 @@ import click
 
 from .common import (
     LOG,
+    MAX_SEED,
     Finite,
     InputError,
     apply_options,
@@ -21,13 +22,14 @@ from .common import (
     handle_errors,
     interactive,
     interrupts_held,
+    output_format,
     progress,
     quiet,
     say,
 )
 
 PROTOCOL_NAMES = ("pelco-d", "visca", "ascii")
-SEED = click.IntRange(0, 2**63 - 1)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none
+SEED = click.IntRange(0, MAX_SEED)  # a simulator seed: every --seed of `ease track` and `ease sim` (Gymnasium takes none
 # below 0; torch.manual_seed, which `ease track train` seeds, none of 2**64 or more)
 
 
@@ -263,9 +265,12 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     def stats() -> str:
         st = cam.stats() if cam is not None else {"frames": 0, "dropped": 0, "late": 0}
         sent, stops = (head.sent_count, head.watchdog_stops) if head is not None else (0, 0)
-        return (f"{counts['steps']} steps, {len(counts['boundaries'])} boundaries; camera: {st['frames']} frames, "
-                f"{st['dropped']} dropped, {st['late']} late; head: {sent} commands "
-                f"{'logged (dry run)' if dry_run else 'sent'}, {stops} watchdog stops")
+        from ..io.outputs import plural
+
+        n_bounds = len(counts["boundaries"])
+        return (f"{plural(counts['steps'], 'step')}, {n_bounds} boundar{'y' if n_bounds == 1 else 'ies'}; camera: "
+                f"{plural(st['frames'], 'frame')}, {st['dropped']} dropped, {st['late']} late; head: {plural(sent, 'command')} "
+                f"{'logged (dry run)' if dry_run else 'sent'}, {plural(stops, 'watchdog stop')}")
 
     def run_record(ended_by: str) -> dict:  # --json: the run as one object, keys as the simulator's episode has them
         st = cam.stats() if cam is not None else {"frames": 0, "dropped": 0, "late": 0}
@@ -385,7 +390,7 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
     from ..track.devices import codec_for
     from ..track.devices.calibrate import CalibrationConfig, calibrate
     from ..track.devices.commands import AXES
-    from .common import _known_errors, output_format
+    from .common import _known_errors
 
     check_writable_file(output, example="head.json")  # a folder is said to be one before its missing extension
     output_format(output, ("json",))
@@ -470,6 +475,7 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
 
     if report:
         check_writable_file(report, example="report.json")
+        output_format(report, ("json",), "--report")
     address = head_address(protocol, address)  # as `ease track --device` checks it
     server = HilServer(env_id(env), protocol, seed=seed, fps=fps, size=size, steps=steps, address=address, port=port,
                        head=SimHead(head_gain, head_dead_band, head_delay, head_reversed_pan), stream_steps=stream_steps, linger_s=linger)

@@ -39,6 +39,8 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
     from ..scoring import run_score
 
     distinct_files({"-o": output, "--csv": csv_out, "--sweep-plot": sweep_plot}, {"PRED": pred, "--gt": gt})
+    if csv_out:  # rows never land in a file named for something else
+        output_format(csv_out, ("csv",), "--csv")
     json_out = None
     if output:
         from ..io.outputs import refuse_folder

@@ -96,14 +96,15 @@ def sim_render(env, seed, steps, output, camera, size, scene):
 
 @sim.command("play")
 @click.argument("env")
-@click.option("--policy", type=click.Choice(["random", "scripted"]), default="scripted", show_default=True,
-              help="Who moves the camera: random actions or the scripted follower.")
+@click.option("--policy", type=click.Choice(["random", "follow"], case_sensitive=False), default="follow", show_default=True,
+              help="Who moves the camera: random actions, or follow: keeps the target in view (from the truth, as "
+                   "`ease sim render --camera follow`).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="The agent's view beside the whole scene, as a video (.mp4 or .avi).")
 @click.option("--seed", type=SEED, default=0, show_default=True,
               help="Episode seed.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,
-              help="Steps to play (25 per second).")
+              help="Steps to play (25 per second); the episode ends sooner if the target is lost.")
 @view_options
 @handle_errors
 def sim_play(env, policy, output, seed, steps, size, scene):
@@ -124,7 +125,7 @@ def sim_play(env, policy, output, seed, steps, size, scene):
     except KeyboardInterrupt:
         kept = f"; kept {output} (the steps played so far)" if Path(output).is_file() else ""
         raise KeyboardInterrupt(f"ease: interrupted{kept}") from None
-    end = "target lost" if stats["terminated"] else ("step limit" if stats["truncated"] else "steps asked")
+    end = "target lost" if stats["terminated"] else "the steps asked"
     say(f"{output}: {stats['steps']} steps, return {stats['return']:+.1f} ({end})")
 
 

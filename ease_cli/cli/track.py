@@ -9,7 +9,19 @@ from pathlib import Path
 
 import click
 
-from .common import LOG, InputError, check_run_output, distinct_files, env_id, handle_errors, interactive, progress, quiet, say
+from .common import (
+    LOG,
+    InputError,
+    check_run_output,
+    check_seeds,
+    distinct_files,
+    env_id,
+    handle_errors,
+    interactive,
+    progress,
+    quiet,
+    say,
+)
 from .hardware import SEED, head_options, motion_options, refuse_given, run_device, track_calibrate
 
 SIM_ONLY = ("episodes", "seed")  # options of `ease track` that only the simulator has a use for
@@ -132,6 +144,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
             raise InputError(f"{option} {value}: one {what} at a time here; `ease track eval --policy P,Q --envs A,B` "
                              "runs several")
     eid = env_id(sim_env)
+    check_seeds(seed, episodes)
     distinct_files({"--out": out_dir, "--record": record}, {"--policy": policy_file(policy), "--predictor": predictor})
     pol = build_policy(policy, encoder)
     events = not no_events
@@ -342,12 +355,20 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
     if init is not None:
         init = _init_name(init)
     distinct_files({"-o": output}, {"--init": policy_file(init) if init else None})
+    settings = _parse_overrides(overrides)
+    fresh = None
+    if not resume:  # a bad setting is said before the run saved at -o is: it is the one to fix first
+        fields = {"env": train_env_ids(sim_env), "reward": REWARD[kind], "seed": seed, "encoder": encoder, **settings}
+        if steps is not None:
+            fields["total_steps"] = steps
+        if init is not None:
+            fields["init"] = init
+        fresh = DQNConfig(**fields)
     check_run_output(output, checkpoint_path(output), resume, overwrite, "a file")
     if resume and not checkpoint_path(output).is_file():
         raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
     if resume and init is not None and _typed(ctx, "init"):
         raise InputError("--init starts a new run; --resume goes on from the checkpoint (which knows where it started from)")
-    settings = _parse_overrides(overrides)
     if resume:  # the saved run's settings, but for what was typed (a default, also a config file's, is no change)
         cfg, done = saved_run(output)
         cfg = _resumed(ctx, cfg, done, output, sim_env=sim_env, kind=kind, seed=seed, encoder=encoder, steps=steps,
@@ -359,14 +380,8 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
             return
         kind = KINDS[cfg.reward]
     else:
-        fields = {"env": train_env_ids(sim_env), "reward": REWARD[kind], "seed": seed, "encoder": encoder, **settings}
-        if steps is not None:
-            fields["total_steps"] = steps
-        if init is not None:
-            fields["init"] = init
-        cfg = DQNConfig(**fields)
-        done = 0
-    no_td = cfg.total_steps <= cfg.align_steps  # stage 1 is all there is: no TD update ever runs
+        cfg, done = fresh, 0
+    no_td = cfg.total_steps < cfg.align_steps  # stage 1 is all there is: no TD update ever runs (they start at align_steps)
     LOG.info(f"{'resuming' if resume else 'training'} {kind} on {cfg.env}: {cfg.total_steps:,} steps, seed {cfg.seed}, "
              f"encoder {cfg.encoder}" + (f", from {cfg.init}" if cfg.init else "") + "; other settings: " +
              (", ".join(f"{k}={v}" for k, v in _non_defaults(cfg).items()) or "the defaults"))
@@ -377,7 +392,7 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         def on_step(step, row):
             if no_td and not state.get("warned"):  # said once the run has started, so bad input stays one line
                 state["warned"] = True
-                LOG.warning(f"{'--steps' if steps is not None else 'total_steps'} {cfg.total_steps} is within align_steps "
+                LOG.warning(f"{'--steps' if steps is not None else 'total_steps'} {cfg.total_steps} is below align_steps "
                             f"({cfg.align_steps}): the Q-network will not learn (only the predictor adapts); give more "
                             "--steps or a lower --set align_steps=N")
             advance(step - state["last"], rate=_train_status(row))
@@ -392,8 +407,10 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         finally:
             curve = write_learning_curve(output)
     ended = sum(int(r.get("ended", 0)) for r in result["log"])
-    say(f"{output}: {steps_said(result['steps'], cfg)}, {result['episodes']} episodes started ({ended} finished), {result['updates']:,} TD updates in "
-               f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
+    updates = result["updates"]
+    say(f"{output}: {steps_said(result['steps'], cfg)}, {result['episodes']:,} episode{'' if result['episodes'] == 1 else 's'} "
+        f"started ({ended} finished), {updates:,} TD update{'' if updates == 1 else 's'} in "
+        f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
 
 
 def _init_name(spec: str) -> str:
@@ -546,12 +563,17 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     from ..track.evaluate import run_episode, summarize
     from .common import output_format
 
+    check_seeds(seed, episodes)
     outputs = {"--csv": (csv_out, "table.csv"), "-o": (output, "table.csv"), "--episodes-out": (episodes_out, "episodes.jsonl")}
     for option, (path, example) in outputs.items():  # a folder is said to be one before -o's missing extension
         if path:
             check_writable_file(path, example=example)
     if csv_out and Path(csv_out).suffix.lower() in (".json", ".jsonl"):  # CSV in a file named for JSON: a slip
         raise InputError(f"--csv {csv_out}: --csv writes CSV; for the table as JSON give -o {csv_out}")
+    if csv_out:  # a table never lands in a file named for something else (a trained policy.pt, say)
+        output_format(csv_out, ("csv",), "--csv")
+    if episodes_out:
+        output_format(episodes_out, ("jsonl", "json"), "--episodes-out")
     csv_paths, json_out = [p for p in (csv_out,) if p], None
     if output:
         if output_format(output, ("csv", "json")) == "csv":

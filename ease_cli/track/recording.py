@@ -100,14 +100,17 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
     written = {} if written is None else written
     written["frames"] = 0
     in_view = [info["target_in_view"]]  # frame t's, read before the frame is written: never shorter than the clip
+    # Each frame is counted just before it is written: a Ctrl-C is raised between two Python steps, so one that
+    # comes while the (C) write runs is raised after it returns -- counted after the write, that frame would be
+    # in the file and not in its truth.
     try:
-        writer.write(obs[..., ::-1])
         written["frames"] = 1
+        writer.write(obs[..., ::-1])
         for t in range(1, steps):  # a clip is as long as asked, not an episode: truncation is ignored
             obs, _r, _term, _trunc, info = env.step(camera_action(camera, t, info, size))
             in_view.append(info["target_in_view"])
-            writer.write(obs[..., ::-1])
             written["frames"] = t + 1
+            writer.write(obs[..., ::-1])
             if on_step:
                 on_step(t)
     finally:
@@ -133,8 +136,10 @@ def play(env_id: str, policy: str, out: str | Path, seed: int = 0, steps: int = 
     """Record what the agent sees beside an overview of the scene; returns episode statistics."""
     out = Path(out)
     env = make_env(env_id, size, scene)
+    env.max_steps = steps  # the step cap is the one asked for, not the simulator's default 500
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
+    policy = policy.lower()
     over = env.overview()
     scale = size / over.shape[0]
     ow = int(over.shape[1] * scale)
@@ -144,10 +149,10 @@ def play(env_id: str, policy: str, out: str | Path, seed: int = 0, steps: int = 
         for t in range(steps):
             if policy == "random":
                 action = int(rng.integers(0, env.action_space.n))
-            elif policy == "scripted":
+            elif policy == "follow":
                 action = follow_action(info, size)
             else:
-                raise ValueError(f"unknown policy {policy!r}: choose random or scripted")
+                raise ValueError(f"unknown policy {policy!r}: choose random or follow")
             obs, r, term, trunc, info = env.step(action)
             total += r
             n += 1
