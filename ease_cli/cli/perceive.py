@@ -320,6 +320,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         return target
 
     whole = bool(jsonw or as_json or exports)  # outputs that need every segment at the end; the rest stream
+    plots, exported = [], []  # files written per video, for the closing line (and what a Ctrl-C kept)
     try:
         for v in videos:
             signals = []
@@ -356,15 +357,29 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 if as_json and partial:  # stdout gets the segments found so far too, marked partial
                     click.echo(json.dumps(partial))
                     kept.append(f"the JSON on stdout ({len(done)} segments, frames 0-{done[-1]['end_frame']})")
-                if output and seen["n"]:
-                    kept.append(f"{output} ({seen['n']} segments, frames 0-{seen['last']['end_frame']})")
+                finished = f" of {len(table_rows) + 1} videos" if table_rows else ""
+                if output and (seen["n"] or table_rows):
+                    rows_kept = writer.rows if writer else sum(r.get("count", len(r["segments"])) for r in table_rows) + len(done)
+                    kept.append(f"{output} ({rows_kept} segments{finished}; {src.name} to frame {seen['last']['end_frame']})"
+                                if seen["n"] else f"{output} ({rows_kept} segments{finished})")
                 if curvew and curvew.rows:
                     kept.append(f"{curve} ({curvew.rows} frames)")
                 if plot and signals:
-                    kept.append(draw_plot(signals, src.name, v, " (interrupted)"))
+                    plots.append(draw_plot(signals, src.name, v, " (interrupted)"))
+                kept += [str(p) for p in plots]
                 if exports and done:
                     rec = video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner)
-                    kept += [str(p) for p in write_exports(rec, v, exports, export_dir)]
+                    exported += [str(p) for p in write_exports(rec, v, exports, export_dir)]
+                kept += exported
+                if not output and not as_json and not quiet() and (table_rows or seen["n"]):
+                    # the terminal table is the only output asked for: print what was found, the open video marked
+                    if seen["n"]:
+                        head_tail = seen["head"] + list(seen["tail"])
+                        table_rows.append(video_record(src.name, src.fps, seen["last"]["end_frame"] + 1, head_tail)
+                                          | {"count": seen["n"], "partial": True})
+                    _print_segments(table_rows, None)
+                    kept.append(f"the table above ({len(table_rows)} video{'' if len(table_rows) == 1 else 's'}"
+                                + (f", {src.name} to frame {seen['last']['end_frame']}" if seen["n"] else "") + ")")
                 raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
             rec = result.to_json()
             if jsonw:
@@ -373,9 +388,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 click.echo(json.dumps(rec))
             table_rows.append(rec if whole else rec | {"segments": seen["head"] + list(seen["tail"]), "count": seen["n"]})
             if plot:
-                draw_plot(signals, src.name, v, frames=result.frames, fps=src.fps)
+                plots.append(draw_plot(signals, src.name, v, frames=result.frames, fps=src.fps))
             if exports:
-                write_exports(rec, v, exports, export_dir)
+                exported += [str(p) for p in write_exports(rec, v, exports, export_dir)]
     finally:
         for w in (writer, curvew):
             if w:
@@ -384,6 +399,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         written = [f"segments in {output}"] if output else []
         written += [f"per-frame signals in {curve}"] if curve else []
         written += [f"the plot in {_plot_path(plot, '<video>', len(videos))}"] if plot else []
+        written += [f"exports in {', '.join(exported)}"] if exported else []
         _print_segments(table_rows, output, written)
 
 
@@ -391,10 +407,14 @@ def _print_segments(records, output, written=()):
     from rich import box
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     console = Console()
     for rec in records:
-        t = Table(title=f"{rec['video']}: {rec.get('count', len(rec['segments']))} segments, {rec['frames']} frames @ {rec['fps']:.3g} fps",
+        n = rec.get("count", len(rec["segments"]))
+        title = (f"{rec['video']}: {n} segment{'' if n == 1 else 's'}, {rec['frames']} frames @ {rec['fps']:.3g} fps"
+                 + (" (interrupted)" if rec.get("partial") else ""))
+        t = Table(title=Text(title),  # a file name is shown as it is, never read as rich markup
                   box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 1), collapse_padding=True)
         # fits an 80-column terminal (9 columns, the widest 12 characters); the CSV / JSON have every column
         cols = {"segment": "#", "start_timecode": "start", "end_timecode": "end", "start_frame": "first", "end_frame": "last",

@@ -1,0 +1,76 @@
+"""`ease segment` defects from a user trial: a Ctrl-C with only the terminal table asked for printed nothing of what
+was found, the "kept" line of a multi-video run named only the last video's share, --export files went unsaid, and a
+file name could be read as rich markup in the table's title."""
+
+import shutil
+
+import pytest
+from conftest import run_main
+
+TINY = ["--encoder", "tiny"]
+
+
+@pytest.fixture
+def two_videos(clip, tmp_path):
+    path, _ = clip
+    a, b = tmp_path / "first.mp4", tmp_path / "second.mp4"
+    shutil.copy(path, a)
+    shutil.copy(path, b)
+    return a, b
+
+
+@pytest.fixture
+def stop_in_second_video(monkeypatch):
+    """Ctrl-C at the second segment of the second video."""
+    import ease_cli.cli.perceive as perceive
+
+    real, calls = perceive.run_video, {"n": 0}
+
+    def run_video(*args, on_segment=None, **kw):
+        calls["n"] += 1
+        seen = {"n": 0}
+
+        def segment(seg):
+            on_segment(seg)
+            seen["n"] += 1
+            if calls["n"] == 2 and seen["n"] == 2:
+                raise KeyboardInterrupt
+        return real(*args, on_segment=segment, **kw)
+
+    monkeypatch.setattr(perceive, "run_video", run_video)
+
+
+def test_ctrl_c_with_only_the_table_asked_for_prints_the_table_of_what_was_found(two_videos, stop_in_second_video,
+                                                                               monkeypatch, capsys):
+    a, b = two_videos
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(a), str(b), *TINY)
+    assert code == 130, err
+    assert "first.mp4: 5 segments" in out and "second.mp4: 2 segments" in out and "(interrupted)" in out, out
+    assert "kept the table above (2 videos, second.mp4 to frame" in err and "before any result" not in err, err
+
+
+def test_the_kept_line_counts_every_video_of_the_output(two_videos, stop_in_second_video, tmp_path, monkeypatch, capsys):
+    a, b = two_videos
+    out_csv = tmp_path / "all.csv"
+    code, _, err = run_main(monkeypatch, capsys, "segment", str(a), str(b), *TINY, "-o", str(out_csv))
+    assert code == 130, err
+    rows = out_csv.read_text().splitlines()[1:]
+    assert len(rows) == 7 and {r.split(",")[0] for r in rows} == {"first.mp4", "second.mp4"}
+    assert f"kept {out_csv} (7 segments of 2 videos; second.mp4 to frame" in err, err
+
+
+def test_export_files_are_said_with_the_other_outputs(clip, tmp_path, monkeypatch, capsys):
+    path, _ = clip
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--export", "edl", "--export-dir", str(tmp_path))
+    assert code == 0, err
+    edl = tmp_path / "clip.edl"
+    assert edl.is_file() and f"exports in {edl}" in out.replace("\n", ""), out
+
+
+def test_a_file_name_in_the_table_title_is_not_read_as_markup(clip, tmp_path, monkeypatch, capsys):
+    path, _ = clip
+    odd = tmp_path / "[bold]b.mp4"
+    shutil.copy(path, odd)
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(odd), *TINY)
+    assert code == 0, err
+    assert "[bold]b.mp4: 5 segments" in out, out
