@@ -2,6 +2,7 @@
 was found, the "kept" line of a multi-video run named only the last video's share, --export files went unsaid, and a
 file name could be read as rich markup in the table's title."""
 
+import json
 import shutil
 
 import pytest
@@ -74,3 +75,27 @@ def test_a_file_name_in_the_table_title_is_not_read_as_markup(clip, tmp_path, mo
     code, out, err = run_main(monkeypatch, capsys, "segment", str(odd), *TINY)
     assert code == 0, err
     assert "[bold]b.mp4: 5 segments" in out, out
+
+
+def test_fps_at_or_above_the_videos_own_rate_is_a_full_rate_run(clip, monkeypatch, capsys):
+    path, _ = clip
+    runs = []
+    for extra in ([], ["--fps", "25"], ["--fps", "1000"]):
+        code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--json", *extra)
+        assert code == 0, err
+        runs.append(json.loads(out))
+    assert runs[1]["boundaries"] == runs[0]["boundaries"] == runs[2]["boundaries"]
+    assert runs[1]["events"] == runs[0]["events"]
+
+
+def test_a_sampled_run_sees_a_cut_after_its_last_regular_sample(tmp_path, monkeypatch, capsys):
+    from ease_cli.io.video import VideoSource
+    from ease_cli.synthetic import make_video
+
+    path = tmp_path / "late_cut.mp4"
+    make_video(path, scenes=(40, 40, 20), size=(160, 120), seed=4)  # cuts at 40 and 80; 100 frames at 25 fps
+    indices = [f.index for f in VideoSource(str(path), fps=1)]
+    assert indices == [0, 25, 50, 75, 99]  # one a second, and the last frame: the cut at 80 lies after the sample at 75
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--json", "--fps", "1", "--level", "coarse")
+    assert code == 0, err
+    assert json.loads(out)["boundaries"] == [40, 80]

@@ -73,6 +73,8 @@ class VideoSource:
             raise VideoError(f"{path}: cannot open as a video (not a video file, or an unsupported codec)")
         fps_meta = self.cap.get(cv2.CAP_PROP_FPS)
         self.fps = float(fps_meta) if fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000 else 25.0
+        if self.sample_fps is not None and self.sample_fps >= self.fps * 0.999 and not self.is_camera:
+            self.sample_fps = None  # every frame is kept: the run is a full-rate one, boundaries and all
         n = self.cap.get(cv2.CAP_PROP_FRAME_COUNT)
         self.claimed_frames = int(n) if n and n > 0 else None
         self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
@@ -92,6 +94,7 @@ class VideoSource:
         next_sample = 0.0
         warned = False
         changes: list = []  # since the last processed frame (sampled runs only)
+        held = None  # sampled runs: the newest frame not processed
         thumb_prev = None
         try:
             while True:
@@ -123,11 +126,16 @@ class VideoSource:
                     changes.append((index, t, float(np.abs(thumb - thumb_prev).mean()) if thumb_prev is not None else 0.0))
                     thumb_prev = thumb
                     if skip:
+                        held = (index, t, image)  # the last frame after the last sample, should the stream end here
                         continue
                     next_sample = max(next_sample + 1.0 / self.sample_fps, t - 0.5 / self.sample_fps)
                 self.frames_decoded += 1
                 yield Frame(index, t, image, tuple(changes))
-                changes = []
+                changes, held = [], None
+            if changes and held is not None and not self.is_camera:
+                # a sampled run ends on the video's last frame: a cut after the last regular sample is seen too
+                self.frames_decoded += 1
+                yield Frame(*held, tuple(changes))
         finally:
             self.total_frames = index + 1
         self.frames_failed -= failures  # trailing failures were just the end of the stream
