@@ -99,3 +99,36 @@ def test_a_sampled_run_sees_a_cut_after_its_last_regular_sample(tmp_path, monkey
     code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--json", "--fps", "1", "--level", "coarse")
     assert code == 0, err
     assert json.loads(out)["boundaries"] == [40, 80]
+
+
+def test_a_summary_csv_against_a_truth_of_several_videos_says_why_it_cannot_be_scored(tmp_path, monkeypatch, capsys):
+    pred, gt = tmp_path / "summary.csv", tmp_path / "truth.csv"
+    pred.write_text("segment,start_frame,end_frame\n0,0,29\n1,30,59\n")
+    gt.write_text("video,frame\na.mp4,30\nb.mp4,40\n")
+    code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(gt))
+    from conftest import one_error_line
+
+    one_error_line(code, err, "name no video", "the truth has 2")
+
+
+def test_features_and_kinds_in_a_users_words(clip, tmp_path, monkeypatch, capsys):
+    from conftest import one_error_line
+
+    path, _ = clip
+    feats = tmp_path / "f.npy"
+    feats.write_bytes(b"")
+    code, _, err = run_main(monkeypatch, capsys, "segment", str(feats), *TINY)
+    one_error_line(code, err, "f.npy", "`ease train` reads feature files")
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--json", "--kinds", "CUT")
+    assert code == 0, err
+    assert {s["kind"] for s in json.loads(out)["segments"][1:]} == {"cut"}  # only cuts split it, as with --kinds cut
+
+
+def test_train_on_too_short_an_input_names_the_option_and_the_length(tmp_path, monkeypatch, capsys):
+    import numpy as np
+    from conftest import one_error_line
+
+    feats = tmp_path / "short.npy"
+    np.save(feats, np.zeros((5, 320, 7, 7), np.float32))
+    code, _, err = run_main(monkeypatch, capsys, "train", str(feats), "-o", str(tmp_path / "p.pt"), "--epochs", "1")
+    one_error_line(code, err, "--seq-len", "the longest has")

@@ -30,7 +30,7 @@ from .common import (
 def _parse_kinds(ctx, param, value):
     from ..core.boundaries import BOUNDARY_KINDS
 
-    kinds = tuple(k.strip() for k in value.split(",") if k.strip())
+    kinds = tuple(k.strip().lower() for k in value.split(",") if k.strip())  # any case, as --level
     bad = [k for k in kinds if k not in BOUNDARY_KINDS]
     if bad or not kinds:
         raise click.BadParameter(f"{value!r}: choose from {', '.join(BOUNDARY_KINDS)}, comma-separated")
@@ -145,6 +145,9 @@ def make_config(kw):
 def open_video(path: str, fps):
     from ..io.video import VideoSource
 
+    if str(path).lower().endswith(".npy"):  # features written by `ease features`: a video is what is read here
+        raise InputError(f"{path}: a .npy file (features from `ease features`?): this command reads videos; "
+                         "`ease train` reads feature files")
     return VideoSource(path, fps=fps)
 
 
@@ -571,7 +574,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
         msg = (f"{plural(len(writer.entries), 'keyframe')} of {plural(len(result.segments), 'segment')} in {folder}/ "
                f"(open {folder}/index.html)")
         if blur_faces:
-            msg += f"; {writer.faces} faces blurred"
+            msg += f"; {plural(writer.faces, 'face')} blurred"
         say(msg)
     if len(videos) > 1:
         say(f"{len(videos)} videos: open {Path(out_dir) / 'index.html'}")  # Path: no "dir//index.html" for "dir/"
@@ -594,7 +597,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
 def features(videos, output, fps, encoder, weights, precision, device, runtime, recursive, from_list, workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
-    Also writes OUT.frames.csv: row, frame, time.
+    Also writes OUT.frames.csv: row, frame, time, encoder.
 
     \b
     Example:

@@ -199,8 +199,9 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
             if len(s) - cut >= 2:
                 held.append(torch.from_numpy(np.array(s[cut:], dtype=np.float16)))
     if not seqs:
-        raise ValueError(f"need at least one sequence longer than seq_len={cfg.seq_len} frames "
-                         f"(after holding out the last {cfg.holdout:.0%})")
+        longest = max((len(s) for s in sequences), default=0)
+        raise ValueError(f"need at least one input longer than --seq-len {cfg.seq_len} frames after holding out the last "
+                         f"{cfg.holdout:.0%} (the longest has {longest} frames): give a lower --seq-len or longer inputs")
     windows = sum(len(q) - cfg.seq_len for q in seqs)  # distinct training windows: a batch larger only repeats them
     if cfg.batch > windows:
         raise ValueError(f"--batch {cfg.batch}: the inputs hold {windows} distinct windows of {cfg.seq_len} frames; "

@@ -550,7 +550,7 @@ def write_collection_index(folder: Path, summaries: list[tuple[str, str, Summary
         sheet = f"{sub}/contact_sheet.jpg" if (folder / sub / "contact_sheet.jpg").exists() else f"{sub}/{first}"
         rows.append(f'<section><h2><a href="{_href(sub + "/index.html")}">{html.escape(video)}</a></h2>'
                     f'<p>{plural(_segments(w.entries), "segment")}, {plural(len(w.entries), "keyframe")}'
-                    f'{f", {w.faces} faces blurred" if w.blur is not None else ""}</p>'
+                    f'{", " + plural(w.faces, "face") + " blurred" if w.blur is not None else ""}</p>'
                     f'<a href="{_href(sub + "/index.html")}"><img src="{_href(sheet)}" alt="keyframes of {html.escape(video)}"></a></section>')
     page = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>ease summaries: {plural(len(summaries), "video")}</title>
