@@ -132,3 +132,13 @@ def test_train_on_too_short_an_input_names_the_option_and_the_length(tmp_path, m
     np.save(feats, np.zeros((5, 320, 7, 7), np.float32))
     code, _, err = run_main(monkeypatch, capsys, "train", str(feats), "-o", str(tmp_path / "p.pt"), "--epochs", "1")
     one_error_line(code, err, "--seq-len", "the longest has")
+
+
+def test_score_says_when_the_predictions_are_of_an_interrupted_run(tmp_path, monkeypatch, capsys):
+    pred, gt = tmp_path / "part.json", tmp_path / "gt.csv"
+    pred.write_text(json.dumps({"video": "v.mp4", "fps": 25, "frames": 50, "boundaries": [30], "partial": True, "segments": [
+        {"start_frame": 0, "end_frame": 29, "start_time": 0, "end_time": 1.16},
+        {"start_frame": 30, "end_frame": 49, "start_time": 1.2, "end_time": 1.96}]}))
+    gt.write_text("video,frame\nv.mp4,30\nv.mp4,80\n")
+    code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(gt))
+    assert code == 0 and "interrupted run (partial: to frame 49)" in err and "the video ends at" not in err, err

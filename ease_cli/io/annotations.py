@@ -39,6 +39,7 @@ class VideoEvents:
     fps: float | None = None
     length_frames: float | None = None
     length_time: float | None = None
+    partial: bool = False  # predictions of a run cut short (`"partial": true` in `ease segment` JSON): its length is where it stopped
 
 
 def video_key(name: str) -> str:
@@ -352,6 +353,7 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
             repeats += [(ev, "frame", b, n) for b, n in again]
         ev.fps = float(o["fps"]) if o.get("fps") else None
         ev.length_frames = float(o["frames"]) if o.get("frames") else None
+        ev.partial = bool(o.get("partial"))
         segs = o.get("segments") or []
         last = segs[-1].get("end_time") if segs and isinstance(segs[-1], dict) else None
         if isinstance(last, (int, float)):
