@@ -564,6 +564,11 @@ def test_the_training_reward_can_liken_raw_cells_as_the_shipped_ease_file_was_tr
         DQNConfig(train_likeness="whitened")
     # a policy runs with the default reading whatever it was trained with: its guide likens centred cells
     assert DQNPolicy(tmp_path / "raw.pt", encoder="tiny").guide.locate.centred
+    # the shipped files say how they were trained: ease before the likeness was centred, hybrid after
+    from ease_cli.track.policies.learned import shipped_path
+
+    assert load_dqn(shipped_path("ease"))[1].train_likeness == "raw"
+    assert load_dqn(shipped_path("hybrid"))[1].train_likeness == "centred"
 
 
 def test_training_can_start_from_another_policy(tiny, tmp_path):
