@@ -547,6 +547,16 @@ def test_guided_exploration_is_kept_as_the_follow_choice_when_asked(tiny, tmp_pa
         assert (actions < 11).all()
 
 
+def test_each_policy_kind_is_trained_on_its_own_mix_of_rewards():
+    from ease_cli.track.dqn import _reward
+
+    u, r_ext = (0.3, -0.4), 2.0  # ||c - u|| = 0.5: r_int = -0.5
+    for reward, coefs, mixed in (("intrinsic", {}, -0.5), ("hybrid", {}, 1.5), ("extrinsic", {}, 2.0),
+                                 ("hybrid", {"int_coef": 2.0, "ext_coef": 0.5}, 0.0), ("intrinsic", {"ext_coef": 9.0}, -0.5)):
+        got, r_int = _reward(DQNConfig(reward=reward, encoder="tiny", **coefs), u, r_ext)
+        assert got == pytest.approx(mixed) and r_int == pytest.approx(-0.5), (reward, coefs)
+
+
 def test_the_training_reward_can_liken_raw_cells_as_the_shipped_ease_file_was_trained(tiny, tmp_path):
     # stage 1 only (random moves from the same seed, so the same frames): only how u_t 'keep' likens cells differs
     small = dict(num_envs=2, buffer_size=64, encoder="tiny", checkpoint_every=10**9, log_every=32, target_every=32,
