@@ -287,6 +287,7 @@ def main():
     try:
         psd = pyscenedetect(all_paths)
         results["pyscenedetect"] = {s: score({p.name: psd[p.name] for p in sets[s]}, gts[s], fps_of) for s in sets}
+        results["pyscenedetect_all"] = {s: by_split(psd, [p.name for p in sets[s]], gts_all[s], fps_of) for s in sets}
     except ImportError:
         print("PySceneDetect not installed: pip install --no-deps scenedetect && pip install platformdirs tqdm", file=sys.stderr)
     # Boundary kinds (cut | drop | rise) of the default run: how the cut-labelled ones alone score on cuts.
@@ -376,6 +377,11 @@ def main():
             print(f"  {variant:12s} level {lv:7s}" + "".join(
                 f" | {s_} {part} {block[s_][part]['strict']['f1']:.3f} / {block[s_][part]['relaxed']['f1']:.3f}"
                 for s_ in block for part in ("tuning", "test")))
+    if "pyscenedetect_all" in results:
+        block = results["pyscenedetect_all"]
+        print("  PySceneDetect detect-content" + "".join(
+            f" | {s_} {part} {block[s_][part]['strict']['f1']:.3f} / {block[s_][part]['relaxed']['f1']:.3f}"
+            for s_ in block for part in ("tuning", "test")))
     for s_, by_tol in b["every_k_all"].items():
         for w, r in by_tol.items():
             print(f"  every k, {s_:6s} {w:7s}: k {r['k_from_tuning']} from the tuning videos gives {r['test_f1']:.3f} on the test videos; "
