@@ -47,8 +47,10 @@ class Result:
 
 
 def parse_min_length(value) -> tuple[float, str]:
-    """``15`` (frames), ``"15"`` (frames) or ``"0.6s"`` (seconds) -> (n, "frames" | "s")."""
+    """``15`` or ``"15"`` or ``"15f"`` (frames, as `ease score --tolerance 5f`) or ``"0.6s"`` (seconds) -> (n, "frames" | "s")."""
     text = str(value).strip().lower()
+    if text.endswith("f"):
+        text = text[:-1]
     unit = "s" if text.endswith("s") else "frames"
     try:
         n = float(text[:-1] if unit == "s" else text)

@@ -142,3 +142,13 @@ def test_score_says_when_the_predictions_are_of_an_interrupted_run(tmp_path, mon
     gt.write_text("video,frame\nv.mp4,30\nv.mp4,80\n")
     code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(gt))
     assert code == 0 and "interrupted run (partial: to frame 49)" in err and "the video ends at" not in err, err
+
+
+def test_min_length_takes_frames_with_an_f_as_score_tolerance_does(clip, monkeypatch, capsys):
+    path, _ = clip
+    runs = []
+    for value in ("20", "20f"):
+        code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--json", "--min-length", value)
+        assert code == 0, err
+        runs.append(json.loads(out)["boundaries"])
+    assert runs[0] == runs[1]

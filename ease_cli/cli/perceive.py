@@ -97,8 +97,8 @@ def perception_options(fn=None, *, json_events: bool = True):
                           "that an action boundary needs; higher finds fewer (slow footage, below ~15 fps, fires more "
                           "often) [0.75, chosen on the tuning clips of benchmarks/actions.py]."),
         click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Process about this many frames per second [all]."),
-        click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Ns",
-                     help="Shortest segment: N frames of the video, or N seconds with an s (0.6s); a boundary sooner than "
+        click.option("--min-length", default="0", show_default=True, callback=_parse_min_length, metavar="N|Nf|Ns",
+                     help="Shortest segment: N frames of the video (15 or 15f), or N seconds with an s (0.6s); a boundary sooner than "
                           "that after the last one does not split" + (" (it stays in the JSON events)." if json_events else ".")),
         click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
                      help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests)."),
