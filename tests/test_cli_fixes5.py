@@ -152,3 +152,15 @@ def test_min_length_takes_frames_with_an_f_as_score_tolerance_does(clip, monkeyp
         assert code == 0, err
         runs.append(json.loads(out)["boundaries"])
     assert runs[0] == runs[1]
+
+
+def test_a_batch_summary_index_lists_the_videos_it_could_not_summarize(clip, tmp_path, monkeypatch, capsys):
+    path, _ = clip
+    folder = tmp_path / "in"
+    folder.mkdir()
+    shutil.copy(path, folder / "good.mp4")
+    (folder / "bad.mp4").write_text("not a video")
+    code, _, err = run_main(monkeypatch, capsys, "summarize", str(folder), "--out", str(tmp_path / "out"), *TINY, "-q")
+    assert code == 1, err  # a batch with a failure
+    page = (tmp_path / "out" / "index.html").read_text()
+    assert "good" in page and "Not summarized: 1 video" in page and "cannot open as a video" in page

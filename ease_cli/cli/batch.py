@@ -137,10 +137,12 @@ def _write_index(out_dir, spec):
     from ..batch import Manifest
     from ..io.outputs import write_collection_index
 
-    rows = []
+    rows, failed = [], []
     for rec in Manifest(out_dir).last.values():
         if rec.get("status") == "done" and rec.get("task") == "summarize" and (Path(out_dir) / rec["name"]).is_dir():
             w = SimpleNamespace(entries=rec.get("entries", []), faces=rec.get("faces", 0), blur=True if rec.get("blurred") else None)
             rows.append((rec["name"], rec["name"], w))
-    return write_collection_index(Path(out_dir), sorted(rows, key=lambda r: r[0])) if rows else None
+        elif rec.get("status") == "failed" and rec.get("task") == "summarize":
+            failed.append((rec.get("name") or rec.get("video", "?"), rec.get("error", "failed")))
+    return write_collection_index(Path(out_dir), sorted(rows, key=lambda r: r[0]), sorted(failed)) if rows else None
 

@@ -542,8 +542,10 @@ def _href(path: str) -> str:
     return html.escape(quote(path, safe="/"))
 
 
-def write_collection_index(folder: Path, summaries: list[tuple[str, str, SummaryWriter]]) -> Path:
-    """``folder/index.html`` over several videos' summaries: (video name, subfolder, its SummaryWriter)."""
+def write_collection_index(folder: Path, summaries: list[tuple[str, str, SummaryWriter]],
+                           failed: list[tuple[str, str]] = ()) -> Path:
+    """``folder/index.html`` over several videos' summaries: (video name, subfolder, its SummaryWriter); ``failed``:
+    (video name, why) of the videos a batch could not summarize, listed so the page does not pass over them."""
     rows = []
     for video, sub, w in summaries:
         first = w.entries[0]["file"] if w.entries else ""
@@ -552,13 +554,17 @@ def write_collection_index(folder: Path, summaries: list[tuple[str, str, Summary
                     f'<p>{plural(_segments(w.entries), "segment")}, {plural(len(w.entries), "keyframe")}'
                     f'{", " + plural(w.faces, "face") + " blurred" if w.blur is not None else ""}</p>'
                     f'<a href="{_href(sub + "/index.html")}"><img src="{_href(sheet)}" alt="keyframes of {html.escape(video)}"></a></section>')
+    not_done = ""
+    if failed:
+        items = "".join(f"<li>{html.escape(video)}: {html.escape(why)}</li>" for video, why in failed)
+        not_done = f"<section><h2>Not summarized: {plural(len(failed), 'video')}</h2><ul>{items}</ul></section>\n"
     page = f"""<!doctype html>
 <html><head><meta charset="utf-8"><title>ease summaries: {plural(len(summaries), "video")}</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;background:#fafafa}}section{{margin:1.5em 0}}
 img{{max-width:100%;border-radius:4px;border:1px solid #ddd}}</style></head>
 <body><h1>{plural(len(summaries), "video")}</h1>
 {chr(10).join(rows)}
-</body></html>
+{not_done}</body></html>
 """
     path = folder / "index.html"
     write_whole(path, page)
