@@ -12,7 +12,8 @@ import pytest
 def test_a_signal_during_the_imports_is_one_line_and_exit_130(sig, said):
     # the signal is sent just as the console script starts importing the commands (ease_cli.cli)
     code = textwrap.dedent(f"""
-        import builtins, os, sys
+        import builtins, os, signal, sys
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal (a job run with & ignores it)
         sys.argv = ["ease", "--version"]
         real = builtins.__import__
         def importing(name, *args, **kwargs):
