@@ -570,10 +570,6 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
             check_writable_file(path, example=example)
     if csv_out and Path(csv_out).suffix.lower() in (".json", ".jsonl"):  # CSV in a file named for JSON: a slip
         raise InputError(f"--csv {csv_out}: --csv writes CSV; for the table as JSON give -o {csv_out}")
-    if csv_out:  # a table never lands in a file named for something else (a trained policy.pt, say)
-        output_format(csv_out, ("csv",), "--csv")
-    if episodes_out:
-        output_format(episodes_out, ("jsonl", "json"), "--episodes-out")
     csv_paths, json_out = [p for p in (csv_out,) if p], None
     if output:
         if output_format(output, ("csv", "json")) == "csv":
@@ -585,6 +581,10 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
     specs = [p for p, _ in _unique([(p, _policy_key(p)) for p in _listed(policies, "--policy", "policy")], "--policy", "policy")]
     for spec in specs:  # no output may write over a policy file, nor two outputs into one file
         distinct_files({option: path for option, (path, _) in outputs.items()}, {"--policy": policy_file(spec), "--predictor": predictor})
+    if csv_out:  # nor land in a file named for something else (a trained policy.pt, say)
+        output_format(csv_out, ("csv",), "--csv")
+    if episodes_out:
+        output_format(episodes_out, ("jsonl", "json"), "--episodes-out")
     built = [build_policy(p, encoder) for p in specs]  # a bad name fails before any episode runs
     check_predictor(predictor, not no_events or any(pol.needs_perception for pol in built), encoder)
     perceiver = None
