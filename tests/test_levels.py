@@ -88,6 +88,34 @@ def test_a_compressed_frozen_picture_has_no_boundary_at_any_level(tmp_path, enco
     assert rec["events"] == [] and len(rec["segments"]) == 1
 
 
+def test_a_long_freeze_inside_moving_footage_has_no_boundary_inside_it(tmp_path):
+    # moving shapes, then the picture frozen for 60 frames (2.4 s) with the codec's keyframe every 12, then moving again
+    from ease_cli.synthetic import make_video
+
+    path = tmp_path / "freeze.mp4"
+    truth = make_video(path, scenes=(160,), freeze=(50, 60), size=(160, 120), seed=0)
+    assert truth.boundaries == [50, 110]
+    events = segment_json(path)["events"]  # every level, the shipped encoder
+    assert {e["frame"] for e in events} >= {50, 110}, events  # the freeze and the resume
+    assert not [e for e in events if 52 < e["frame"] < 108], events  # nothing inside: before, a fine one at 76
+
+
+def test_the_level_detectors_lift_does_not_fall_in_the_middle_of_a_freeze():
+    # the error stream of that clip, in short: motion, then a frozen picture whose codec keyframes blip every 12
+    # frames.  The running median used to fall to the freeze's own error some way in (half the history frozen),
+    # the lift with it, and the level of log L_E stepped down inside the still picture
+    rng = np.random.default_rng(0)
+    moving = list(0.1 * np.exp(rng.normal(0, 0.3, 50)))
+    frozen = [0.015 if k % 12 == 10 else 0.00025 * (1 - 0.002 * k) for k in range(120)]
+    det = LevelDetector(warmup=25)
+    fired = []
+    for e in moving + frozen:
+        fired += det.update(e)
+    fired += det.flush()
+    assert fired and abs(fired[0] - 50) <= 2, fired  # the freeze
+    assert [b for b in fired if b > 55] == [], fired
+
+
 def test_levels_nest_and_every_boundary_carries_its_level_and_strength(clip):
     path, _truth = clip
     by_level = {lv: set(segment_json(path, "--level", lv, *TINY)["boundaries"]) for lv in ("coarse", "medium", "fine")}

@@ -239,7 +239,8 @@ class LevelDetector(BoundaryDetector):
     a near-constant stream does not fire on wiggles).  A boundary is a score of at least
     ``threshold`` that is the largest within ``min_gap`` either side; its ``strength`` is
     that score.  Errors are lifted by ``floor`` times their running median before the log,
-    so the codec's small periodic blips in a frozen picture move no level.  The first
+    so the codec's small periodic blips in a frozen picture move no level; errors below that lift (a frozen
+    picture's) do not enter the running median, so a long freeze does not pull the lift down in its middle.  The first
     ``warmup`` frames are left out: the predictor's error falls over them as its hidden
     state fills, and that settling is not an event.
     Delay: ``window - 1 + min_gap`` frames.  Constants chosen on the tuning split of
@@ -274,7 +275,11 @@ class LevelDetector(BoundaryDetector):
         w = self.window
         if self.t < self.warmup:
             return []
-        self.history.append(e)
+        # A frozen picture's error (far below the lift) leaves the running median alone: else, some way into a long
+        # freeze, the median would fall to the freeze's own error, the lift with it, and the level of log L_E
+        # would step down in the middle of the still picture -- a boundary where nothing changed.
+        if not self.history or e >= self.floor * float(np.median(self.history)):
+            self.history.append(e)
         self.x.append(math.log(e + self.floor * float(np.median(self.history)) + EPS))
         if len(self.x) == 2 * w:
             x = np.asarray(self.x)
