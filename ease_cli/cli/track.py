@@ -18,6 +18,7 @@ from .common import (
     env_id,
     handle_errors,
     interactive,
+    interrupts_held,
     progress,
     quiet,
     say,
@@ -177,13 +178,16 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
 
                 def on_step(step, env, s=s, so_far=so_far):
                     advance(1)
-                    so_far["reward"] += step.reward
-                    so_far["length"] = step.t
-                    # reached the step cap (without losing the target): a success, as run_episode scores it, also
-                    # when Ctrl-C comes after the last step (while the events are closed and scored)
-                    so_far["success"] = bool(step.truncated and not step.terminated)
-                    if recorder:
-                        recorder.add(step, env, f"seed {s}")
+                    # the step counted and its frame recorded together: a Ctrl-C between the two would leave the
+                    # partial line's length and the recording a frame apart
+                    with interrupts_held():
+                        so_far["reward"] += step.reward
+                        so_far["length"] = step.t
+                        # reached the step cap (without losing the target): a success, as run_episode scores it, also
+                        # when Ctrl-C comes after the last step (while the events are closed and scored)
+                        so_far["success"] = bool(step.truncated and not step.terminated)
+                        if recorder:
+                            recorder.add(step, env, f"seed {s}")
 
                 def on_segment(seg, writer=writer, so_far=so_far):
                     if seg.start_frame > 0:
