@@ -164,3 +164,5 @@ def test_a_batch_summary_index_lists_the_videos_it_could_not_summarize(clip, tmp
     assert code == 1, err  # a batch with a failure
     page = (tmp_path / "out" / "index.html").read_text()
     assert "good" in page and "Not summarized: 1 video" in page and "cannot open as a video" in page
+    # and each video's page leads back to it
+    assert '<a href="../index.html">&larr; all videos</a>' in (tmp_path / "out" / "good" / "index.html").read_text()

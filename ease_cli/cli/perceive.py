@@ -555,7 +555,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
     for v in videos:
         folder = Path(out_dir) if len(videos) == 1 else Path(out_dir) / Path(v).stem
         src = open_video(v, kw["fps"])
-        writer = SummaryWriter(folder, src.name, blur_faces=blur_faces)
+        writer = SummaryWriter(folder, src.name, blur_faces=blur_faces, up="../index.html" if len(videos) > 1 else None)
         try:
             try:
                 result = run_video(perceiver, src, interactive(), keep_keyframes=True, on_signal=writer.add_signal,

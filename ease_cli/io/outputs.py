@@ -401,7 +401,7 @@ NO_FACE_NAMED = 10  # keyframes named in the warning; index.html marks every one
 class SummaryWriter:
     """Writes DIR/keyframes/*.jpg, DIR/summary.csv, DIR/contact_sheet.jpg and DIR/index.html."""
 
-    def __init__(self, folder: str | Path, video: str, blur_faces: bool = False, segments: bool = False):
+    def __init__(self, folder: str | Path, video: str, blur_faces: bool = False, segments: bool = False, up: str | None = None):
         """``segments``: also DIR/segments.csv (the `ease segment` columns), a row as each segment is
         added, so a run cut short keeps its segments too (the tracking commands)."""
         self.folder = prepare_folder(folder)
@@ -411,6 +411,7 @@ class SummaryWriter:
         if self.segments is not None:
             self.segments.path.unlink(missing_ok=True)  # a reused folder: no earlier run's rows beside this one's
         self.video = video
+        self.up = up  # a link back to the page over several videos' summaries (relative), if this is one of them
         self.blur = FaceBlur() if blur_faces else None
         self.faces = 0
         self.faceless: list[str] = []  # with blur_faces: the keyframes (file names) in which no face was found
@@ -501,7 +502,7 @@ class SummaryWriter:
 figure{{margin:0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}}
 section{{border-left:3px solid #bbb;padding-left:12px;margin:1em 0}}h3{{font-size:15px;color:#444}}
 img{{width:100%;display:block;border-radius:4px}}figcaption{{font-size:13px;color:#333;margin-top:4px}}</style></head>
-<body><h1>{html.escape(self.video)}</h1><p>{plural(_segments(self.entries), "segment")}, {keyframes} (the frame the predictor
+<body>{f'<p><a href="{_href(self.up)}">&larr; all videos</a></p>' if self.up else ""}<h1>{html.escape(self.video)}</h1><p>{plural(_segments(self.entries), "segment")}, {keyframes} (the frame the predictor
 found easiest to predict), as a tree: shots (split at shot changes), the events inside each (freezes, large changes),
 and the segments inside those (actions, at the finest level asked for).</p>
 {'<p><img src="timeline.png" style="max-width:100%"></p>' if (self.folder / "timeline.png").exists() else ''}
