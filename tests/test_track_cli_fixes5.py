@@ -116,8 +116,7 @@ def test_no_episode_seed_past_the_last_seed(monkeypatch, capsys, command):
     assert code == 0, err
 
 
-def test_a_ctrl_c_while_a_frame_is_recorded_leaves_the_length_and_the_recording_agreeing(tmp_path, monkeypatch, capsys,
-                                                                                        python_ctrl_c):
+def test_a_ctrl_c_while_a_frame_is_recorded_leaves_the_length_and_the_recording_agreeing(tmp_path, monkeypatch, capsys):
     # the Ctrl-C arrives while the recorder draws step 12's frame, before it writes it
     import json
     import os
