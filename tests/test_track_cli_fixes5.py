@@ -114,28 +114,3 @@ def test_no_episode_seed_past_the_last_seed(monkeypatch, capsys, command):
     one_error_line(code, err, f"--seed {top} with --episodes 2", f"--seed {top - 1} or lower")
     code, _, err = run_main(monkeypatch, capsys, *command, "--seed", str(top - 1), "--episodes", "2", "--steps", "2", "-q")
     assert code == 0, err
-
-
-def test_a_ctrl_c_while_a_frame_is_recorded_leaves_the_length_and_the_recording_agreeing(tmp_path, monkeypatch, capsys):
-    # the Ctrl-C arrives while the recorder draws step 12's frame, before it writes it
-    import json
-    import os
-    import signal
-
-    import ease_cli.track.overlay as overlay
-
-    real, calls = overlay.agent_view, {"n": 0}
-
-    def drawing(*args, **kw):
-        calls["n"] += 1
-        if calls["n"] == 13:  # frames 0 .. 12: the reset view, then one per step
-            os.kill(os.getpid(), signal.SIGINT)
-        return real(*args, **kw)
-
-    monkeypatch.setattr(overlay, "agent_view", drawing)
-    run = tmp_path / "run.mp4"
-    code, out, err = run_main(monkeypatch, capsys, "track", "--sim", "Room", "--policy", "greedy", "--encoder", "tiny",
-                              "--steps", "40", "--json", "--record", str(run))
-    assert code == 130, err
-    line = json.loads(out.strip().splitlines()[-1])
-    assert line["partial"] and frames_in(run) == line["length"] + 1, (line, frames_in(run))  # frames 0 .. length

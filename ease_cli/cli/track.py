@@ -18,7 +18,6 @@ from .common import (
     env_id,
     handle_errors,
     interactive,
-    interrupts_held,
     progress,
     quiet,
     say,
@@ -178,16 +177,13 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
 
                 def on_step(step, env, s=s, so_far=so_far):
                     advance(1)
-                    # the step counted and its frame recorded together: a Ctrl-C between the two would leave the
-                    # partial line's length and the recording a frame apart
-                    with interrupts_held():
-                        so_far["reward"] += step.reward
-                        so_far["length"] = step.t
-                        # reached the step cap (without losing the target): a success, as run_episode scores it, also
-                        # when Ctrl-C comes after the last step (while the events are closed and scored)
-                        so_far["success"] = bool(step.truncated and not step.terminated)
-                        if recorder:
-                            recorder.add(step, env, f"seed {s}")
+                    so_far["reward"] += step.reward
+                    so_far["length"] = step.t
+                    # reached the step cap (without losing the target): a success, as run_episode scores it, also
+                    # when Ctrl-C comes after the last step (while the events are closed and scored)
+                    so_far["success"] = bool(step.truncated and not step.terminated)
+                    if recorder:
+                        recorder.add(step, env, f"seed {s}")
 
                 def on_segment(seg, writer=writer, so_far=so_far):
                     if seg.start_frame > 0:
