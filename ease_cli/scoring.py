@@ -102,15 +102,16 @@ def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None, tol
         frames = [x for a in truths[v].values() for x in a.frames + [s.end for s in a.segments if a.unit == "frame"]]
         times = [x for a in truths[v].values() for x in a.times + [s.end for s in a.segments if a.unit == "time"]]
         slack = 0.5 / rate if rate else 1e-6  # times rounded to the millisecond, a segment's end one frame on
-        if pred.partial and ((last_frame is not None and frames and max(frames) > last_frame)
-                             or (duration is not None and times and max(times) > duration + slack)):
+        past_frames = last_frame is not None and frames and max(frames) > last_frame
+        past_times = duration is not None and times and max(times) > duration + slack
+        if pred.partial and (past_frames or past_times):
             end = f"frame {last_frame:g}" if last_frame is not None else f"{duration:.3f} s"
             _warn(f"{v}: the predictions are of an interrupted run (partial: to {end}); the truth goes on past it, "
                   "and what lies beyond counts as missed")
-        elif last_frame is not None and frames and max(frames) > last_frame:
+        elif past_frames:
             _warn(f"{v}: the truth goes past the video's end: its last frame is {max(frames):g}, the video ends at frame "
                   f"{last_frame:g} ({told}); {beyond}")
-        elif duration is not None and times and max(times) > duration + slack:
+        elif past_times:
             _warn(f"{v}: the truth goes past the video's end: its last time is {max(times):g} s, the video ends at "
                   f"{duration:.3f} s ({told}); {beyond}")
 

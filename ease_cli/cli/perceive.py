@@ -245,6 +245,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         check_writable_file,
         curve_row,
         plot_curve,
+        plural,
         prepare_folder,
         refuse_folder,
         video_record,
@@ -381,7 +382,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                         table_rows.append(video_record(src.name, src.fps, seen["last"]["end_frame"] + 1, head_tail)
                                           | {"count": seen["n"], "partial": True})
                     _print_segments(table_rows, None)
-                    kept.append(f"the table above ({len(table_rows)} video{'' if len(table_rows) == 1 else 's'}"
+                    kept.append(f"the table above ({plural(len(table_rows), 'video')}"
                                 + (f", {src.name} to frame {seen['last']['end_frame']}" if seen["n"] else "") + ")")
                 raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else "ease: interrupted before any result") from None
             rec = result.to_json()
@@ -412,10 +413,12 @@ def _print_segments(records, output, written=()):
     from rich.table import Table
     from rich.text import Text
 
+    from ..io.outputs import plural
+
     console = Console()
     for rec in records:
         n = rec.get("count", len(rec["segments"]))
-        title = (f"{rec['video']}: {n} segment{'' if n == 1 else 's'}, {rec['frames']} frames @ {rec['fps']:.3g} fps"
+        title = (f"{rec['video']}: {plural(n, 'segment')}, {rec['frames']} frames @ {rec['fps']:.3g} fps"
                  + (" (interrupted)" if rec.get("partial") else ""))
         t = Table(title=Text(title),  # a file name is shown as it is, never read as rich markup
                   box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 1), collapse_padding=True)

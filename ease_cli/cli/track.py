@@ -346,7 +346,7 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
       ease track --sim City --policy my_policy.pt --episodes 10
     """
 
-    from ..io.outputs import check_writable_file
+    from ..io.outputs import check_writable_file, plural
     from ..track.dqn import DQNConfig, checkpoint_path, saved_run, steps_said, train_dqn, write_learning_curve
     from .common import output_format
 
@@ -407,10 +407,8 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         finally:
             curve = write_learning_curve(output)
     ended = sum(int(r.get("ended", 0)) for r in result["log"])
-    updates = result["updates"]
-    say(f"{output}: {steps_said(result['steps'], cfg)}, {result['episodes']:,} episode{'' if result['episodes'] == 1 else 's'} "
-        f"started ({ended} finished), {updates:,} TD update{'' if updates == 1 else 's'} in "
-        f"{result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
+    say(f"{output}: {steps_said(result['steps'], cfg)}, {plural(result['episodes'], 'episode')} started ({ended} finished), "
+        f"{plural(result['updates'], 'TD update')} in {result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
 
 
 def _init_name(spec: str) -> str:
