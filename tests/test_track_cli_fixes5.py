@@ -114,3 +114,27 @@ def test_no_episode_seed_past_the_last_seed(monkeypatch, capsys, command):
     one_error_line(code, err, f"--seed {top} with --episodes 2", f"--seed {top - 1} or lower")
     code, _, err = run_main(monkeypatch, capsys, *command, "--seed", str(top - 1), "--episodes", "2", "--steps", "2", "-q")
     assert code == 0, err
+
+
+def test_a_ctrl_c_while_a_frame_is_drawn_leaves_the_length_and_the_recording_agreeing(tmp_path, monkeypatch, capsys):
+    # Ctrl-C while the recorder draws step 12's frame (raised where the signal's handler would raise it: no real
+    # signal, so the test does not depend on how the process was started)
+    import json
+
+    import ease_cli.track.overlay as overlay
+
+    real, calls = overlay.agent_view, {"n": 0}
+
+    def drawing(*args, **kw):
+        calls["n"] += 1
+        if calls["n"] == 13:  # frames 0 .. 12: the reset view, then one per step
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(overlay, "agent_view", drawing)
+    run = tmp_path / "run.mp4"
+    code, out, err = run_main(monkeypatch, capsys, "track", "--sim", "Room", "--policy", "greedy", "--encoder", "tiny",
+                              "--steps", "40", "--json", "--record", str(run))
+    assert code == 130, err
+    line = json.loads(out.strip().splitlines()[-1])
+    assert line["partial"] and line["length"] == 11 and frames_in(run) == 12, (line, frames_in(run))  # frames 0 .. 11

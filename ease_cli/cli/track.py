@@ -176,14 +176,16 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                           "boundaries": [] if events else None, "partial": True}  # what --json prints if Ctrl-C ends this episode
 
                 def on_step(step, env, s=s, so_far=so_far):
-                    advance(1)
+                    # the frame first, then the count: a Ctrl-C while the frame is drawn (nearly all of this call's
+                    # time) leaves the partial line's length and the recording agreeing (frames 0 .. length)
+                    if recorder:
+                        recorder.add(step, env, f"seed {s}")
                     so_far["reward"] += step.reward
                     so_far["length"] = step.t
                     # reached the step cap (without losing the target): a success, as run_episode scores it, also
                     # when Ctrl-C comes after the last step (while the events are closed and scored)
                     so_far["success"] = bool(step.truncated and not step.terminated)
-                    if recorder:
-                        recorder.add(step, env, f"seed {s}")
+                    advance(1)
 
                 def on_segment(seg, writer=writer, so_far=so_far):
                     if seg.start_frame > 0:
