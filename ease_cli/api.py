@@ -24,8 +24,10 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from .core.pipeline import FrameSignal, Perceiver, PerceptionConfig, Segment
+from .io.features import FeatureSource
 from .io.outputs import video_record
 from .io.video import Frame, VideoError, VideoSource
 
@@ -95,7 +97,10 @@ class ArraySource:
 
 
 def open_source(source, fps: float | None = None, rate: float = 25.0):
-    """A frame source: VideoSource for a path, camera index or URL; ArraySource for frames."""
+    """A frame source: FeatureSource for a .npy from `ease features`, VideoSource for a path, camera index or
+    URL; ArraySource for frames."""
+    if isinstance(source, (str, Path)) and str(source).lower().endswith(".npy"):
+        return FeatureSource(source)
     if isinstance(source, (str, Path, int)):
         return VideoSource(source if isinstance(source, int) else str(source), fps=fps)
     return ArraySource(source, rate)
@@ -117,7 +122,13 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
     perceiver = perceiver or Perceiver(config(**options))
     fps = perceiver.cfg.fps
     src = source if hasattr(source, "__iter__") and hasattr(source, "fps") and hasattr(source, "close") else open_source(source, fps, rate)
-    run_rate = min(fps, src.fps) if fps else src.fps
+    stored = isinstance(src, FeatureSource)  # features from `ease features`: run at the rate they were stored at
+    if stored:
+        src.check_encoder(perceiver.cfg.encoder)
+    if stored and fps:
+        raise ValueError(f"{src.name}: stored features are segmented at the rate they were stored at "
+                         f"({src.rate:g} a second); leave out fps")
+    run_rate = src.rate if stored else min(fps, src.fps) if fps else src.fps
     rows, inner, signals = [], [], []
     count, last = 0, None
 
@@ -128,7 +139,10 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
             on_signal(sig)
 
     try:
-        for seg in perceiver.run(src, src.name, run_rate, keep_keyframes=keep_keyframes, on_signal=signal):
+        segments = (perceiver.run_encoded(((f, torch.from_numpy(f.features)) for f in src), src.name, run_rate,
+                                          on_signal=signal, source=src) if stored else
+                    perceiver.run(src, src.name, run_rate, keep_keyframes=keep_keyframes, on_signal=signal))
+        for seg in segments:
             count, last = count + 1, seg.row()
             if keep_segments:
                 rows.append(last)

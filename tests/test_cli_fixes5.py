@@ -118,7 +118,7 @@ def test_features_and_kinds_in_a_users_words(clip, tmp_path, monkeypatch, capsys
     feats = tmp_path / "f.npy"
     feats.write_bytes(b"")
     code, _, err = run_main(monkeypatch, capsys, "segment", str(feats), *TINY)
-    one_error_line(code, err, "f.npy", "`ease train` reads feature files")
+    one_error_line(code, err, "f.npy", "not a .npy feature file")  # an empty file: `ease segment` reads feature files too
     code, out, err = run_main(monkeypatch, capsys, "segment", str(path), *TINY, "--json", "--kinds", "CUT")
     assert code == 0, err
     assert {s["kind"] for s in json.loads(out)["segments"][1:]} == {"cut"}  # only cuts split it, as with --kinds cut

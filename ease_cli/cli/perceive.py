@@ -142,12 +142,23 @@ def make_config(kw):
         raise InputError(str(e)) from None
 
 
-def open_video(path: str, fps):
+def open_video(path: str, fps, features_for: str | None = None):
+    """The video ``path``; with ``features_for`` (an encoder's name) a .npy from `ease features` too, as its frames."""
     from ..io.video import VideoSource
 
-    if str(path).lower().endswith(".npy"):  # features written by `ease features`: a video is what is read here
-        raise InputError(f"{path}: a .npy file (features from `ease features`?): this command reads videos; "
-                         "`ease train` reads feature files")
+    if str(path).lower().endswith(".npy"):  # features written by `ease features`
+        if not features_for:
+            raise InputError(f"{path}: a .npy file (features from `ease features`?): this command needs the video's "
+                             "pictures; `ease segment` and `ease train` read feature files")
+        if fps is not None:
+            raise InputError(f"--fps with {path}: stored features are segmented at the rate they were stored at "
+                             "(`ease features --fps`)")
+        from ..io.features import FeatureInputError, FeatureSource
+
+        try:
+            return FeatureSource(path, encoder=features_for)
+        except FeatureInputError as e:
+            raise InputError(str(e)) from None
     return VideoSource(path, fps=fps)
 
 
@@ -291,7 +302,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 LOG.warning(f"--gt {truth}: no truth for {Path(v).name} (it names {', '.join(named[:3])}"
                             f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
     for v in videos:  # fail fast on a bad input before spending minutes on the good ones
-        open_video(v, kw["fps"]).close()
+        open_video(v, kw["fps"], features_for=kw["encoder"]).close()
     perceiver = Perceiver(make_config(kw))
     writer = jsonw = curvew = None
     if kind == "json":
@@ -349,7 +360,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 if writer:
                     writer.write(row)
 
-            src = open_video(v, kw["fps"])
+            src = open_video(v, kw["fps"], features_for=kw["encoder"])
             try:
                 result = run_video(perceiver, src, interactive(), on_signal=on_signal, on_segment=on_segment, keep_segments=whole)
             except KeyboardInterrupt:
@@ -627,7 +638,8 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
-            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name)
+            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name,
+                                  video=src.name, fps=src.fps)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}) "

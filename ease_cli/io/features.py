@@ -1,12 +1,16 @@
-"""Training inputs for `ease train`: feature files from `ease features` (.npy) or videos, encoded here.
+"""Feature files from `ease features` (F.npy and its index F.frames.csv), read back.
 
-Kept in half precision: training holds every frame's features at once.
+* ``load_training_features``: the inputs of `ease train` (feature files, or videos encoded here), in half
+  precision, since training holds every frame's features at once.
+* ``FeatureSource``: a feature file as a frame source for the pipeline, so that `ease segment F.npy` finds the
+  events of a video that is no longer kept, from its features alone.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +26,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
                            progress: Callable[[str, int | None], AbstractContextManager] | None = None) -> list[np.ndarray]:
     """One (T, 320, 7, 7) float16 array per input.  ``progress(name, total)`` gives a context whose
     value is called with the frames done, for the encoding of each video."""
-    from ..core.encoder import FEATURE_SHAPE, Encoder
+    from ..core.encoder import Encoder
     from ..core.pipeline import encode_batches
     from .video import VideoSource
 
@@ -30,16 +34,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
     out = []
     for path in paths:
         if str(path).lower().endswith(".npy"):
-            if not Path(path).is_file():
-                raise FeatureInputError(f"{path}: no such file")
-            try:
-                arr = np.load(path, mmap_mode="r")  # allow_pickle stays off: a feature file holds numbers, never objects
-            except Exception as e:
-                why = "it holds no plain array of numbers" if "pickle" in str(e) or "objects" in str(e) else str(e)
-                raise FeatureInputError(f"{path}: not a .npy feature file ({why}; `ease features` writes them)") from None
-            if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
-                raise FeatureInputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")
-            arr = np.asarray(arr, dtype=np.float16)
+            arr = np.asarray(read_feature_array(path), dtype=np.float16)
             if not np.isfinite(arr).all():  # a NaN would train a NaN predictor, and save it
                 raise FeatureInputError(f"{path}: NaN or infinite values (or beyond float16's +-65,504); not features ease can learn from")
             out.append(arr)
@@ -57,3 +52,85 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
             src.close()
         out.append(np.concatenate(chunks))
     return out
+
+
+def read_feature_array(path) -> np.ndarray:
+    """The (T, 320, 7, 7) array of a .npy from `ease features`, memory-mapped; a file that is not one is a
+    FeatureInputError saying why."""
+    from ..core.encoder import FEATURE_SHAPE
+
+    if not Path(path).is_file():
+        raise FeatureInputError(f"{path}: no such file")
+    try:
+        arr = np.load(path, mmap_mode="r")  # allow_pickle stays off: a feature file holds numbers, never objects
+    except Exception as e:
+        why = "it holds no plain array of numbers" if "pickle" in str(e) or "objects" in str(e) else str(e)
+        raise FeatureInputError(f"{path}: not a .npy feature file ({why}; `ease features` writes them)") from None
+    if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
+        raise FeatureInputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")
+    return arr
+
+
+@dataclass
+class FeatureFrame:
+    """One stored row, in the shape of io.video.Frame: no picture, only its features."""
+
+    index: int
+    time: float
+    features: np.ndarray
+    image: None = None
+    changes: tuple = ()
+
+
+class FeatureSource:
+    """A feature file as the frames of the video it came from: ``index`` and ``time`` of each row from
+    F.frames.csv, and ``name`` and ``fps`` of the video where the index says them (files written before it did
+    are named by the .npy and timed at the index's own rate).  ``rate``: rows per second, the rate the
+    features were stored at (`ease features --fps`).  Nothing is decoded or encoded."""
+
+    def __init__(self, path, encoder: str | None = None):
+        import csv
+
+        self.path = Path(path)
+        self.array = read_feature_array(path)
+        index = self.path.with_suffix(".frames.csv")
+        if not index.is_file():
+            raise FeatureInputError(f"{path}: no {index.name} beside it, which says the frame and time of each row "
+                                    "(`ease features` writes the two together)")
+        try:
+            with open(index, newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            self.frames = [int(r["frame"]) for r in rows]
+            self.times = [float(r["time"]) for r in rows]
+        except (OSError, UnicodeDecodeError, csv.Error, KeyError, TypeError, ValueError):
+            raise FeatureInputError(f"{index}: not the index `ease features` writes (row, frame, time)") from None
+        if len(rows) != len(self.array):
+            raise FeatureInputError(f"{index}: {len(rows)} rows for the {len(self.array)} of {self.path.name}; "
+                                    "they are not one file's two halves")
+        if not rows:
+            raise FeatureInputError(f"{path}: no frames")
+        if any(b <= a for a, b in zip(self.frames, self.frames[1:])):
+            raise FeatureInputError(f"{index}: its frames do not go up row by row")
+        self.encoders = {r.get("encoder") for r in rows} - {None, ""}  # none: written before the index said
+        if encoder:
+            self.check_encoder(encoder)
+        self.name = rows[0].get("video") or self.path.name
+        span = self.times[-1] - self.times[0]
+        self.rate = (len(rows) - 1) / span if span > 0 else 25.0
+        said = rows[0].get("fps")
+        self.fps = float(said) if said else ((self.frames[-1] - self.frames[0]) / span if span > 0 else self.rate)
+        self.total_frames = self.claimed_frames = self.frames[-1] + 1
+
+    def check_encoder(self, encoder: str) -> None:
+        """Refuse features that another encoder made than the one whose features the predictor reads."""
+        if self.encoders and self.encoders != {encoder}:
+            made_by = sorted(self.encoders)
+            raise FeatureInputError(f"{self.path}: features of encoder {', '.join(made_by)}, and this run's predictor "
+                                    f"reads {encoder}'s (--encoder {made_by[0]})")
+
+    def __iter__(self):
+        for k, (i, t) in enumerate(zip(self.frames, self.times)):
+            yield FeatureFrame(i, t, np.array(self.array[k], dtype=np.float32))  # a copy: the file stays read-only
+
+    def close(self) -> None:
+        self.array = None
