@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from .core.pipeline import FrameSignal, Perceiver, PerceptionConfig, Segment
-from .io.features import FeatureSource
+from .io.features import FeatureInputError, FeatureSource
 from .io.outputs import video_record
 from .io.video import Frame, VideoError, VideoSource
 
@@ -124,10 +124,16 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
     src = source if hasattr(source, "__iter__") and hasattr(source, "fps") and hasattr(source, "close") else open_source(source, fps, rate)
     stored = isinstance(src, FeatureSource)  # features from `ease features`: run at the rate they were stored at
     if stored:
-        src.check_encoder(perceiver.cfg.encoder)
-    if stored and fps:
-        raise ValueError(f"{src.name}: stored features are segmented at the rate they were stored at "
-                         f"({src.rate:g} a second); leave out fps")
+        try:
+            src.check_encoder(perceiver.cfg.encoder)
+            if fps:
+                raise FeatureInputError(f"{src.path}: stored features are segmented at the rate they were stored at "
+                                        f"({src.rate:g} a second); leave out fps")
+            if keep_keyframes:
+                raise FeatureInputError(f"{src.path}: stored features hold no pictures to keep as keyframes")
+        except FeatureInputError:
+            src.close()
+            raise
     run_rate = src.rate if stored else min(fps, src.fps) if fps else src.fps
     rows, inner, signals = [], [], []
     count, last = 0, None

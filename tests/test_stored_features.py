@@ -1,8 +1,10 @@
 """`ease segment F.npy`: the events of a video that is no longer kept, from the features `ease features` stored."""
 
 import csv
+import json
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from ease_cli.cli import cli
@@ -22,11 +24,16 @@ def store(clip, tmp_path, *extra):
     return out
 
 
+def one_line_exit_2(args, words):
+    r = run(args)
+    assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
+
+
 def test_segmenting_stored_features_gives_what_segmenting_the_video_gives(clip, tmp_path):
     path, _ = clip
     npy = store(clip, tmp_path)
     index = list(csv.DictReader(open(tmp_path / "f.frames.csv")))
-    assert {(r["video"], r["fps"], r["encoder"]) for r in index} == {("clip.mp4", "25", "tiny")}
+    assert {(r["video"], r["fps"], r["rate"], r["encoder"]) for r in index} == {("clip.mp4", "25.0", "25.0", "tiny")}
     from_video, from_features = tmp_path / "v.csv", tmp_path / "f.csv"
     assert run(["segment", str(path), "-o", str(from_video), *TINY]).exit_code == 0
     r = run(["segment", str(npy), "-o", str(from_features), *TINY])
@@ -36,50 +43,82 @@ def test_segmenting_stored_features_gives_what_segmenting_the_video_gives(clip, 
     assert len(rows) > 2 and all(row.startswith("clip.mp4,") for row in rows[1:])  # named as the video, for `ease score`
     starts = {int(row.split(",")[2]) for row in rows[2:]}
     assert starts & {30, 75}, starts  # a cut of the clip's is found, as from the video
+    as_json = [json.loads(run(["segment", str(x), "--json", *TINY]).stdout) for x in (path, npy)]
+    assert as_json[0] == as_json[1]  # every time and the rate too, in full
 
 
-def test_stored_features_keep_the_frames_and_times_of_a_sampled_run(clip, tmp_path):
+def test_stored_features_keep_the_frames_times_and_rate_of_a_sampled_run(clip, tmp_path):
     import ease_cli as ease
 
+    path, _ = clip
     npy = store(clip, tmp_path, "--fps", "5")
-    stored = [int(r["frame"]) for r in csv.DictReader(open(tmp_path / "f.frames.csv"))]
-    assert len(stored) < 30 and stored[-1] == 104  # every 5th frame, and the last
+    index = list(csv.DictReader(open(tmp_path / "f.frames.csv")))
+    stored = [int(r["frame"]) for r in index]
+    assert len(stored) < 30 and stored[-1] == 104 and {r["rate"] for r in index} == {"5.0"}  # every 5th frame, and the last
     res = ease.segment(str(npy), encoder="tiny")
     assert res.fps == 25.0 and res.frames == 105  # the video's frames and rate, not the rows'
     assert len(res.segments) > 1
     for seg in res.segments:
         assert seg["start_frame"] in stored and abs(seg["start_time"] - seg["start_frame"] / 25.0) < 1e-6, seg
+    video = ease.segment(str(path), encoder="tiny", fps=5)
+    # the video's run also reads the thumbnails of the frames between samples; without them a boundary is on a sample
+    assert video.frames == res.frames and len(res.segments) >= len(video.segments) - 2
+
+
+def test_an_index_written_before_it_named_the_video_still_reads(clip, tmp_path):
+    npy = store(clip, tmp_path)
+    index = tmp_path / "f.frames.csv"
+    rows = list(csv.DictReader(open(index)))
+    with open(index, "w", newline="") as fh:  # row, frame, time: the index of the first releases
+        w = csv.DictWriter(fh, ["row", "frame", "time"])
+        w.writeheader()
+        w.writerows({k: r[k] for k in ("row", "frame", "time")} for r in rows)
+    r = run(["segment", str(npy), "--json", *TINY])
+    assert r.exit_code == 0, r.output
+    rec = json.loads(r.stdout)
+    assert rec["video"] == "f.npy" and rec["fps"] == 25.0 and rec["frames"] == len(rows)
 
 
 def test_what_stored_features_cannot_do_is_one_line_and_exit_2(clip, tmp_path):
     npy = store(clip, tmp_path)
-    cases = [
-        (["segment", str(npy), "--fps", "5", *TINY], "stored features are segmented at the rate they were stored at"),
-        (["segment", str(npy)], "features of encoder tiny, and this run's predictor reads lite0's (--encoder tiny)"),
-        (["summarize", str(npy), "-o", str(tmp_path / "k"), *TINY], "this command needs the video's pictures"),
-    ]
     index = tmp_path / "f.frames.csv"
-    rows = index.read_text().splitlines()
-    for args, words in cases:
-        r = run(args)
-        assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
-    index.write_text("\n".join(rows[:-3]) + "\n")  # an index that lost rows
-    r = run(["segment", str(npy), *TINY])
-    assert r.exit_code == 2 and f"{len(rows) - 4} rows for the {len(rows) - 1} of f.npy" in r.output, r.output
+    one_line_exit_2(["segment", str(npy), "--fps", "5", *TINY], "stored features are segmented at the rate they were stored at")
+    one_line_exit_2(["segment", str(npy)], "features of encoder tiny, and this run's predictor reads lite0's (--encoder tiny)")
+    one_line_exit_2(["summarize", str(npy), "-o", str(tmp_path / "k"), *TINY], "this command needs the video's pictures")
+    one_line_exit_2(["segment", str(npy), "-o", str(tmp_path / "out") + "/", *TINY], "a feature file; a batch reads videos")
+    one_line_exit_2(["segment", str(npy), "-o", str(index), *TINY], str(index))  # the index is an input: not written over
+    text = index.read_text()
+    lines = text.splitlines()
+    for broken, words in [("\n".join(lines[:-3]) + "\n", f"{len(lines) - 4} rows for the {len(lines) - 1} of f.npy"),
+                          (text.replace(",25.0,", ",abc,"), "not the index `ease features` writes"),
+                          (text.replace(",25.0,", ",0,"), "not the index `ease features` writes"),
+                          (text.replace("\n1,1,0.04,", "\n1,1,-1.0,"), "its times are not finite and going up")]:
+        index.write_text(broken)
+        one_line_exit_2(["segment", str(npy), *TINY], words)
     index.unlink()
-    r = run(["segment", str(npy), *TINY])
-    assert r.exit_code == 2 and "no f.frames.csv beside it" in r.output, r.output
+    one_line_exit_2(["segment", str(npy), *TINY], "no f.frames.csv beside it")
     np.save(tmp_path / "g.npy", np.zeros((4, 3)))
-    r = run(["segment", str(tmp_path / "g.npy"), *TINY])
-    assert r.exit_code == 2 and "expected features of shape (T, 320, 7, 7)" in r.output, r.output
+    one_line_exit_2(["segment", str(tmp_path / "g.npy"), *TINY], "expected features of shape (T, 320, 7, 7)")
 
 
-def test_the_python_api_refuses_features_of_another_encoder(clip, tmp_path):
-    import pytest
+def test_truth_curve_and_exports_of_stored_features_are_the_videos(clip, tmp_path):
+    path, _ = clip
+    npy = store(clip, tmp_path)
+    curve, plot = tmp_path / "c.csv", tmp_path / "p.png"
+    r = run(["segment", str(npy), *TINY, "--curve", str(curve), "--plot", str(plot),
+             "--gt", str(path.with_name("clip.gt.csv")), "--export", "edl", "--export-dir", str(tmp_path / "x")])
+    assert r.exit_code == 0, r.output
+    assert "no truth for" not in r.output  # the truth names clip.mp4, which the features are
+    assert {row["video"] for row in csv.DictReader(open(curve))} == {"clip.mp4"}
+    assert plot.is_file() and (tmp_path / "x" / "clip.edl").is_file()
 
+
+def test_the_python_api_refuses_features_of_another_encoder_and_keyframes(clip, tmp_path):
     import ease_cli as ease
     from ease_cli.errors import EaseError
 
     npy = store(clip, tmp_path)
     with pytest.raises(EaseError, match="features of encoder tiny, and this run's predictor reads lite0's"):
         ease.segment(str(npy))
+    with pytest.raises(EaseError, match="hold no pictures to keep as keyframes"):
+        ease.segment(str(npy), encoder="tiny", keep_keyframes=True)

@@ -151,8 +151,8 @@ def open_video(path: str, fps, features_for: str | None = None):
             raise InputError(f"{path}: a .npy file (features from `ease features`?): this command needs the video's "
                              "pictures; `ease segment` and `ease train` read feature files")
         if fps is not None:
-            raise InputError(f"--fps with {path}: stored features are segmented at the rate they were stored at "
-                             "(`ease features --fps`)")
+            raise InputError(f"--fps{from_config('fps')} with {path}: stored features are segmented at the rate they "
+                             "were stored at (`ease features --fps`)")
         from ..io.features import FeatureInputError, FeatureSource
 
         try:
@@ -160,6 +160,11 @@ def open_video(path: str, fps, features_for: str | None = None):
         except FeatureInputError as e:
             raise InputError(str(e)) from None
     return VideoSource(path, fps=fps)
+
+
+def feature_index(path) -> Path | None:
+    """The F.frames.csv that `ease features` writes beside F.npy, for a .npy input; None for a video."""
+    return Path(path).with_suffix(".frames.csv") if str(path).lower().endswith(".npy") else None
 
 
 def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None, keep_segments=True):
@@ -266,8 +271,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         refuse_folder(output, f"{Path(videos[0]).stem}.csv", f" (or -o {str(output).rstrip('/')}/, with the slash, for a batch "
                                                              "into it: one CSV + JSON per video)")
     kind = output_format(output, ("csv", "json")) if output else None
+    indexes = {f"index {index}": index for v in videos if (index := feature_index(v))}  # read as a .npy's frames
     distinct_files({"-o": output, "--curve": curve, "--plot": plot},
-                   {"--gt": truth, **{f"video {v}": v for v in videos if not str(v).isdigit()}})
+                   {"--gt": truth, **{f"video {v}": v for v in videos if not str(v).isdigit()}, **indexes})
     if curve:
         output_format(curve, ("csv",))
     for path in (output, curve):
@@ -279,7 +285,12 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         raise InputError("--export-dir without --export: say which formats (--export edl,otio,ffmpeg-cuts)")
     if truth and not plot:
         raise InputError("--gt draws the true boundaries on --plot: give --plot FILE.png too (to score, use `ease score`)")
-    stems = [Path(v).name.lower() for v in videos]
+    names = {}  # what each input's rows are named: the file's name, or for stored features the video's
+    for v in videos:  # fail fast on a bad input before spending minutes on the good ones
+        src = open_video(v, kw["fps"], features_for=kw["encoder"])
+        names[v] = src.name if feature_index(v) else Path(v).name
+        src.close()
+    stems = [names[v].lower() for v in videos]
     seen = set()
     for v in videos:
         if _file_key(v) in seen:
@@ -297,12 +308,10 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         for (name, ann), ev in read_truth(truth).items():
             truths.setdefault(name, {})[ann] = ev
         for v in videos:
-            if not _truth_of(Path(v).name, truths):
+            if not _truth_of(names[v], truths):
                 named = sorted(truths)
-                LOG.warning(f"--gt {truth}: no truth for {Path(v).name} (it names {', '.join(named[:3])}"
+                LOG.warning(f"--gt {truth}: no truth for {names[v]} (it names {', '.join(named[:3])}"
                             f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
-    for v in videos:  # fail fast on a bad input before spending minutes on the good ones
-        open_video(v, kw["fps"], features_for=kw["encoder"]).close()
     perceiver = Perceiver(make_config(kw))
     writer = jsonw = curvew = None
     if kind == "json":
@@ -342,7 +351,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
             done = []  # rows of the segments closed so far, kept for -o OUT.json if interrupted (only then)
             seen = {"n": 0, "last": None, "head": [], "tail": deque(maxlen=20)}  # what the table shows: first and last 20
 
-            def on_signal(sig, name=Path(v).name, signals=signals):
+            def on_signal(sig, name=names[v], signals=signals):
                 if plot:  # only a plot needs every frame's signals at the end; --curve streams them to disk
                     signals.append(sig)
                 if curvew:
@@ -384,7 +393,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 kept += [str(p) for p in plots]
                 if exports and done:
                     rec = video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner)
-                    exported += [str(p) for p in write_exports(rec, v, exports, export_dir)]
+                    exported += [str(p) for p in write_exports(rec, Path(v).with_name(names[v]), exports, export_dir)]
                 kept += exported
                 if not output and not as_json and not quiet() and (table_rows or seen["n"]):
                     # the terminal table is the only output asked for: print what was found, the open video marked
@@ -405,7 +414,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
             if plot:
                 plots.append(draw_plot(signals, src.name, v, frames=result.frames, fps=src.fps))
             if exports:
-                exported += [str(p) for p in write_exports(rec, v, exports, export_dir)]
+                exported += [str(p) for p in write_exports(rec, Path(v).with_name(names[v]), exports, export_dir)]
     finally:
         for w in (writer, curvew):
             if w:
@@ -611,7 +620,8 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
 def features(videos, output, fps, encoder, weights, precision, device, runtime, recursive, from_list, workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
-    Also writes OUT.frames.csv: row, frame, time, encoder.
+    Also writes OUT.frames.csv: row, frame, time, encoder, video, fps, rate (what `ease segment OUT.npy`
+    reads to segment the features as it would the video).
 
     \b
     Example:
@@ -639,7 +649,7 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
             rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name,
-                                  video=src.name, fps=src.fps)
+                                  video=src.name, fps=src.fps, rate=min(fps, src.fps) if fps else src.fps)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}) "

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
@@ -84,9 +85,9 @@ class FeatureFrame:
 
 class FeatureSource:
     """A feature file as the frames of the video it came from: ``index`` and ``time`` of each row from
-    F.frames.csv, and ``name`` and ``fps`` of the video where the index says them (files written before it did
-    are named by the .npy and timed at the index's own rate).  ``rate``: rows per second, the rate the
-    features were stored at (`ease features --fps`).  Nothing is decoded or encoded."""
+    F.frames.csv, and ``name`` and ``fps`` of the video and ``rate`` (rows per second: the rate
+    `ease features --fps` took them at) where the index says them.  An index written before it did names
+    the rows by the .npy and takes both rates from its frames and times.  Nothing is decoded or encoded."""
 
     def __init__(self, path, encoder: str | None = None):
         import csv
@@ -97,28 +98,38 @@ class FeatureSource:
         if not index.is_file():
             raise FeatureInputError(f"{path}: no {index.name} beside it, which says the frame and time of each row "
                                     "(`ease features` writes the two together)")
+
+        def a_rate(value, what):  # as io.video.VideoSource takes a container's rate
+            r = float(value)
+            if not (math.isfinite(r) and 0 < r <= 1000):
+                raise ValueError(what)
+            return r
+
         try:
             with open(index, newline="") as fh:
                 rows = list(csv.DictReader(fh))
             self.frames = [int(r["frame"]) for r in rows]
             self.times = [float(r["time"]) for r in rows]
+            said = {k: a_rate(rows[0][k], k) for k in ("fps", "rate") if rows and rows[0].get(k)}
         except (OSError, UnicodeDecodeError, csv.Error, KeyError, TypeError, ValueError):
-            raise FeatureInputError(f"{index}: not the index `ease features` writes (row, frame, time)") from None
+            raise FeatureInputError(f"{index}: not the index `ease features` writes (row, frame, time, with a "
+                                    "frame rate above 0 where it gives one)") from None
         if len(rows) != len(self.array):
             raise FeatureInputError(f"{index}: {len(rows)} rows for the {len(self.array)} of {self.path.name}; "
                                     "they are not one file's two halves")
         if not rows:
             raise FeatureInputError(f"{path}: no frames")
-        if any(b <= a for a, b in zip(self.frames, self.frames[1:])):
-            raise FeatureInputError(f"{index}: its frames do not go up row by row")
+        if any(b <= a for a, b in zip(self.frames, self.frames[1:])) or self.frames[0] < 0:
+            raise FeatureInputError(f"{index}: its frames do not go up row by row from 0 or later")
+        if not all(math.isfinite(t) for t in self.times) or any(b < a for a, b in zip(self.times, self.times[1:])):
+            raise FeatureInputError(f"{index}: its times are not finite and going up row by row")
         self.encoders = {r.get("encoder") for r in rows} - {None, ""}  # none: written before the index said
         if encoder:
             self.check_encoder(encoder)
         self.name = rows[0].get("video") or self.path.name
         span = self.times[-1] - self.times[0]
-        self.rate = (len(rows) - 1) / span if span > 0 else 25.0
-        said = rows[0].get("fps")
-        self.fps = float(said) if said else ((self.frames[-1] - self.frames[0]) / span if span > 0 else self.rate)
+        self.fps = said.get("fps") or ((self.frames[-1] - self.frames[0]) / span if span > 0 else 25.0)
+        self.rate = said.get("rate") or ((len(rows) - 1) / span if span > 0 else self.fps)
         self.total_frames = self.claimed_frames = self.frames[-1] + 1
 
     def check_encoder(self, encoder: str) -> None:

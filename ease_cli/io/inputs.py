@@ -85,6 +85,9 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
                 raise InputsError(f"{item}: no videos in this folder" + ("" if recursive else " (--recursive looks in its subfolders)"))
             found += [VideoInput(p.resolve(), p.relative_to(path).with_suffix("").as_posix()) for p in videos]
         elif path.is_file():
+            if path.suffix.lower() == ".npy":  # stored features: one run reads them, a batch reads videos
+                raise InputsError(f"{item}: a feature file; a batch reads videos (segment stored features in one run: "
+                                  "ease segment a.npy b.npy)")
             found.append(VideoInput(path.resolve(), path.stem))  # named by hand: kept whatever its extension
         elif _is_glob(item):
             matches = sorted(Path(m) for m in glob.glob(item, recursive=True) if Path(m).is_file())

@@ -645,26 +645,28 @@ class FeatureFile:
 
 def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape: tuple[int, ...],
                    on_batch=lambda n: None, written: dict | None = None, encoder: str | None = None,
-                   video: str | None = None, fps: float | None = None) -> int:
+                   video: str | None = None, fps: float | None = None, rate: float | None = None) -> int:
     """Stream (frames, features) batches (``core.pipeline.encode_batches``) of feature maps of
     ``shape`` into a .npy and its row -> frame, time index CSV (`ease features`, alone and in
     a batch); -> rows written.  ``written``: also gets ``rows`` (in the .npy) and ``last_frame``
     (the video frame of its last row) as they are written, for a caller interrupted mid-way.
     ``encoder``: its name goes into every row of the index (a .npy cannot say what made it;
-    `ease train` reads it there, so that its predictor records the encoder).  ``video`` and ``fps``: the
-    source video's name and frame rate, in every row too, so that `ease segment F.npy` names and times its
-    segments as `ease segment` of the video would (io.features.FeatureSource)."""
+    `ease train` reads it there, so that its predictor records the encoder).  ``video``, ``fps`` and ``rate``:
+    the source video's name and frame rate and the rate the rows were taken at, in every row too, so that
+    `ease segment F.npy` names, times and runs its segments as `ease segment` of the video would
+    (io.features.FeatureSource); times and rates are written in full (repr), not to the 6 digits of other CSVs."""
     written = {} if written is None else written
     written.update(rows=0, last_frame=None)
     out = FeatureFile(npy_path, shape)
-    said = {k: v for k, v in (("encoder", encoder), ("video", video), ("fps", fps)) if v}
+    said = {k: v if isinstance(v, str) else repr(float(v))
+            for k, v in (("encoder", encoder), ("video", video), ("fps", fps), ("rate", rate)) if v}
     index = StreamingCSV(frames_path, ["row", "frame", "time", *said])
     try:
         for batch, feats in batches:
             first = out.count
             out.write(feats.numpy())
             for k, f in enumerate(batch):
-                index.write({"row": first + k, "frame": f.index, "time": round(f.time, 4)} | said)
+                index.write({"row": first + k, "frame": f.index, "time": repr(float(f.time))} | said)
             written.update(rows=out.count, last_frame=batch[-1].index if len(batch) else written["last_frame"])
             on_batch(len(batch))
     finally:
