@@ -83,7 +83,7 @@ def test_what_stored_features_cannot_do_is_one_line_and_exit_2(clip, tmp_path):
     npy = store(clip, tmp_path)
     index = tmp_path / "f.frames.csv"
     one_line_exit_2(["segment", str(npy), "--fps", "5", *TINY], "stored features are segmented at the rate they were stored at")
-    one_line_exit_2(["segment", str(npy)], "features of encoder tiny, and this run's predictor reads lite0's (--encoder tiny)")
+    one_line_exit_2(["segment", str(npy)], "made by encoder tiny, and this run's predictor reads the features of lite0: run with --encoder tiny")
     one_line_exit_2(["summarize", str(npy), "-o", str(tmp_path / "k"), *TINY], "this command needs the video's pictures")
     one_line_exit_2(["segment", str(npy), "-o", str(tmp_path / "out") + "/", *TINY], "a feature file; a batch reads videos")
     one_line_exit_2(["segment", str(npy), "-o", str(index), *TINY], str(index))  # the index is an input: not written over
@@ -118,7 +118,33 @@ def test_the_python_api_refuses_features_of_another_encoder_and_keyframes(clip, 
     from ease_cli.errors import EaseError
 
     npy = store(clip, tmp_path)
-    with pytest.raises(EaseError, match="features of encoder tiny, and this run's predictor reads lite0's"):
+    with pytest.raises(EaseError, match="made by encoder tiny, and this run's predictor reads the features of lite0"):
         ease.segment(str(npy))
     with pytest.raises(EaseError, match="hold no pictures to keep as keyframes"):
         ease.segment(str(npy), encoder="tiny", keep_keyframes=True)
+
+
+def test_a_batch_of_feature_files_is_refused_in_words_that_say_so(clip, tmp_path):
+    npy = store(clip, tmp_path)
+    listed = tmp_path / "list.txt"
+    listed.write_text("f.npy\n")
+    words = "a batch reads videos (segment stored features in one run: ease segment a.npy b.npy)"
+    for args in (["segment", str(tmp_path)], ["segment", str(tmp_path), "-o", str(tmp_path / "out")],
+                 ["segment", str(tmp_path / "*.npy"), "-o", str(tmp_path / "out")],
+                 ["segment", "--from-list", str(listed), "-o", str(tmp_path / "out")]):
+        one_line_exit_2(args, words)
+    assert npy.is_file() and not (tmp_path / "out").exists()
+
+
+def test_features_stopped_before_any_frame_leave_no_empty_file(clip, tmp_path, monkeypatch):
+    import ease_cli.core.pipeline as pipeline
+
+    def ctrl_c_at_once(*a, **kw):
+        raise KeyboardInterrupt
+        yield
+
+    monkeypatch.setattr(pipeline, "encode_batches", ctrl_c_at_once)
+    path, _ = clip
+    r = run(["features", str(path), "-o", str(tmp_path / "f.npy"), *TINY])
+    assert r.exit_code == 130 and "interrupted before any frame was encoded; nothing kept" in r.output, r.output
+    assert not list(tmp_path.iterdir())

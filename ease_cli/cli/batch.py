@@ -49,11 +49,11 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
     from ..io.inputs import expand_inputs
     from ..io.outputs import plural, prepare_folder
 
+    found = expand_inputs(list(inputs), recursive=recursive, from_list=from_list)  # first: what the inputs are
     if not out_dir:
         raise InputError(f"a batch writes each video's outputs into a folder: give -o FOLDER (`ease {task} ... -o results/`)")
     if Path(out_dir).suffix.lower() in (".csv", ".json", ".npy"):
         raise InputError(f"-o {out_dir}: a batch writes into a folder, not one file (one output per video, and {MANIFEST})")
-    found = expand_inputs(list(inputs), recursive=recursive, from_list=from_list)
     prepare_folder(out_dir)
     cores = os.cpu_count() or 1
     executor = "ray" if ray_address else "process"

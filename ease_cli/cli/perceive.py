@@ -194,9 +194,12 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
         result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
                                on_segment=segment, keep_segments=keep_segments)
     took = time.perf_counter() - started
-    precision = getattr(perceiver.encoder, "precision", "?")
+    from ..io.features import FeatureSource
+
+    how = ("stored features, nothing encoded" if isinstance(src, FeatureSource)
+           else f"encoder in {getattr(perceiver.encoder, 'precision', '?')}")
     LOG.info(f"{src.name}: {result.frames} frames, {signal.count} processed in {took:.1f} s ({signal.count / max(took, 1e-9):.0f} "
-             f"frames/s, encoder in {precision}); {segments['n']} segments")
+             f"frames/s, {how}); {segments['n']} segments")
     return result
 
 
@@ -229,6 +232,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
       ease segment a.mp4 b.mp4 --json | jq .events     every boundary of every level
       ease segment film.mp4 --export edl,otio          cut lists for an editor
       ease segment archive/ -r -o results/             a batch: one CSV + JSON per video, resumable
+      ease segment talk.npy -o events.csv              from `ease features` output, the video gone
     """
     need_videos(videos, from_list)
     # -o results/ (or several videos and an existing folder): a batch, one CSV + JSON per video
@@ -652,8 +656,11 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
                                   video=src.name, fps=src.fps, rate=min(fps, src.fps) if fps else src.fps)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
+        if not n:  # an empty .npy and no index would only be mistaken for a run's features later
+            for path in (Path(output), index):
+                path.unlink(missing_ok=True)
         raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}) "
-                                f"and {index}" if n else "ease: interrupted before any frame was encoded") from None
+                                f"and {index}" if n else "ease: interrupted before any frame was encoded; nothing kept") from None
     finally:
         src.close()
     if rows == 0:

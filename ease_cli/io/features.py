@@ -136,8 +136,8 @@ class FeatureSource:
         """Refuse features that another encoder made than the one whose features the predictor reads."""
         if self.encoders and self.encoders != {encoder}:
             made_by = sorted(self.encoders)
-            raise FeatureInputError(f"{self.path}: features of encoder {', '.join(made_by)}, and this run's predictor "
-                                    f"reads {encoder}'s (--encoder {made_by[0]})")
+            raise FeatureInputError(f"{self.path}: made by encoder {', '.join(made_by)}, and this run's predictor reads "
+                                    f"the features of {encoder}: run with --encoder {made_by[0]}")
 
     def __iter__(self):
         for k, (i, t) in enumerate(zip(self.frames, self.times)):

@@ -41,6 +41,10 @@ class Inputs:
         return len(self.videos)
 
 
+# stored features (.npy from `ease features`) are segmented in one run, which names and times them by their index
+BATCH_READS_VIDEOS = "a batch reads videos (segment stored features in one run: ease segment a.npy b.npy)"
+
+
 def _is_glob(text: str) -> bool:
     return any(c in text for c in "*?[")
 
@@ -65,6 +69,9 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
         if folders:  # a list names files; a folder goes on the command line (with -r for its subfolders)
             raise InputsError(f"{from_list}: lists {len(folders)} folder(s), the first {folders[0]!r}: a list names video files, "
                               "one per line; give a folder on the command line instead")
+        features = [p for p in listed if p.lower().endswith(".npy")]
+        if features:
+            raise InputsError(f"{from_list}: lists {len(features)} feature file(s), the first {features[0]!r}: {BATCH_READS_VIDEOS}")
         missing = [p for p in listed if not where(p).is_file()]
         if missing:
             hint = " (a '#' starts a comment only at the start of a line)" if any("#" in p for p in missing) else ""
@@ -82,19 +89,21 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
             videos = [p for p in files if p.suffix.lower() in VIDEO_EXTENSIONS]
             skipped += len(files) - len(videos)
             if not videos:
+                if any(p.suffix.lower() == ".npy" for p in files):
+                    raise InputsError(f"{item}: no videos in this folder, only feature files; {BATCH_READS_VIDEOS}")
                 raise InputsError(f"{item}: no videos in this folder" + ("" if recursive else " (--recursive looks in its subfolders)"))
             found += [VideoInput(p.resolve(), p.relative_to(path).with_suffix("").as_posix()) for p in videos]
         elif path.is_file():
             if path.suffix.lower() == ".npy":  # stored features: one run reads them, a batch reads videos
-                raise InputsError(f"{item}: a feature file; a batch reads videos (segment stored features in one run: "
-                                  "ease segment a.npy b.npy)")
+                raise InputsError(f"{item}: a feature file; {BATCH_READS_VIDEOS}")
             found.append(VideoInput(path.resolve(), path.stem))  # named by hand: kept whatever its extension
         elif _is_glob(item):
             matches = sorted(Path(m) for m in glob.glob(item, recursive=True) if Path(m).is_file())
             videos = [p for p in matches if p.suffix.lower() in VIDEO_EXTENSIONS]
             skipped += len(matches) - len(videos)
             if not videos:
-                raise InputsError(f"{item}: matches no video")
+                only_features = matches and all(p.suffix.lower() == ".npy" for p in matches)
+                raise InputsError(f"{item}: matches no video" + (f", only feature files; {BATCH_READS_VIDEOS}" if only_features else ""))
             root = Path(item.split("*")[0].split("?")[0].split("[")[0] or ".")
             root = root if root.is_dir() else root.parent
             found += [VideoInput(p.resolve(), _relative(p, root)) for p in videos]
