@@ -148,3 +148,15 @@ def test_features_stopped_before_any_frame_leave_no_empty_file(clip, tmp_path, m
     r = run(["features", str(path), "-o", str(tmp_path / "f.npy"), *TINY])
     assert r.exit_code == 130 and "interrupted before any frame was encoded; nothing kept" in r.output, r.output
     assert not list(tmp_path.iterdir())
+
+
+def test_float16_features_are_half_the_file_and_give_the_same_segments(clip, tmp_path):
+    full = store(clip, tmp_path)
+    half = tmp_path / "h.npy"
+    path, _ = clip
+    assert run(["features", str(path), "-o", str(half), "--dtype", "float16", *TINY]).exit_code == 0
+    assert np.load(half).dtype == np.float16 and np.load(half).shape == np.load(full).shape
+    assert half.stat().st_size < 0.51 * full.stat().st_size
+    runs = [json.loads(run(["segment", str(x), "--json", *TINY]).stdout) for x in (full, half)]
+    where = [[(s["start_frame"], s["end_frame"], s["keyframe"], s["kind"], s["level"]) for s in r["segments"]] for r in runs]
+    assert len(where[0]) > 2 and where[0] == where[1]

@@ -609,7 +609,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
 
 @click.command()
 @click.argument("videos", nargs=-1)
-@click.option("-o", "--output", required=True, type=click.Path(), help="feats.npy: (T, 320, 7, 7) float32 (a batch: a folder).")
+@click.option("-o", "--output", required=True, type=click.Path(), help="feats.npy: (T, 320, 7, 7) float32 or --dtype (a batch: a folder).")
 @click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Sample about this many frames per second [all].")
 @click.option("--encoder", type=click.Choice(["lite0", "b0", "tiny"]), default="lite0", show_default=True,
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped), b0 (needs --weights) or tiny (untrained, for tests).")
@@ -617,11 +617,14 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
               help="Encoder weights file (needed for b0).")
 @click.option("--precision", type=click.Choice(["auto", "fp32", "bf16"]), default="fp32", show_default=True,
               help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
+@click.option("--dtype", type=click.Choice(["float32", "float16"]), default="float32", show_default=True,
+              help="Number format stored: float16 halves the file (what `ease segment F.npy` finds from it: docs/usage.md).")
 @DEVICE_OPTION
 @RUNTIME_OPTION
 @batch_options
 @handle_errors
-def features(videos, output, fps, encoder, weights, precision, device, runtime, recursive, from_list, workers, ray_address, force):
+def features(videos, output, fps, encoder, weights, precision, dtype, device, runtime, recursive, from_list, workers, ray_address,
+             force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
     Also writes OUT.frames.csv: row, frame, time, encoder, video, fps, rate (what `ease segment OUT.npy`
@@ -636,7 +639,7 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     check_device(device, runtime)
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
         run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
-                                                       "device": device, "runtime": runtime},
+                                                       "device": device, "runtime": runtime, "dtype": dtype},
                           recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
         return
     video = videos[0]
@@ -653,7 +656,7 @@ def features(videos, output, fps, encoder, weights, precision, device, runtime, 
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
             rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name,
-                                  video=src.name, fps=src.fps, rate=min(fps, src.fps) if fps else src.fps)
+                                  video=src.name, fps=src.fps, rate=min(fps, src.fps) if fps else src.fps, dtype=dtype)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         if not n:  # an empty .npy and no index would only be mistaken for a run's features later

@@ -606,7 +606,7 @@ def contact_sheet(thumbs: list[np.ndarray], columns: int = 5, pad: int = 4) -> n
 
 
 class FeatureFile:
-    """Streams (T, C, H, W) float32 features into a .npy whose header is fixed up on close.
+    """Streams (T, C, H, W) features (float32, or float16 with ``dtype="<f2"``) into a .npy whose header is fixed up on close.
 
     A header of fixed size is reserved up front and rewritten with the final frame count,
     so an interrupted run still leaves a valid .npy of the frames done so far.
@@ -614,15 +614,15 @@ class FeatureFile:
 
     HEADER = 128
 
-    def __init__(self, path: str | Path, shape: tuple[int, ...]):
+    def __init__(self, path: str | Path, shape: tuple[int, ...], dtype: str = "<f4"):
         self.path = check_writable_file(path)
-        self.shape = tuple(shape)
+        self.shape, self.dtype = tuple(shape), dtype
         self.count = 0
         self.fh = open(self.path, "wb")
         self._header()
 
     def _header(self):
-        d = {"descr": "<f4", "fortran_order": False, "shape": (self.count, *self.shape)}
+        d = {"descr": self.dtype, "fortran_order": False, "shape": (self.count, *self.shape)}
         body = repr(d).encode("latin1")
         pre = b"\x93NUMPY\x01\x00"
         space = self.HEADER - len(pre) - 2 - len(body) - 1
@@ -632,7 +632,7 @@ class FeatureFile:
         self.fh.seek(0, 2)
 
     def write(self, feats: np.ndarray):
-        feats = np.ascontiguousarray(feats, dtype="<f4")
+        feats = np.ascontiguousarray(feats, dtype=self.dtype)
         assert feats.shape[1:] == self.shape
         self.fh.write(feats.tobytes())
         self.count += feats.shape[0]
@@ -645,7 +645,8 @@ class FeatureFile:
 
 def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape: tuple[int, ...],
                    on_batch=lambda n: None, written: dict | None = None, encoder: str | None = None,
-                   video: str | None = None, fps: float | None = None, rate: float | None = None) -> int:
+                   video: str | None = None, fps: float | None = None, rate: float | None = None,
+                   dtype: str = "float32") -> int:
     """Stream (frames, features) batches (``core.pipeline.encode_batches``) of feature maps of
     ``shape`` into a .npy and its row -> frame, time index CSV (`ease features`, alone and in
     a batch); -> rows written.  ``written``: also gets ``rows`` (in the .npy) and ``last_frame``
@@ -654,10 +655,11 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
     `ease train` reads it there, so that its predictor records the encoder).  ``video``, ``fps`` and ``rate``:
     the source video's name and frame rate and the rate the rows were taken at, in every row too, so that
     `ease segment F.npy` names, times and runs its segments as `ease segment` of the video would
-    (io.features.FeatureSource); times and rates are written in full (repr), not to the 6 digits of other CSVs."""
+    (io.features.FeatureSource); times and rates are written in full (repr), not to the 6 digits of other CSVs.
+    ``dtype``: float32 or float16 (half the file) in the .npy."""
     written = {} if written is None else written
     written.update(rows=0, last_frame=None)
-    out = FeatureFile(npy_path, shape)
+    out = FeatureFile(npy_path, shape, {"float32": "<f4", "float16": "<f2"}[dtype])
     said = {k: v if isinstance(v, str) else repr(float(v))
             for k, v in (("encoder", encoder), ("video", video), ("fps", fps), ("rate", rate)) if v}
     index = StreamingCSV(frames_path, ["row", "frame", "time", *said])
