@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from .core.pipeline import FrameSignal, Perceiver, PerceptionConfig, Segment
-from .io.features import FeatureInputError, FeatureSource
+from .io.features import FeatureInputError, FeatureSource, is_feature_file
 from .io.outputs import video_record
 from .io.video import Frame, VideoError, VideoSource
 
@@ -99,7 +99,7 @@ class ArraySource:
 def open_source(source, fps: float | None = None, rate: float = 25.0):
     """A frame source: FeatureSource for a .npy from `ease features`, VideoSource for a path, camera index or
     URL; ArraySource for frames."""
-    if isinstance(source, (str, Path)) and str(source).lower().endswith(".npy"):
+    if isinstance(source, (str, Path)) and is_feature_file(source):
         return FeatureSource(source)
     if isinstance(source, (str, Path, int)):
         return VideoSource(source if isinstance(source, int) else str(source), fps=fps)

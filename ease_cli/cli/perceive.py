@@ -144,9 +144,10 @@ def make_config(kw):
 
 def open_video(path: str, fps, features_for: str | None = None):
     """The video ``path``; with ``features_for`` (an encoder's name) a .npy from `ease features` too, as its frames."""
+    from ..io.features import is_feature_file
     from ..io.video import VideoSource
 
-    if str(path).lower().endswith(".npy"):  # features written by `ease features`
+    if is_feature_file(path):  # features written by `ease features`
         if not features_for:
             raise InputError(f"{path}: a .npy file (features from `ease features`?): this command needs the video's "
                              "pictures; `ease segment` and `ease train` read feature files")
@@ -164,7 +165,9 @@ def open_video(path: str, fps, features_for: str | None = None):
 
 def feature_index(path) -> Path | None:
     """The F.frames.csv that `ease features` writes beside F.npy, for a .npy input; None for a video."""
-    return Path(path).with_suffix(".frames.csv") if str(path).lower().endswith(".npy") else None
+    from ..io.features import index_path, is_feature_file
+
+    return index_path(path) if is_feature_file(path) else None
 
 
 def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None, keep_segments=True):
@@ -645,13 +648,14 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
     video = videos[0]
     from ..core.encoder import FEATURE_SHAPE, Encoder
     from ..core.pipeline import encode_batches
+    from ..io.features import index_path
     from ..io.outputs import refuse_folder, write_features
 
     refuse_folder(output, f"{Path(video).stem}.npy")
     output_format(output, ("npy",))
     enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
-    index = Path(output).with_suffix(".frames.csv")
+    index = index_path(output)
     written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:

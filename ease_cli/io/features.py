@@ -23,6 +23,16 @@ class FeatureInputError(EaseError):
     """A training input that is neither a feature file of the right shape nor a readable video."""
 
 
+def is_feature_file(path) -> bool:
+    """A .npy, as `ease features` writes: read as stored features, never decoded as a video."""
+    return str(path).lower().endswith(".npy")
+
+
+def index_path(npy) -> Path:
+    """The F.frames.csv that `ease features` writes beside F.npy: the frame and time of each row."""
+    return Path(npy).with_suffix(".frames.csv")
+
+
 def load_training_features(paths, encoder: str = "lite0", weights: str | None = None, fps: float | None = None,
                            progress: Callable[[str, int | None], AbstractContextManager] | None = None) -> list[np.ndarray]:
     """One (T, 320, 7, 7) float16 array per input.  ``progress(name, total)`` gives a context whose
@@ -34,7 +44,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
     enc = None
     out = []
     for path in paths:
-        if str(path).lower().endswith(".npy"):
+        if is_feature_file(path):
             arr = np.asarray(read_feature_array(path), dtype=np.float16)
             if not np.isfinite(arr).all():  # a NaN would train a NaN predictor, and save it
                 raise FeatureInputError(f"{path}: NaN or infinite values (or beyond float16's +-65,504); not features ease can learn from")
@@ -94,7 +104,7 @@ class FeatureSource:
 
         self.path = Path(path)
         self.array = read_feature_array(path)
-        index = self.path.with_suffix(".frames.csv")
+        index = index_path(self.path)
         if not index.is_file():
             raise FeatureInputError(f"{path}: no {index.name} beside it, which says the frame and time of each row "
                                     "(`ease features` writes the two together)")

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import EaseError
+from .features import is_feature_file
 
 VIDEO_EXTENSIONS = frozenset({".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg", ".wmv", ".flv", ".ts",
                               ".mts", ".m2ts", ".3gp", ".ogv", ".mjpeg", ".mjpg", ".y4m", ".dv", ".mxf"})
@@ -69,7 +70,7 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
         if folders:  # a list names files; a folder goes on the command line (with -r for its subfolders)
             raise InputsError(f"{from_list}: lists {len(folders)} folder(s), the first {folders[0]!r}: a list names video files, "
                               "one per line; give a folder on the command line instead")
-        features = [p for p in listed if p.lower().endswith(".npy")]
+        features = [p for p in listed if is_feature_file(p)]
         if features:
             raise InputsError(f"{from_list}: lists {len(features)} feature file(s), the first {features[0]!r}: {BATCH_READS_VIDEOS}")
         missing = [p for p in listed if not where(p).is_file()]
@@ -89,12 +90,12 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
             videos = [p for p in files if p.suffix.lower() in VIDEO_EXTENSIONS]
             skipped += len(files) - len(videos)
             if not videos:
-                if any(p.suffix.lower() == ".npy" for p in files):
+                if any(is_feature_file(p) for p in files):
                     raise InputsError(f"{item}: no videos in this folder, only feature files; {BATCH_READS_VIDEOS}")
                 raise InputsError(f"{item}: no videos in this folder" + ("" if recursive else " (--recursive looks in its subfolders)"))
             found += [VideoInput(p.resolve(), p.relative_to(path).with_suffix("").as_posix()) for p in videos]
         elif path.is_file():
-            if path.suffix.lower() == ".npy":  # stored features: one run reads them, a batch reads videos
+            if is_feature_file(path):  # stored features: one run reads them, a batch reads videos
                 raise InputsError(f"{item}: a feature file; {BATCH_READS_VIDEOS}")
             found.append(VideoInput(path.resolve(), path.stem))  # named by hand: kept whatever its extension
         elif _is_glob(item):
@@ -102,7 +103,7 @@ def expand_inputs(items: list[str] | tuple[str, ...], *, recursive: bool = False
             videos = [p for p in matches if p.suffix.lower() in VIDEO_EXTENSIONS]
             skipped += len(matches) - len(videos)
             if not videos:
-                only_features = matches and all(p.suffix.lower() == ".npy" for p in matches)
+                only_features = matches and all(is_feature_file(p) for p in matches)
                 raise InputsError(f"{item}: matches no video" + (f", only feature files; {BATCH_READS_VIDEOS}" if only_features else ""))
             root = Path(item.split("*")[0].split("?")[0].split("[")[0] or ".")
             root = root if root.is_dir() else root.parent
