@@ -23,9 +23,7 @@ import numpy as np
 import torch
 
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
-from ease_cli.track.dqn import locator_state
 from ease_cli.track.evaluate import run_episode
-from ease_cli.track.policies.base import State
 from ease_cli.track.policies.learned import load_learned
 
 
@@ -46,19 +44,11 @@ class Margined:
     def reset(self, state, seed=None):
         self.p.reset(state, seed)
 
-    @torch.no_grad()
     def act(self, state) -> int:
-        p = self.p  # as DQNPolicy.act, with the margin
-        alpha = state.alpha if state.alpha is not None else np.full((7, 7), 1 / 49, np.float32)
-        follow = p.guide.act(State(state.step, None, state.features, alpha))
-        like, u = (x.unsqueeze(0) for x in locator_state(p.guide.locate))
-        q, new = p.q_net(state.features.unsqueeze(0).float(), torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0),
-                         p.state, like, u)
-        p.report = {"hidden_change": float((new[0] - p.state[0]).norm()), "q_max": float(q.max())}
-        p.state = new
-        choice = int(q.argmax(dim=1))
-        gap = float(q[0, choice] - q[0, p.n_actions])
-        if choice == p.n_actions or gap <= self.margin:
+        q, follow = self.p.values(state)  # as DQNPolicy.act, with the margin
+        choice = int(q.argmax())
+        gap = float(q[choice] - q[self.p.n_actions])
+        if choice == self.p.n_actions or gap <= self.margin:
             self.counts["follow"] += 1
             return follow
         self.counts["same" if choice == follow else "other"] += 1

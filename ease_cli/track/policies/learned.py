@@ -49,6 +49,14 @@ class DQNPolicy:
 
     @torch.no_grad()
     def act(self, state: State) -> int:
+        q, follow = self.values(state)
+        choice = int(q.argmax())
+        return follow if choice == self.n_actions and self.cfg.follow else choice
+
+    @torch.no_grad()
+    def values(self, state: State) -> tuple[torch.Tensor, int | None]:
+        """One step of the Q-network (its memory moves on): its Q-values, and the move the "follow" choice
+        would make (None without a guide)."""
         alpha = state.alpha if state.alpha is not None else np.full((7, 7), 1 / 49, np.float32)
         feats = state.features.unsqueeze(0).float()
         # the controller runs every step, as in training, so its PID and u_t memory stay the same
@@ -59,8 +67,7 @@ class DQNPolicy:
         q, new = self.q_net(feats, torch.as_tensor(alpha, dtype=torch.float32).unsqueeze(0), self.state, like, u)
         self.report = {"hidden_change": float((new[0] - self.state[0]).norm()), "q_max": float(q.max())}
         self.state = new
-        choice = int(q.argmax(dim=1))
-        return follow if choice == self.n_actions and self.cfg.follow else choice
+        return q[0], follow
 
 
 def load_learned(spec: str | Path, **kw) -> DQNPolicy:
