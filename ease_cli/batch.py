@@ -206,7 +206,7 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
     try:
         rows = write_features(encode_batches(encoder, src, 8), partial_path(npy), partial_path(frames_csv), FEATURE_SHAPE,
                               on_frames, encoder=encoder.name, video=src.name, fps=src.fps,
-                              rate=min(cfg["fps"], src.fps) if cfg.get("fps") else src.fps, dtype=cfg.get("dtype", "float32"))
+                              rate=src.rate, dtype=cfg.get("dtype", "float32"))
         if rows == 0:
             raise VideoError(f"{video.path}: no decodable frames")
     except BaseException:  # Ctrl-C or a failure: no half-written files are left behind

@@ -660,7 +660,7 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
             rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name,
-                                  video=src.name, fps=src.fps, rate=min(fps, src.fps) if fps else src.fps, dtype=dtype)
+                                  video=src.name, fps=src.fps, rate=src.rate, dtype=dtype)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         if not n:  # an empty .npy and no index would only be mistaken for a run's features later

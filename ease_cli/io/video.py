@@ -73,6 +73,8 @@ class VideoSource:
             raise VideoError(f"{path}: cannot open as a video (not a video file, or an unsupported codec)")
         fps_meta = self.cap.get(cv2.CAP_PROP_FPS)
         self.fps = float(fps_meta) if fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000 else 25.0
+        # the frames processed per second, as `ease segment` runs at it (ease_cli.api.segment)
+        self.rate = min(fps, self.fps) if fps else self.fps
         if self.sample_fps is not None and self.sample_fps >= self.fps * 0.999 and not self.is_camera:
             self.sample_fps = None  # every frame is kept: the run is a full-rate one, boundaries and all
         n = self.cap.get(cv2.CAP_PROP_FRAME_COUNT)
