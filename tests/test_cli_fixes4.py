@@ -80,6 +80,14 @@ def test_messages_say_what_is_wrong_with_the_input(clip, tmp_path, monkeypatch, 
     code, _, err = run_main(monkeypatch, capsys, "train", str(tmp_path / "objects.npy"), "-o", str(tmp_path / "p.pt"))
     line = one_error_line(code, err, "not a .npy feature file (it holds no plain array of numbers")
     assert "allow_pickle" not in line and "pickle.load" not in line  # no advice to load what may run code
+    feats = tmp_path / "cut.npy"
+    np.save(feats, np.zeros((4, 320, 7, 7), np.float32))
+    feats.write_bytes(feats.read_bytes()[:20000])  # a copy cut off part-way
+    code, _, err = run_main(monkeypatch, capsys, "train", str(feats), "-o", str(tmp_path / "p.pt"))
+    one_error_line(code, err, "cut.npy: not a .npy feature file (it is shorter than its header says")
+    (tmp_path / "notes.npy").write_text("not numbers\n")
+    code, _, err = run_main(monkeypatch, capsys, "train", str(tmp_path / "notes.npy"), "-o", str(tmp_path / "p.pt"))
+    one_error_line(code, err, "notes.npy: not a .npy feature file (it is not a NumPy .npy file at all")
     (tmp_path / "runs").mkdir()
     code, _, err = run_main(monkeypatch, capsys, "train", str(tmp_path / "runs"), "-o", str(tmp_path / "p.pt"))
     one_error_line(code, err, "runs: is a folder: give the videos or .npy feature files in it")

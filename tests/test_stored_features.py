@@ -160,3 +160,36 @@ def test_float16_features_are_half_the_file_and_give_the_same_segments(clip, tmp
     runs = [json.loads(run(["segment", str(x), "--json", *TINY]).stdout) for x in (full, half)]
     where = [[(s["start_frame"], s["end_frame"], s["keyframe"], s["kind"], s["level"]) for s in r["segments"]] for r in runs]
     assert len(where[0]) > 2 and where[0] == where[1]
+
+
+def test_features_interrupted_between_a_batch_and_its_index_rows_stay_one_files_two_halves(clip, tmp_path, monkeypatch):
+    from ease_cli.io.features import FeatureSource
+    from ease_cli.io.outputs import StreamingCSV
+
+    real_write, calls = StreamingCSV.write, {"n": 0}
+
+    def ctrl_c_inside_the_second_batch(self, row):  # batches of 8: the features of rows 8-15 are in the .npy by now
+        calls["n"] += 1
+        if calls["n"] == 11:
+            raise KeyboardInterrupt
+        real_write(self, row)
+
+    monkeypatch.setattr(StreamingCSV, "write", ctrl_c_inside_the_second_batch)
+    path, _ = clip
+    npy = tmp_path / "f.npy"
+    r = run(["features", str(path), "-o", str(npy), *TINY])
+    assert r.exit_code == 130 and "kept" in r.output and "(10 frames" in r.output, r.output
+    monkeypatch.setattr(StreamingCSV, "write", real_write)
+    src = FeatureSource(npy, encoder="tiny")  # before the fix: "11 rows for the 16 of f.npy"
+    assert len(src.array) == len(src.frames) == 10 and src.frames == list(range(10))
+    assert run(["segment", str(npy), *TINY]).exit_code == 0
+
+
+def test_stored_features_of_an_encoder_that_needs_weights_segment_without_them(clip, tmp_path):
+    npy = store(clip, tmp_path)
+    index = tmp_path / "f.frames.csv"
+    index.write_text(index.read_text().replace(",tiny,", ",b0,"))  # as `ease features --encoder b0 --weights W` labels them
+    r = run(["segment", str(npy), "--encoder", "b0"])
+    assert r.exit_code == 0 and "segments" in r.output, r.output  # nothing is encoded, so no --weights
+    path, _ = clip
+    one_line_exit_2(["segment", str(path), "--encoder", "b0"], "needs --weights")  # a video still does, before any output

@@ -119,12 +119,15 @@ def perception_options(fn=None, *, json_events: bool = True):
     return apply_options(fn, opts)
 
 
-def make_config(kw):
+def make_config(kw, stored: bool = False):
+    """The PerceptionConfig of a command's options; ``stored``: every input is a .npy from `ease features`,
+    read at the rate it was stored at."""
     from ..api import config
 
     predictor = kw["predictor"] or ("untrained (starts as persistence)" if kw["encoder"] == "tiny" else "shipped")
-    LOG.info(f"encoder {kw['encoder']}, predictor {predictor}"
-             f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, fps {kw['fps'] or 'all'}")
+    rate = "at the rate the features were stored at" if stored else f"fps {kw['fps']}" if kw["fps"] else "every frame"
+    LOG.info(f"{'features of ' if stored else ''}encoder {kw['encoder']}, predictor {predictor}"
+             f"{'' if not kw['no_adapt'] else ', not adapting'}, level {kw['level']}, {rate}")
     if kw["exact"]:
         if kw["fps"] is not None or kw["precision"] == "bf16" or kw["runtime"] == "openvino":
             raise InputError("--exact processes every frame with torch in fp32: leave out --fps, --precision bf16 and --runtime openvino")
@@ -319,7 +322,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 named = sorted(truths)
                 LOG.warning(f"--gt {truth}: no truth for {names[v]} (it names {', '.join(named[:3])}"
                             f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
-    perceiver = Perceiver(make_config(kw))
+    perceiver = Perceiver(make_config(kw, stored=bool(videos) and len(indexes) == len(videos)))
+    if len(indexes) < len(videos):
+        perceiver.encoder  # built now, so that bad --weights fail before any output is opened (stored features need none)
     writer = jsonw = curvew = None
     if kind == "json":
         jsonw = JSONResults(output)

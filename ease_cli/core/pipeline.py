@@ -218,16 +218,26 @@ class Perceiver:
 
     def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None):
         self.cfg = cfg or PerceptionConfig()
+        self._encoder = encoder
         # seeded so that runs repeat, on a forked generator so that the caller's torch RNG is left as it was
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.cfg.seed)
-            self.encoder = encoder or Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device, self.cfg.runtime)
             if self.cfg.predictor:
                 self.initial_predictor = load_predictor(self.cfg.predictor, self.cfg.encoder)[0]
             elif self.cfg.encoder == "tiny":
                 self.initial_predictor = EventPredictor()  # the shipped predictor was trained on Lite0 features
             else:
                 self.initial_predictor = load_default_predictor()
+
+    @property
+    def encoder(self) -> Encoder:
+        """Built on first use, so that segmenting stored features (`ease segment F.npy`) needs no encoder weights;
+        seeded apart from the predictor, so that a video's run and its stored features' run start alike."""
+        if self._encoder is None:
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(self.cfg.seed)
+                self._encoder = Encoder(self.cfg.encoder, self.cfg.weights, self.cfg.precision, self.cfg.device, self.cfg.runtime)
+        return self._encoder
 
     def _detector(self, rate: float):
         gap = max(1, int(round(self.cfg.min_gap * rate)))

@@ -87,10 +87,11 @@ def _features_encoder(npy: Path) -> str | None:
     """The encoder that `ease features` says made ``npy`` (its F.frames.csv's encoder column); None when unsaid."""
     import csv
 
-    index = npy.with_suffix(".frames.csv")
+    from ..io.features import index_path
+
     try:
-        with open(index, newline="") as fh:
-            names = {row.get("encoder") or None for row in csv.DictReader(fh)}
+        with open(index_path(npy), newline="") as fh:
+            names = {row.get("encoder") for row in csv.DictReader(fh)} - {None, ""}  # as io.features.FeatureSource reads it
     except (OSError, UnicodeDecodeError, csv.Error):
         return None
     return names.pop() if len(names) == 1 else None

@@ -72,10 +72,15 @@ def read_feature_array(path) -> np.ndarray:
 
     if not Path(path).is_file():
         raise FeatureInputError(f"{path}: no such file")
+    with open(path, "rb") as fh:
+        is_npy = fh.read(6) == b"\x93NUMPY"
     try:
+        if not is_npy:
+            raise ValueError("it is not a NumPy .npy file at all")
         arr = np.load(path, mmap_mode="r")  # allow_pickle stays off: a feature file holds numbers, never objects
     except Exception as e:
-        why = "it holds no plain array of numbers" if "pickle" in str(e) or "objects" in str(e) else str(e)
+        why = ("it holds no plain array of numbers" if "pickle" in str(e) or "objects" in str(e) else
+               "it is shorter than its header says: cut off while written or copied?" if "length is greater" in str(e) else str(e))
         raise FeatureInputError(f"{path}: not a .npy feature file ({why}; `ease features` writes them)") from None
     if arr.ndim != 4 or tuple(arr.shape[1:]) != FEATURE_SHAPE:
         raise FeatureInputError(f"{path}: expected features of shape (T, 320, 7, 7), got {arr.shape}")

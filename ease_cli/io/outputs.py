@@ -637,6 +637,16 @@ class FeatureFile:
         self.fh.write(feats.tobytes())
         self.count += feats.shape[0]
 
+    def keep(self, rows: int):
+        """Keep only the first ``rows`` rows (those the index got to, when an interrupt fell between the two)."""
+        if rows < self.count or self.fh.tell() != self.HEADER + self.count * self.row_bytes:
+            self.count = min(rows, self.count)
+            self.fh.truncate(self.HEADER + self.count * self.row_bytes)
+
+    @property
+    def row_bytes(self) -> int:
+        return int(np.prod(self.shape)) * np.dtype(self.dtype).itemsize
+
     def close(self):
         if not self.fh.closed:
             self._header()
@@ -667,11 +677,12 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
         for batch, feats in batches:
             first = out.count
             out.write(feats.numpy())
-            for k, f in enumerate(batch):
+            for k, f in enumerate(batch):  # each row after its features, so the index never names a row the .npy lacks
                 index.write({"row": first + k, "frame": f.index, "time": repr(float(f.time))} | said)
-            written.update(rows=out.count, last_frame=batch[-1].index if len(batch) else written["last_frame"])
+                written.update(rows=index.rows, last_frame=f.index)
             on_batch(len(batch))
     finally:
+        out.keep(index.rows)  # an interrupt between the features and their rows: the .npy ends where the index does
         out.close()
         index.close()
     return out.count
