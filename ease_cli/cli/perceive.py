@@ -324,7 +324,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                             f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
     perceiver = Perceiver(make_config(kw, stored=bool(videos) and len(indexes) == len(videos)))
     if len(indexes) < len(videos):
-        perceiver.encoder  # built now, so that bad --weights fail before any output is opened (stored features need none)
+        _ = perceiver.encoder  # built now, so that bad --weights fail before any output is opened (stored features need none)
     writer = jsonw = curvew = None
     if kind == "json":
         jsonw = JSONResults(output)
