@@ -486,6 +486,14 @@ def test_sim_serve_interrupted_prints_its_report_and_exits_130(tmp_path, monkeyp
     assert res.exit_code == 130, res.output
     assert '"ended_by": "interrupted"' in res.stdout and '"ended_by": "interrupted"' in report.read_text()
     assert "ease: interrupted; the report above and in" in res.output
+    from ease_cli.cli.common import TERMINATED
+
+    class Terminated(Interrupted):  # a SIGTERM (common.sigterm_as_interrupt) stopped the server's loop
+        interrupt = KeyboardInterrupt(TERMINATED)
+
+    monkeypatch.setattr(server, "HilServer", Terminated)
+    res = CliRunner().invoke(cli, ["sim", "serve", "Room"])
+    assert res.exit_code == 130 and "ease: terminated; the report above covers the run so far" in res.output, res.output
 
 
 def test_sim_serve_on_a_taken_port_names_it(tmp_path):

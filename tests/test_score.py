@@ -258,9 +258,9 @@ def test_a_summary_csv_with_several_keyframes_per_segment_counts_each_segment_on
     from ease_cli.io.outputs import SummaryWriter
 
     columns = SummaryWriter(tmp_path / "s", "a.mp4").csv.columns  # the columns `ease summarize` writes
-    assert columns == ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "part", "eq6", "level", "file"]
+    assert columns == ["video", "segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe", "part", "eq6", "level", "file"]
     head = ",".join(columns) + "\n"
-    body = "".join(f"{k},{a},{b},{a / 25:.3f},{b / 25:.3f},{a + p},{p + 1},{int(p == 0)},{lvl},keyframes/s_{k}_{p}.jpg\n"
+    body = "".join(f"a.mp4,{k},{a},{b},{a / 25:.3f},{b / 25:.3f},{a + p},{p + 1},{int(p == 0)},{lvl},keyframes/s_{k}_{p}.jpg\n"
                    for k, (a, b, lvl) in enumerate(((0, 29, ""), (30, 59, "coarse"), (60, 99, "fine"))) for p in range(3))
     r = score(tmp_path, head + body, "video,frame\na.mp4,30\na.mp4,60\n", pred_name="summary.csv")
     rep = report(r)
@@ -268,6 +268,8 @@ def test_a_summary_csv_with_several_keyframes_per_segment_counts_each_segment_on
     assert "more than once" not in r.stderr, r.stderr
     r = score(tmp_path, head + body, "video,frame\na.mp4,30\n", "--level", "coarse", pred_name="summary.csv")
     assert report(r)["videos"][0]["predicted"] == 1
+    r = score(tmp_path, head + body, "video,frame\na.mp4,30\na.mp4,60\nb.mp4,40\n", pred_name="summary.csv")
+    assert report(r)["videos"][0]["video"] == "a.mp4"  # its video named: a truth of several videos scores it
 
 
 def test_ease_segment_json_is_read_as_truth_and_every_message_says_what_gt_takes(tmp_path):

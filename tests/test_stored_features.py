@@ -193,3 +193,37 @@ def test_stored_features_of_an_encoder_that_needs_weights_segment_without_them(c
     assert r.exit_code == 0 and "segments" in r.output, r.output  # nothing is encoded, so no --weights
     path, _ = clip
     one_line_exit_2(["segment", str(path), "--encoder", "b0"], "needs --weights")  # a video still does, before any output
+
+
+def test_features_onto_a_link_to_the_video_are_refused_and_the_video_is_kept(clip, tmp_path):
+    path, _ = clip
+    video = tmp_path / "v.mp4"
+    video.write_bytes(path.read_bytes())
+    (tmp_path / "h.npy").hardlink_to(video)
+    (tmp_path / "w.frames.csv").symlink_to(video)
+    before = video.read_bytes()
+    one_line_exit_2(["features", str(video), "-o", str(tmp_path / "h.npy"), *TINY], "the same file as the input video")
+    one_line_exit_2(["features", str(video), "-o", str(tmp_path / "w.npy"), *TINY], "the index of -o")
+    assert video.read_bytes() == before
+
+
+def test_nan_features_are_refused_as_train_refuses_them(clip, tmp_path):
+    npy = store(clip, tmp_path)
+    arr = np.load(npy)
+    arr[7, 3] = np.nan
+    np.save(npy, arr)
+    one_line_exit_2(["segment", str(npy), *TINY], "NaN or infinite values, the first in row 7")
+
+
+def test_train_refuses_features_of_another_encoder_and_of_two(clip, tmp_path):
+    path, _ = clip
+    npy = store(clip, tmp_path)  # tiny's features
+    out = str(tmp_path / "p.pt")
+    one_line_exit_2(["train", str(npy), "-o", out, "--encoder", "lite0"], "f.npy: made by encoder tiny, and --encoder says lite0")
+    one_line_exit_2(["train", str(npy), str(path), "-o", out], "holds features of encoder")  # the video: lite0, the default
+    assert not (tmp_path / "p.pt").exists()
+    r = run(["train", str(npy), "-o", out, "--epochs", "1", "--seq-len", "8", "--batch", "2", "--hidden", "8"])
+    assert r.exit_code == 0 and "over 1 epoch;" in r.output, r.output  # no --encoder: the index's is learned
+    import torch
+
+    assert torch.load(out, weights_only=True)["extra"]["encoder"] == "tiny"

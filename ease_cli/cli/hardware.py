@@ -489,5 +489,6 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
             fh.write(line + "\n")
     click.echo(line)
     if result.get("ended_by") == "interrupted":  # the report is out; the exit status says how it ended (130)
-        raise KeyboardInterrupt("ease: interrupted; the report above" + (f" and in {report}" if report else "") + " covers the run so far")
+        raise KeyboardInterrupt("ease: interrupted; the report above" + (f" and in {report}" if report else "") + " covers the run so far") \
+            from getattr(server, "interrupt", None)  # common.stop_message reads "terminated" for a SIGTERM from it
 

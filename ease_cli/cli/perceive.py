@@ -658,9 +658,10 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
 
     refuse_folder(output, f"{Path(video).stem}.npy")
     output_format(output, ("npy",))
+    index = index_path(output)
+    distinct_files({"-o": output, "the index of -o,": index}, {f"video {video}": video, "--weights": weights})  # a link onto the video
     enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
-    index = index_path(output)
     written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:

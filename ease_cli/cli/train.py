@@ -50,7 +50,7 @@ def train(inputs, output, **kw):
       ease segment talk.mp4 --predictor predictor.pt
     """
 
-    from ..core.train import TrainConfig, check_resume, input_fingerprints, state_path, train_predictor
+    from ..core.train import TrainConfig, check_one_encoder, check_resume, input_fingerprints, state_path, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
                       tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
@@ -62,7 +62,9 @@ def train(inputs, output, **kw):
     state = state_path(output)
     check_run_output(output, state, resume, overwrite, "a predictor")
     fingerprints = input_fingerprints(inputs, kw["encoder"], kw["weights"], kw["fps"])
+    given = click.get_current_context().get_parameter_source("encoder") != click.core.ParameterSource.DEFAULT
     try:  # other inputs or settings are refused before any video is encoded
+        check_one_encoder(fingerprints, kw["encoder"] if given else None)
         st = check_resume(output, cfg, fingerprints) if resume else None
     except ValueError as e:
         raise InputError(str(e)) from None
@@ -70,7 +72,7 @@ def train(inputs, output, **kw):
 
     feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
                                    progress=lambda name, total: progress(name, total, interactive()))
-    from ..io.outputs import write_loss_curve
+    from ..io.outputs import plural, write_loss_curve
 
     done = len(st["losses"]) if st else 0
     try:
@@ -96,7 +98,7 @@ def train(inputs, output, **kw):
         return
     curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence_by_epoch"])
     say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
-               f"over {len(result['losses'])} epochs; curve in {curve}")
+               f"over {plural(len(result['losses']), 'epoch')}; curve in {curve}")
     say(_verdict(result["heldout"], result["persistence"], cfg.holdout))
 
 

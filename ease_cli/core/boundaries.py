@@ -569,13 +569,16 @@ def spatial_spread(loc_err) -> float:
 
 
 BOUNDARY_KINDS = ("cut", "drop", "rise")
+# The cut test of boundary_kind: the spike over the level before, how far the next frame falls back, how evenly
+# the spike covers the picture (spatial_spread).  benchmarks/kind_rule.py measures other values on a tuning split.
+CUT_JUMP, CUT_BACK, CUT_SPREAD = 3.0, 0.5, 0.9
 
 
 def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None) -> str:
     """What kind of change a boundary is, from L_E around it.
 
-    * ``cut``: a one-frame surprise over the whole picture — at least 3x the level
-      before, back below half of it on the next frame, spread >= 0.9: a new view.
+    * ``cut``: a one-frame surprise over the whole picture — at least CUT_JUMP (3) x the level
+      before, back below CUT_BACK (half) of it on the next frame, spread >= CUT_SPREAD (0.9): a new view.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).
 
@@ -586,7 +589,7 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
     sees the motion up to the freeze), so its own error can lie on the wrong side of
     ``before``; the cut test still reads it, since a cut's spike is there.
     """
-    if at >= 3 * before and after <= 0.5 * at and spread >= 0.9:
+    if at >= CUT_JUMP * before and after <= CUT_BACK * at and spread >= CUT_SPREAD:
         return "cut"
     level = at if settled is None else settled
     return "drop" if level < before else "rise"

@@ -237,7 +237,8 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
             rng.bit_generator.state = st["rng"]
         changed = [f"{OPTION.get(k, k)} {st['config'][k]:g} -> {v:g}" for k, v in asdict(cfg).items()
                    if k in RESUMABLE and k != "epochs" and k in st["config"] and st["config"][k] != v]
-        log(f"resuming after epoch {start}" + (f" ({', '.join(changed)})" if changed else ""))
+        if start < cfg.epochs:  # else the caller says there is nothing to train
+            log(f"resuming after epoch {start}" + (f" ({', '.join(changed)})" if changed else ""))
         if "inputs" not in st:
             log(f"warning: {state_path(output)} is from an older ease and does not record its inputs: "
                 "make sure they are the ones it was trained on")
@@ -313,6 +314,20 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
             total += float(free_energy_loss(x[t + 1:t + 2], f_hat, cfg.lam, cfg.tau))
             n += 1
     return total / n if n else float("nan")
+
+
+def check_one_encoder(inputs, encoder: str | None = None) -> None:
+    """Refuse (ValueError) inputs of more than one encoder's features -- one predictor cannot learn two feature
+    spaces -- and, with ``encoder`` (an --encoder the user gave), feature files that another encoder made."""
+    made = {e["name"]: (e.get("encoding") or {}).get("encoder") for e in inputs}
+    named = {n: m for n, m in made.items() if m}
+    if encoder and (other := next((n for n, m in named.items() if m != encoder), None)):
+        raise ValueError(f"{other}: made by encoder {named[other]}, and --encoder says {encoder}: run with --encoder "
+                         f"{named[other]} (or leave --encoder out)")
+    if len(set(named.values())) > 1:
+        a, b = sorted(named, key=lambda n: named[n])[0], sorted(named, key=lambda n: named[n])[-1]
+        raise ValueError(f"{a} holds features of encoder {named[a]} and {b} of {named[b]}: one predictor learns one "
+                         "encoder's features; train on one encoder's at a time")
 
 
 def trained_encoder(inputs) -> str | None:

@@ -109,6 +109,10 @@ class FeatureSource:
 
         self.path = Path(path)
         self.array = read_feature_array(path)
+        for start in range(0, len(self.array), 512):  # in chunks: the file is memory-mapped, and may be larger than memory
+            if not np.isfinite(self.array[start:start + 512]).all():
+                bad = start + int(np.argmin(np.isfinite(self.array[start:start + 512]).all(axis=(1, 2, 3))))
+                raise FeatureInputError(f"{path}: NaN or infinite values, the first in row {bad}: not features ease can segment")
         index = index_path(self.path)
         if not index.is_file():
             raise FeatureInputError(f"{path}: no {index.name} beside it, which says the frame and time of each row "

@@ -417,8 +417,8 @@ class SummaryWriter:
         self.faceless: list[str] = []  # with blur_faces: the keyframes (file names) in which no face was found
         self._closed = False
         # one row per keyframe: ``part`` of the segment it is the best of (1 unless -n), ``eq6`` 1 for the segment's Eq. 6 keyframe
-        self.csv = StreamingCSV(self.folder / "summary.csv", ["segment", "start_frame", "end_frame", "start_time", "end_time", "keyframe",
-                                                              "part", "eq6", "level", "file"])
+        self.csv = StreamingCSV(self.folder / "summary.csv", ["video", "segment", "start_frame", "end_frame", "start_time", "end_time",
+                                                              "keyframe", "part", "eq6", "level", "file"])
         self.entries: list[dict] = []
         self.thumbs: list[np.ndarray] = []
         self.signals: list = []  # per-frame L_E, for the timeline picture
@@ -459,7 +459,7 @@ class SummaryWriter:
                     self.faceless.append(name)
             if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
                 raise OutputError(f"cannot write {self.folder / name}")
-            row = {"segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
+            row = {"video": self.video, "segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
                    "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": index,
                    "part": part, "eq6": int(index == seg.keyframe), "level": getattr(seg, "level", ""), "file": name}
             self.csv.write(row)

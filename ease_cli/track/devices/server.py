@@ -146,6 +146,7 @@ class HilServer:
         self.stopping = threading.Event()
         self.pty_path = self.url = ""
         self.initial_box = None  # the target's box in the first view (x, y, w, h): what a tracker baseline starts from
+        self.interrupt: KeyboardInterrupt | None = None  # what stopped run(), when a Ctrl-C or SIGTERM did
 
     # ------------------------------------------------------------------ set up
     def start(self) -> HilServer:
@@ -263,8 +264,9 @@ class HilServer:
                     next_tick = time.monotonic()  # fell far behind: do not race to catch up
             else:
                 r.ended_by = r.ended_by or "stopped"
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             r.ended_by = "interrupted"
+            self.interrupt = e  # Ctrl-C or SIGTERM: the caller's last line says which
         finally:
             data, _ = self._read_line()  # the very last bytes (the controller's final stop)
             if data:
