@@ -118,7 +118,7 @@ def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None, tol
 
 def windows_for(tolerance, gebd):
     ws = [WindowSet("strict", STRICT, "time"), WindowSet("relaxed", RELAXED, "time")]
-    if tolerance:
+    if tolerance is not None:  # an empty --tolerance "" is refused by parse_tolerance, not taken as none
         try:
             value, unit = parse_tolerance(tolerance)
         except ValueError as e:

@@ -306,3 +306,13 @@ def test_a_named_video_with_no_boundaries_is_still_a_prediction(tmp_path):
     for pred, name in (('{"video": "a.mp4", "boundaries": []}', "p.json"), ("video,frame\na.mp4,0\n", "pred.csv")):
         out = report(score(tmp_path, pred, "video,frame\na.mp4,30\n", "--fps", "25", pred_name=name))
         assert out["videos"][0]["predicted"] == 0 and out["videos"][0]["true"] == 1
+
+
+def test_an_empty_tolerance_is_refused_rather_than_taken_as_none(tmp_path):
+    r = score(tmp_path, SEGMENT_CSV, "video,frame\na.mp4,30\n", "--tolerance", "")
+    assert r.exit_code == 2 and "bad tolerance ''" in r.output, r.output
+
+
+def test_a_quote_never_closed_in_the_truth_is_named_with_its_line(tmp_path):
+    r = score(tmp_path, SEGMENT_CSV, 'video,frame\na.mp4,30\n"a.mp4,60\na.mp4,90\n')
+    assert r.exit_code == 2 and "gt.csv: malformed CSV in the row from line 3: a quote" in r.output, r.output

@@ -75,7 +75,7 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
     _must_be_a_file(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a spreadsheet's byte-order mark is not a column name
-            reader = csv.DictReader(fh)
+            reader = csv.DictReader(fh, strict=True)  # strict: a quote never closed is an error, not a field to the file's end
             cols = [c.strip() for c in (reader.fieldnames or [])]
             rows = []
             for r in reader:
@@ -83,7 +83,8 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
     except UnicodeDecodeError:
         raise AnnotationError(f"{path}: not UTF-8 text (a binary file, or a CSV saved in another encoding: save it as UTF-8)") from None
     except csv.Error as e:
-        raise AnnotationError(f"{path}: malformed CSV: {e}") from None
+        why = ('a quote (") opens a field and is never closed' if "unexpected end of data" in str(e) else str(e))
+        raise AnnotationError(f"{path}: malformed CSV in the row from line {reader.line_num + 1}: {why}") from None
     if not cols:
         raise AnnotationError(f"{path}: empty file (no header row)")
     _not_json(cols, path)
