@@ -313,6 +313,8 @@ class _SceneSource:
         self.path, self.size = str(path), (layout.width, layout.height)
         if not os.path.isfile(self.path):
             raise EnvError(f"{self.path}: no such file (--scene takes an image or a video)")
+        if os.path.getsize(self.path) == 0:
+            raise EnvError(f"{self.path}: file is empty (--scene takes an image or a video)")
         img = cv2.imread(self.path)
         self.cap, self.index = None, 0  # the capture and the index of the current frame in the video
         self.moving = img is None
