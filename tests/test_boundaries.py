@@ -110,3 +110,7 @@ def test_boundary_kinds():
     assert boundary_kind(before=0.1, at=5.0, after=0.1, spread=0.7) == "rise"  # a local one-frame surprise is no new view
     assert boundary_kind(before=0.1, at=2.0, after=1.9, spread=0.97) == "rise"  # it stays surprising: motion began
     assert boundary_kind(before=0.1, at=0.001, after=0.001, spread=0.9) == "drop"  # freeze
+    # the picture after a cut is another; after a codec keyframe's one-frame surprise it is the one before
+    assert boundary_kind(before=0.1, at=5.0, after=0.1, spread=0.97, moved=0.8) == "cut"
+    assert boundary_kind(before=0.1, at=5.0, after=0.1, spread=0.97, moved=0.02) == "rise"
+    assert boundary_kind(before=0.1, at=5.0, after=0.1, spread=0.97, moved=None) == "cut"  # too near an end to tell

@@ -378,3 +378,31 @@ def test_a_perceiver_is_seeded_without_touching_the_callers_torch_rng():
     same = [torch.equal(a, b) for a, b in zip(p.initial_predictor.state_dict().values(), q.initial_predictor.state_dict().values())]
     other = [torch.equal(a, b) for a, b in zip(p.initial_predictor.state_dict().values(), r.initial_predictor.state_dict().values())]
     assert all(same) and not all(other)
+
+
+def test_a_codec_keyframe_where_the_level_changes_is_no_cut_and_a_new_picture_is():
+    """On the simulator's test clips every false "cut" was a codec keyframe (every 12th frame) at which the
+    error's level also changed, so the glitch filter kept it: the picture after it is the one before."""
+    from types import SimpleNamespace
+
+    import torch
+
+    rng = np.random.default_rng(1)
+    still, other = rng.normal(size=(320, 7, 7)), rng.normal(size=(320, 7, 7))
+    n, at = 90, 48
+
+    def kinds(new_picture: bool):
+        err = [0.01 * (1 + 0.1 * rng.random()) * (1 if t < at else 4) for t in range(n)]  # the level rises at ``at``
+        err[at] = 0.5  # with a one-frame surprise over the whole picture
+        triples = []
+        for t in range(n):
+            m = (other if new_picture and t >= at else still) + 0.01 * rng.normal(size=still.shape)
+            res = None if t == 0 else (err[t], torch.full((7, 7), err[t]))
+            triples.append((SimpleNamespace(index=t, time=t / 25, image=None), torch.from_numpy(m).float(), res))
+        p = Perceiver(PerceptionConfig(encoder="tiny"), encoder=object())
+        segs = list(p.run_observed(iter(triples), "v.mp4", 25.0))
+        return {s.start_frame: s.kind for s in segs[1:]} | {e["frame"]: e["kind"] for s in segs for e in s.inner}
+
+    keyframe, cut = kinds(new_picture=False), kinds(new_picture=True)
+    assert keyframe.get(at) == "rise", keyframe
+    assert cut.get(at) == "cut", cut

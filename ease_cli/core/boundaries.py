@@ -429,8 +429,7 @@ class TransientFilter:
         e_after = [self.errs[b + k] for k in span if b + k in self.errs]
         if min(len(before), len(after), len(e_before), len(e_after)) < 2:
             return False  # too near the start or the end to tell
-        m0, m1 = np.mean(before, axis=0), np.mean(after, axis=0)
-        moved = 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS)
+        moved = picture_change(before, after)
         ratio = (float(np.median(e_after)) + EPS) / (float(np.median(e_before)) + EPS)
         return moved < self.still and abs(math.log(ratio)) < self.level
 
@@ -568,17 +567,29 @@ def spatial_spread(loc_err) -> float:
     return window_entropy(e) / math.log(e.size) if e.size > 1 else 1.0
 
 
+def picture_change(before, after) -> float:
+    """How far the picture moved across a boundary: the cosine distance of the mean feature map of the frames
+    ``before`` it and of those ``after`` it (flattened maps), so that where things are counts as well as what."""
+    m0, m1 = np.mean(before, axis=0), np.mean(after, axis=0)
+    return 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS)
+
+
 BOUNDARY_KINDS = ("cut", "drop", "rise")
 # The cut test of boundary_kind: the spike over the level before, how far the next frame falls back, how evenly
-# the spike covers the picture (spatial_spread).  benchmarks/kind_rule.py measures other values on a tuning split.
-CUT_JUMP, CUT_BACK, CUT_SPREAD = 3.0, 0.5, 0.9
+# the spike covers the picture (spatial_spread), and how far the picture moved across it (picture_change).
+# benchmarks/kind_rule.py measures other values on a tuning split.
+CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.5, 0.9, 0.3
 
 
-def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None) -> str:
+def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None,
+                  moved: float | None = None) -> str:
     """What kind of change a boundary is, from L_E around it.
 
     * ``cut``: a one-frame surprise over the whole picture — at least CUT_JUMP (3) x the level
-      before, back below CUT_BACK (half) of it on the next frame, spread >= CUT_SPREAD (0.9): a new view.
+      before, back below CUT_BACK (half) of it on the next frame, spread >= CUT_SPREAD (0.9) —
+      after which the picture is another: ``moved`` (picture_change across it, None where too
+      near a video's start or end to tell) at least CUT_MOVED (0.3).  A codec's periodic keyframe
+      in a still or slow picture surprises as a cut does, and leaves the picture as it was.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).
 
@@ -589,7 +600,7 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
     sees the motion up to the freeze), so its own error can lie on the wrong side of
     ``before``; the cut test still reads it, since a cut's spike is there.
     """
-    if at >= CUT_JUMP * before and after <= CUT_BACK * at and spread >= CUT_SPREAD:
+    if at >= CUT_JUMP * before and after <= CUT_BACK * at and spread >= CUT_SPREAD and (moved is None or moved >= CUT_MOVED):
         return "cut"
     level = at if settled is None else settled
     return "drop" if level < before else "rise"

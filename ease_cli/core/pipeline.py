@@ -28,6 +28,7 @@ from .boundaries import (
     boundary_kind,
     exact_frame,
     make_detector,
+    picture_change,
     spatial_spread,
 )
 from .encoder import DEVICES, RUNTIMES, Encoder
@@ -248,7 +249,11 @@ class Perceiver:
         action window (a whole codec GOP either side at 25 fps)."""
         if self.cfg.transient <= 0:
             return None
-        return TransientFilter(lookahead=self.cfg.transient, settle=max(2, int(round(self.cfg.action_window * rate))))
+        return TransientFilter(lookahead=self.cfg.transient, settle=self._settle(rate))
+
+    def _settle(self, rate: float) -> int:
+        """Frames either side of a boundary over which what lasted is read: the action window."""
+        return max(2, int(round(self.cfg.action_window * rate)))
 
     def encode(self, frames: Iterable) -> Iterator[tuple]:
         """(frame, feature map) pairs, encoding ``batch`` frames per call."""
@@ -315,6 +320,8 @@ class Perceiver:
         # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
         sampled = bool(native_fps) and rate < native_fps * 0.999
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
+        settle = self._settle(rate)
+        maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
@@ -332,9 +339,15 @@ class Perceiver:
             so_far = start[0] - seg.start[0] if self.cfg.min_length_unit == "frames" else start[1] - seg.start[1]
             return so_far < self.cfg.min_length
 
-        def finalize(sig: FrameSignal, image):
-            """Decide one pending frame; a segment it closes goes to ``ready`` at once, so that an interrupt
-            later in this call (in ``on_signal``, say) cannot lose it."""
+        def moved_across(pos: int) -> float | None:
+            """picture_change across the frame at ``pos`` (``settle`` frames either side; None with fewer than 2)."""
+            before = [maps[pos - k] for k in range(1, settle + 1) if pos - k in maps]
+            after = [maps[pos + k] for k in range(1, settle + 1) if pos + k in maps]
+            return picture_change(before, after) if min(len(before), len(after)) >= 2 else None
+
+        def finalize(sig: FrameSignal, image, pos: int):
+            """Decide one pending frame (at processed position ``pos``); a segment it closes goes to ``ready`` at
+            once, so that an interrupt later in this call (in ``on_signal``, say) cannot lose it."""
             nonlocal seg, number, last_changes, last_start
             if seg is None:
                 sig.is_boundary, sig.level = False, ""
@@ -349,7 +362,8 @@ class Perceiver:
                 level = since if len(since) >= 2 else [e for _first, e in recent]
                 before = float(np.median(level)) if level else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
-                sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]))
+                sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]),
+                                                            moved_across(pos))
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
@@ -461,7 +475,9 @@ class Perceiver:
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
             while len(pending) > keep:
-                finalize(*pending.popleft())
+                pos = position - len(pending) + 1
+                finalize(*pending.popleft(), pos)
+                maps.pop(pos - settle, None)  # what moved_across reads no more
                 while ready:
                     yield ready.popleft()
 
@@ -478,6 +494,7 @@ class Perceiver:
                 position += 1
                 error = res[0] if res is not None else float("nan")
                 feat32 = feat.float()
+                maps[position] = feat32.numpy().ravel()
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), feat32.numpy())
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")

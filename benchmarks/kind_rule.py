@@ -1,0 +1,162 @@
+"""The kind rule's constants (core.boundaries: CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED), chosen on a tuning split
+and reported on a test split.
+
+    python benchmarks/fetch.py && python benchmarks/dataset.py && python benchmarks/event_clips.py
+    python benchmarks/kind_rule.py [--json FILE]
+
+A boundary is a `cut` -- the `coarse` level, what `--kinds cut` keeps -- when L_E jumps to CUT_JUMP x the level
+before, falls back below CUT_BACK of the jump on the next frame, the jump covers the picture evenly
+(spatial spread >= CUT_SPREAD), and the picture after it is another (picture_change >= CUT_MOVED).  The constants only label boundaries: which frames are boundaries at the fine
+level does not depend on them, so each setting is one replay of the pipeline's detector path
+(core.pipeline.run_observed) over error streams computed once.
+
+What is scored, on each split, is the coarse level against shot cuts:
+* the cut set of benchmarks/quality.py (real cuts and joined clips; cuts.gt.csv);
+* and, as material with no cut at all, where every coarse boundary is a false cut: the freeze set of
+  quality.py and the simulator and real action clips of benchmarks/actions.py.
+The splits are the ones those benchmarks fix (quality.TUNING / TEST, event_clips' seed 0 / seeds 1-3 and
+REAL_TUNING / REAL_TEST).  The objective is the strict F1 of the coarse level, micro over every tuning clip of
+the three sets (false cuts in single-shot footage count against it as they would for a user who asks for
+shots).  Beside it, the medium level's strict F1 on the freeze set (a fine boundary the rule calls a cut joins
+the medium level too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import actions  # noqa: E402
+import dataset  # noqa: E402
+import quality  # noqa: E402
+
+import ease_cli.core.boundaries as boundaries  # noqa: E402
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
+from ease_cli.io.annotations import read_events_csv  # noqa: E402
+from ease_cli.metrics import RELAXED, STRICT  # noqa: E402
+
+GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPREAD": (0.8, 0.85, 0.9, 0.95)}
+MOVED = (0.0, 0.05, 0.1, 0.3, 0.5)  # CUT_MOVED, swept with the others at today's values (0: no picture test)
+
+
+def settings() -> list[dict]:
+    """The grid of the three L_E constants at today's CUT_MOVED, then CUT_MOVED at today's three."""
+    today = {k: getattr(boundaries, k) for k in (*GRID, "CUT_MOVED")}
+    out = [dict(zip(GRID, v)) | {"CUT_MOVED": today["CUT_MOVED"]} for v in itertools.product(*GRID.values())]
+    out += [today | {"CUT_MOVED": m} for m in MOVED if m != today["CUT_MOVED"]]
+    return out
+
+
+def edited_clips(perceiver: Perceiver) -> list[dict]:
+    """The cut and freeze sets of quality.py as action-benchmark clips: features, times, and the truth of each
+    (``truth``: its cuts, none for a freeze clip; ``freezes``: a freeze clip's freezes and resumes)."""
+    truth = {}
+    for s in ("cuts", "within"):
+        for (v, _a), ev in read_events_csv(dataset.EDITED / f"{s}.gt.csv").items():
+            truth[v] = sorted(int(f) for f in ev.frames)
+    clips = []
+    for s in ("cuts", "within"):
+        paths = dataset.videos(s)
+        missing = [p for p in paths if not p.is_file()]
+        if missing:
+            raise SystemExit(f"{missing[0]}: missing; run benchmarks/fetch.py and benchmarks/dataset.py first")
+        for name, (pairs, fps, _frames) in quality.encode_all(perceiver, paths).items():
+            split = "tuning" if name in quality.TUNING else "test" if name in quality.TEST else None
+            clips.append({"name": name, "kind": s, "split": split, "fps": fps,
+                          "feats": np.stack([feat.float().numpy() for _, feat in pairs]),
+                          "times": np.array([f.time for f, _ in pairs]),
+                          "truth": truth.get(name, []) if s == "cuts" else [],
+                          "freezes": truth.get(name, []) if s == "within" else None})
+    return clips
+
+
+def action_clips() -> list[dict]:
+    out = []
+    for split in ("tuning", "test"):
+        for c in actions.load_clips(split):
+            out.append(c | {"kind": c["kind"] + " actions", "split": split, "truth": [], "freezes": None})
+    return out
+
+
+def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
+    """The coarse level against the cuts and the medium level against the freezes, on one split."""
+    part = [c for c in clips if c["split"] == split]
+    runs = {c["name"]: actions.run_variant(perceiver, c, "ease") for c in part}
+
+    def secs(c, frames):
+        return [float(c["times"][min(f, len(c["times"]) - 1)]) for f in frames]
+
+    coarse = [(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in part]
+    freeze = [c for c in part if c["freezes"] is not None]
+    medium = [(secs(c, runs[c["name"]]["medium"]), secs(c, c["freezes"])) for c in freeze]
+    cut_set = [c for c in part if c["kind"] == "cuts"]
+    return {"coarse_strict_f1": actions.f1(coarse, STRICT), "coarse_relaxed_f1": actions.f1(coarse, RELAXED),
+            "cut_set_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in cut_set], STRICT),
+            "cuts_found": sum(len(runs[c["name"]]["coarse"]) for c in cut_set), "true_cuts": sum(len(c["truth"]) for c in cut_set),
+            "false_cuts_in_single_shots": {k: sum(len(runs[c["name"]]["coarse"]) for c in part if c["kind"] == k)
+                                           for k in ("within", "sim actions", "real actions")},
+            "freeze_set_medium_strict_f1": actions.f1(medium, STRICT)}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", type=Path, help="write every setting's figures here")
+    args = ap.parse_args()
+    t0 = time.time()
+    print("CPU:", quality.cpu_info())
+    perceiver = Perceiver(PerceptionConfig())
+    clips = edited_clips(perceiver) + action_clips()
+    for split in ("tuning", "test"):
+        part = [c for c in clips if c["split"] == split]
+        print(f"{split}: {len(part)} clips ({', '.join(sorted({c['kind'] for c in part}))}), "
+              f"{sum(len(c['truth']) for c in part)} true cuts", file=sys.stderr)
+    current = {k: getattr(boundaries, k) for k in (*GRID, "CUT_MOVED")}
+    rows = []
+    try:
+        for setting in settings():
+            for k, v in setting.items():
+                setattr(boundaries, k, v)
+            row = {"setting": setting, "tuning": scores(perceiver, clips, "tuning")}
+            rows.append(row)
+            print(f"  {setting}: tuning coarse strict F1 {row['tuning']['coarse_strict_f1']:.3f}, "
+                  f"false cuts in single shots {row['tuning']['false_cuts_in_single_shots']}", file=sys.stderr)
+        today = next(r for r in rows if r["setting"] == current)
+        best = max(r["tuning"]["coarse_strict_f1"] for r in rows)
+        tied = [r for r in rows if r["tuning"]["coarse_strict_f1"] == best]
+        chosen = today if today in tied else tied[0]  # a tie keeps today's constants: no change without a gain
+        for r in rows:  # the test split of every setting, after the choice: how much the choice matters there
+            for k, v in r["setting"].items():
+                setattr(boundaries, k, v)
+            r["test"] = scores(perceiver, clips, "test")
+    finally:
+        for k, v in current.items():
+            setattr(boundaries, k, v)
+    print(f"\n{len(rows)} settings; objective: coarse strict F1 on the tuning split; {len(tied)} tie at its best, {best:.3f}")
+    on_test = sorted(r["test"]["coarse_strict_f1"] for r in tied)
+    print(f"the tied settings on the test split (not looked at to choose): coarse strict F1 {on_test[0]:.3f} to {on_test[-1]:.3f}; "
+          f"every setting: {min(r['test']['coarse_strict_f1'] for r in rows):.3f} to {max(r['test']['coarse_strict_f1'] for r in rows):.3f}")
+    for name, r in (("today's constants", today), ("chosen on tuning", chosen)):
+        print(f"{name:18s} {r['setting']}")
+        for split in ("tuning", "test"):
+            s = r[split]
+            print(f"  {split:6s} coarse strict / relaxed F1 {s['coarse_strict_f1']:.3f} / {s['coarse_relaxed_f1']:.3f}; "
+                  f"cut set alone {s['cut_set_strict_f1']:.3f} ({s['cuts_found']} found, {s['true_cuts']} true); "
+                  f"false cuts in single shots {s['false_cuts_in_single_shots']}; "
+                  f"freeze set, medium level {s['freeze_set_medium_strict_f1']:.3f}")
+    print(f"({time.time() - t0:.0f} s)")
+    if args.json:
+        args.json.write_text(json.dumps({"cpu": quality.cpu_info(), "rows": rows, "chosen": chosen["setting"],
+                                         "today": current, "tied": [r["setting"] for r in tied]}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
