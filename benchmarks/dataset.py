@@ -171,6 +171,17 @@ def videos(set_name: str) -> list[Path]:
     return sorted(EDITED.glob("freeze_*.mp4"))
 
 
+def true_frames() -> dict[str, list[int]]:
+    """{video: its true boundary frames} of both sets, from cuts.gt.csv and within.gt.csv."""
+    from ease_cli.io.annotations import read_events_csv
+
+    out = {}
+    for s in ("cuts", "within"):
+        for (v, _a), ev in read_events_csv(EDITED / f"{s}.gt.csv").items():
+            out[v] = sorted(int(f) for f in ev.frames)
+    return out
+
+
 def count_frames(path: Path) -> int:
     cap, n = cv2.VideoCapture(str(path)), 0
     while cap.grab():

@@ -33,7 +33,6 @@ import quality  # noqa: E402
 from ease_cli.api import segment  # noqa: E402
 from ease_cli.core.boundaries import LEVELS  # noqa: E402
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
-from ease_cli.io.annotations import read_events_csv  # noqa: E402
 
 KINDS = ("green line", "white box", "sparkles", "garbled")
 PER_VIDEO = 6
@@ -57,14 +56,6 @@ def corrupt(frame: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarra
         blocks = blocks[rng.permutation(len(blocks))]
         f[:bh, :bw] = blocks.reshape(bh // 16, bw // 16, 16, 16, 3).swapaxes(1, 2).reshape(bh, bw, 3)
     return f
-
-
-def truth() -> dict[str, list[int]]:
-    out = {}
-    for s in ("cuts", "within"):
-        for (v, _a), ev in read_events_csv(dataset.EDITED / f"{s}.gt.csv").items():
-            out[v] = sorted(int(f) for f in ev.frames)
-    return out
 
 
 def make(video: Path, bounds: list[int], seed: int) -> tuple[Path, list[tuple[int, str]]]:
@@ -92,7 +83,7 @@ def main():
     args = ap.parse_args()
     t0 = time.time()
     print("CPU:", quality.cpu_info())
-    true = truth()
+    true = dataset.true_frames()
     videos = [p for s in ("cuts", "within") for p in dataset.videos(s) if p.name in quality.TEST]
     if len(videos) < len(quality.TEST) or not all(p.is_file() for p in videos):
         raise SystemExit("benchmark videos missing: run benchmarks/fetch.py and benchmarks/dataset.py first")

@@ -41,7 +41,6 @@ import quality  # noqa: E402
 
 import ease_cli.core.boundaries as boundaries  # noqa: E402
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
-from ease_cli.io.annotations import read_events_csv  # noqa: E402
 from ease_cli.metrics import RELAXED, STRICT  # noqa: E402
 
 GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPREAD": (0.8, 0.85, 0.9, 0.95)}
@@ -59,10 +58,7 @@ def settings() -> list[dict]:
 def edited_clips(perceiver: Perceiver) -> list[dict]:
     """The cut and freeze sets of quality.py as action-benchmark clips: features, times, and the truth of each
     (``truth``: its cuts, none for a freeze clip; ``freezes``: a freeze clip's freezes and resumes)."""
-    truth = {}
-    for s in ("cuts", "within"):
-        for (v, _a), ev in read_events_csv(dataset.EDITED / f"{s}.gt.csv").items():
-            truth[v] = sorted(int(f) for f in ev.frames)
+    truth = dataset.true_frames()
     clips = []
     for s in ("cuts", "within"):
         paths = dataset.videos(s)
