@@ -122,7 +122,7 @@ def error_stream(perceiver: Perceiver, clip: dict, variant: str) -> list:
 def run_variant(perceiver: Perceiver, clip: dict, variant: str) -> dict:
     """Boundaries per level ({level: [frames]}) from one pass of the pipeline (core.pipeline.run_observed)."""
     results = error_stream(perceiver, clip, variant)
-    feats = clip["feats"]  # the pipeline reads the feature maps only in the glitch filter
+    feats = clip["feats"]  # the pipeline reads the feature maps in the glitch filter and the kind rule's picture test
     frames = (SimpleNamespace(index=t, time=float(clip["times"][t]), image=None) for t in range(len(results)))
     triples = ((f, torch.from_numpy(feats[f.index].astype(np.float32)), r) for f, r in zip(frames, results))
     found = {lv: [] for lv in LEVELS}

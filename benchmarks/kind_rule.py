@@ -47,12 +47,12 @@ GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPRE
 MOVED = (0.0, 0.05, 0.1, 0.3, 0.5)  # CUT_MOVED, swept with the others at today's values (0: no picture test)
 
 
-def settings() -> list[dict]:
-    """The grid of the three L_E constants at today's CUT_MOVED, then CUT_MOVED at today's three."""
+def settings(moved: float | None = None) -> list[dict]:
+    """The grid of the three L_E constants at CUT_MOVED ``moved`` (default today's), then CUT_MOVED at today's three."""
     today = {k: getattr(boundaries, k) for k in (*GRID, "CUT_MOVED")}
-    out = [dict(zip(GRID, v)) | {"CUT_MOVED": today["CUT_MOVED"]} for v in itertools.product(*GRID.values())]
-    out += [today | {"CUT_MOVED": m} for m in MOVED if m != today["CUT_MOVED"]]
-    return out
+    at = today["CUT_MOVED"] if moved is None else moved
+    out = [dict(zip(GRID, v)) | {"CUT_MOVED": at} for v in itertools.product(*GRID.values())]
+    return out + [s for m in sorted({*MOVED, today["CUT_MOVED"]}) if (s := today | {"CUT_MOVED": m}) not in out]
 
 
 def edited_clips(perceiver: Perceiver) -> list[dict]:
@@ -106,6 +106,7 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, help="write every setting's figures here")
+    ap.add_argument("--moved", type=float, default=None, help="the CUT_MOVED of the grid (0: no picture test) [today's]")
     args = ap.parse_args()
     t0 = time.time()
     print("CPU:", quality.cpu_info())
@@ -118,7 +119,7 @@ def main():
     current = {k: getattr(boundaries, k) for k in (*GRID, "CUT_MOVED")}
     rows = []
     try:
-        for setting in settings():
+        for setting in settings(args.moved):
             for k, v in setting.items():
                 setattr(boundaries, k, v)
             row = {"setting": setting, "tuning": scores(perceiver, clips, "tuning")}

@@ -72,7 +72,7 @@ def load(pred_path, gt_path, level=None):
                 _warn(f"{v}: scored against the truth's {name} (the same name without its extension)")
             preds[name] = preds.pop(v)
             preds[name].video = name
-    if set(preds) == {""} and len(truths) > 1:  # a summary.csv, say: one video's rows with no name
+    if set(preds) == {""} and len(truths) > 1:  # a list of frames, say, or a summary.csv of before it named its video
         raise ScoreError(f"{pred_path}: the predictions name no video (no 'video' column), and the truth has {len(truths)}: "
                          "score against a truth file of that video alone, or add a video column")
     if preds and truths and not set(preds) & set(truths):

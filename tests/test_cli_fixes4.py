@@ -17,7 +17,7 @@ def test_score_refuses_two_csv_outputs_and_says_when_the_predictions_name_no_vid
                           "--csv", str(tmp_path / "b.csv"), "-q")
     assert code == 0 and (tmp_path / "a.json").is_file() and (tmp_path / "b.csv").is_file()  # JSON beside CSV: both
     bare = tmp_path / "bare.csv"
-    bare.write_text("frame\n30\n")  # no video column (a summary.csv has none)
+    bare.write_text("frame\n30\n")  # no video column (as a summary.csv of before it named its video)
     code, out, err = run_main(monkeypatch, capsys, "score", str(bare), "--gt", str(gt))
     assert code == 0 and f"warning: {bare}: the predictions name no video: scored as clip.mp4" in err, err
     code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(gt))

@@ -221,9 +221,25 @@ def test_train_refuses_features_of_another_encoder_and_of_two(clip, tmp_path):
     out = str(tmp_path / "p.pt")
     one_line_exit_2(["train", str(npy), "-o", out, "--encoder", "lite0"], "f.npy: made by encoder tiny, and --encoder says lite0")
     one_line_exit_2(["train", str(npy), str(path), "-o", out], "holds features of encoder")  # the video: lite0, the default
+    (tmp_path / "b").mkdir()  # two files of one name, of two encoders
+    other = tmp_path / "b" / "f.npy"
+    other.write_bytes(npy.read_bytes())
+    (tmp_path / "b" / "f.frames.csv").write_text((tmp_path / "f.frames.csv").read_text().replace(",tiny,", ",lite0,"))
+    one_line_exit_2(["train", str(npy), str(other), "-o", out], "f.npy holds features of encoder lite0 and f.npy of tiny")
     assert not (tmp_path / "p.pt").exists()
     r = run(["train", str(npy), "-o", out, "--epochs", "1", "--seq-len", "8", "--batch", "2", "--hidden", "8"])
     assert r.exit_code == 0 and "over 1 epoch;" in r.output, r.output  # no --encoder: the index's is learned
     import torch
 
     assert torch.load(out, weights_only=True)["extra"]["encoder"] == "tiny"
+
+
+def test_summarize_with_weights_it_cannot_load_fails_before_it_touches_an_earlier_summary(clip, tmp_path):
+    path, _ = clip
+    out = tmp_path / "s"
+    (out / "keyframes").mkdir(parents=True)
+    kept = out / "keyframes" / "segment_0000_frame_000001.jpg"
+    kept.write_bytes(b"an earlier run's keyframe")
+    (out / "summary.csv").write_text("segment,keyframe,eq6,file\n0,1,1,keyframes/segment_0000_frame_000001.jpg\n")
+    one_line_exit_2(["summarize", str(path), "-o", str(out), "--encoder", "b0"], "needs --weights")
+    assert kept.is_file()  # the encoder fails first: the earlier summary is as it was

@@ -322,9 +322,8 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 named = sorted(truths)
                 LOG.warning(f"--gt {truth}: no truth for {names[v]} (it names {', '.join(named[:3])}"
                             f"{f' and {len(named) - 3} more' if len(named) > 3 else ''}): its plot shows none")
-    perceiver = Perceiver(make_config(kw, stored=bool(videos) and len(indexes) == len(videos)))
-    if len(indexes) < len(videos):
-        _ = perceiver.encoder  # built now, so that bad --weights fail before any output is opened (stored features need none)
+    stored = bool(videos) and len(indexes) == len(videos)  # only features from `ease features`: no encoder, no --weights
+    perceiver = Perceiver(make_config(kw, stored=stored), encodes=not stored)
     writer = jsonw = curvew = None
     if kind == "json":
         jsonw = JSONResults(output)

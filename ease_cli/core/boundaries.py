@@ -571,7 +571,7 @@ def picture_change(before, after) -> float:
     """How far the picture moved across a boundary: the cosine distance of the mean feature map of the frames
     ``before`` it and of those ``after`` it (flattened maps), so that where things are counts as well as what."""
     m0, m1 = np.mean(before, axis=0), np.mean(after, axis=0)
-    return 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS)
+    return max(0.0, 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS))
 
 
 BOUNDARY_KINDS = ("cut", "drop", "rise")

@@ -217,9 +217,14 @@ class _OpenSegment:
 class Perceiver:
     """Holds the encoder and the initial predictor; ``run`` processes one video."""
 
-    def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None):
+    def __init__(self, cfg: PerceptionConfig | None = None, encoder: Encoder | None = None, encodes: bool = True):
+        """``encodes=False``: the encoder is built on first use only -- a run that reads stored features
+        (`ease segment F.npy`) needs none, nor its weights.  Otherwise it is built now, so that bad weights or
+        a bad device fail before a caller opens any output, a camera or a serial head."""
         self.cfg = cfg or PerceptionConfig()
         self._encoder = encoder
+        if encodes:
+            _ = self.encoder
         # seeded so that runs repeat, on a forked generator so that the caller's torch RNG is left as it was
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.cfg.seed)
@@ -232,8 +237,7 @@ class Perceiver:
 
     @property
     def encoder(self) -> Encoder:
-        """Built on first use, so that segmenting stored features (`ease segment F.npy`) needs no encoder weights;
-        seeded apart from the predictor, so that a video's run and its stored features' run start alike."""
+        """Seeded apart from the predictor, so that a video's run and its stored features' run start alike."""
         if self._encoder is None:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(self.cfg.seed)
@@ -249,10 +253,11 @@ class Perceiver:
         action window (a whole codec GOP either side at 25 fps)."""
         if self.cfg.transient <= 0:
             return None
-        return TransientFilter(lookahead=self.cfg.transient, settle=self._settle(rate))
+        return TransientFilter(lookahead=self.cfg.transient, settle=self._action_frames(rate))
 
-    def _settle(self, rate: float) -> int:
-        """Frames either side of a boundary over which what lasted is read: the action window."""
+    def _action_frames(self, rate: float) -> int:
+        """The action window in processed frames: the level detector's window, and the frames either side of a
+        boundary over which what lasted is read (the glitch filter, the kind rule's picture test)."""
         return max(2, int(round(self.cfg.action_window * rate)))
 
     def encode(self, frames: Iterable) -> Iterator[tuple]:
@@ -309,7 +314,7 @@ class Perceiver:
         action_gap = max(1, int(round(self.cfg.action_gap * rate)))
         # a fine boundary keeps the action gap from any other and --min-gap too: it holds at every level
         gap = max(action_gap, int(round(min(self.cfg.min_gap * rate, 1e9))))
-        window = max(2, int(round(self.cfg.action_window * rate)))
+        window = self._action_frames(rate)
         stream = BoundaryStream(detector, self._glitch_filter(rate))
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         actions = LevelDetector(window=window, threshold=self.cfg.action_threshold * sampled_scale(window, self.cfg.action_window, native_fps),
@@ -320,7 +325,7 @@ class Perceiver:
         # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
         sampled = bool(native_fps) and rate < native_fps * 0.999
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
-        settle = self._settle(rate)
+        settle = window  # hold > the level detector's window: every frame after a boundary that moved_across reads is here
         maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
@@ -329,6 +334,7 @@ class Perceiver:
         seg: _OpenSegment | None = None
         number = 0
         position = -1  # processed frames so far - 1
+        appended = 0  # frames that entered ``pending`` (an interrupt may come between position += 1 and that)
         # (first frame of its interval, error) of the last finalized frames: the level before a boundary
         recent: deque = deque(maxlen=8)
         last_start = -(10**9)  # the frame the last boundary (of any level, split or not) starts on
@@ -475,7 +481,7 @@ class Perceiver:
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
             while len(pending) > keep:
-                pos = position - len(pending) + 1
+                pos = appended - len(pending)
                 finalize(*pending.popleft(), pos)
                 maps.pop(pos - settle, None)  # what moved_across reads no more
                 while ready:
@@ -502,6 +508,7 @@ class Perceiver:
                                   spatial_spread(res[1].numpy()) if res is not None else float("nan"),
                                   changes=getattr(f, "changes", ()))
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
+                appended += 1  # frames ever pending: the position of the oldest pending is appended - len(pending)
                 mark(bounds, "medium")
                 if sig.changes:  # a sampled run: cuts between the processed frames (every original frame fed)
                     mark_cuts([k for c in sig.changes for k in thumb_cuts.update(c[0], c[2])])

@@ -319,14 +319,13 @@ def heldout_loss(model: EventPredictor | None, held: list[torch.Tensor], cfg: Tr
 def check_one_encoder(inputs, encoder: str | None = None) -> None:
     """Refuse (ValueError) inputs of more than one encoder's features -- one predictor cannot learn two feature
     spaces -- and, with ``encoder`` (an --encoder the user gave), feature files that another encoder made."""
-    made = {e["name"]: (e.get("encoding") or {}).get("encoder") for e in inputs}
-    named = {n: m for n, m in made.items() if m}
-    if encoder and (other := next((n for n, m in named.items() if m != encoder), None)):
-        raise ValueError(f"{other}: made by encoder {named[other]}, and --encoder says {encoder}: run with --encoder "
-                         f"{named[other]} (or leave --encoder out)")
-    if len(set(named.values())) > 1:
-        a, b = sorted(named, key=lambda n: named[n])[0], sorted(named, key=lambda n: named[n])[-1]
-        raise ValueError(f"{a} holds features of encoder {named[a]} and {b} of {named[b]}: one predictor learns one "
+    named = sorted((m, e["name"]) for e in inputs if (m := (e.get("encoding") or {}).get("encoder")))  # a list: names may repeat
+    if encoder and (other := next(((m, n) for m, n in named if m != encoder), None)):
+        raise ValueError(f"{other[1]}: made by encoder {other[0]}, and --encoder says {encoder}: run with --encoder "
+                         f"{other[0]} (or leave --encoder out)")
+    if named and named[0][0] != named[-1][0]:
+        (ma, a), (mb, b) = named[0], named[-1]
+        raise ValueError(f"{a} holds features of encoder {ma} and {b} of {mb}: one predictor learns one "
                          "encoder's features; train on one encoder's at a time")
 
 

@@ -87,6 +87,24 @@ def read_feature_array(path) -> np.ndarray:
     return arr
 
 
+_FINITE: set = set()  # (path, size, mtime) of the feature files this process has found finite: one scan each
+
+
+def _check_finite(path: Path, array: np.ndarray) -> None:
+    """Refuse a feature file holding a NaN or infinity (a corrupt archive would read as "no events").  In chunks,
+    since the file is memory-mapped and may be larger than memory; once per file and version in a process (a
+    command that checks its inputs before it runs them opens each twice)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key in _FINITE:
+        return
+    for start in range(0, len(array), 512):
+        if not np.isfinite(array[start:start + 512]).all():
+            bad = start + int(np.argmin(np.isfinite(array[start:start + 512]).all(axis=(1, 2, 3))))
+            raise FeatureInputError(f"{path}: NaN or infinite values, the first in row {bad}: not features ease can segment")
+    _FINITE.add(key)
+
+
 @dataclass
 class FeatureFrame:
     """One stored row, in the shape of io.video.Frame: no picture, only its features."""
@@ -109,10 +127,7 @@ class FeatureSource:
 
         self.path = Path(path)
         self.array = read_feature_array(path)
-        for start in range(0, len(self.array), 512):  # in chunks: the file is memory-mapped, and may be larger than memory
-            if not np.isfinite(self.array[start:start + 512]).all():
-                bad = start + int(np.argmin(np.isfinite(self.array[start:start + 512]).all(axis=(1, 2, 3))))
-                raise FeatureInputError(f"{path}: NaN or infinite values, the first in row {bad}: not features ease can segment")
+        _check_finite(self.path, self.array)
         index = index_path(self.path)
         if not index.is_file():
             raise FeatureInputError(f"{path}: no {index.name} beside it, which says the frame and time of each row "

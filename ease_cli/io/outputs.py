@@ -459,7 +459,7 @@ class SummaryWriter:
                     self.faceless.append(name)
             if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
                 raise OutputError(f"cannot write {self.folder / name}")
-            row = {"video": self.video, "segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
+            row = {"video": getattr(seg, "video", self.video), "segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
                    "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": index,
                    "part": part, "eq6": int(index == seg.keyframe), "level": getattr(seg, "level", ""), "file": name}
             self.csv.write(row)
