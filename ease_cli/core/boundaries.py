@@ -422,11 +422,8 @@ class TransientFilter:
     def _unchanged(self, b: int) -> bool:
         if self.settle <= 0:
             return False
-        span = range(1, self.settle + 1)
-        before = [self.maps[b - k] for k in span if b - k in self.maps]
-        after = [self.maps[b + k] for k in span if b + k in self.maps]
-        e_before = [self.errs[b - k] for k in span if b - k in self.errs]
-        e_after = [self.errs[b + k] for k in span if b + k in self.errs]
+        before, after = either_side(self.maps, b, self.settle)
+        e_before, e_after = either_side(self.errs, b, self.settle)
         if min(len(before), len(after), len(e_before), len(e_after)) < 2:
             return False  # too near the start or the end to tell
         moved = picture_change(before, after)
@@ -565,6 +562,12 @@ def spatial_spread(loc_err) -> float:
     """
     e = np.asarray(loc_err, dtype=np.float64).ravel()
     return window_entropy(e) / math.log(e.size) if e.size > 1 else 1.0
+
+
+def either_side(values: dict, at: int, n: int) -> tuple[list, list]:
+    """The values held for the ``n`` positions before ``at`` and for the ``n`` after it (``at`` itself left out)."""
+    return ([values[at - k] for k in range(1, n + 1) if at - k in values],
+            [values[at + k] for k in range(1, n + 1) if at + k in values])
 
 
 def picture_change(before, after) -> float:

@@ -26,6 +26,7 @@ from .boundaries import (
     ThumbnailCuts,
     TransientFilter,
     boundary_kind,
+    either_side,
     exact_frame,
     make_detector,
     picture_change,
@@ -347,8 +348,7 @@ class Perceiver:
 
         def moved_across(pos: int) -> float | None:
             """picture_change across the frame at ``pos`` (``settle`` frames either side; None with fewer than 2)."""
-            before = [maps[pos - k] for k in range(1, settle + 1) if pos - k in maps]
-            after = [maps[pos + k] for k in range(1, settle + 1) if pos + k in maps]
+            before, after = either_side(maps, pos, settle)
             return picture_change(before, after) if min(len(before), len(after)) >= 2 else None
 
         def finalize(sig: FrameSignal, image, pos: int):
