@@ -119,11 +119,11 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
     if perceiver is not None and options:  # silently ignoring them would give results of other settings
         raise TypeError(f"segment(): options ({', '.join(sorted(options))}) with perceiver=: the perceiver's config "
                         "decides; give them to ease_cli.api.config(...) when building it")
-    stored = isinstance(source, (str, Path)) and is_feature_file(source)  # features from `ease features`: no encoder
-    perceiver = perceiver or Perceiver(config(**options), encodes=not stored)
+    from_npy = isinstance(source, (str, Path)) and is_feature_file(source)  # features from `ease features`: no encoder
+    perceiver = perceiver or Perceiver(config(**options), encodes=not from_npy)
     fps = perceiver.cfg.fps
     src = source if hasattr(source, "__iter__") and hasattr(source, "fps") and hasattr(source, "close") else open_source(source, fps, rate)
-    stored = isinstance(src, FeatureSource)  # run at the rate they were stored at
+    stored = isinstance(src, FeatureSource)  # a .npy path or a FeatureSource given: run at the rate they were stored at
     if stored:
         try:
             src.check_encoder(perceiver.cfg.encoder)

@@ -500,8 +500,9 @@ class Perceiver:
                 position += 1
                 error = res[0] if res is not None else float("nan")
                 feat32 = feat.float()
-                maps[position] = feat32.numpy().ravel()
-                bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), feat32.numpy())
+                fmap = feat32.numpy()
+                maps[position] = fmap.ravel()
+                bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
                 sig = FrameSignal(f.index, f.time, error, ent, detector.signal() if res is not None else float("nan"),

@@ -87,11 +87,11 @@ def _features_encoder(npy: Path) -> str | None:
     """The encoder that `ease features` says made ``npy`` (its F.frames.csv's encoder column); None when unsaid."""
     import csv
 
-    from ..io.features import index_path
+    from ..io.features import index_path, named_encoders
 
     try:
         with open(index_path(npy), newline="") as fh:
-            names = {row.get("encoder") for row in csv.DictReader(fh)} - {None, ""}  # as io.features.FeatureSource reads it
+            names = named_encoders(csv.DictReader(fh))
     except (OSError, UnicodeDecodeError, csv.Error):
         return None
     return names.pop() if len(names) == 1 else None

@@ -33,6 +33,11 @@ def index_path(npy) -> Path:
     return Path(npy).with_suffix(".frames.csv")
 
 
+def named_encoders(rows) -> set[str]:
+    """The encoders the rows of an F.frames.csv name (none: an index written before it said)."""
+    return {r.get("encoder") for r in rows} - {None, ""}
+
+
 def load_training_features(paths, encoder: str = "lite0", weights: str | None = None, fps: float | None = None,
                            progress: Callable[[str, int | None], AbstractContextManager] | None = None) -> list[np.ndarray]:
     """One (T, 320, 7, 7) float16 array per input.  ``progress(name, total)`` gives a context whose
@@ -157,7 +162,7 @@ class FeatureSource:
             raise FeatureInputError(f"{index}: its frames do not go up row by row from 0 or later")
         if not all(math.isfinite(t) for t in self.times) or any(b < a for a, b in zip(self.times, self.times[1:])):
             raise FeatureInputError(f"{index}: its times are not finite and going up row by row")
-        self.encoders = {r.get("encoder") for r in rows} - {None, ""}  # none: written before the index said
+        self.encoders = named_encoders(rows)
         if encoder:
             self.check_encoder(encoder)
         self.name = rows[0].get("video") or self.path.name
