@@ -450,6 +450,8 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
         executor = "serial"  # a pool of one would only add its start-up
     started = time.perf_counter()
     finished: set[str] = set()
+    succeeded: set[str] = set()
+    existed = {f for v in todo for f in (Path(spec.out_dir) / v.name).parents if f.is_dir()}  # never pruned
     inflight: set = set()  # videos being worked on now, for the manifest if the run is interrupted
     try:
         for rec in EXECUTORS[executor](spec, todo, max(1, workers), on_frames, address, inflight):
@@ -457,6 +459,7 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
             finished.add(rec["video"])
             result.records.append(rec)
             if rec["status"] == "done":
+                succeeded.add(rec["video"])
                 result.done += 1
                 result.frames += rec.get("frames", 0)
             else:
@@ -477,4 +480,18 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
         raise
     finally:
         result.seconds = time.perf_counter() - started
+        # a video named day1/cam that failed leaves day1/ empty; pruned here, once no worker can still write there
+        _prune_empty_folders(Path(spec.out_dir), [v.name for v in todo if str(v.path) not in succeeded], existed)
     return result
+
+
+def _prune_empty_folders(out_dir: Path, names: list[str], keep: set[Path]) -> None:
+    """Remove the empty folders this run made for the outputs of ``names``, up to out_dir (never one in ``keep``)."""
+    for name in names:
+        folder = (out_dir / name).parent
+        while folder not in keep and out_dir in folder.parents:
+            try:
+                folder.rmdir()  # only an empty folder goes; one that holds another video's outputs stays
+            except OSError:
+                break
+            folder = folder.parent

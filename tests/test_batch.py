@@ -426,3 +426,19 @@ def test_a_batch_refuses_a_name_that_leads_out_of_its_folder(archive, tmp_path):
     with pytest.raises(EaseError, match="outside"):
         run_batch(BatchSpec("segment", {}, str(tmp_path / "o")), [VideoInput((archive / "a.mp4").resolve(), "../a")], executor="serial")
     assert not (tmp_path / "a.csv").exists()
+
+
+@pytest.mark.parametrize("task", ["segment", "summarize"])
+def test_a_failed_video_in_a_subfolder_leaves_no_empty_folder_and_keeps_the_users(tmp_path, task):
+    src = tmp_path / "in"
+    (src / "day3").mkdir(parents=True)
+    (src / "day3" / "bad.mp4").write_text("not a video\n")
+    (src / "day4").mkdir()
+    (src / "day4" / "bad.mp4").write_text("not a video\n")
+    out = tmp_path / "out"
+    (out / "day4").mkdir(parents=True)  # there before the run: not the run's to remove
+    r = CliRunner().invoke(cli, [task, str(src), "-r", "-o", str(out), "--workers", "1", *TINY])
+    assert r.exit_code == 1, r.output
+    assert [x["status"] for x in manifest(out)] == ["failed", "failed"]
+    assert not (out / "day3").exists()  # made for the failed video's outputs, and pruned
+    assert (out / "day4").is_dir()
