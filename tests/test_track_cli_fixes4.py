@@ -281,3 +281,20 @@ def test_a_policy_saved_as_pth_runs_and_starts_a_run(run, tmp_path, monkeypatch,
     assert code == 0 and json.loads(out)["policy"] == "p.pth", err
     code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "q.pt", "--init", "p.pth", "--steps", "8", *TINY, "-q")
     assert code == 0, err
+
+
+def test_a_policy_file_brings_its_encoder_unless_one_is_typed(run, tmp_path, monkeypatch, capsys):
+    root, name = run
+    policy = str(root / name)  # trained with --encoder tiny
+    code, out, err = run_main(monkeypatch, capsys, "track", "--sim", "Room", "--steps", "5", "--no-events", "--json",
+                              "--policy", policy, "-v")
+    assert code == 0, err
+    assert f"encoder tiny: the one {policy} was trained on" in err
+    assert json.loads(out.splitlines()[0])["length"] == 5
+    code, out, err = run_main(monkeypatch, capsys, "track", "eval", "--policy", f"{policy},still", "--envs", "Room",
+                              "--episodes", "1", "--steps", "5", "--no-events", "--json")
+    assert code == 0, err
+    assert [json.loads(ln)["policy"] for ln in out.splitlines()] == [policy, "still"]
+    code, _, err = run_main(monkeypatch, capsys, "track", "--sim", "Room", "--steps", "5", "--policy", policy,
+                            "--encoder", "lite0")
+    one_error_line(code, err, "trained on the tiny encoder, not lite0: run it with --encoder tiny")

@@ -41,6 +41,28 @@ def build_policy(spec: str, encoder: str):
     return make_policy(spec, encoder=encoder) if learned else make_policy(spec)
 
 
+def adopted_encoder(ctx, specs: list[str], encoder: str) -> str:
+    """--encoder as given; left at its default, the one encoder every policy file among ``specs`` was trained on
+    (a policy trained with --encoder tiny runs with tiny without saying so again), else the default."""
+    from click.core import ParameterSource
+
+    if ctx.get_parameter_source("encoder") != ParameterSource.DEFAULT:
+        return encoder  # typed (or from a config file): a file trained on another one is refused, in one wording
+    from ..track.dqn import load_dqn
+    from ..track.policies import PolicyError
+
+    trained = {}
+    for spec in filter(None, map(policy_file, specs)):
+        try:
+            trained.setdefault(load_dqn(spec)[1].encoder, spec)
+        except PolicyError:
+            continue  # not a policy: build_policy says so, in its one wording
+    if len(trained) == 1 and (other := next(iter(trained))) != encoder:
+        LOG.info(f"encoder {other}: the one {trained[other]} was trained on")
+        return other
+    return encoder
+
+
 def policy_file(spec: str) -> str | None:
     """``spec`` when it names an existing file (a policy file: an input no output may write over), else None."""
     from ..track.policies import POLICIES, policy_name
@@ -127,6 +149,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         if sim_env:
             raise InputError("--sim and --device/--camera exclude each other: track in the simulator or on hardware")
         refuse_given(ctx, SIM_ONLY, "--sim")
+        encoder = adopted_encoder(ctx, [policy], encoder)
         run_device(policy=policy, encoder=encoder, predictor=predictor, steps=steps, out_dir=out_dir, record=record,
                    no_events=no_events, as_json=as_json, device=device, camera=camera, **hardware)
         return
@@ -146,6 +169,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     eid = env_id(sim_env)
     check_seeds(seed, episodes)
     distinct_files({"--out": out_dir, "--record": record}, {"--policy": policy_file(policy), "--predictor": predictor})
+    encoder = adopted_encoder(ctx, [policy], encoder)
     pol = build_policy(policy, encoder)
     events = not no_events
     check_predictor(predictor, events or pol.needs_perception, encoder)
@@ -551,8 +575,9 @@ def _parse_overrides(items) -> dict:
               help="Visual encoder: lite0 (EfficientNet-Lite0, ImageNet weights shipped) or tiny (untrained, for tests).")
 @click.option("--predictor", type=click.Path(dir_okay=False, exists=True),
               help="Initial event predictor of every episode [each policy's own, else the shipped one].")
+@click.pass_context
 @handle_errors
-def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, episodes_out, no_events, encoder, predictor):
+def track_eval(ctx, policies, envs, episodes, seed, steps, as_json, csv_out, output, episodes_out, no_events, encoder, predictor):
     """Tables I and II: AR, AL and success rate, and event IoU / MoF (Seg. Modes 1 and 2), per policy and environment.
 
     \b
@@ -585,6 +610,7 @@ def track_eval(policies, envs, episodes, seed, steps, as_json, csv_out, output, 
         output_format(csv_out, ("csv",), "--csv")
     if episodes_out:
         output_format(episodes_out, ("jsonl", "json"), "--episodes-out")
+    encoder = adopted_encoder(ctx, specs, encoder)
     built = [build_policy(p, encoder) for p in specs]  # a bad name fails before any episode runs
     check_predictor(predictor, not no_events or any(pol.needs_perception for pol in built), encoder)
     perceiver = None
