@@ -12,6 +12,8 @@ level does not depend on them, so each setting is one replay of the pipeline's d
 
 What is scored, on each split, is the coarse level against shot cuts:
 * the cut set of benchmarks/quality.py (real cuts and joined clips; cuts.gt.csv);
+* cuts between look-alike pictures: simulator shots of random layouts joined (sim_cut_clips; made here) and, on
+  the test split, the bundled demo clip, whose two cuts the rule once missed;
 * and, as material with no cut at all, where every coarse boundary is a false cut: the freeze set of
   quality.py and the simulator and real action clips of benchmarks/actions.py.
 The splits are the ones those benchmarks fix (quality.TUNING / TEST, event_clips' seed 0 / seeds 1-3 and
@@ -44,7 +46,7 @@ from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
 from ease_cli.metrics import RELAXED, STRICT  # noqa: E402
 
 GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPREAD": (0.8, 0.85, 0.9, 0.95)}
-MOVED = (0.0, 0.05, 0.1, 0.3, 0.5)  # CUT_MOVED, swept with the others at today's values (0: no picture test)
+MOVED = (0.0, 0.1, 0.3, 0.5, 0.7)  # CUT_MOVED (centred), swept with the others at today's values (0: no picture test)
 
 
 def settings(moved: float | None = None) -> list[dict]:
@@ -75,6 +77,61 @@ def edited_clips(perceiver: Perceiver) -> list[dict]:
     return clips
 
 
+SIM_CUTS = HERE / "out" / "sim_cuts"
+LAYOUTS = ("Room-L0", "City-L0", "UrbanCity-L0", "Room-L2", "City-L2", "UrbanCity-L2")
+
+
+def sim_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
+    """Hard cuts between simulator views: three rendered shots of random layouts, seeds and cameras joined in one
+    224 x 224 mp4 each (two cuts).  Views of one kind of world share most of their features, so these cuts are
+    the ones a raw picture test and Eq. 4-5 found hardest.  Tuning: the clips of generator seed 1; test: seed 2;
+    and the bundled demo clip (`ease demo`; its cuts at 50 and 135) as a test clip.  Rendered once, with
+    `ease sim render`, under benchmarks/out/sim_cuts/."""
+    import subprocess
+
+    import cv2
+
+    from ease_cli.io.video import VideoSource
+
+    SIM_CUTS.mkdir(parents=True, exist_ok=True)
+
+    def shot(env, seed, camera, steps):
+        path = SIM_CUTS / f"{env}_{seed}_{camera}_{steps}.mp4"
+        if not path.is_file():
+            subprocess.run([sys.executable, "-m", "ease_cli", "sim", "render", env, "--seed", str(seed), "--steps",
+                            str(steps), "-o", str(path), "--size", "224", "--camera", camera, "-q"], check=True)
+        cap = cv2.VideoCapture(str(path))
+        frames = []
+        while (got := cap.read())[0]:
+            frames.append(got[1])
+        return frames
+
+    videos = []
+    for gen, split in ((1, "tuning"), (2, "test")):
+        rng = np.random.default_rng(gen)
+        for k in range(per_split):
+            path = SIM_CUTS / f"simcuts_{gen}_{k}.mp4"
+            shots = [shot(LAYOUTS[rng.integers(len(LAYOUTS))], int(rng.integers(100, 10000)),
+                          ("fixed", "follow", "scripted")[rng.integers(3)], int(rng.integers(50, 90))) for _ in range(3)]
+            cuts = list(np.cumsum([len(s) for s in shots])[:-1])
+            if not path.is_file():
+                w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (224, 224))
+                for f in (f for s in shots for f in s):
+                    w.write(cv2.resize(f, (224, 224)))
+                w.release()
+            videos.append((path, split, [int(c) for c in cuts]))
+    videos.append((HERE.parent / "ease_cli" / "data" / "example.mp4", "test", [50, 135]))
+    clips = []
+    for path, split, cuts in videos:
+        src = VideoSource(str(path))
+        pairs = list(perceiver.encode(iter(src)))
+        clips.append({"name": path.name, "kind": "sim cuts" if path.name.startswith("simcuts") else "demo cuts",
+                      "split": split, "fps": src.fps, "feats": np.stack([feat.float().numpy() for _, feat in pairs]),
+                      "times": np.array([f.time for f, _ in pairs]), "truth": cuts, "freezes": None})
+        print(f"  encoded {path.name}: {len(pairs)} frames", file=sys.stderr)
+    return clips
+
+
 def action_clips() -> list[dict]:
     out = []
     for split in ("tuning", "test"):
@@ -95,9 +152,13 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
     freeze = [c for c in part if c["freezes"] is not None]
     medium = [(secs(c, runs[c["name"]]["medium"]), secs(c, c["freezes"])) for c in freeze]
     cut_set = [c for c in part if c["kind"] == "cuts"]
+    look_alike = [c for c in part if c["kind"] in ("sim cuts", "demo cuts")]
     return {"coarse_strict_f1": actions.f1(coarse, STRICT), "coarse_relaxed_f1": actions.f1(coarse, RELAXED),
             "cut_set_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in cut_set], STRICT),
             "cuts_found": sum(len(runs[c["name"]]["coarse"]) for c in cut_set), "true_cuts": sum(len(c["truth"]) for c in cut_set),
+            "look_alike_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in look_alike], STRICT),
+            "look_alike_found": sum(len(runs[c["name"]]["coarse"]) for c in look_alike),
+            "look_alike_true": sum(len(c["truth"]) for c in look_alike),
             "false_cuts_in_single_shots": {k: sum(len(runs[c["name"]]["coarse"]) for c in part if c["kind"] == k)
                                            for k in ("within", "sim actions", "real actions")},
             "freeze_set_medium_strict_f1": actions.f1(medium, STRICT)}
@@ -111,7 +172,7 @@ def main():
     t0 = time.time()
     print("CPU:", quality.cpu_info())
     perceiver = Perceiver(PerceptionConfig())
-    clips = edited_clips(perceiver) + action_clips()
+    clips = edited_clips(perceiver) + sim_cut_clips(perceiver) + action_clips()
     for split in ("tuning", "test"):
         part = [c for c in clips if c["split"] == split]
         print(f"{split}: {len(part)} clips ({', '.join(sorted({c['kind'] for c in part}))}), "
@@ -147,6 +208,7 @@ def main():
             s = r[split]
             print(f"  {split:6s} coarse strict / relaxed F1 {s['coarse_strict_f1']:.3f} / {s['coarse_relaxed_f1']:.3f}; "
                   f"cut set alone {s['cut_set_strict_f1']:.3f} ({s['cuts_found']} found, {s['true_cuts']} true); "
+                  f"look-alike cuts {s['look_alike_strict_f1']:.3f} ({s['look_alike_found']} found, {s['look_alike_true']} true); "
                   f"false cuts in single shots {s['false_cuts_in_single_shots']}; "
                   f"freeze set, medium level {s['freeze_set_medium_strict_f1']:.3f}")
     print(f"({time.time() - t0:.0f} s)")

@@ -406,3 +406,50 @@ def test_a_codec_keyframe_where_the_level_changes_is_no_cut_and_a_new_picture_is
     keyframe, cut = kinds(new_picture=False), kinds(new_picture=True)
     assert keyframe.get(at) == "rise", keyframe
     assert cut.get(at) == "cut", cut
+
+
+def test_a_cut_between_look_alike_pictures_is_a_cut_even_where_eq_4_5_do_not_fire():
+    """Two views of one kind of world share most of their (non-negative) features, so in raw cosine they lie near:
+    the demo's synthetic cuts measured 0.28-0.30, below the raw test's 0.3.  And where the new shot stays surprising
+    for a few frames, a 6x spike does not dominate Eq. 4-5's window, so no boundary was marked at all (cuts between
+    two simulator layouts).  The centred picture test and the cut test on its own find it; the same spike over the
+    same picture (a codec keyframe) stays no cut."""
+    from types import SimpleNamespace
+
+    import torch
+
+    from ease_cli.core.boundaries import picture_change, replay
+
+    rng = np.random.default_rng(2)
+    common = rng.uniform(2.0, 4.0, size=(320, 1, 1)) * np.ones((320, 7, 7))  # what every view of the world shares
+    view_a = common + 0.5 * rng.random((320, 7, 7))
+    view_b = common + 0.5 * rng.random((320, 7, 7))
+    n, at = 100, 50
+    err = [0.01 * (1 + 0.1 * rng.random()) for _ in range(n)]
+    err[at] = 0.06  # 6x the level before, spread over the whole picture
+    for k in range(1, 12):  # the new shot's first frames stay surprising as the predictor adapts
+        err[at + k] = 0.01 * (1 + 1.2 * 0.8 ** k)
+    maps = [(view_b if t >= at else view_a) + 0.01 * rng.normal(size=view_a.shape) for t in range(n)]
+    flat = [m.ravel() for m in maps]
+    assert picture_change(flat[at - 12:at], flat[at + 1:at + 13]) < 0.3  # the raw test would call it no new picture
+    assert picture_change(flat[at - 12:at], flat[at + 1:at + 13], centred=True) > 0.5
+    pooled = [m.mean(axis=(1, 2)) for m in maps]
+    p = Perceiver(PerceptionConfig(encoder="tiny"), encoder=object())
+    eq45 = replay(err, pooled, p._detector(25.0), p._glitch_filter(25.0), flat)  # the first frame's error is unused
+    assert not any(abs(b - at) <= 2 for b in eq45), eq45  # Eq. 4-5 alone mark nothing at the cut
+
+    def events(same_picture: bool):
+        triples = []
+        for t in range(n):
+            m = maps[t] if not same_picture else view_a + 0.01 * rng.normal(size=view_a.shape)
+            res = None if t == 0 else (err[t], torch.full((7, 7), err[t]))
+            triples.append((SimpleNamespace(index=t, time=t / 25, image=None), torch.from_numpy(m).float(), res))
+        p = Perceiver(PerceptionConfig(encoder="tiny"), encoder=object())
+        segs = list(p.run_observed(iter(triples), "v.mp4", 25.0))
+        return {s.start_frame: (s.kind, s.level) for s in segs[1:]} | {e["frame"]: (e["kind"], e["level"]) for s in segs for e in s.inner}
+
+    cut = events(same_picture=False)
+    assert cut.get(at) == ("cut", "coarse"), cut
+    assert [f for f, (k, _lv) in cut.items() if k == "cut"] == [at], cut
+    keyframe = events(same_picture=True)
+    assert all(k != "cut" for k, _lv in keyframe.values()), keyframe

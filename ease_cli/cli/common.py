@@ -364,7 +364,7 @@ def check_run_output(output, checkpoint: Path, resume: bool, overwrite: bool, wh
     (--overwrite), never either unasked; a file there with no run to go on from (``what``) is replaced only
     with --overwrite."""
     if resume and overwrite:
-        raise InputError("--resume goes on with OUTPUT's run, --overwrite starts afresh over it: give one")
+        raise InputError(f"--resume goes on with the run saved at {output}, --overwrite starts afresh over it: give one")
     if not resume and not overwrite and checkpoint.is_file():
         raise InputError(f"{output}: a training run is saved there ({checkpoint}); --resume to go on with it, "
                          "--overwrite to start afresh over it, or choose another -o")

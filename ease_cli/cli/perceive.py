@@ -433,7 +433,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if not as_json and not quiet():
         written = [f"segments in {output}"] if output else []
         written += [f"per-frame signals in {curve}"] if curve else []
-        written += [f"the plot in {_plot_path(plot, '<video>', len(videos))}"] if plot else []
+        written += [f"the plot{'s' if len(plots) > 1 else ''} in {', '.join(map(str, plots))}"] if plots else []
         written += [f"exports in {', '.join(exported)}"] if exported else []
         _print_segments(table_rows, output, written)
 

@@ -20,7 +20,7 @@ from .common import Finite, InputError, distinct_files, handle_errors, output_fo
               help="Videos in only one of the files: score as nothing found (zero) or leave out (skip).")
 @click.option("--fps", type=Finite(0, None, min_open=True), default=None, help="Frame rate, when frames and seconds must be converted.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-@click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write per-video rows to FILE.csv.")
+@click.option("--csv", "csv_out", type=click.Path(), help="Write per-video rows to FILE.csv.")
 @click.option("-o", "--output", type=click.Path(),
               help="OUT.csv: per-video rows (as --csv); OUT.json: the whole report (as --json prints it).")
 @click.option("--level", type=click.Choice(["coarse", "medium", "fine"], case_sensitive=False), default=None,
@@ -39,7 +39,10 @@ def score(pred, gt, tolerance, gebd, sweep, sweep_plot, missing, fps, as_json, c
     from ..scoring import run_score
 
     distinct_files({"-o": output, "--csv": csv_out, "--sweep-plot": sweep_plot}, {"PRED": pred, "--gt": gt})
-    if csv_out:  # rows never land in a file named for something else
+    if csv_out:  # rows never land in a file named for something else (nor in a folder)
+        from ..io.outputs import refuse_folder
+
+        refuse_folder(csv_out, "scores.csv")
         output_format(csv_out, ("csv",), "--csv")
     json_out = None
     if output:

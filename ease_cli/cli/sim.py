@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .common import apply_options, distinct_files, env_id, handle_errors, interactive, progress, say
+from .common import InputError, apply_options, distinct_files, env_id, handle_errors, interactive, progress, say
 from .hardware import SEED, sim_serve
 
 
@@ -55,7 +55,7 @@ def view_options(fn):
               help="Scene and script seed: the same seed renders the same clip.")
 @click.option("--steps", type=click.IntRange(2, None), default=500, show_default=True,
               help="Frames to render (25 per second).")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="clip.mp4 (truth goes to clip.gt.csv)")
+@click.option("-o", "--output", required=True, type=click.Path(), help="clip.mp4 (truth goes to clip.gt.csv)")
 @click.option("--camera", type=click.Choice(["fixed", "scripted", "follow"]), default="follow", show_default=True,
               help="fixed: never moves; scripted: pans on a schedule; follow: keeps the target in view (from the truth).")
 @view_options
@@ -76,7 +76,8 @@ def sim_render(env, seed, steps, output, camera, size, scene):
     from ..io.outputs import check_video_file
     from ..track.recording import render_clip
 
-    check_video_file(output)
+    check_video_file(output, "clip.mp4")
+    _refuse_others_truth(output)
     distinct_files({"-o/--output": output, "the truth": Path(output).with_suffix(".gt.csv"),
                     "the labelled truth": Path(output).with_suffix(".segments.csv")}, {"--scene": scene})
     segments = Path(output).with_suffix(".segments.csv")
@@ -94,12 +95,27 @@ def sim_render(env, seed, steps, output, camera, size, scene):
     say(f"{output}: {steps} frames; true boundaries in {truth}, labelled actions in {Path(output).with_suffix('.segments.csv')}")
 
 
+def _refuse_others_truth(output) -> None:
+    """-o r.avi beside an r.gt.csv that r.mp4's render wrote: writing the truth there would silently leave r.mp4
+    without its own (the truth names its video, and `ease score` matches by it)."""
+    import csv
+
+    for truth in (Path(output).with_suffix(".gt.csv"), Path(output).with_suffix(".segments.csv")):
+        try:
+            with open(truth, newline="") as fh:
+                named = next(csv.DictReader(fh), {}).get("video")
+        except (OSError, UnicodeDecodeError, csv.Error):
+            continue
+        if named and named != Path(output).name:
+            raise InputError(f"{output}: {truth} holds the truth of {named}; give -o another name, or delete {truth} first")
+
+
 @sim.command("play")
 @click.argument("env")
 @click.option("--policy", type=click.Choice(["random", "follow"], case_sensitive=False), default="follow", show_default=True,
               help="Who moves the camera: random actions, or follow: keeps the target in view (from the truth, as "
                    "`ease sim render --camera follow`).")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", required=True, type=click.Path(),
               help="The agent's view beside the whole scene, as a video (.mp4 or .avi).")
 @click.option("--seed", type=SEED, default=0, show_default=True,
               help="Episode seed.")

@@ -348,10 +348,10 @@ def _print_episodes(results, summary):
 @click.option("--seed", type=SEED, default=0, show_default=True,
               help="Training seed (episode seeds SEED * 1,000,003 + k).")
 @click.option("--resume", is_flag=True,
-              help="Go on from OUTPUT's checkpoint with the saved run's settings; only --steps and --set log_every=N / "
+              help="Go on from the checkpoint of -o's run with the saved run's settings; only --steps and --set log_every=N / "
                    "checkpoint_every=N may change them.")
 @click.option("--overwrite", is_flag=True,
-              help="Start afresh where OUTPUT's checkpoint is (its policy, checkpoint, replay and log are replaced).")
+              help="Start afresh where the checkpoint of -o's run is (its policy, checkpoint, replay and log are replaced).")
 @click.option("--init", "init", metavar="POLICY", default=None,
               help="Start from this policy's Q-network and predictor (a file, or ease / hybrid / supervised: the shipped ones) "
                    "instead of from scratch, e.g. a hybrid fine-tuned from ease.  Its settings must match this run's.")
@@ -392,7 +392,9 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
         fresh = DQNConfig(**fields)
     check_run_output(output, checkpoint_path(output), resume, overwrite, "a file")
     if resume and not checkpoint_path(output).is_file():
-        raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}")
+        # not "training afresh" as `ease train` does: its inputs are on the command line, but a fresh run here would
+        # take every setting --resume left to the checkpoint from the defaults, and train for many minutes
+        raise InputError(f"nothing to resume: no training checkpoint {checkpoint_path(output)}; drop --resume to start a run")
     if resume and init is not None and _typed(ctx, "init"):
         raise InputError("--init starts a new run; --resume goes on from the checkpoint (which knows where it started from)")
     if resume:  # the saved run's settings, but for what was typed (a default, also a config file's, is no change)

@@ -28,7 +28,7 @@ from .common import Finite, InputError, check_run_output, handle_errors, interac
 @click.option("--weights", type=click.Path(dir_okay=False), default=None,
               help="Encoder weights file (needed for b0).")
 @click.option("--resume", is_flag=True,
-              help="Continue from OUTPUT's checkpoint if it exists (same inputs, --seq-len, --lam, --tau and --hidden; "
+              help="Continue from the checkpoint of -o's run if it exists (same inputs, --seq-len, --lam, --tau and --hidden; "
                    "--epochs, --lr, --batch and --seed may change).")
 @click.option("--overwrite", is_flag=True,
               help="Start afresh where OUTPUT is (its predictor, checkpoint and loss curve are replaced).")

@@ -570,18 +570,26 @@ def either_side(values: dict, at: int, n: int) -> tuple[list, list]:
             [values[at + k] for k in range(1, n + 1) if at + k in values])
 
 
-def picture_change(before, after) -> float:
+def picture_change(before, after, centred: bool = False, channels: int = 320) -> float:
     """How far the picture moved across a boundary: the cosine distance of the mean feature map of the frames
-    ``before`` it and of those ``after`` it (flattened maps), so that where things are counts as well as what."""
+    ``before`` it and of those ``after`` it (flattened maps), so that where things are counts as well as what.
+
+    ``centred``: each channel's mean over the map's locations taken away first.  The encoder's features are
+    non-negative and share a large part in every view (light, texture), so two unrelated pictures of one kind
+    of world lie near in raw cosine: cuts between two simulator layouts, or between the demo's synthetic scenes,
+    measure 0.28-0.30 raw, where a codec keyframe in a still picture measures up to 0.21; centred, 0.63-1.00
+    against at most 0.38 (docs/benchmarks.md, "The kind rule").  Centring keeps what tells places apart."""
     m0, m1 = np.mean(before, axis=0), np.mean(after, axis=0)
+    if centred:  # flattened (channels, rows, columns) maps
+        m0, m1 = ((c - c.mean(axis=1, keepdims=True)).ravel() for c in (m0.reshape(channels, -1), m1.reshape(channels, -1)))
     return max(0.0, 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS))
 
 
 BOUNDARY_KINDS = ("cut", "drop", "rise")
 # The cut test of boundary_kind: the spike over the level before, how far the next frame falls back, how evenly
-# the spike covers the picture (spatial_spread), and how far the picture moved across it (picture_change).
+# the spike covers the picture (spatial_spread), and how far the picture moved across it (picture_change, centred).
 # benchmarks/kind_rule.py measures other values on a tuning split.
-CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.5, 0.9, 0.3
+CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.5, 0.9, 0.5
 
 
 def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None,
@@ -590,8 +598,8 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
 
     * ``cut``: a one-frame surprise over the whole picture — at least CUT_JUMP (3) x the level
       before, back below CUT_BACK (half) of it on the next frame, spread >= CUT_SPREAD (0.9) —
-      after which the picture is another: ``moved`` (picture_change across it, None where too
-      near a video's start or end to tell) at least CUT_MOVED (0.3).  A codec's periodic keyframe
+      after which the picture is another: ``moved`` (picture_change across it, centred; None where
+      too near a video's start or end to tell) at least CUT_MOVED (0.5).  A codec's periodic keyframe
       in a still or slow picture surprises as a cut does, and leaves the picture as it was.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).

@@ -327,6 +327,7 @@ class Perceiver:
         sampled = bool(native_fps) and rate < native_fps * 0.999
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         settle = window  # hold > the level detector's window: every frame after a boundary that moved_across reads is here
+        hold = max(hold, settle + 2)  # the cut test marks a frame settle frames back: it must still be pending
         maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
@@ -347,9 +348,41 @@ class Perceiver:
             return so_far < self.cfg.min_length
 
         def moved_across(pos: int) -> float | None:
-            """picture_change across the frame at ``pos`` (``settle`` frames either side; None with fewer than 2)."""
+            """picture_change across the frame at ``pos``, centred (``settle`` frames either side; None with fewer than 2)."""
             before, after = either_side(maps, pos, settle)
-            return picture_change(before, after) if min(len(before), len(after)) >= 2 else None
+            return picture_change(before, after, centred=True) if min(len(before), len(after)) >= 2 else None
+
+        # Full rate: a frame that passes the cut test on its own is a cut, whether or not Eq. 4-5 fired on it.  Their
+        # entropy window misses a cut whose spike is only 5-12x the level before when the new shot's first frames
+        # stay surprising (between two simulator layouts: 6 of 24 such cuts had no boundary at all).  Sampled runs
+        # have ThumbnailCuts for cuts.
+        reach = min(gap, settle)  # the cut test's frame has the largest L_E this far either side
+        errs: dict[int, float] = {}  # position -> L_E, for the cut test (the last settle + reach + 9 positions)
+        spreads: dict[int, float] = {}
+        proposed: deque = deque(maxlen=16)  # positions of the cuts the test alone found
+
+        def cut_test(c: int, last: int) -> bool:
+            """Whether the frame at position ``c`` is a cut by boundary_kind's test, with positions up to ``last``
+            seen: L_E there the largest within the gap either side, ``settle`` frames after it (fewer at the end)."""
+            at = errs.get(c, float("nan"))
+            level = [e for e in (errs.get(c - k) for k in range(1, 9)) if e is not None and math.isfinite(e)]
+            if c + 1 > last or not math.isfinite(at) or len(level) < 2:
+                return False
+            near = [errs[q] for q in range(c - reach, min(c + reach, last) + 1) if q in errs and math.isfinite(errs[q])]
+            if at < max(near):
+                return False
+            moved = moved_across(c)  # without the picture's evidence (too near the end) a spike alone is no cut
+            return moved is not None and boundary_kind(float(np.median(level)), at, errs[c + 1], spreads[c], None, moved) == "cut"
+
+        def propose_cuts(positions, last: int):
+            first_pos = position - len(pending) + 1
+            for c in positions:
+                k = c - first_pos
+                if k < 0 or not cut_test(c, last) or any(abs(c - q) <= gap for q in coarser):
+                    continue
+                pending[k][0].forced_kind = "cut"
+                mark([c], "medium", exact=False)
+                proposed.append(c)
 
         def finalize(sig: FrameSignal, image, pos: int):
             """Decide one pending frame (at processed position ``pos``); a segment it closes goes to ``ready`` at
@@ -457,6 +490,8 @@ class Perceiver:
                         sig.start = sig.found = None  # moved too near another boundary: the fine one is dropped, as the detector's gap asks
                         continue
                 if level != "fine":
+                    if any(0 < abs(p - q) <= gap for q in proposed):  # the cut test marked this change already
+                        continue
                     coarser.append(p)
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
                         if other.level == "fine" and abs(first_pos + j - p) <= gap:
@@ -489,6 +524,8 @@ class Perceiver:
 
         def decide_the_rest():
             """The boundaries the detectors still hold, decided from the frames seen (the end of a video)."""
+            if not sampled:
+                propose_cuts(range(max(1, position - settle + 1), position + 1), position)
             mark(stream.flush(), "medium")
             mark_cuts(thumb_cuts.flush())
             mark(action_stream.flush(), "fine")
@@ -511,6 +548,11 @@ class Perceiver:
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 appended += 1  # frames ever pending: the position of the oldest pending is appended - len(pending)
                 mark(bounds, "medium")
+                if not sampled:
+                    errs[position], spreads[position] = error, sig.spread
+                    errs.pop(position - settle - 9 - reach, None)
+                    spreads.pop(position - settle - 9 - reach, None)
+                    propose_cuts([position - settle], position)
                 if sig.changes:  # a sampled run: cuts between the processed frames (every original frame fed)
                     mark_cuts([k for c in sig.changes for k in thumb_cuts.update(c[0], c[2])])
                 mark(fine, "fine")

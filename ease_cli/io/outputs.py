@@ -53,6 +53,9 @@ def check_writable_file(path: str | Path, example: str | None = None) -> Path:
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
+        above = next((a for a in (parent, *parent.parents) if a.exists()), None)  # what stands where a folder should
+        if above is not None and not above.is_dir():
+            raise OutputError(f"{path}: {above} is a file, not a folder")
         raise OutputError(f"{path}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise OutputError(f"{path}: not writable")
@@ -89,9 +92,10 @@ def check_plot_file(path: str | Path) -> Path:
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mkv", ".mov", ".m4v")
 
 
-def check_video_file(path: str | Path) -> Path:
-    """A video to write: a writable place and an extension OpenCV's writer knows."""
-    path = check_writable_file(path)
+def check_video_file(path: str | Path, example: str | None = "run.mp4") -> Path:
+    """A video to write: a writable place and an extension OpenCV's writer knows (``example``: what to suggest
+    inside ``path`` when it is a folder)."""
+    path = check_writable_file(path, example)
     if path.suffix.lower() not in VIDEO_EXTENSIONS:
         raise OutputError(f"{path}: unknown video extension {path.suffix or '(none)'!r}: use one of {', '.join(VIDEO_EXTENSIONS)}")
     return path

@@ -1,0 +1,64 @@
+"""Defects from a sixth user trial: what an output path's missing folder really is, placeholders in messages,
+folders given as --csv / -o of `ease sim render`, a render that would overwrite another clip's truth, and
+--resume with nothing saved in `ease track train`."""
+
+import shutil
+
+from conftest import run_main
+
+TINY = ["--encoder", "tiny"]
+
+
+def test_an_output_below_a_file_says_the_file_is_not_a_folder(clip, tmp_path, monkeypatch, capsys):
+    path, _ = clip
+    (tmp_path / "afile").write_text("")
+    for option in ("-o", "--curve", "--plot"):
+        target = tmp_path / "afile" / ("x.png" if option == "--plot" else "x.csv")
+        code, _, err = run_main(monkeypatch, capsys, "segment", str(path), option, str(target), *TINY)
+        assert code == 2 and f"{tmp_path / 'afile'} is a file, not a folder" in err, err
+    code, _, err = run_main(monkeypatch, capsys, "segment", str(path), "-o", str(tmp_path / "nowhere" / "x.csv"), *TINY)
+    assert code == 2 and f"folder {tmp_path / 'nowhere'} does not exist" in err, err
+
+
+def test_resume_with_overwrite_names_the_run_and_several_plots_are_named(clip, tmp_path, monkeypatch, capsys):
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", str(tmp_path / "p.pt"), "--resume", "--overwrite")
+    assert code == 2 and f"--resume goes on with the run saved at {tmp_path / 'p.pt'}" in err and "OUTPUT" not in err, err
+    path, _ = clip
+    a, b = tmp_path / "a.mp4", tmp_path / "b.mp4"
+    shutil.copy(path, a)
+    shutil.copy(path, b)
+    plot = tmp_path / "pl.png"
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(a), str(b), "--plot", str(plot), *TINY)
+    assert code == 0, err
+    written = out.replace("\n", "")
+    assert f"the plots in {tmp_path / 'pl_a.png'}, {tmp_path / 'pl_b.png'}" in written and "<video>" not in written, out
+    assert (tmp_path / "pl_a.png").is_file() and (tmp_path / "pl_b.png").is_file()
+
+
+def test_folders_given_as_files_are_said_to_be_folders(clip, tmp_path, monkeypatch, capsys):
+    path, truth = clip
+    pred = tmp_path / "pred.csv"
+    code, _, err = run_main(monkeypatch, capsys, "segment", str(path), "-o", str(pred), *TINY)
+    assert code == 0, err
+    code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(path.with_suffix(".gt.csv")), "--csv",
+                            str(tmp_path))
+    assert code == 2 and f"{tmp_path}: is a folder; give a file name, e.g. {tmp_path / 'scores.csv'}" in err, err
+    code, _, err = run_main(monkeypatch, capsys, "sim", "render", "Room", "--steps", "3", "-o", str(tmp_path))
+    assert code == 2 and f"{tmp_path}: is a folder; give a file name, e.g. {tmp_path / 'clip.mp4'}" in err, err
+
+
+def test_a_render_does_not_overwrite_the_truth_of_another_container(tmp_path, monkeypatch, capsys):
+    code, _, err = run_main(monkeypatch, capsys, "sim", "render", "Room", "--steps", "5", "-o", str(tmp_path / "r.mp4"), "-q")
+    assert code == 0, err
+    truth = (tmp_path / "r.gt.csv").read_text()
+    code, _, err = run_main(monkeypatch, capsys, "sim", "render", "Room", "--steps", "5", "-o", str(tmp_path / "r.avi"))
+    assert code == 2 and "holds the truth of r.mp4; give -o another name" in err, err
+    assert (tmp_path / "r.gt.csv").read_text() == truth and not (tmp_path / "r.avi").exists()
+    code, _, err = run_main(monkeypatch, capsys, "sim", "render", "Room", "--steps", "5", "-o", str(tmp_path / "r.mp4"), "-q")
+    assert code == 0, err  # the same clip again: its own truth is rewritten
+
+
+def test_resume_with_nothing_saved_says_how_to_start(tmp_path, monkeypatch, capsys):
+    code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", str(tmp_path / "p.pt"), "--resume", *TINY)
+    assert code == 2 and "nothing to resume: no training checkpoint" in err and "drop --resume to start a run" in err, err
+    assert list(tmp_path.iterdir()) == []
