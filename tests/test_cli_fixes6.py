@@ -62,3 +62,23 @@ def test_resume_with_nothing_saved_says_how_to_start(tmp_path, monkeypatch, caps
     code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", str(tmp_path / "p.pt"), "--resume", *TINY)
     assert code == 2 and "nothing to resume: no training checkpoint" in err and "drop --resume to start a run" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def _events(monkeypatch, capsys, *args):
+    import json
+
+    code, out, err = run_main(monkeypatch, capsys, "segment", *args, "--json")
+    assert code == 0, err
+    return json.loads(out)["events"]
+
+
+def test_the_bundled_clips_cuts_are_cuts_and_min_gap_holds_between_a_cut_and_a_drop(monkeypatch, capsys):
+    from pathlib import Path
+
+    example = str(Path(__file__).resolve().parents[1] / "ease_cli" / "data" / "example.mp4")
+    full = _events(monkeypatch, capsys, example)  # the Lite0 encoder, as `ease demo` runs it
+    assert [(e["frame"], e["level"]) for e in full if e["kind"] == "cut"] == [(50, "coarse"), (135, "coarse")], full
+    sampled = _events(monkeypatch, capsys, example, "--fps", "5")
+    assert [e["frame"] for e in sampled if e["kind"] == "cut"] == [50, 135], sampled
+    times = sorted(e["time"] for e in sampled)
+    assert all(b - a >= 0.3 - 1e-6 for a, b in zip(times, times[1:])), times  # --min-gap 0.3 s, at every level

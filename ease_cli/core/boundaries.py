@@ -589,7 +589,7 @@ BOUNDARY_KINDS = ("cut", "drop", "rise")
 # The cut test of boundary_kind: the spike over the level before, how far the next frame falls back, how evenly
 # the spike covers the picture (spatial_spread), and how far the picture moved across it (picture_change, centred).
 # benchmarks/kind_rule.py measures other values on a tuning split.
-CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.5, 0.9, 0.5
+CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.7, 0.9, 0.5
 
 
 def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None,
@@ -597,7 +597,7 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
     """What kind of change a boundary is, from L_E around it.
 
     * ``cut``: a one-frame surprise over the whole picture — at least CUT_JUMP (3) x the level
-      before, back below CUT_BACK (half) of it on the next frame, spread >= CUT_SPREAD (0.9) —
+      before, back below CUT_BACK (0.7) of it on the next frame, spread >= CUT_SPREAD (0.9) —
       after which the picture is another: ``moved`` (picture_change across it, centred; None where
       too near a video's start or end to tell) at least CUT_MOVED (0.5).  A codec's periodic keyframe
       in a still or slow picture surprises as a cut does, and leaves the picture as it was.

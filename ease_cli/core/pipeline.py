@@ -315,6 +315,7 @@ class Perceiver:
         action_gap = max(1, int(round(self.cfg.action_gap * rate)))
         # a fine boundary keeps the action gap from any other and --min-gap too: it holds at every level
         gap = max(action_gap, int(round(min(self.cfg.min_gap * rate, 1e9))))
+        medium_gap = max(1, int(round(min(self.cfg.min_gap * rate, 1e9))))  # the Eq. 4-5 detector's own
         window = self._action_frames(rate)
         stream = BoundaryStream(detector, self._glitch_filter(rate))
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
@@ -490,7 +491,10 @@ class Perceiver:
                         sig.start = sig.found = None  # moved too near another boundary: the fine one is dropped, as the detector's gap asks
                         continue
                 if level != "fine":
-                    if any(0 < abs(p - q) <= gap for q in proposed):  # the cut test marked this change already
+                    # --min-gap between boundaries of different sources too (Eq. 4-5, the cut test, ThumbnailCuts):
+                    # a cut wins over another kind still pending near it, else the first marked stays; within the
+                    # boundary gap of a cut the cut test marked, the change is that cut's
+                    if any(0 < abs(p - q) <= gap for q in proposed) or not yield_to(p, sig):
                         continue
                     coarser.append(p)
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
@@ -501,6 +505,21 @@ class Perceiver:
                 sig.is_boundary, sig.level = True, level
                 if level == "fine":
                     last_fine = p
+
+        def yield_to(p: int, sig: FrameSignal) -> bool:
+            """Whether a medium or coarse boundary may be marked at position ``p``, --min-gap from the others:
+            those near it that are still pending and no cut give way to a cut; any other near one keeps it out."""
+            first_pos = position - len(pending) + 1
+            near = [q for q in coarser if 0 < abs(p - q) <= medium_gap]
+            if not near:
+                return True
+            held = [pending[q - first_pos][0] for q in near if 0 <= q - first_pos < len(pending)]
+            if sig.forced_kind != "cut" or len(held) < len(near) or any(o.forced_kind == "cut" or not o.is_boundary for o in held):
+                return False
+            for o, q in zip(held, near):
+                o.is_boundary, o.level, o.start, o.found = False, "", None, None
+                coarser.remove(q)
+            return True
 
         def mark_cuts(frames):
             """Cuts ThumbnailCuts found between samples: a coarse boundary at the processed frame after each."""
