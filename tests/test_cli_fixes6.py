@@ -82,3 +82,39 @@ def test_the_bundled_clips_cuts_are_cuts_and_min_gap_holds_between_a_cut_and_a_d
     assert [e["frame"] for e in sampled if e["kind"] == "cut"] == [50, 135], sampled
     times = sorted(e["time"] for e in sampled)
     assert all(b - a >= 0.3 - 1e-6 for a, b in zip(times, times[1:])), times  # --min-gap 0.3 s, at every level
+
+
+def test_a_ctrl_c_while_train_encodes_keeps_the_videos_encoded_and_the_rerun_goes_on(clip, tmp_path, monkeypatch, capsys):
+    import torch
+
+    import ease_cli.core.pipeline as pipeline
+
+    path, _ = clip
+    a, b = tmp_path / "a.mp4", tmp_path / "b.mp4"
+    shutil.copy(path, a)
+    shutil.copy(path, b)
+    real, encoded = pipeline.encode_batches, []
+
+    def encode_batches(encoder, src, n, stop_at=None):
+        encoded.append(src.name)
+        if len(encoded) == stop_at:
+            raise KeyboardInterrupt
+        yield from real(encoder, src, n)
+
+    args = ("train", str(a), str(b), "--epochs", "1", "--seed", "0", *TINY)
+    monkeypatch.setattr(pipeline, "encode_batches", lambda e, s, n: encode_batches(e, s, n, stop_at=2))
+    code, _, err = run_main(monkeypatch, capsys, *args, "-o", str(tmp_path / "p.pt"))
+    assert code == 130 and "the 1 video encoded so far are kept in" in err and "p.pt.encoded" in err, err
+    assert len(list((tmp_path / "p.pt.encoded").glob("*.npy"))) == 1
+    encoded.clear()
+    monkeypatch.setattr(pipeline, "encode_batches", lambda e, s, n: encode_batches(e, s, n))
+    code, _, err = run_main(monkeypatch, capsys, *args, "-o", str(tmp_path / "p.pt"))
+    assert code == 0, err
+    assert encoded == ["b.mp4"]  # a.mp4 was read back, not encoded again
+    assert not (tmp_path / "p.pt.encoded").exists()  # the run is complete
+    code, _, err = run_main(monkeypatch, capsys, *args, "-o", str(tmp_path / "fresh.pt"))  # no interruption at all
+    assert code == 0, err
+    ours = torch.load(tmp_path / "p.pt", weights_only=True)["state_dict"]
+    fresh = torch.load(tmp_path / "fresh.pt", weights_only=True)["state_dict"]
+    assert ours and ours.keys() == fresh.keys()
+    assert all(torch.equal(ours[k], fresh[k]) for k in ours)  # the same predictor as a run never interrupted

@@ -50,7 +50,7 @@ def train(inputs, output, **kw):
       ease segment talk.mp4 --predictor predictor.pt
     """
 
-    from ..core.train import TrainConfig, check_one_encoder, check_resume, input_fingerprints, state_path, train_predictor
+    from ..core.train import TrainConfig, check_one_encoder, check_resume, encoded_path, input_fingerprints, state_path, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],
                       tau=kw["tau"], hidden=kw["hidden"], seed=kw["seed"])
@@ -69,10 +69,19 @@ def train(inputs, output, **kw):
     except ValueError as e:
         raise InputError(str(e)) from None
     from ..io.features import load_training_features
+    from ..io.outputs import plural
 
-    feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
-                                   progress=lambda name, total: progress(name, total, interactive()))
-    from ..io.outputs import plural, write_loss_curve
+    encoded = encoded_path(output)  # each video's features once encoded, until the run is complete
+    try:
+        feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
+                                       progress=lambda name, total: progress(name, total, interactive()),
+                                       cache=encoded, fingerprints=fingerprints)
+    except KeyboardInterrupt:
+        n = len(list(encoded.glob("[!.]*.npy"))) if encoded.is_dir() else 0
+        raise KeyboardInterrupt("ease: interrupted while encoding the inputs, before training began" +
+                                (f"; the {plural(n, 'video')} encoded so far are kept in {encoded}, and the same command "
+                                 "goes on from there" if n else "; nothing was kept")) from None
+    from ..io.outputs import write_loss_curve
 
     done = len(st["losses"]) if st else 0
     try:
@@ -92,6 +101,9 @@ def train(inputs, output, **kw):
             msg += f"; loss curve in {curve}"
         raise KeyboardInterrupt(msg) from None
 
+    import shutil
+
+    shutil.rmtree(encoded, ignore_errors=True)  # the run is complete: a later --resume encodes again
     if not result["trained"]:  # a finished run resumed to no more epochs: nothing was trained, nothing rewritten
         say(f"nothing to train: {output} already holds {len(result['losses'])} epochs (--epochs {cfg.epochs}); "
             "ask for more with a larger --epochs and --resume")

@@ -45,6 +45,11 @@ OPTION = {"seq_len": "--seq-len", "lam": "--lam", "tau": "--tau", "hidden": "--h
           "seed": "--seed", "epochs": "--epochs"}  # a config field by the `ease train` option that sets it
 
 
+def encoded_path(output) -> Path:
+    """Where `ease train -o OUTPUT` keeps each video's features once encoded, until its run is complete."""
+    return Path(f"{output}.encoded")
+
+
 def state_path(output) -> Path:
     """OUTPUT.state: the checkpoint (with optimiser state and the inputs' fingerprints) that ``--resume`` goes on from."""
     return Path(output).with_suffix(Path(output).suffix + ".state")

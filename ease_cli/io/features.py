@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
@@ -39,9 +40,15 @@ def named_encoders(rows) -> set[str]:
 
 
 def load_training_features(paths, encoder: str = "lite0", weights: str | None = None, fps: float | None = None,
-                           progress: Callable[[str, int | None], AbstractContextManager] | None = None) -> list[np.ndarray]:
+                           progress: Callable[[str, int | None], AbstractContextManager] | None = None,
+                           cache: Path | None = None, fingerprints: list[dict] | None = None) -> list[np.ndarray]:
     """One (T, 320, 7, 7) float16 array per input.  ``progress(name, total)`` gives a context whose
-    value is called with the frames done, for the encoding of each video."""
+    value is called with the frames done, for the encoding of each video.
+
+    ``cache``: a folder where each video's features are kept once it is wholly encoded, named by its
+    ``fingerprints`` entry (core.train.input_fingerprints: the file's bytes and how it is encoded), and read
+    from there instead of encoding it again -- so that a Ctrl-C while encoding, or a run resumed later, does
+    not encode again what was done."""
     from ..core.encoder import Encoder
     from ..core.pipeline import encode_batches
     from .video import VideoSource
@@ -55,6 +62,10 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
                 raise FeatureInputError(f"{path}: NaN or infinite values (or beyond float16's +-65,504); not features ease can learn from")
             out.append(arr)
             continue
+        kept = cache / f"{_cache_key(fingerprints[len(out)])}.npy" if cache is not None and fingerprints else None
+        if kept is not None and kept.is_file():
+            out.append(np.load(kept))
+            continue
         src = VideoSource(path, fps=fps)
         enc = enc or Encoder(encoder, weights, "auto")
         chunks = []
@@ -67,7 +78,19 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
         finally:
             src.close()
         out.append(np.concatenate(chunks))
+        if kept is not None:  # written whole, then renamed: a file there is always complete
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            part = kept.with_name(f".{kept.stem}.partial.npy")
+            np.save(part, out[-1])
+            os.replace(part, kept)
     return out
+
+
+def _cache_key(fingerprint: dict) -> str:
+    import hashlib
+    import json
+
+    return hashlib.blake2b(json.dumps(fingerprint, sort_keys=True).encode(), digest_size=12).hexdigest()
 
 
 def read_feature_array(path) -> np.ndarray:
