@@ -451,6 +451,7 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
     started = time.perf_counter()
     finished: set[str] = set()
     succeeded: set[str] = set()
+    interrupted = False
     existed = {f for v in todo for f in (Path(spec.out_dir) / v.name).parents if f.is_dir()}  # never pruned
     inflight: set = set()  # videos being worked on now, for the manifest if the run is interrupted
     try:
@@ -468,6 +469,7 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
             if on_record:
                 on_record(rec)
     except KeyboardInterrupt:
+        interrupted = True
         for v in sorted(inflight, key=lambda v: v.name):  # begun, not finished: a re-run does them again
             manifest.append({"video": str(v.path), "name": v.name, "task": spec.task, "settings": key, "status": "partial",
                              "error": "interrupted"})
@@ -481,7 +483,9 @@ def run_batch(spec: BatchSpec, videos: list[VideoInput], *, workers: int = 1, ex
     finally:
         result.seconds = time.perf_counter() - started
         # a video named day1/cam that failed leaves day1/ empty; pruned here, once no worker can still write there
-        _prune_empty_folders(Path(spec.out_dir), [v.name for v in todo if str(v.path) not in succeeded], existed)
+        # (a cancelled Ray task may still be running after an interrupt: nothing is pruned then)
+        if not (interrupted and executor == "ray"):
+            _prune_empty_folders(Path(spec.out_dir), [v.name for v in todo if str(v.path) not in succeeded], existed)
     return result
 
 

@@ -453,3 +453,33 @@ def test_a_cut_between_look_alike_pictures_is_a_cut_even_where_eq_4_5_do_not_fir
     assert [f for f, (k, _lv) in cut.items() if k == "cut"] == [at], cut
     keyframe = events(same_picture=True)
     assert all(k != "cut" for k, _lv in keyframe.values()), keyframe
+
+
+@pytest.mark.parametrize("g", [3, 5, 6, 7])
+def test_a_rise_just_before_a_cut_neither_takes_its_label_nor_keeps_it_out(g):
+    """A review's case: a surprise that raises the level g frames before a cut.  Read across it, the picture
+    after it is the cut's new one, so it once took the cut's label (the shot change placed g frames early), or,
+    marked first, kept the cut test's cut out within the boundary gap (no coarse boundary at all)."""
+    from types import SimpleNamespace
+
+    import torch
+
+    rng = np.random.default_rng(g)
+    view_a, view_b = rng.normal(size=(320, 7, 7)), rng.normal(size=(320, 7, 7))
+    n, cut = 120, 70
+    err = []
+    for t in range(n):
+        level = 0.01 if t < cut - g else 0.04 if t < cut else 0.012
+        err.append(level * (1 + 0.1 * rng.random()))
+    err[cut - g] = 0.2  # the surprise that raises the level
+    err[cut] = 1.0  # the cut
+    triples = []
+    for t in range(n):
+        m = (view_b if t >= cut else view_a) + 0.01 * rng.normal(size=view_a.shape)
+        res = None if t == 0 else (err[t], torch.full((7, 7), err[t]))
+        triples.append((SimpleNamespace(index=t, time=t / 25, image=None), torch.from_numpy(m).float(), res))
+    p = Perceiver(PerceptionConfig(encoder="tiny"), encoder=object())
+    segs = list(p.run_observed(iter(triples), "v.mp4", 25.0))
+    events = {s.start_frame: (s.kind, s.level) for s in segs[1:]} | {e["frame"]: (e["kind"], e["level"]) for s in segs for e in s.inner}
+    assert [f for f, (k, _lv) in events.items() if k == "cut"] == [cut], events
+    assert events[cut] == ("cut", "coarse"), events

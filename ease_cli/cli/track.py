@@ -49,9 +49,11 @@ def adopted_encoder(ctx, specs: list[str], encoder: str) -> str:
     if ctx.get_parameter_source("encoder") != ParameterSource.DEFAULT:
         return encoder  # typed (or from a config file): a file trained on another one is refused, in one wording
     from ..track.dqn import load_dqn
-    from ..track.policies import PolicyError
+    from ..track.policies import PolicyError, policy_name
+    from ..track.policies.learned import SHIPPED
 
-    trained = {}
+    shipped = [s for s in specs if policy_name(s) in SHIPPED]
+    trained = {"lite0": shipped[0]} if shipped else {}  # the shipped DQNs run on lite0
     for spec in filter(None, map(policy_file, specs)):
         try:
             trained.setdefault(load_dqn(spec)[1].encoder, spec)

@@ -328,7 +328,9 @@ class Perceiver:
         sampled = bool(native_fps) and rate < native_fps * 0.999
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         settle = window  # hold > the level detector's window: every frame after a boundary that moved_across reads is here
-        hold = max(hold, settle + 2)  # the cut test marks a frame settle frames back: it must still be pending
+        # the cut test marks a frame settle frames back: it must still be pending, and so must a boundary within
+        # --min-gap before it, which gives way to the cut (a gap beyond the action window is not waited for)
+        hold = max(hold, settle + min(medium_gap, settle) + 2)
         maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
@@ -379,8 +381,8 @@ class Perceiver:
             first_pos = position - len(pending) + 1
             for c in positions:
                 k = c - first_pos
-                if k < 0 or not cut_test(c, last) or any(abs(c - q) <= gap for q in coarser):
-                    continue
+                if k < 0 or c in coarser or not cut_test(c, last):
+                    continue  # a boundary marked near it that is no cut gives way to it (mark, yield_to)
                 pending[k][0].forced_kind = "cut"
                 mark([c], "medium", exact=False)
                 proposed.append(c)
@@ -402,8 +404,12 @@ class Perceiver:
                 level = since if len(since) >= 2 else [e for _first, e in recent]
                 before = float(np.median(level)) if level else (float(np.median(later)) if later else sig.error)
                 after = later[0] if later else sig.error
+                # a cut is the peak of L_E near it: a boundary a few frames before a cut would otherwise read the
+                # cut's new picture across it (moved 0: no new picture, so no cut)
+                near = [e for _first, e in list(recent)[-reach:]] + later[:reach]
+                peak = not near or sig.error >= max(near)
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]),
-                                                            moved_across(pos))
+                                                            moved_across(pos) if peak else 0.0)
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample

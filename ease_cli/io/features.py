@@ -62,7 +62,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
                 raise FeatureInputError(f"{path}: NaN or infinite values (or beyond float16's +-65,504); not features ease can learn from")
             out.append(arr)
             continue
-        kept = cache / f"{_cache_key(fingerprints[len(out)])}.npy" if cache is not None and fingerprints else None
+        kept = cached_features(cache, fingerprints[len(out)]) if cache is not None and fingerprints else None
         if kept is not None and kept.is_file():
             out.append(np.load(kept))
             continue
@@ -86,11 +86,12 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
     return out
 
 
-def _cache_key(fingerprint: dict) -> str:
+def cached_features(cache: Path, fingerprint: dict) -> Path:
+    """Where ``load_training_features`` keeps the features of the input ``fingerprint`` describes."""
     import hashlib
     import json
 
-    return hashlib.blake2b(json.dumps(fingerprint, sort_keys=True).encode(), digest_size=12).hexdigest()
+    return cache / f"{hashlib.blake2b(json.dumps(fingerprint, sort_keys=True).encode(), digest_size=12).hexdigest()}.npy"
 
 
 def read_feature_array(path) -> np.ndarray:
