@@ -298,3 +298,11 @@ def test_a_policy_file_brings_its_encoder_unless_one_is_typed(run, tmp_path, mon
     code, _, err = run_main(monkeypatch, capsys, "track", "--sim", "Room", "--steps", "5", "--policy", policy,
                             "--encoder", "lite0")
     one_error_line(code, err, "trained on the tiny encoder, not lite0: run it with --encoder tiny")
+
+
+def test_a_shipped_policy_beside_a_tiny_file_keeps_the_default_and_the_refusal_names_the_file(run, monkeypatch, capsys):
+    root, name = run
+    policy = str(root / name)  # trained with --encoder tiny; the shipped ease runs on lite0: they cannot run together
+    code, _, err = run_main(monkeypatch, capsys, "track", "eval", "--policy", f"ease,{policy}", "--envs", "Room",
+                            "--episodes", "1", "--steps", "5", "--no-events")
+    one_error_line(code, err, f"{policy}: trained on the tiny encoder, not lite0: run it with --encoder tiny")
