@@ -145,7 +145,9 @@ def test_segments_are_handed_out_within_the_declared_delay(clip):
     settle = round(p.cfg.action_window * src.fps)
     eq45 = (window - 1) + max(p.cfg.transient, settle)
     action = settle - 1 + round(p.cfg.action_gap * src.fps)
-    assert lags and max(lags) <= max(eq45, action) + 2
+    # the cut test's frame, settle frames back, and a boundary within --min-gap before it that may give way to it
+    cut = settle + min(round(p.cfg.min_gap * src.fps), settle) + 1  # (run_observed holds 2 frames more than it must)
+    assert lags and max(lags) <= max(eq45, action, cut) + 2
     # the slower detector sets the pace
     assert max(lags) > min(eq45, action) + 2 or action == eq45
 
