@@ -578,9 +578,10 @@ def picture_change(before, after, centred: bool = False, channels: int = 320) ->
     non-negative and share a large part in every view (light, texture), so two unrelated pictures of one kind
     of world lie near in raw cosine: cuts between two simulator layouts, or between the demo's synthetic scenes,
     measure 0.28-0.30 raw, where a codec keyframe in a still picture measures up to 0.21; centred, 0.63-1.00
-    against at most 0.38 (docs/benchmarks.md, "The kind rule").  Centring keeps what tells places apart."""
+    against at most 0.38 (docs/benchmarks.md, "The kind rule").  Centring keeps what tells places apart.  A stream
+    that is no such map (the Mode 2 signal of `ease track`, one number a frame) is read raw."""
     m0, m1 = np.mean(before, axis=0), np.mean(after, axis=0)
-    if centred:  # flattened (channels, rows, columns) maps
+    if centred and m0.size > channels and m0.size % channels == 0:  # flattened (channels, rows, columns) maps
         m0, m1 = ((c - c.mean(axis=1, keepdims=True)).ravel() for c in (m0.reshape(channels, -1), m1.reshape(channels, -1)))
     return max(0.0, 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS))
 
