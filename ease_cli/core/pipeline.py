@@ -383,9 +383,13 @@ class Perceiver:
                 k = c - first_pos
                 if k < 0 or c in coarser or not cut_test(c, last):
                     continue  # a boundary marked near it that is no cut gives way to it (mark, yield_to)
-                pending[k][0].forced_kind = "cut"
+                sig = pending[k][0]
+                sig.forced_kind = "cut"
                 mark([c], "medium", exact=False)
-                proposed.append(c)
+                if sig.is_boundary and sig.level != "fine":  # marked (a fine boundary there stays fine if not)
+                    proposed.append(c)
+                else:  # kept out by a boundary within --min-gap that could not give way: no cut here
+                    sig.forced_kind = ""
 
         def finalize(sig: FrameSignal, image, pos: int):
             """Decide one pending frame (at processed position ``pos``); a segment it closes goes to ``ready`` at
