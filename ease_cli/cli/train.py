@@ -77,9 +77,9 @@ def train(inputs, output, **kw):
                                        progress=lambda name, total: progress(name, total, interactive()),
                                        cache=encoded, fingerprints=fingerprints)
     except KeyboardInterrupt:
-        from ..io.features import cached_features
+        from ..io.features import cached_features, is_feature_file
 
-        n = sum(cached_features(encoded, fp).is_file() for fp, path in zip(fingerprints, inputs) if not path.lower().endswith(".npy"))
+        n = sum(cached_features(encoded, fp).is_file() for fp, path in zip(fingerprints, inputs) if not is_feature_file(path))
         raise KeyboardInterrupt("ease: interrupted while encoding the inputs, before training began" +
                                 (f"; the {plural(n, 'video')} encoded so far are kept in {encoded}, and the same command "
                                  "goes on from there" if n else "; nothing was kept")) from None

@@ -374,8 +374,11 @@ class Perceiver:
             near = [errs[q] for q in range(c - reach, min(c + reach, last) + 1) if q in errs and math.isfinite(errs[q])]
             if at < max(near):
                 return False
+            before = float(np.median(level))
+            if boundary_kind(before, at, errs[c + 1], spreads[c]) != "cut":  # the L_E tests first: no map is read
+                return False
             moved = moved_across(c)  # without the picture's evidence (too near the end) a spike alone is no cut
-            return moved is not None and boundary_kind(float(np.median(level)), at, errs[c + 1], spreads[c], None, moved) == "cut"
+            return moved is not None and boundary_kind(before, at, errs[c + 1], spreads[c], None, moved) == "cut"
 
         def propose_cuts(positions, last: int):
             first_pos = position - len(pending) + 1
