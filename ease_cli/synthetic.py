@@ -98,6 +98,8 @@ def write_truth_csv(truth: Truth, path: str | Path, video: str) -> None:
         fh.write("video,frame,kind\n")
         for b, k in zip(truth.boundaries, truth.kinds):
             fh.write(f"{video},{b},{k}\n")
+        if not truth.boundaries:  # frame 0 (never a boundary) names the video, so that `ease score` scores it
+            fh.write(f"{video},0,start\n")
 
 
 def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("move", 40), ("turn", 40)),

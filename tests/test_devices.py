@@ -556,7 +556,7 @@ def test_device_json_is_one_object_for_the_run_and_steps_never_exceed_frames(tmp
     assert run["frames"] == 20 and run["steps"] == run["frames"] - run["dropped"] and run["dropped"] <= 2, run
     assert run["boundaries"] is None and run["ended_by"] == "the camera's end"
     assert run["head_stopped"] and not run["head_lost"] and run["dry_run"] and run["policy"] == "still"
-    assert (f"ease: {run['steps']} steps, 0 boundaries; camera: 20 frames, {run['dropped']} dropped" in res.stderr), res.stderr
+    assert (f"ease: {run['steps']} steps (no events looked for); camera: 20 frames, {run['dropped']} dropped" in res.stderr), res.stderr
 
 
 def test_calibration_stopped_by_ctrl_c_says_the_head_is_stopped_and_no_profile_was_written(rig, tmp_path, monkeypatch,

@@ -78,3 +78,28 @@ class _Proxy:
 
     def __getattr__(self, name):
         return getattr(self._cap, name)
+
+
+def test_frames_lost_mid_stream_keep_the_original_numbers(clip, monkeypatch):
+    """Frames the decoder loses in the middle (a damaged stretch) still count: the next good frame's number comes
+    from its timestamp, so frame N stays at N / fps and truth in frames scores against it (a user trial found
+    every frame after the gap numbered by the count decoded)."""
+    path, truth = clip
+    src = VideoSource(str(path))
+    calls = {"n": 0}
+    real_grab = src.cap.grab
+
+    def grab():  # frames 30-32 are demuxed but fail to decode
+        k = calls["n"]
+        calls["n"] += 1
+        ok = real_grab()
+        return ok and not 30 <= k <= 32
+
+    proxy = _Proxy(src.cap, src.cap.get)
+    proxy.grab = grab
+    monkeypatch.setattr(src, "cap", proxy)
+    frames = list(src)
+    idx = [f.index for f in frames]
+    assert idx[:30] == list(range(30)) and idx[30:33] == [33, 34, 35]
+    assert all(f.index == round(f.time * src.fps) for f in frames)
+    assert src.total_frames == truth.frames and len(frames) == truth.frames - 3

@@ -268,7 +268,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         from ..io.outputs import plural
 
         n_bounds = len(counts["boundaries"])
-        return (f"{plural(counts['steps'], 'step')}, {n_bounds} boundar{'y' if n_bounds == 1 else 'ies'}; camera: "
+        found = f", {n_bounds} boundar{'y' if n_bounds == 1 else 'ies'}" if events else " (no events looked for)"
+        return (f"{plural(counts['steps'], 'step')}{found}; camera: "
                 f"{plural(st['frames'], 'frame')}, {st['dropped']} dropped, {st['late']} late; head: {plural(sent, 'command')} "
                 f"{'logged (dry run)' if dry_run else 'sent'}, {plural(stops, 'watchdog stop')}")
 

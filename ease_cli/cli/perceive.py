@@ -493,7 +493,7 @@ def split(video, out_dir, ext, **kw):
     """
     from ..core.pipeline import Perceiver
     from ..io.clips import clip_name, earlier_clips, lossless_hint, write_clips
-    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, prepare_folder
+    from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, plural, prepare_folder
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
     folder = prepare_folder(out_dir)
@@ -537,7 +537,7 @@ def split(video, out_dir, ext, **kw):
         write_table()  # whatever stopped the clips (a full disk ...): the table lists only the clips that exist
         raise
     write_table()
-    say(f"{len(paths)} clips in {folder}/ (segments.csv lists them)")
+    say(f"{plural(len(paths), 'clip')} in {folder}/ (segments.csv lists them)")
     say(lossless_hint(video, rows, folder))
 
 

@@ -81,7 +81,7 @@ def train(inputs, output, **kw):
 
         n = sum(cached_features(encoded, fp).is_file() for fp, path in zip(fingerprints, inputs) if not is_feature_file(path))
         raise KeyboardInterrupt("ease: interrupted while encoding the inputs, before training began" +
-                                (f"; the {plural(n, 'video')} encoded so far are kept in {encoded}, and the same command "
+                                (f"; the {plural(n, 'video')} encoded so far {'is' if n == 1 else 'are'} kept in {encoded}, and the same command "
                                  "goes on from there" if n else "; nothing was kept")) from None
     from ..io.outputs import write_loss_curve
 

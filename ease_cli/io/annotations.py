@@ -43,7 +43,8 @@ class VideoEvents:
 
 
 def video_key(name: str) -> str:
-    return Path(str(name).strip()).name
+    """The file name a video is matched by, from a name or path in either file (a Windows path too: C:\\v\\a.mp4)."""
+    return Path(str(name).strip().replace("\\", "/")).name
 
 
 def _number(value: str, path, row: int, col: str, integer=False, nonneg=True) -> float:
@@ -79,7 +80,10 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
             cols = [c.strip() for c in (reader.fieldnames or [])]
             rows = []
             for r in reader:
-                rows.append({(k or "").strip(): v for k, v in r.items()})
+                if any((v or "").strip() for v in r.get(None) or ()):  # more fields than the header names
+                    raise AnnotationError(f"{path}: line {reader.line_num}: {len(cols) + len(r[None])} fields where the header "
+                                          f"names {len(cols)} (a decimal comma, as in 2,5? write 2.5, or quote the field)")
+                rows.append({(k or "").strip(): v for k, v in r.items() if k is not None})
     except UnicodeDecodeError:
         raise AnnotationError(f"{path}: not UTF-8 text (a binary file, or a CSV saved in another encoding: save it as UTF-8)") from None
     except csv.Error as e:

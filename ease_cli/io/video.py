@@ -98,12 +98,14 @@ class VideoSource:
         changes: list = []  # since the last processed frame (sampled runs only)
         held = None  # sampled runs: the newest frame not processed
         thumb_prev = None
+        lost = False  # frames failed since the last good one: the next one's number comes from its timestamp
         try:
             while True:
                 ok = cap.grab()
                 if not ok:
                     failures += 1
                     self.frames_failed += 1
+                    lost = True
                     # Past the claimed length (or without one) a failed grab is the end.
                     if self.claimed_frames is None or index + 1 >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
                         break
@@ -112,8 +114,11 @@ class VideoSource:
                     _warn(f"{self.name}: some frames failed to decode; skipping them")
                     warned = True
                 failures = 0
+                t = self._timestamp(index + 1, last_time)
+                if lost and last_time >= 0:  # frames the decoder lost still count: numbers stay the original video's
+                    index += max(0, round((t - last_time) * self.fps) - 1)
+                lost = False
                 index += 1
-                t = self._timestamp(index, last_time)
                 last_time = t
                 skip = self.sample_fps is not None and t + 1e-6 < next_sample
                 ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
@@ -122,6 +127,7 @@ class VideoSource:
                         _warn(f"{self.name}: some frames failed to decode; skipping them")
                         warned = True
                     self.frames_failed += 1
+                    lost = True
                     continue
                 if self.sample_fps is not None:
                     thumb = cv2.resize(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), (32, 18), interpolation=cv2.INTER_AREA).astype(np.float32)

@@ -85,7 +85,7 @@ def visible_segments(spans, in_view) -> list[tuple[int, int, str]]:
 def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str = "follow", size: int = 224,
                 scene: str | None = None, on_step=None, written: dict | None = None) -> Path:
     """Write OUT (mp4), OUT.gt.csv (the true boundaries of what the camera sees of the target:
-    video,frame,kind) and OUT.segments.csv (the same as labelled segments: video,start_frame,end_frame,label).
+    video,frame,kind; a clip with none has one row at frame 0, which is never a boundary) and OUT.segments.csv (the same as labelled segments: video,start_frame,end_frame,label).
 
     The truth is the visible one (``visible_segments``): the target's action in the frames it is in
     view in, ``absent`` in the others; a boundary wherever that label changes (``kind``: the new label).
@@ -123,6 +123,8 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
             w.writerow(["video", "frame", "kind"])
             for start, _end, label in segments[1:]:
                 w.writerow([out.name, start, label])
+            if len(segments) <= 1:  # no boundary: frame 0 (never one) names the clip, so that `ease score` scores it
+                w.writerow([out.name, 0, "start"])
         with open(out.with_suffix(".segments.csv"), "w", newline="") as fh:  # labelled, for MoF / IoU
             w = csv.writer(fh)
             w.writerow(["video", "start_frame", "end_frame", "label"])
