@@ -119,11 +119,28 @@ def error_stream(perceiver: Perceiver, clip: dict, variant: str) -> list:
     return clip[key]
 
 
+def colour_thumbnails(clip: dict) -> np.ndarray | None:
+    """The clip's frames as the pipeline's colour thumbnails (core.boundaries.colour_thumbnail), decoded from its
+    video once and kept in the clip; None when its video is not at hand or decodes to another number of frames."""
+    if "colour" not in clip:
+        from ease_cli.core.boundaries import colour_thumbnail
+        from ease_cli.io.video import VideoSource
+
+        video = clip.get("video")
+        thumbs = [colour_thumbnail(f.image) for f in VideoSource(str(video))] if video and Path(video).is_file() else []
+        clip["colour"] = np.stack(thumbs) if len(thumbs) == len(clip["feats"]) else None
+        if video and clip["colour"] is None:
+            print(f"  {clip['name']}: no colour thumbnails ({len(thumbs)} frames decoded for {len(clip['feats'])})", file=sys.stderr)
+    return clip["colour"]
+
+
 def run_variant(perceiver: Perceiver, clip: dict, variant: str) -> dict:
     """Boundaries per level ({level: [frames]}) from one pass of the pipeline (core.pipeline.run_observed)."""
     results = error_stream(perceiver, clip, variant)
     feats = clip["feats"]  # the pipeline reads the feature maps in the glitch filter and the kind rule's picture test
-    frames = (SimpleNamespace(index=t, time=float(clip["times"][t]), image=None) for t in range(len(results)))
+    colour = colour_thumbnails(clip)  # and, at full rate, the frames' colour thumbnails in the picture test
+    frames = (SimpleNamespace(index=t, time=float(clip["times"][t]), image=None if colour is None else colour[t])
+              for t in range(len(results)))
     triples = ((f, torch.from_numpy(feats[f.index].astype(np.float32)), r) for f, r in zip(frames, results))
     found = {lv: [] for lv in LEVELS}
     for seg in perceiver.run_observed(triples, clip["name"], clip["fps"]):

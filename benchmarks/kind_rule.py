@@ -1,4 +1,4 @@
-"""The kind rule's constants (core.boundaries: CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED), chosen on a tuning split
+"""The kind rule's constants (core.boundaries: CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED, CUT_PIXELS, CUT_PIXELS_SPREAD), chosen on a tuning split
 and reported on a test split.
 
     python benchmarks/fetch.py && python benchmarks/dataset.py && python benchmarks/event_clips.py
@@ -6,7 +6,8 @@ and reported on a test split.
 
 A boundary is a `cut` -- the `coarse` level, what `--kinds cut` keeps -- when L_E jumps to CUT_JUMP x the level
 before, falls back below CUT_BACK of the jump on the next frame, the jump covers the picture evenly
-(spatial spread >= CUT_SPREAD), and the picture after it is another (picture_change >= CUT_MOVED).  The constants only label boundaries: which frames are boundaries at the fine
+(spatial spread >= CUT_SPREAD), and the picture after it is another (picture_change >= CUT_MOVED), or, at full
+rate, pixel_change of the colour thumbnails >= CUT_PIXELS with spread >= CUT_PIXELS_SPREAD.  The constants only label boundaries: which frames are boundaries at the fine
 level does not depend on them, so each setting is one replay of the pipeline's detector path
 (core.pipeline.run_observed) over error streams computed once.
 
@@ -14,6 +15,8 @@ What is scored, on each split, is the coarse level against shot cuts:
 * the cut set of benchmarks/quality.py (real cuts and joined clips; cuts.gt.csv);
 * cuts between look-alike pictures: simulator shots of random layouts joined (sim_cut_clips; made here) and, on
   the test split, the bundled demo clip, whose two cuts the rule once missed;
+* cuts between flat pictures that share a fixed part (slide_cut_clips; made here), where the spike does not
+  cover the picture evenly;
 * and, as material with no cut at all, where every coarse boundary is a false cut: the freeze set of
   quality.py and the simulator and real action clips of benchmarks/actions.py.
 The splits are the ones those benchmarks fix (quality.TUNING / TEST, event_clips' seed 0 / seeds 1-3 and
@@ -45,16 +48,21 @@ import ease_cli.core.boundaries as boundaries  # noqa: E402
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig  # noqa: E402
 from ease_cli.metrics import RELAXED, STRICT  # noqa: E402
 
-GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPREAD": (0.8, 0.85, 0.9, 0.95)}
+GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPREAD": (0.6, 0.7, 0.8, 0.85, 0.9, 0.95)}
 MOVED = (0.0, 0.1, 0.3, 0.5, 0.7)  # CUT_MOVED (centred), swept with the others at today's values (0: no picture test)
+# CUT_PIXELS x CUT_PIXELS_SPREAD, the same way (CUT_PIXELS inf: no pixel test)
+PIXELS = {"CUT_PIXELS": (10.0, 20.0, 30.0, 40.0, 60.0, float("inf")), "CUT_PIXELS_SPREAD": (0.0, 0.6, 0.7, 0.8, 0.85, 0.9)}
+TODAY = (*GRID, "CUT_MOVED", *PIXELS)
 
 
 def settings(moved: float | None = None) -> list[dict]:
-    """The grid of the three L_E constants at CUT_MOVED ``moved`` (default today's), then CUT_MOVED at today's three."""
-    today = {k: getattr(boundaries, k) for k in (*GRID, "CUT_MOVED")}
+    """The grid of the three L_E constants at CUT_MOVED ``moved`` (default today's) and today's pixel test, then
+    CUT_MOVED swept at today's others, then the pixel test's grid at today's others."""
+    today = {k: getattr(boundaries, k) for k in TODAY}
     at = today["CUT_MOVED"] if moved is None else moved
-    out = [dict(zip(GRID, v)) | {"CUT_MOVED": at} for v in itertools.product(*GRID.values())]
-    return out + [s for m in sorted({*MOVED, today["CUT_MOVED"]}) if (s := today | {"CUT_MOVED": m}) not in out]
+    out = [today | dict(zip(GRID, v)) | {"CUT_MOVED": at} for v in itertools.product(*GRID.values())]
+    out += [s for m in sorted({*MOVED, today["CUT_MOVED"]}) if (s := today | {"CUT_MOVED": m}) not in out]
+    return out + [s for v in itertools.product(*PIXELS.values()) if (s := today | dict(zip(PIXELS, v))) not in out]
 
 
 def edited_clips(perceiver: Perceiver) -> list[dict]:
@@ -67,13 +75,14 @@ def edited_clips(perceiver: Perceiver) -> list[dict]:
         missing = [p for p in paths if not p.is_file()]
         if missing:
             raise SystemExit(f"{missing[0]}: missing; run benchmarks/fetch.py and benchmarks/dataset.py first")
+        by_name = {p.name: p for p in paths}
         for name, (pairs, fps, _frames) in quality.encode_all(perceiver, paths).items():
             split = "tuning" if name in quality.TUNING else "test" if name in quality.TEST else None
             clips.append({"name": name, "kind": s, "split": split, "fps": fps,
                           "feats": np.stack([feat.float().numpy() for _, feat in pairs]),
                           "times": np.array([f.time for f, _ in pairs]),
                           "truth": truth.get(name, []) if s == "cuts" else [],
-                          "freezes": truth.get(name, []) if s == "within" else None})
+                          "freezes": truth.get(name, []) if s == "within" else None, "video": by_name[name]})
     return clips
 
 
@@ -90,8 +99,6 @@ def sim_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
     import subprocess
 
     import cv2
-
-    from ease_cli.io.video import VideoSource
 
     SIM_CUTS.mkdir(parents=True, exist_ok=True)
 
@@ -121,14 +128,64 @@ def sim_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
                 w.release()
             videos.append((path, split, [int(c) for c in cuts]))
     videos.append((HERE.parent / "ease_cli" / "data" / "example.mp4", "test", [50, 135]))
+    return [encoded_clip(perceiver, path, split, "sim cuts" if path.name.startswith("simcuts") else "demo cuts", cuts)
+            for path, split, cuts in videos]
+
+
+def encoded_clip(perceiver: Perceiver, path: Path, split: str, kind: str, cuts: list[int]) -> dict:
+    from ease_cli.io.video import VideoSource
+
+    src = VideoSource(str(path))
+    pairs = list(perceiver.encode(iter(src)))
+    print(f"  encoded {path.name}: {len(pairs)} frames", file=sys.stderr)
+    return {"name": path.name, "kind": kind, "split": split, "fps": src.fps, "feats": np.stack([feat.float().numpy() for _, feat in pairs]),
+            "times": np.array([f.time for f, _ in pairs]), "truth": cuts, "freezes": None, "video": path}
+
+
+SLIDES = HERE / "out" / "slide_cuts"
+
+
+def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
+    """Hard cuts between flat pictures that share a fixed part: 3-4 shots of a plain or graded background of
+    random colours, each with a disc that moves and then stops, and in every shot the same static element (a
+    box or disc of 4-25% of the picture, in one place: a logo, a caption, a slide's frame).  Where that element
+    stays, the cut surprises nothing, so the spike does not cover the picture evenly (a user trial found two of
+    three such cuts labelled `rise`).  160 x 120 mp4 at 25 fps; generator seed 1 tuning, seed 2 test; made once
+    under benchmarks/out/slide_cuts/."""
+    import cv2
+
+    SLIDES.mkdir(parents=True, exist_ok=True)
     clips = []
-    for path, split, cuts in videos:
-        src = VideoSource(str(path))
-        pairs = list(perceiver.encode(iter(src)))
-        clips.append({"name": path.name, "kind": "sim cuts" if path.name.startswith("simcuts") else "demo cuts",
-                      "split": split, "fps": src.fps, "feats": np.stack([feat.float().numpy() for _, feat in pairs]),
-                      "times": np.array([f.time for f, _ in pairs]), "truth": cuts, "freezes": None})
-        print(f"  encoded {path.name}: {len(pairs)} frames", file=sys.stderr)
+    for gen, split in ((1, "tuning"), (2, "test")):
+        rng = np.random.default_rng(100 + gen)
+        for k in range(per_split):
+            path = SLIDES / f"slides_{gen}_{k}.mp4"
+            share = rng.uniform(0.04, 0.25)  # of the picture the static element covers
+            ew, eh = int(160 * np.sqrt(share) * rng.uniform(0.8, 1.25)), int(120 * np.sqrt(share))
+            ex, ey = int(rng.integers(0, 160 - ew)), int(rng.integers(0, 120 - eh))
+            colour = tuple(int(c) for c in rng.integers(0, 256, 3))
+            disc = rng.random() < 0.5
+            lengths = [int(rng.integers(30, 70)) for _ in range(int(rng.integers(3, 5)))]
+            cuts = [int(c) for c in np.cumsum(lengths)[:-1]]
+            shots = [(n, rng.integers(0, 256, 3), rng.integers(0, 256, 3), rng.random() < 0.5, rng.uniform(20, 140),
+                      rng.uniform(20, 100), rng.uniform(-4, 4), int(rng.integers(n // 3, n)), int(rng.integers(6, 16)))
+                     for n in lengths]  # drawn whether or not the clip is made: the same truth either way
+            if not path.is_file():
+                w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (160, 120))
+                for n, a, b, graded, x0, y0, vx, stop, r in shots:
+                    ramp = np.linspace(0, 1, 160)[None, :, None] if graded else np.zeros((1, 1, 1))
+                    back = (a + (b - a) * ramp) * np.ones((120, 160, 1))
+                    for i in range(n):
+                        f = back.astype(np.uint8)
+                        x = int(np.clip(x0 + vx * min(i, stop), r, 160 - r))
+                        cv2.circle(f, (x, int(y0)), r, tuple(int(c) for c in 255 - a), -1)
+                        if disc:
+                            cv2.ellipse(f, (ex + ew // 2, ey + eh // 2), (ew // 2, eh // 2), 0, 0, 360, colour, -1)
+                        else:
+                            cv2.rectangle(f, (ex, ey), (ex + ew, ey + eh), colour, -1)
+                        w.write(f)
+                w.release()
+            clips.append(encoded_clip(perceiver, path, split, "slide cuts", cuts))
     return clips
 
 
@@ -153,12 +210,15 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
     medium = [(secs(c, runs[c["name"]]["medium"]), secs(c, c["freezes"])) for c in freeze]
     cut_set = [c for c in part if c["kind"] == "cuts"]
     look_alike = [c for c in part if c["kind"] in ("sim cuts", "demo cuts")]
+    slides = [c for c in part if c["kind"] == "slide cuts"]
     return {"coarse_strict_f1": actions.f1(coarse, STRICT), "coarse_relaxed_f1": actions.f1(coarse, RELAXED),
             "cut_set_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in cut_set], STRICT),
             "cuts_found": sum(len(runs[c["name"]]["coarse"]) for c in cut_set), "true_cuts": sum(len(c["truth"]) for c in cut_set),
             "look_alike_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in look_alike], STRICT),
             "look_alike_found": sum(len(runs[c["name"]]["coarse"]) for c in look_alike),
             "look_alike_true": sum(len(c["truth"]) for c in look_alike),
+            "slides_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in slides], STRICT),
+            "slides_found": sum(len(runs[c["name"]]["coarse"]) for c in slides), "slides_true": sum(len(c["truth"]) for c in slides),
             "false_cuts_in_single_shots": {k: sum(len(runs[c["name"]]["coarse"]) for c in part if c["kind"] == k)
                                            for k in ("within", "sim actions", "real actions")},
             "freeze_set_medium_strict_f1": actions.f1(medium, STRICT)}
@@ -172,12 +232,12 @@ def main():
     t0 = time.time()
     print("CPU:", quality.cpu_info())
     perceiver = Perceiver(PerceptionConfig())
-    clips = edited_clips(perceiver) + sim_cut_clips(perceiver) + action_clips()
+    clips = edited_clips(perceiver) + sim_cut_clips(perceiver) + slide_cut_clips(perceiver) + action_clips()
     for split in ("tuning", "test"):
         part = [c for c in clips if c["split"] == split]
         print(f"{split}: {len(part)} clips ({', '.join(sorted({c['kind'] for c in part}))}), "
               f"{sum(len(c['truth']) for c in part)} true cuts", file=sys.stderr)
-    current = {k: getattr(boundaries, k) for k in (*GRID, "CUT_MOVED")}
+    current = {k: getattr(boundaries, k) for k in TODAY}
     rows = []
     try:
         for setting in settings(args.moved):
@@ -186,11 +246,16 @@ def main():
             row = {"setting": setting, "tuning": scores(perceiver, clips, "tuning")}
             rows.append(row)
             print(f"  {setting}: tuning coarse strict F1 {row['tuning']['coarse_strict_f1']:.3f}, "
+                  f"flat-picture cuts {row['tuning']['slides_found']} of {row['tuning']['slides_true']}, "
                   f"false cuts in single shots {row['tuning']['false_cuts_in_single_shots']}", file=sys.stderr)
         today = next(r for r in rows if r["setting"] == current)
         best = max(r["tuning"]["coarse_strict_f1"] for r in rows)
         tied = [r for r in rows if r["tuning"]["coarse_strict_f1"] == best]
-        chosen = today if today in tied else tied[0]  # a tie keeps today's constants: no change without a gain
+        # a tie keeps today's constants (no change without a gain); else the fewest false cuts in single-shot
+        # footage, then the fewest constants changed, then the least change (relative to today's values)
+        chosen = today if today in tied else min(tied, key=lambda r: (
+            sum(r["tuning"]["false_cuts_in_single_shots"].values()), sum(r["setting"][k] != current[k] for k in current),
+            sum(abs(r["setting"][k] - current[k]) / max(abs(current[k]), 1e-9) for k in current if r["setting"][k] != current[k])))
         for r in rows:  # the test split of every setting, after the choice: how much the choice matters there
             for k, v in r["setting"].items():
                 setattr(boundaries, k, v)
@@ -209,6 +274,7 @@ def main():
             print(f"  {split:6s} coarse strict / relaxed F1 {s['coarse_strict_f1']:.3f} / {s['coarse_relaxed_f1']:.3f}; "
                   f"cut set alone {s['cut_set_strict_f1']:.3f} ({s['cuts_found']} found, {s['true_cuts']} true); "
                   f"look-alike cuts {s['look_alike_strict_f1']:.3f} ({s['look_alike_found']} found, {s['look_alike_true']} true); "
+                  f"cuts between flat pictures {s['slides_strict_f1']:.3f} ({s['slides_found']} found, {s['slides_true']} true); "
                   f"false cuts in single shots {s['false_cuts_in_single_shots']}; "
                   f"freeze set, medium level {s['freeze_set_medium_strict_f1']:.3f}")
     print(f"({time.time() - t0:.0f} s)")

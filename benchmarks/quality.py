@@ -37,7 +37,7 @@ import dataset
 from actions import KS, run_variant
 from event_clips import thumbnail
 
-from ease_cli.core.boundaries import DEFAULTS, LEVELS, make_detector, replay
+from ease_cli.core.boundaries import DEFAULTS, LEVELS, colour_thumbnail, make_detector, replay
 from ease_cli.core.pipeline import Perceiver, PerceptionConfig
 from ease_cli.io.annotations import read_events_csv
 from ease_cli.io.video import VideoSource
@@ -51,10 +51,12 @@ TEST = {"bikes.mp4", "joined_2.mp4", "joined_3.mp4", "freeze_2.mp4", "freeze_3.m
 
 
 class Lite:
-    """A decoded frame without its pixels (the features are cached instead)."""
+    """A decoded frame without its pixels (the features are cached instead), but for the colour thumbnail
+    the pipeline's picture test reads at full rate (core.boundaries.colour_thumbnail: resizing it again gives it back)."""
 
-    def __init__(self, index, time):
-        self.index, self.time, self.image = index, time, None
+    def __init__(self, index, time, image=None):
+        self.index, self.time = index, time
+        self.image = colour_thumbnail(image)
 
 
 def cpu_info() -> str:
@@ -81,7 +83,7 @@ def encode_all(perceiver: Perceiver, paths):
             for f in src:
                 thumbs.append(thumbnail(f.image))
                 yield f
-        pairs = [(Lite(f.index, f.time), feat) for f, feat in perceiver.encode(frames())]
+        pairs = [(Lite(f.index, f.time, f.image), feat) for f, feat in perceiver.encode(frames())]
         cache[p.name] = (pairs, src.fps, src.total_frames)
         print(f"  encoded {p.name}: {len(pairs)} frames", file=sys.stderr)
     return cache

@@ -104,7 +104,7 @@ def test_a_ctrl_c_while_train_encodes_keeps_the_videos_encoded_and_the_rerun_goe
     args = ("train", str(a), str(b), "--epochs", "1", "--seed", "0", *TINY)
     monkeypatch.setattr(pipeline, "encode_batches", lambda e, s, n: encode_batches(e, s, n, stop_at=2))
     code, _, err = run_main(monkeypatch, capsys, *args, "-o", str(tmp_path / "p.pt"))
-    assert code == 130 and "the 1 video encoded so far are kept in" in err and "p.pt.encoded" in err, err
+    assert code == 130 and "the 1 video encoded so far is kept in" in err and "p.pt.encoded" in err, err
     assert len(list((tmp_path / "p.pt.encoded").glob("*.npy"))) == 1
     encoded.clear()
     monkeypatch.setattr(pipeline, "encode_batches", lambda e, s, n: encode_batches(e, s, n))

@@ -52,3 +52,27 @@ def test_one_clip_is_said_in_the_singular(clip, tmp_path, monkeypatch, capsys):
     code, out, err = run_main(monkeypatch, capsys, "split", str(path), "-o", str(tmp_path / "sp"), "--min-length", "100000", *TINY)
     assert code == 0, err
     assert f"1 clip in {tmp_path / 'sp'}/" in out.replace("\n", ""), out
+
+
+def test_cuts_between_flat_slides_that_share_a_logo_are_shot_changes(tmp_path, monkeypatch, capsys):
+    """Flat colours carry few features, and a part that stays (a logo) is not surprised: the user trial's slides
+    had their cuts labelled `rise` (or placed a frame early), so `--level coarse` gave one shot.  The colour
+    thumbnails of the frames tell a new picture (core.boundaries.pixel_change), with the real encoder."""
+    import cv2
+    import numpy as np
+
+    video = tmp_path / "slides.mp4"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25, (160, 120))
+    for back in ((40, 60, 200), (60, 180, 70), (190, 120, 40)):
+        for i in range(40):
+            f = np.zeros((120, 160, 3), np.uint8)
+            f[:] = back
+            cv2.rectangle(f, (10, 10), (70, 40), (240, 240, 240), -1)  # the logo, in every slide
+            cv2.circle(f, (40 + min(i, 20) * 3, 85), 10, (20, 20, 20), -1)  # a disc that moves, then stops
+            w.write(f)
+    w.release()
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(video), "--json", "--level", "coarse")
+    assert code == 0, err
+    record = json.loads(out)
+    assert [(e["frame"], e["kind"]) for e in record["events"] if e["level"] == "coarse"] == [(40, "cut"), (80, "cut")], record["events"]
+    assert record["boundaries"] == [40, 80]

@@ -598,7 +598,7 @@ def test_a_rig_that_dies_mid_run_ends_it_with_one_line_naming_the_lost_head_firs
     assert len(said) == 1, res.stderr  # one last line, not a summary and then an error
     line = said[0]
     assert line.startswith("ease: error: lost the head (") and "THE HEAD MAY STILL BE MOVING" in line, line
-    assert " steps, " in line and "camera: " in line  # what the run did, on the same line
+    assert " steps (no events looked for); " in line and "camera: " in line  # what the run did, on the same line (--no-events)
 
 
 def test_the_rig_report_lists_the_first_bad_frames_as_the_docs_say(rig):

@@ -485,3 +485,41 @@ def test_a_rise_just_before_a_cut_neither_takes_its_label_nor_keeps_it_out(g):
     events = {s.start_frame: (s.kind, s.level) for s in segs[1:]} | {e["frame"]: (e["kind"], e["level"]) for s in segs for e in s.inner}
     assert [f for f, (k, _lv) in events.items() if k == "cut"] == [cut], events
     assert events[cut] == ("cut", "coarse"), events
+
+
+def test_a_cut_between_flat_pictures_is_found_by_its_pixels_and_a_keyframe_on_one_is_not():
+    """A flat or graded picture carries few features: a cut between two slides that share a fixed part (a logo)
+    moved the centred feature map by 0.16-0.47, under CUT_MOVED, so 13 of 14 such cuts were labelled `rise`
+    (benchmarks/kind_rule.py).  At full rate the colour thumbnails tell: the same spike over a new colour is a
+    cut, over the same picture (a codec keyframe) it is not, and without the frames (image None) the feature
+    test alone decides, as before."""
+    from types import SimpleNamespace
+
+    import torch
+
+    from ease_cli.core.boundaries import CUT_MOVED, CUT_PIXELS, colour_thumbnail, picture_change, pixel_change
+
+    rng = np.random.default_rng(3)
+    slide = rng.uniform(0, 1, size=(320, 7, 7))  # what the encoder sees of either slide: their shared part
+    n, at = 100, 50
+    err = [0.01 * (1 + 0.1 * rng.random()) for _ in range(n)]
+    err[at] = 0.5
+    red, green = np.zeros((48, 64, 3), np.uint8), np.zeros((48, 64, 3), np.uint8)
+    red[..., 2], green[..., 1] = 200, 180
+    maps = [slide + 0.01 * rng.normal(size=slide.shape) for _ in range(n)]
+    flat = [m.ravel() for m in maps]
+    assert picture_change(flat[at - 12:at], flat[at:at + 12], centred=True) < CUT_MOVED
+    assert pixel_change([colour_thumbnail(red)], [colour_thumbnail(green)]) >= CUT_PIXELS
+
+    def kinds(images):
+        triples = [(SimpleNamespace(index=t, time=t / 25, image=images(t)), torch.from_numpy(maps[t]).float(),
+                    None if t == 0 else (err[t], torch.full((7, 7), err[t]))) for t in range(n)]
+        p = Perceiver(PerceptionConfig(encoder="tiny"), encoder=object())
+        segs = list(p.run_observed(iter(triples), "v.mp4", 25.0))
+        return {s.start_frame: (s.kind, s.level) for s in segs[1:]} | {e["frame"]: (e["kind"], e["level"]) for s in segs for e in s.inner}
+
+    cut = kinds(lambda t: red if t < at else green)
+    assert cut.get(at) == ("cut", "coarse"), cut
+    assert [f for f, (k, _lv) in cut.items() if k == "cut"] == [at], cut
+    for same in (lambda t: red, lambda t: None):  # a keyframe on one slide; no frames at hand
+        assert all(k != "cut" for k, _lv in kinds(same).values())

@@ -299,7 +299,9 @@ def test_sim_render_interrupted_keeps_the_frames_written_and_truth_cut_to_them(t
     while cap.read()[0]:
         n += 1
     assert n == 60
-    bounds = [int(x["frame"]) for x in csv.DictReader(open(tmp_path / "intr.gt.csv"))]
+    rows = list(csv.DictReader(open(tmp_path / "intr.gt.csv")))
+    bounds = [int(x["frame"]) for x in rows if int(x["frame"]) > 0]  # a clip with none has one row at frame 0
+    assert bounds or [(x["frame"], x["kind"]) for x in rows] == [("0", "start")], rows
     spans = list(csv.DictReader(open(tmp_path / "intr.segments.csv")))
     assert all(0 < b < n for b in bounds)
     assert int(spans[0]["start_frame"]) == 0 and int(spans[-1]["end_frame"]) == n - 1  # they tile the clip, no further

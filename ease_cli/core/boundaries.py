@@ -586,22 +586,53 @@ def picture_change(before, after, centred: bool = False, channels: int = 320) ->
     return max(0.0, 1.0 - float(m0 @ m1) / (float(np.linalg.norm(m0) * np.linalg.norm(m1)) + EPS))
 
 
+THUMB_SIDE = 16  # colour thumbnail side, for pixel_change
+
+
+def colour_thumbnail(image) -> np.ndarray | None:
+    """A THUMB_SIDE x THUMB_SIDE colour thumbnail of a frame (float32, 0-255), for pixel_change; None for no image."""
+    if image is None:
+        return None
+    import cv2
+
+    return cv2.resize(image, (THUMB_SIDE, THUMB_SIDE), interpolation=cv2.INTER_AREA).astype(np.float32)
+
+
+def pixel_change(before, after) -> float:
+    """How far the picture moved across a boundary in pixels: the mean absolute difference, in levels of 0-255,
+    of the mean colour thumbnail of the frames ``before`` it and of those ``after`` it.  What the feature maps
+    barely see: a cut between two flat or graded pictures (slides, title cards, animation) that share a fixed
+    part moves the centred feature map by 0.16-0.47 and the channel means by 0.07-0.33 (a flat colour carries
+    few features), and every colour by tens of levels."""
+    return float(np.mean(np.abs(np.mean(after, axis=0) - np.mean(before, axis=0))))
+
+
 BOUNDARY_KINDS = ("cut", "drop", "rise")
 # The cut test of boundary_kind: the spike over the level before, how far the next frame falls back, how evenly
-# the spike covers the picture (spatial_spread), and how far the picture moved across it (picture_change, centred).
-# benchmarks/kind_rule.py measures other values on a tuning split.
+# the spike covers the picture (spatial_spread), and how far the picture moved across it (picture_change, centred);
+# or, where the frames are at hand, how far its colour thumbnails moved (pixel_change), with a spread of its own:
+# a part of the picture that stays across a cut (a logo, a caption) is not surprised, and the pixels say directly
+# what the spread says of the features.  benchmarks/kind_rule.py measures other values on a tuning split.
 CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.7, 0.9, 0.5
+CUT_PIXELS, CUT_PIXELS_SPREAD = 20.0, 0.85
+
+
+def cut_spike(before: float, at: float, after: float, spread: float) -> bool:
+    """The L_E part of the cut test: a one-frame surprise spread widely enough for either branch of boundary_kind."""
+    return at >= CUT_JUMP * before and after <= CUT_BACK * at and spread >= min(CUT_SPREAD, CUT_PIXELS_SPREAD)
 
 
 def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None,
-                  moved: float | None = None) -> str:
+                  moved: float | None = None, pixels: float | None = None) -> str:
     """What kind of change a boundary is, from L_E around it.
 
-    * ``cut``: a one-frame surprise over the whole picture — at least CUT_JUMP (3) x the level
-      before, back below CUT_BACK (0.7) of it on the next frame, spread >= CUT_SPREAD (0.9) —
-      after which the picture is another: ``moved`` (picture_change across it, centred; None where
-      too near a video's start or end to tell) at least CUT_MOVED (0.5).  A codec's periodic keyframe
-      in a still or slow picture surprises as a cut does, and leaves the picture as it was.
+    * ``cut``: a one-frame surprise — at least CUT_JUMP (3) x the level before, back below CUT_BACK
+      (0.7) of it on the next frame — after which the picture is another: over the whole map (spread
+      >= CUT_SPREAD, 0.9) with ``moved`` (picture_change across it, centred; None where too near a
+      video's start or end to tell) at least CUT_MOVED (0.5); or, where the frames are at hand, with
+      ``pixels`` (pixel_change across it) at least CUT_PIXELS and spread >= CUT_PIXELS_SPREAD.  A
+      codec's periodic keyframe in a still or slow picture surprises as a cut does, and leaves the
+      picture as it was.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).
 
@@ -612,8 +643,11 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
     sees the motion up to the freeze), so its own error can lie on the wrong side of
     ``before``; the cut test still reads it, since a cut's spike is there.
     """
-    if at >= CUT_JUMP * before and after <= CUT_BACK * at and spread >= CUT_SPREAD and (moved is None or moved >= CUT_MOVED):
-        return "cut"
+    if at >= CUT_JUMP * before and after <= CUT_BACK * at:
+        if spread >= CUT_SPREAD and (moved is None or moved >= CUT_MOVED):
+            return "cut"
+        if pixels is not None and pixels >= CUT_PIXELS and spread >= CUT_PIXELS_SPREAD:
+            return "cut"
     level = at if settled is None else settled
     return "drop" if level < before else "rise"
 

@@ -26,10 +26,13 @@ from .boundaries import (
     ThumbnailCuts,
     TransientFilter,
     boundary_kind,
+    colour_thumbnail,
+    cut_spike,
     either_side,
     exact_frame,
     make_detector,
     picture_change,
+    pixel_change,
     spatial_spread,
 )
 from .encoder import DEVICES, RUNTIMES, Encoder
@@ -332,6 +335,7 @@ class Perceiver:
         # --min-gap before it, which gives way to the cut (a gap beyond the action window is not waited for)
         hold = max(hold, settle + min(medium_gap, settle) + 2)
         maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
+        thumbs: dict[int, np.ndarray] = {}  # position -> colour thumbnail (full rate, frames at hand): the same, in pixels
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
@@ -350,10 +354,13 @@ class Perceiver:
             so_far = start[0] - seg.start[0] if self.cfg.min_length_unit == "frames" else start[1] - seg.start[1]
             return so_far < self.cfg.min_length
 
-        def moved_across(pos: int) -> float | None:
-            """picture_change across the frame at ``pos``, centred (``settle`` frames either side; None with fewer than 2)."""
+        def moved_across(pos: int) -> tuple[float | None, float | None]:
+            """picture_change across the frame at ``pos``, centred, and pixel_change (``settle`` frames either side;
+            None with none on a side; the second frame of a video has one before it, and a cut there is one)."""
             before, after = either_side(maps, pos, settle)
-            return picture_change(before, after, centred=True) if min(len(before), len(after)) >= 2 else None
+            t_before, t_after = either_side(thumbs, pos, settle)
+            return (picture_change(before, after, centred=True) if before and after else None,
+                    pixel_change(t_before, t_after) if t_before and t_after else None)
 
         # Full rate: a frame that passes the cut test on its own is a cut, whether or not Eq. 4-5 fired on it.  Their
         # entropy window misses a cut whose spike is only 5-12x the level before when the new shot's first frames
@@ -375,10 +382,10 @@ class Perceiver:
             if at < max(near):
                 return False
             before = float(np.median(level))
-            if boundary_kind(before, at, errs[c + 1], spreads[c]) != "cut":  # the L_E tests first: no map is read
+            if not cut_spike(before, at, errs[c + 1], spreads[c]):  # the L_E tests first: no map is read
                 return False
-            moved = moved_across(c)  # without the picture's evidence (too near the end) a spike alone is no cut
-            return moved is not None and boundary_kind(before, at, errs[c + 1], spreads[c], None, moved) == "cut"
+            moved, pixels = moved_across(c)  # without the picture's evidence (too near the end) a spike alone is no cut
+            return moved is not None and boundary_kind(before, at, errs[c + 1], spreads[c], None, moved, pixels) == "cut"
 
         def propose_cuts(positions, last: int):
             first_pos = position - len(pending) + 1
@@ -416,7 +423,7 @@ class Perceiver:
                 near = [e for _first, e in list(recent)[-reach:]] + later[:reach]
                 peak = not near or sig.error >= max(near)
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]),
-                                                            moved_across(pos) if peak else 0.0)
+                                                            *(moved_across(pos) if peak else (0.0, None)))
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
@@ -551,6 +558,7 @@ class Perceiver:
                 pos = appended - len(pending)
                 finalize(*pending.popleft(), pos)
                 maps.pop(pos - settle, None)  # what moved_across reads no more
+                thumbs.pop(pos - settle, None)
                 while ready:
                     yield ready.popleft()
 
@@ -571,6 +579,8 @@ class Perceiver:
                 feat32 = feat.float()
                 fmap = feat32.numpy()
                 maps[position] = fmap.ravel()
+                if not sampled and (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
+                    thumbs[position] = thumb
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
