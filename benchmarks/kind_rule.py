@@ -255,7 +255,8 @@ def main():
         # footage, then the fewest constants changed, then the least change (relative to today's values)
         chosen = today if today in tied else min(tied, key=lambda r: (
             sum(r["tuning"]["false_cuts_in_single_shots"].values()), sum(r["setting"][k] != current[k] for k in current),
-            sum(abs(r["setting"][k] - current[k]) / max(abs(current[k]), 1e-9) for k in current if r["setting"][k] != current[k])))
+            sum(abs(r["setting"][k] - current[k]) / max(abs(current[k]), 1e-9) for k in current
+                if r["setting"][k] != current[k] and np.isfinite(r["setting"][k] - current[k]))))
         for r in rows:  # the test split of every setting, after the choice: how much the choice matters there
             for k, v in r["setting"].items():
                 setattr(boundaries, k, v)

@@ -34,6 +34,9 @@ def test_a_row_with_more_fields_than_the_header_is_refused_naming_its_line(tmp_p
     gt.write_text("video,time\na.mp4,2.0,\n")  # an empty trailing field (a spreadsheet's export) is no value
     code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(gt))
     assert code == 0, err
+    gt.write_text("video,time,\na.mp4,1.0,\na.mp4,2,5\n")  # a header that ends in a comma holds the 5 in a nameless column
+    code, _, err = run_main(monkeypatch, capsys, "score", str(pred), "--gt", str(gt))
+    assert code == 2 and "gt.csv: line 3: a value under the header's last column, which has no name" in err, err
 
 
 def test_windows_paths_in_an_annotation_match_by_file_name(tmp_path, monkeypatch, capsys):

@@ -489,7 +489,7 @@ def test_a_rise_just_before_a_cut_neither_takes_its_label_nor_keeps_it_out(g):
 
 def test_a_cut_between_flat_pictures_is_found_by_its_pixels_and_a_keyframe_on_one_is_not():
     """A flat or graded picture carries few features: a cut between two slides that share a fixed part (a logo)
-    moved the centred feature map by 0.16-0.47, under CUT_MOVED, so 13 of 14 such cuts were labelled `rise`
+    moved the centred feature map by 0.16-0.47, under CUT_MOVED, so 12 of the 14 such test cuts were not found
     (benchmarks/kind_rule.py).  At full rate the colour thumbnails tell: the same spike over a new colour is a
     cut, over the same picture (a codec keyframe) it is not, and without the frames (image None) the feature
     test alone decides, as before."""
@@ -523,3 +523,23 @@ def test_a_cut_between_flat_pictures_is_found_by_its_pixels_and_a_keyframe_on_on
     assert [f for f, (k, _lv) in cut.items() if k == "cut"] == [at], cut
     for same in (lambda t: red, lambda t: None):  # a keyframe on one slide; no frames at hand
         assert all(k != "cut" for k, _lv in kinds(same).values())
+
+    # A part of the picture that stays is not surprised: the spike covers 30 of the 49 cells (spread 0.87), under the
+    # feature branch's CUT_SPREAD (0.9) and above the pixel branch's CUT_PIXELS_SPREAD (0.85).
+    from ease_cli.core.boundaries import CUT_PIXELS_SPREAD, CUT_SPREAD, spatial_spread
+
+    partial = torch.zeros(7, 7)
+    partial.view(-1)[:30] = err[at]
+    assert CUT_PIXELS_SPREAD <= spatial_spread(partial.numpy()) < CUT_SPREAD
+
+    def kinds_partial(images, maps_at):
+        triples = [(SimpleNamespace(index=t, time=t / 25, image=images(t)), torch.from_numpy(maps_at(t)).float(),
+                    None if t == 0 else (err[t], partial if t == at else torch.full((7, 7), err[t]))) for t in range(n)]
+        p = Perceiver(PerceptionConfig(encoder="tiny"), encoder=object())
+        segs = list(p.run_observed(iter(triples), "v.mp4", 25.0))
+        return {s.start_frame: s.kind for s in segs[1:]} | {e["frame"]: e["kind"] for s in segs for e in s.inner}
+
+    other = rng.uniform(0, 1, size=(320, 7, 7))
+    moved_maps = lambda t: (maps[t] if t < at else other + 0.01 * rng.normal(size=other.shape))  # noqa: E731
+    assert kinds_partial(lambda t: red if t < at else green, lambda t: maps[t]).get(at) == "cut"
+    assert kinds_partial(lambda t: None, moved_maps).get(at) != "cut"  # the feature branch wants the whole map

@@ -103,3 +103,30 @@ def test_frames_lost_mid_stream_keep_the_original_numbers(clip, monkeypatch):
     assert idx[:30] == list(range(30)) and idx[30:33] == [33, 34, 35]
     assert all(f.index == round(f.time * src.fps) for f in frames)
     assert src.total_frames == truth.frames and len(frames) == truth.frames - 3
+
+
+def test_a_frame_lost_in_a_variable_rate_stream_counts_once_whatever_the_time_gap(clip, monkeypatch):
+    """A phone or screen recording may hold a picture for a second: a frame lost there is one frame, not a
+    second's worth, and a later loss is not taken for the end of the stream."""
+    path, truth = clip
+    src = VideoSource(str(path))
+    calls = {"grab": 0}
+    real_grab, real_get = src.cap.grab, src.cap.get
+
+    def grab():  # the 30th and the 70th frame fail to decode
+        k = calls["grab"]
+        calls["grab"] += 1
+        return real_grab() and k not in (29, 69)
+
+    def get(prop):  # 40 ms apart, and a 1 s hold before frame 30
+        if prop == cv2.CAP_PROP_POS_MSEC:
+            k = calls["grab"] - 1
+            return 40.0 * k + (1000.0 if k >= 30 else 0.0)
+        return real_get(prop)
+
+    proxy = _Proxy(src.cap, get)
+    proxy.grab = grab
+    monkeypatch.setattr(src, "cap", proxy)
+    idx = [f.index for f in src]
+    assert idx[28:31] == [28, 30, 31] and 69 not in idx and 70 in idx, idx
+    assert len(idx) == truth.frames - 2 and src.total_frames == truth.frames

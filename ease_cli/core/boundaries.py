@@ -595,7 +595,8 @@ def colour_thumbnail(image) -> np.ndarray | None:
         return None
     import cv2
 
-    return cv2.resize(image, (THUMB_SIDE, THUMB_SIDE), interpolation=cv2.INTER_AREA).astype(np.float32)
+    step = max(1, min(image.shape[:2]) // (4 * THUMB_SIDE))  # every step-th pixel first: a 1080p frame's area resize costs ms
+    return cv2.resize(image[::step, ::step], (THUMB_SIDE, THUMB_SIDE), interpolation=cv2.INTER_AREA).astype(np.float32)
 
 
 def pixel_change(before, after) -> float:
@@ -643,7 +644,7 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
     sees the motion up to the freeze), so its own error can lie on the wrong side of
     ``before``; the cut test still reads it, since a cut's spike is there.
     """
-    if at >= CUT_JUMP * before and after <= CUT_BACK * at:
+    if cut_spike(before, at, after, spread):
         if spread >= CUT_SPREAD and (moved is None or moved >= CUT_MOVED):
             return "cut"
         if pixels is not None and pixels >= CUT_PIXELS and spread >= CUT_PIXELS_SPREAD:

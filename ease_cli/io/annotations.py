@@ -80,9 +80,14 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
             cols = [c.strip() for c in (reader.fieldnames or [])]
             rows = []
             for r in reader:
-                if any((v or "").strip() for v in r.get(None) or ()):  # more fields than the header names
-                    raise AnnotationError(f"{path}: line {reader.line_num}: {len(cols) + len(r[None])} fields where the header "
-                                          f"names {len(cols)} (a decimal comma, as in 2,5? write 2.5, or quote the field)")
+                # more fields than the header names, or a value under a last column with no name (a header that
+                # ends in a comma): a decimal comma, as in 2,5, would otherwise be read as 2
+                extra = [v for v in r.get(None) or () if (v or "").strip()]
+                if extra or (cols and not cols[-1] and (r.get(reader.fieldnames[-1]) or "").strip()):
+                    n = len(cols) + len(r.get(None) or ())
+                    raise AnnotationError(f"{path}: line {reader.line_num}: " + (
+                        f"{n} fields where the header names {len(cols)}" if extra else "a value under the header's last column, "
+                        "which has no name") + " (a decimal comma, as in 2,5? write 2.5, or quote the field)")
                 rows.append({(k or "").strip(): v for k, v in r.items() if k is not None})
     except UnicodeDecodeError:
         raise AnnotationError(f"{path}: not UTF-8 text (a binary file, or a CSV saved in another encoding: save it as UTF-8)") from None

@@ -98,27 +98,23 @@ class VideoSource:
         changes: list = []  # since the last processed frame (sampled runs only)
         held = None  # sampled runs: the newest frame not processed
         thumb_prev = None
-        lost = False  # frames failed since the last good one: the next one's number comes from its timestamp
         try:
             while True:
                 ok = cap.grab()
                 if not ok:
                     failures += 1
                     self.frames_failed += 1
-                    lost = True
                     # Past the claimed length (or without one) a failed grab is the end.
-                    if self.claimed_frames is None or index + 1 >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
+                    if self.claimed_frames is None or index + failures >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
                         break
                     continue
                 if failures and not warned:  # frames failed, yet the stream goes on: say so once
                     _warn(f"{self.name}: some frames failed to decode; skipping them")
                     warned = True
+                steps = failures + 1  # each failed grab was a frame of the stream: numbers stay the original video's
+                index += steps
                 failures = 0
-                t = self._timestamp(index + 1, last_time)
-                if lost and last_time >= 0:  # frames the decoder lost still count: numbers stay the original video's
-                    index += max(0, round((t - last_time) * self.fps) - 1)
-                lost = False
-                index += 1
+                t = self._timestamp(index, last_time, steps)
                 last_time = t
                 skip = self.sample_fps is not None and t + 1e-6 < next_sample
                 ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
@@ -127,7 +123,6 @@ class VideoSource:
                         _warn(f"{self.name}: some frames failed to decode; skipping them")
                         warned = True
                     self.frames_failed += 1
-                    lost = True
                     continue
                 if self.sample_fps is not None:
                     thumb = cv2.resize(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), (32, 18), interpolation=cv2.INTER_AREA).astype(np.float32)
@@ -152,13 +147,14 @@ class VideoSource:
         if self.total_frames <= 0:
             raise VideoError(f"{self.path}: no decodable frames")
 
-    def _timestamp(self, index: int, last: float) -> float:
+    def _timestamp(self, index: int, last: float, steps: int = 1) -> float:
+        """The stream time of frame ``index``, ``steps`` frames after the last one kept (at ``last``; -1: none yet)."""
         ms = self.cap.get(cv2.CAP_PROP_POS_MSEC)
         t = ms / 1000.0 if ms is not None and np.isfinite(ms) else -1.0
-        if index > 0 and t <= last:  # missing or non-monotonic timestamps: fall back to the nominal rate
-            t = last + 1.0 / self.fps
-        if index == 0 and t < 0:
-            t = 0.0
+        if last >= 0 and t <= last:  # missing or non-monotonic timestamps: fall back to the nominal rate
+            t = last + steps / self.fps
+        if last < 0 and t < 0:  # the first frame: 0, or its place after frames lost before it
+            t = index / self.fps
         return t
 
     def close(self):
