@@ -75,14 +75,14 @@ def edited_clips(perceiver: Perceiver) -> list[dict]:
         missing = [p for p in paths if not p.is_file()]
         if missing:
             raise SystemExit(f"{missing[0]}: missing; run benchmarks/fetch.py and benchmarks/dataset.py first")
-        by_name = {p.name: p for p in paths}
         for name, (pairs, fps, _frames) in quality.encode_all(perceiver, paths).items():
             split = "tuning" if name in quality.TUNING else "test" if name in quality.TEST else None
             clips.append({"name": name, "kind": s, "split": split, "fps": fps,
                           "feats": np.stack([feat.float().numpy() for _, feat in pairs]),
                           "times": np.array([f.time for f, _ in pairs]),
                           "truth": truth.get(name, []) if s == "cuts" else [],
-                          "freezes": truth.get(name, []) if s == "within" else None, "video": by_name[name]})
+                          "freezes": truth.get(name, []) if s == "within" else None,
+                          "colour": np.stack([f.image for f, _ in pairs])})  # quality.Lite keeps each frame's colour thumbnail
     return clips
 
 

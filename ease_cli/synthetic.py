@@ -13,6 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .io.annotations import truth_rows
+
 
 @dataclass
 class Truth:
@@ -96,10 +98,8 @@ def make_video(path: str | Path, scenes=(40, 40, 40), freeze: tuple[int, int] | 
 def write_truth_csv(truth: Truth, path: str | Path, video: str) -> None:
     with open(path, "w") as fh:
         fh.write("video,frame,kind\n")
-        for b, k in zip(truth.boundaries, truth.kinds):
-            fh.write(f"{video},{b},{k}\n")
-        if not truth.boundaries:  # frame 0 (never a boundary) names the video, so that `ease score` scores it
-            fh.write(f"{video},0,start\n")
+        for row in truth_rows(video, zip(truth.boundaries, truth.kinds)):
+            fh.write(",".join(map(str, row)) + "\n")
 
 
 def make_action_video(path: str | Path, phases=(("move", 40), ("still", 40), ("move", 40), ("turn", 40)),

@@ -42,6 +42,12 @@ class VideoEvents:
     partial: bool = False  # predictions of a run cut short (`"partial": true` in `ease segment` JSON): its length is where it stopped
 
 
+def truth_rows(video: str, boundaries) -> list[tuple]:
+    """The rows of a truth CSV (``video,frame,kind``) for ``boundaries`` [(frame, kind)]: a video with none has one
+    row at frame 0, which is never a boundary, so that the file still names it and `ease score` scores it."""
+    return [(video, frame, kind) for frame, kind in boundaries] or [(video, 0, "start")]
+
+
 def video_key(name: str) -> str:
     """The file name a video is matched by, from a name or path in either file (a Windows path too: C:\\v\\a.mp4)."""
     return Path(str(name).strip().replace("\\", "/")).name

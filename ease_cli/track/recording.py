@@ -9,6 +9,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
+from ..io.annotations import truth_rows
 from . import ENV_IDS
 from .env import ACTION_NAMES, PanCropEnv
 
@@ -121,10 +122,7 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
         with open(truth, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["video", "frame", "kind"])
-            for start, _end, label in segments[1:]:
-                w.writerow([out.name, start, label])
-            if len(segments) <= 1:  # no boundary: frame 0 (never one) names the clip, so that `ease score` scores it
-                w.writerow([out.name, 0, "start"])
+            w.writerows(truth_rows(out.name, [(start, label) for start, _end, label in segments[1:]]))
         with open(out.with_suffix(".segments.csv"), "w", newline="") as fh:  # labelled, for MoF / IoU
             w = csv.writer(fh)
             w.writerow(["video", "start_frame", "end_frame", "label"])
