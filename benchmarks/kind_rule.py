@@ -90,8 +90,8 @@ SIM_CUTS = HERE / "out" / "sim_cuts"
 LAYOUTS = ("Room-L0", "City-L0", "UrbanCity-L0", "Room-L2", "City-L2", "UrbanCity-L2")
 
 
-def sim_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
-    """Hard cuts between simulator views: three rendered shots of random layouts, seeds and cameras joined in one
+def sim_cut_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
+    """(path, split, cut frames) of hard cuts between simulator views: three rendered shots of random layouts, seeds and cameras joined in one
     224 x 224 mp4 each (two cuts).  Views of one kind of world share most of their features, so these cuts are
     the ones a raw picture test and Eq. 4-5 found hardest.  Tuning: the clips of generator seed 1; test: seed 2;
     and the bundled demo clip (`ease demo`; its cuts at 50 and 135) as a test clip.  Rendered once, with
@@ -128,8 +128,12 @@ def sim_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
                 w.release()
             videos.append((path, split, [int(c) for c in cuts]))
     videos.append((HERE.parent / "ease_cli" / "data" / "example.mp4", "test", [50, 135]))
+    return videos
+
+
+def sim_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
     return [encoded_clip(perceiver, path, split, "sim cuts" if path.name.startswith("simcuts") else "demo cuts", cuts)
-            for path, split, cuts in videos]
+            for path, split, cuts in sim_cut_videos(per_split)]
 
 
 def encoded_clip(perceiver: Perceiver, path: Path, split: str, kind: str, cuts: list[int]) -> dict:
@@ -145,8 +149,8 @@ def encoded_clip(perceiver: Perceiver, path: Path, split: str, kind: str, cuts: 
 SLIDES = HERE / "out" / "slide_cuts"
 
 
-def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
-    """Hard cuts between flat pictures that share a fixed part: 3-4 shots of a plain or graded background of
+def slide_cut_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
+    """(path, split, cut frames) of hard cuts between flat pictures that share a fixed part: 3-4 shots of a plain or graded background of
     random colours, each with a disc that moves and then stops, and in every shot the same static element (a
     box or disc of 4-25% of the picture, in one place: a logo, a caption, a slide's frame).  Where that element
     stays, the cut surprises nothing, so the spike does not cover the picture evenly (a user trial found two of
@@ -155,7 +159,7 @@ def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
     import cv2
 
     SLIDES.mkdir(parents=True, exist_ok=True)
-    clips = []
+    videos = []
     for gen, split in ((1, "tuning"), (2, "test")):
         rng = np.random.default_rng(100 + gen)
         for k in range(per_split):
@@ -185,8 +189,12 @@ def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
                             cv2.rectangle(f, (ex, ey), (ex + ew, ey + eh), colour, -1)
                         w.write(f)
                 w.release()
-            clips.append(encoded_clip(perceiver, path, split, "slide cuts", cuts))
-    return clips
+            videos.append((path, split, cuts))
+    return videos
+
+
+def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
+    return [encoded_clip(perceiver, path, split, "slide cuts", cuts) for path, split, cuts in slide_cut_videos(per_split)]
 
 
 def action_clips() -> list[dict]:

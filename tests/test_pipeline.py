@@ -227,6 +227,35 @@ def test_thumbnail_cuts_find_one_frame_spikes_and_skip_glitches_and_motion():
     assert run(end) == [12]
 
 
+def test_a_sampled_run_finds_a_cut_between_two_colours_of_one_brightness(tmp_path):
+    """Slides and title cards: two flat pictures of one grey level and other colours.  The grey thumbnail the
+    check read before hardly changes at this cut (far under ThumbnailCuts' floor of 20); the colour one moves by
+    about 97 levels, so every original frame's change puts the cut on its frame between samples."""
+    import cv2
+
+    from ease_cli.core.boundaries import ThumbnailCuts
+
+    path = tmp_path / "slides.mp4"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (160, 120))
+    first, second = (190, 120, 40), (30, 95, 150)  # BGR: both grey level 104
+    assert np.ptp(cv2.cvtColor(np.uint8([[first, second]]), cv2.COLOR_BGR2GRAY).astype(int)) < 4
+    for back in (first, second):
+        for i in range(40):
+            f = np.full((120, 160, 3), back, np.uint8)
+            cv2.circle(f, (30 + i, 60), 8, (20, 20, 20), -1)  # a disc that moves: the frames are not all alike
+            w.write(f)
+    w.release()
+    d, cuts, changes = ThumbnailCuts(), [], {}
+    for frame in VideoSource(str(path), fps=5):
+        for index, _time, change in frame.changes:
+            changes[index] = change
+            cuts += d.update(index, change)
+    cuts += d.flush()
+    assert len(changes) == 80  # every original frame, not only the samples
+    assert changes[40] > 50 and max(c for k, c in changes.items() if k != 40) < 10
+    assert cuts == [40]
+
+
 def test_a_long_run_keeps_no_per_frame_signals_unless_a_plot_asks(tmp_path, monkeypatch):
     """Memory flat in length: the live FrameSignal objects do not grow with the frames seen
     (a camera stream never ends).  Counted, not timed."""

@@ -447,12 +447,13 @@ class ThumbnailCuts:
     A run with ``--fps`` encodes only some frames; a cut between two of them reaches the
     error stream only as one of many large sampled changes (fast motion looks the same),
     so the predictor's detectors can miss it.  Every original frame is still decoded, and
-    the mean absolute change of its 32x18 grey thumbnail (io.video.Frame.changes) is
-    cheap: a cut is one frame whose change is at least ``floor`` grey levels and at least
-    ``ratio`` times the median change of the ``context`` frames before it and of those after
-    it.  A change that the next frames undo (a one- or two-frame glitch) spikes twice and
-    is not a cut.  Decisions are ``context`` + 2 frames late.  Constants set from bikes.mp4
-    (benchmarks/thumbnail_cuts.py checks them on every benchmark video; docs/benchmarks.md).
+    the change of its colour thumbnail (frame_change; io.video.Frame.changes) is cheap: a
+    cut is one frame whose change is at least ``floor`` levels and at least ``ratio`` times
+    the median change of the ``context`` frames before it and of those after it.  A change
+    that the next frames undo (a one- or two-frame glitch) spikes twice and is not a cut.
+    Decisions are ``context`` + 2 frames late.  Constants set from bikes.mp4 on a grey
+    thumbnail, kept for the colour one (benchmarks/thumbnail_cuts.py measures both on every
+    cut set's tuning and test split; docs/benchmarks.md).
     """
 
     def __init__(self, floor: float = 20.0, ratio: float = 2.5, context: int = 5):
@@ -606,6 +607,13 @@ def pixel_change(before, after) -> float:
     part moves the centred feature map by 0.16-0.47 and the channel means by 0.07-0.33 (a flat colour carries
     few features), and every colour by tens of levels."""
     return float(np.mean(np.abs(np.mean(after, axis=0) - np.mean(before, axis=0))))
+
+
+def frame_change(before, after) -> float:
+    """How far one frame's colour thumbnail moved from the last one's, in levels of 0-255 (ThumbnailCuts reads it for
+    every original frame of a sampled run: io.video.Frame.changes).  Colour, not grey: two pictures of one brightness
+    and other colours (slides, title cards) are a cut that a grey thumbnail barely sees."""
+    return float(np.mean(np.abs(after - before)))
 
 
 BOUNDARY_KINDS = ("cut", "drop", "rise")

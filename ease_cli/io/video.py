@@ -17,6 +17,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..core.boundaries import colour_thumbnail, frame_change
+
 # A few bad frames in a row are tolerated; this many in a row means the stream has ended.
 MAX_CONSECUTIVE_FAILURES = 30
 
@@ -31,8 +33,8 @@ class Frame:
     time: float  # seconds, from the stream timestamps
     image: np.ndarray  # BGR uint8 (H, W, 3)
     # sampled runs (--fps): (index, time, change) of every original frame since the previous
-    # processed one, this one included; change = mean |difference| of 32x18 grey thumbnails
-    # against the frame before it -- what puts a cut found between samples on its exact frame
+    # processed one, this one included; change = core.boundaries.frame_change of its colour thumbnail
+    # against the frame before's -- what puts a cut found between samples on its exact frame
     changes: tuple = ()
 
 
@@ -125,8 +127,8 @@ class VideoSource:
                     self.frames_failed += 1
                     continue
                 if self.sample_fps is not None:
-                    thumb = cv2.resize(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), (32, 18), interpolation=cv2.INTER_AREA).astype(np.float32)
-                    changes.append((index, t, float(np.abs(thumb - thumb_prev).mean()) if thumb_prev is not None else 0.0))
+                    thumb = colour_thumbnail(image)
+                    changes.append((index, t, frame_change(thumb_prev, thumb) if thumb_prev is not None else 0.0))
                     thumb_prev = thumb
                     if skip:
                         held = (index, t, image)  # the last frame after the last sample, should the stream end here
