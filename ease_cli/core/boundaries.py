@@ -512,7 +512,7 @@ def exact_frame(intervals: list[tuple], before: tuple | None = None, min_jump: f
     maximises |mean after - mean before| * sqrt(n_before * n_after / n), the classic
     single change-point statistic, which a codec's alternating small and large changes do
     not fool the way the largest one-frame jump is fooled.  Returns (index, time, which
-    interval), or None when the best split moves the mean by less than ``min_jump`` grey
+    interval), or None when the best split moves the mean by less than ``min_jump``
     levels (nothing to place it by: it stays on the sample)."""
     # frame 0's change is a made-up 0 (nothing before it), and it never starts a boundary
     frames = [(c, k) for c, k in ([(before, -1)] if before else []) + [(c, k) for k, ch in enumerate(intervals) for c in ch] if c[0] > 0]
