@@ -61,12 +61,31 @@ def test_cuts_between_flat_slides_that_share_a_logo_are_shot_changes(tmp_path, m
     """Flat colours carry few features, and a part that stays (a logo) is not surprised: the user trial's slides
     had their cuts labelled `rise` (or placed a frame early), so `--level coarse` gave one shot.  The colour
     thumbnails of the frames tell a new picture (core.boundaries.pixel_change), with the real encoder."""
+    video = slides_with_a_logo(tmp_path, ((40, 60, 200), (60, 180, 70), (190, 120, 40)))
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(video), "--json", "--level", "coarse")
+    assert code == 0, err
+    record = json.loads(out)
+    assert [(e["frame"], e["kind"]) for e in record["events"] if e["level"] == "coarse"] == [(40, "cut"), (80, "cut")], record["events"]
+    assert record["boundaries"] == [40, 80]
+
+
+def test_a_sampled_run_finds_the_cut_between_slides_of_one_brightness(tmp_path, monkeypatch, capsys):
+    """At --fps the cuts between samples come from every frame's thumbnail change alone.  A grey thumbnail moved by
+    14 levels at the cut into the grey slide (under the floor of 20), so the run lost it; the colour one by 54."""
+    video = slides_with_a_logo(tmp_path, ((40, 60, 200), (60, 180, 70), (190, 120, 40), (90, 90, 90)))
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(video), "--json", "--level", "coarse", "--fps", "5")
+    assert code == 0, err
+    assert json.loads(out)["boundaries"] == [40, 80, 120]
+
+
+def slides_with_a_logo(tmp_path, backgrounds):
+    """40 frames per background colour, the same logo on each, a disc that moves and then stops."""
     import cv2
     import numpy as np
 
     video = tmp_path / "slides.mp4"
     w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 25, (160, 120))
-    for back in ((40, 60, 200), (60, 180, 70), (190, 120, 40)):
+    for back in backgrounds:
         for i in range(40):
             f = np.zeros((120, 160, 3), np.uint8)
             f[:] = back
@@ -74,8 +93,4 @@ def test_cuts_between_flat_slides_that_share_a_logo_are_shot_changes(tmp_path, m
             cv2.circle(f, (40 + min(i, 20) * 3, 85), 10, (20, 20, 20), -1)  # a disc that moves, then stops
             w.write(f)
     w.release()
-    code, out, err = run_main(monkeypatch, capsys, "segment", str(video), "--json", "--level", "coarse")
-    assert code == 0, err
-    record = json.loads(out)
-    assert [(e["frame"], e["kind"]) for e in record["events"] if e["level"] == "coarse"] == [(40, "cut"), (80, "cut")], record["events"]
-    assert record["boundaries"] == [40, 80]
+    return video
