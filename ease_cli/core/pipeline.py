@@ -63,7 +63,7 @@ class PerceptionConfig:
     action_window: float = 0.48  # seconds each side of a level change (a whole 12-frame codec GOP at 25 fps)
     action_threshold: float = 0.75
     action_gap: float = 0.24  # seconds between two action boundaries (0.4 until the real tuning clips grew)
-    action_warmup: float = 1.0  # seconds at a video's start while the adapting predictor settles: no action boundary
+    action_warmup: float = 1.0  # seconds at a video's start while the adapting predictor settles: no action boundary, no drop
     fps: float | None = None  # sampling rate; None processes every frame
     min_length: float = 0.0  # the shortest segment a boundary may close (PySceneDetect's --min-scene-len) ...
     min_length_unit: str = "s"  # ... in seconds ("s") or in the video's frames ("frames")
@@ -337,6 +337,7 @@ class Perceiver:
         maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
         thumbs: dict[int, np.ndarray] = {}  # position -> colour thumbnail (full rate, frames at hand): the same, in pixels
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
+        marked_at: dict[int, float] = {}  # position of a recent medium/coarse boundary -> the time it starts at
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
         pending: deque = deque()  # (FrameSignal, image): frames whose boundary status may still change
         ready: deque = deque()  # segments closed and not yet handed out
@@ -348,6 +349,7 @@ class Perceiver:
         recent: deque = deque(maxlen=8)
         last_start = -(10**9)  # the frame the last boundary (of any level, split or not) starts on
         last_changes: tuple = ()  # of the last finalized frame (sampled runs): what place() measures the first jump from
+        video_start = 0.0  # the time of the first frame
 
         def too_short(start: tuple[int, float]) -> bool:
             """Would a boundary at ``start`` close a segment shorter than ``min_length``?  Then it stays an inner event."""
@@ -404,10 +406,11 @@ class Perceiver:
         def finalize(sig: FrameSignal, image, pos: int):
             """Decide one pending frame (at processed position ``pos``); a segment it closes goes to ``ready`` at
             once, so that an interrupt later in this call (in ``on_signal``, say) cannot lose it."""
-            nonlocal seg, number, last_changes, last_start
+            nonlocal seg, number, last_changes, last_start, video_start
             if seg is None:
                 sig.is_boundary, sig.level = False, ""
                 seg = _OpenSegment(sig, keyframes=self.cfg.keyframes)
+                video_start = sig.time
             elif sig.is_boundary:
                 start = sig.start or (sig.index, sig.time)
                 later = [p[0].error for p in list(pending)[:8] if math.isfinite(p[0].error)]
@@ -424,6 +427,13 @@ class Perceiver:
                 peak = not near or sig.error >= max(near)
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]),
                                                             *(moved_across(pos) if peak else (0.0, None)))
+                if sig.kind != "cut" and (sig.kind == "drop" and start[1] - video_start < self.cfg.action_warmup
+                                          or unchanged_around(pos)):
+                    # the predictor's own learning, not an event: its error falls as it settles on a new video, and
+                    # keeps falling on a picture that never changes (no noise to stop it) -- not even an inner event
+                    sig.is_boundary, sig.level, sig.start, sig.found = False, "", None, None
+            if sig.is_boundary:
+                start = sig.start or (sig.index, sig.time)
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
@@ -445,6 +455,13 @@ class Perceiver:
             seg.add(sig, image if keep_keyframes else None)
             if on_signal:
                 on_signal(sig)
+
+        def unchanged_around(pos: int) -> bool:
+            """Whether no processed frame the level detector's windows either side of ``pos`` hold differs from the one
+            before it (beyond rounding): a still picture -- slides, a screen, a synthetic clip -- where any change of L_E
+            is the predictor learning the picture.  A codec's refreshed keyframe in a frozen stretch is a change."""
+            steps = [(maps[q - 1], maps[q]) for q in range(pos - settle + 1, pos + settle) if q - 1 in maps and q in maps]
+            return bool(steps) and all(float(np.abs(b - a).mean()) <= STILL * float(np.abs(a).mean()) for a, b in steps)
 
         def settled_error(sig: FrameSignal, start: int) -> float:
             """The error that tells a drop from a rise at a boundary on ``sig`` starting on frame ``start``:
@@ -517,6 +534,10 @@ class Perceiver:
                     if any(0 < abs(p - q) <= gap for q in proposed) or not yield_to(p, sig):
                         continue
                     coarser.append(p)
+                    marked_at[p] = start_time(sig)
+                    if len(marked_at) > 2 * coarser.maxlen:
+                        for q in [q for q in marked_at if q not in coarser]:
+                            del marked_at[q]
                     for j, (other, _img) in enumerate(pending):  # a coarser boundary wins over a fine one near it
                         if other.level == "fine" and abs(first_pos + j - p) <= gap:
                             other.is_boundary, other.level, other.start, other.found = False, "", None, None
@@ -526,11 +547,22 @@ class Perceiver:
                 if level == "fine":
                     last_fine = p
 
+        def start_time(sig: FrameSignal) -> float:
+            """The time a boundary marked on ``sig`` starts at: its placed frame, a sampled cut's frame that changed
+            most (as finalize puts it), else the sample's own."""
+            if sig.start:
+                return sig.start[1]
+            if sig.forced_kind == "cut" and len(sig.changes) > 1:
+                return max(sig.changes, key=lambda c: c[2])[1]
+            return sig.time
+
         def yield_to(p: int, sig: FrameSignal) -> bool:
             """Whether a medium or coarse boundary may be marked at position ``p``, --min-gap from the others:
             those near it that are still pending and no cut give way to a cut; any other near one keeps it out."""
             first_pos = position - len(pending) + 1
-            near = [q for q in coarser if 0 < abs(p - q) <= medium_gap]
+            # in a sampled run two boundaries on neighbouring samples may lie seconds apart: their frames decide
+            near = [q for q in coarser if 0 < abs(p - q) <= medium_gap
+                    and not (sampled and abs(start_time(sig) - marked_at.get(q, -1e9)) >= self.cfg.min_gap)]
             if not near:
                 return True
             held = [pending[q - first_pos][0] for q in near if 0 <= q - first_pos < len(pending)]
@@ -619,6 +651,8 @@ class Perceiver:
                 yield seg.close(video, number, partial=True)
             raise
 
+
+STILL = 1e-4  # a processed frame whose feature map moved by less than this share of its size is the same picture
 
 SCALE_SAMPLED_THRESHOLD = True  # benchmarks/fast_path.py compares
 
