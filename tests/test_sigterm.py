@@ -12,7 +12,8 @@ import time
 import pytest
 from conftest import run_main
 
-from ease_cli.cli.common import deliver, interrupts_held, sigterm_as_interrupt
+from ease_cli.cli.common import sigterm_as_interrupt
+from ease_cli.interrupts import deliver, interrupts_held
 
 EASE = [sys.executable, "-m", "ease_cli"]
 

@@ -10,18 +10,17 @@ import time
 
 import click
 
+from ..interrupts import deliver, interrupts_held
 from .common import (
     LOG,
     MAX_SEED,
     Finite,
     InputError,
     apply_options,
-    deliver,
     distinct_files,
     env_id,
     handle_errors,
     interactive,
-    interrupts_held,
     output_format,
     progress,
     quiet,

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from ..errors import DeviceLost
+from ..interrupts import interrupts_held
 from .boundaries import (
     LEVELS,
     BoundaryStream,
@@ -459,9 +460,11 @@ class Perceiver:
         def unchanged_around(pos: int) -> bool:
             """Whether no processed frame the level detector's windows either side of ``pos`` hold differs from the one
             before it (beyond rounding): a still picture -- slides, a screen, a synthetic clip -- where any change of L_E
-            is the predictor learning the picture.  A codec's refreshed keyframe in a frozen stretch is a change."""
+            is the predictor learning the picture.  A codec's refreshed keyframe in a frozen stretch is a change.  Maps
+            of zeros are no picture (ease track's Mode 2 stream): they say nothing."""
             steps = [(maps[q - 1], maps[q]) for q in range(pos - settle + 1, pos + settle) if q - 1 in maps and q in maps]
-            return bool(steps) and all(float(np.abs(b - a).mean()) <= STILL * float(np.abs(a).mean()) for a, b in steps)
+            sizes = [float(np.abs(a).mean()) for a, _b in steps]
+            return bool(steps) and all(size > 0 and float(np.abs(b - a).mean()) <= STILL * size for (a, b), size in zip(steps, sizes))
 
         def settled_error(sig: FrameSignal, start: int) -> float:
             """The error that tells a drop from a rise at a boundary on ``sig`` starting on frame ``start``:
@@ -588,7 +591,8 @@ class Perceiver:
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
             while len(pending) > keep:
                 pos = appended - len(pending)
-                finalize(*pending.popleft(), pos)
+                with interrupts_held():  # a frame taken off ``pending`` is decided and handed on whole (its --curve row)
+                    finalize(*pending.popleft(), pos)
                 maps.pop(pos - settle, None)  # what moved_across reads no more
                 thumbs.pop(pos - settle, None)
                 while ready:
