@@ -83,3 +83,26 @@ def test_a_sampled_run_keeps_cuts_that_fall_in_neighbouring_sample_intervals(tmp
         cfg = PerceptionConfig(encoder="tiny", fps=fps, level="coarse")
         segs = list(Perceiver(cfg).run(VideoSource(str(video), fps=fps), "slides.mp4", fps))
         assert [(s.start_frame, s.kind) for s in segs[1:]] == [(75, "cut"), (150, "cut"), (225, "cut"), (300, "cut"), (375, "cut")], fps
+
+
+def test_a_sampled_run_puts_a_small_motion_that_stops_and_starts_on_its_frame(tmp_path, monkeypatch, capsys):
+    """A ball of 2% of the picture moves, stands and moves again (stills 60-119 and from 180): its thumbnail change,
+    0.37 levels a frame, is under the half level exact_frame asked of any change, so at --fps 5 every boundary stayed
+    on the sample after it (65, 125, 185).  Into or out of a still picture a smaller change places it."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    back = cv2.GaussianBlur(rng.integers(0, 255, (240, 320, 3), dtype=np.uint8), (7, 7), 0)
+    frames, x = [], 40.0
+    for i in range(240):
+        if (i // 60) % 2 == 0:
+            x += 3 if i < 120 else -3
+        f = back.copy()
+        cv2.circle(f, (int(x), 120), 20, (0, 0, 255), -1)
+        frames.append(f)
+    video = write(tmp_path / "stopstart.mp4", frames, (320, 240))
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(video), "--json", "--level", "medium", "--fps", "5")
+    assert code == 0, err
+    found = [(e["frame"], e["kind"]) for e in json.loads(out)["events"] if e["level"] == "medium"]
+    assert [k for _f, k in found] == ["drop", "rise", "drop"], found
+    assert all(abs(f - t) <= 1 for (f, _k), t in zip(found, (60, 120, 180))), found

@@ -27,6 +27,10 @@ def test_exact_frame_finds_where_the_change_level_moves():
     assert hit[0] == 4 and hit[2] == 1  # frame 4, in the second interval
     # nothing moves by half a grey level: stays on the sample
     assert exact_frame([changes([1.0, 1.1, 0.9, 1.0])]) is None
+    # but a small motion that stops dead is a change, however small (a ball of 2% of the picture: 0.37 levels)
+    assert exact_frame([changes([0.37, 0.39, 0.36, 0.38]), changes([0.04, 0.0, 0.0, 0.0], 4)])[:1] == (4,)
+    assert exact_frame([changes([0.0, 0.0, 0.0]), changes([0.0, 0.37, 0.38, 0.35], 3)])[:1] == (4,)
+    assert exact_frame([changes([0.03, 0.04, 0.03, 0.04])]) is None  # a codec's flicker on a still picture
     # the best split decides, and only then the half grey level: here it moves the mean by 0.48, so no
     # placement, though the split before the lone last frame moves it by 0.83 (one noisy frame is no level change)
     assert exact_frame([changes([1.0] * 6, 1), changes([1.38] * 5 + [2.0], 7)]) is None

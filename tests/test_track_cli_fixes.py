@@ -140,6 +140,9 @@ def test_a_run_into_a_used_out_folder_replaces_the_earlier_runs_episode_folders(
     ep = trk / "Room-L0-v0-seed10000"
     summary = [r["file"] for r in csv.DictReader(open(ep / "summary.csv"))]
     assert sorted(f"keyframes/{p.name}" for p in (ep / "keyframes").iterdir()) == sorted(summary)
+    # every file usage.md lists for an episode folder (the timeline of L_E too: it was never drawn)
+    assert {"segments.csv", "summary.csv", "index.html", "contact_sheet.jpg", "timeline.png"} <= {p.name for p in ep.iterdir()}
+    assert 'src="timeline.png"' in (ep / "index.html").read_text()
 
 
 def test_bad_input_into_a_used_out_folder_removes_nothing(tmp_path, monkeypatch, capsys):

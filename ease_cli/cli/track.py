@@ -221,7 +221,8 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
 
                 try:
                     ep = run_episode(eid, pol, perceiver, s, max_steps=steps, events=events, keep_keyframes=bool(out_dir),
-                                     on_step=on_step, on_segment=on_segment, predictor=initial)
+                                     on_step=on_step, on_segment=on_segment, predictor=initial,
+                                     on_signal=writer.add_signal if writer is not None else None)  # its timeline.png
                 finally:
                     if writer:
                         writer.close()

@@ -206,8 +206,11 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 held.append(torch.from_numpy(np.array(s[cut:], dtype=np.float16)))
     if not seqs:
         longest = max((len(s) for s in sequences), default=0)
-        raise ValueError(f"need at least one input longer than --seq-len {cfg.seq_len} frames after holding out the last "
-                         f"{cfg.holdout:.0%} (the longest has {longest} frames): give a lower --seq-len or longer inputs")
+        kept = longest - int(longest * cfg.holdout) if cfg.holdout > 0 else longest
+        held_out = f"after holding out the last {cfg.holdout:.0%} " if cfg.holdout > 0 else ""
+        raise ValueError(f"need at least one input longer than --seq-len {cfg.seq_len} frames {held_out}(the longest has "
+                         f"{kept} frame{'' if kept == 1 else 's'}{f' of its {longest}' if kept != longest else ''}): "
+                         f"give a lower --seq-len or longer inputs")
     windows = sum(len(q) - cfg.seq_len for q in seqs)  # distinct training windows: a batch larger only repeats them
     if cfg.batch > windows:
         raise ValueError(f"--batch {cfg.batch}: the inputs hold {windows} distinct windows of {cfg.seq_len} frames; "

@@ -88,8 +88,9 @@ def tiles(bounds: list[int], length: int) -> list[SegmentLabel]:
 def run_episode(env_id: str, policy: Policy, perceiver: Perceiver | None, seed: int, *, size: int = 84,
                 max_steps: int = MAX_STEPS, events: bool = True, keep_keyframes: bool = False,
                 on_step: Callable[[Step, object], None] | None = None, on_segment: Callable[[Segment], None] | None = None,
-                predictor=None) -> Episode:
-    """One closed-loop episode; ``events=False`` skips the event pipeline (and the encoder when the policy needs none)."""
+                on_signal: Callable | None = None, predictor=None) -> Episode:
+    """One closed-loop episode; ``events=False`` skips the event pipeline (and the encoder when the policy needs none).
+    ``on_segment`` gets each segment of what the camera saw as it closes, ``on_signal`` each frame's signals."""
     env = make_env(env_id, size)
     env.max_steps = max_steps
     perception = Perception(perceiver, predictor) if perceiver is not None and (events or policy.needs_perception) else None
@@ -113,7 +114,7 @@ def run_episode(env_id: str, policy: Policy, perceiver: Perceiver | None, seed: 
         if events and perception is not None:
             triples = (s.triple for s in steps())
             name = f"{env_id.split('/')[-1]}-seed{seed}"
-            for seg in perceiver.run_observed(triples, name, FPS, keep_keyframes=keep_keyframes):
+            for seg in perceiver.run_observed(triples, name, FPS, keep_keyframes=keep_keyframes, on_signal=on_signal):
                 segments.append(seg)
                 if on_segment:
                     on_segment(seg)
