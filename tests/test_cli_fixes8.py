@@ -37,7 +37,9 @@ def test_a_picture_still_from_its_first_frame_has_no_boundary(tmp_path, monkeypa
 
 def test_an_unchanged_slide_holds_no_boundary(tmp_path, monkeypatch, capsys):
     """Slides on white whose text changes at 60 and 120: the fine level put drops inside unchanged slides (13, 48, 83,
-    96, 108, 165) while the predictor learned each picture; only the two changes are boundaries now."""
+    96, 108, 165) while the predictor learned each picture; only the two changes are boundaries now.  And they are
+    cuts (they were `rise`: the error of a text change is local, and its colour thumbnail moves by a few levels):
+    a still picture replaced by another in one frame."""
     import cv2
 
     frames = []
@@ -48,7 +50,7 @@ def test_an_unchanged_slide_holds_no_boundary(tmp_path, monkeypatch, capsys):
     video = write(tmp_path / "deck.mp4", frames, (320, 180))
     code, out, err = run_main(monkeypatch, capsys, "segment", str(video), "--json")
     assert code == 0, err
-    assert [e["frame"] for e in json.loads(out)["events"]] == [60, 120]
+    assert [(e["frame"], e["kind"], e["level"]) for e in json.loads(out)["events"]] == [(60, "cut", "coarse"), (120, "cut", "coarse")]
 
 
 def test_a_freeze_inside_motion_keeps_its_boundaries(tmp_path, monkeypatch, capsys):
@@ -106,3 +108,37 @@ def test_a_sampled_run_puts_a_small_motion_that_stops_and_starts_on_its_frame(tm
     found = [(e["frame"], e["kind"]) for e in json.loads(out)["events"] if e["level"] == "medium"]
     assert [k for _f, k in found] == ["drop", "rise", "drop"], found
     assert all(abs(f - t) <= 1 for (f, _k), t in zip(found, (60, 120, 180))), found
+
+
+def test_a_codec_keyframe_shortly_before_a_cut_is_no_cut(tmp_path, monkeypatch, capsys):
+    """A portrait clip (240 x 426, 30 fps) with one cut at 60: the codec's keyframe at 48 spiked 5x with a spread of
+    0.95, and the picture test's 14 frames after it held the cut's new picture, so it was called a cut too.  The
+    picture either side of a spike is read only up to a bigger one."""
+    import cv2
+
+    def scene(seed):
+        rng = np.random.default_rng(seed)
+        y, x = np.mgrid[:426, :240]
+        base = np.stack([x * 255 // 240, y * 255 // 426, np.full_like(x, rng.integers(0, 255))], -1).astype(np.uint8)
+        if seed % 2:
+            base = base[::-1, ::-1].copy()
+        for _ in range(8):
+            c, p = tuple(int(v) for v in rng.integers(0, 255, 3)), (int(rng.integers(0, 240)), int(rng.integers(0, 426)))
+            if rng.random() < 0.5:
+                cv2.circle(base, p, int(rng.integers(10, 48)), c, -1)
+            else:
+                cv2.rectangle(base, p, (p[0] + int(rng.integers(10, 80)), p[1] + int(rng.integers(10, 142))), c, -1)
+        return base
+
+    frames = []
+    for i in range(120):
+        f = scene(int(i >= 60)).copy()
+        cv2.circle(f, (int(48 + min(i, 120 - i) * 2.4), 213), 12, (255, 255, 255), -1)
+        frames.append(f)
+    w = cv2.VideoWriter(str(tmp_path / "portrait.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 30, (240, 426))
+    for f in frames:
+        w.write(f)
+    w.release()
+    code, out, err = run_main(monkeypatch, capsys, "segment", str(tmp_path / "portrait.mp4"), "--json", "--level", "coarse")
+    assert code == 0, err
+    assert [(e["frame"], e["kind"]) for e in json.loads(out)["events"] if e["level"] == "coarse"] == [(60, "cut")]

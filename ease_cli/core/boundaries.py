@@ -572,10 +572,11 @@ def spatial_spread(loc_err) -> float:
     return window_entropy(e) / math.log(e.size) if e.size > 1 else 1.0
 
 
-def either_side(values: dict, at: int, n: int) -> tuple[list, list]:
-    """The values held for the ``n`` positions before ``at`` and for the ``n`` after it (``at`` itself left out)."""
+def either_side(values: dict, at: int, n: int, n_after: int | None = None) -> tuple[list, list]:
+    """The values held for the ``n`` positions before ``at`` and for the ``n`` (or ``n_after``) after it (``at``
+    itself left out)."""
     return ([values[at - k] for k in range(1, n + 1) if at - k in values],
-            [values[at + k] for k in range(1, n + 1) if at + k in values])
+            [values[at + k] for k in range(1, (n if n_after is None else n_after) + 1) if at + k in values])
 
 
 def picture_change(before, after, centred: bool = False, channels: int = 320) -> float:

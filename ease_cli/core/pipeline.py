@@ -358,10 +358,17 @@ class Perceiver:
             return so_far < self.cfg.min_length
 
         def moved_across(pos: int) -> tuple[float | None, float | None]:
-            """picture_change across the frame at ``pos``, centred, and pixel_change (``settle`` frames either side;
-            None with none on a side; the second frame of a video has one before it, and a cut there is one)."""
-            before, after = either_side(maps, pos, settle)
-            t_before, t_after = either_side(thumbs, pos, settle)
+            """picture_change across the frame at ``pos``, centred, and pixel_change (``settle`` frames either side,
+            but not past a frame of larger L_E: the picture beyond a bigger change is that change's, and a codec's
+            keyframe 12 frames before a cut read the cut's new picture; None with none on a side; the second frame
+            of a video has one before it, and a cut there is one)."""
+            at = errs.get(pos, float("nan"))
+            before_n, after_n = settle, settle
+            if math.isfinite(at):  # full rate: the errors are at hand
+                before_n = next((k - 1 for k in range(1, settle + 1) if errs.get(pos - k, 0.0) > at), settle)
+                after_n = next((k - 1 for k in range(1, settle + 1) if errs.get(pos + k, 0.0) > at), settle)
+            before, after = either_side(maps, pos, before_n, after_n)
+            t_before, t_after = either_side(thumbs, pos, before_n, after_n)
             return (picture_change(before, after, centred=True) if before and after else None,
                     pixel_change(t_before, t_after) if t_before and t_after else None)
 
@@ -433,6 +440,8 @@ class Perceiver:
                     # the predictor's own learning, not an event: its error falls as it settles on a new video, and
                     # keeps falling on a picture that never changes (no noise to stop it) -- not even an inner event
                     sig.is_boundary, sig.level, sig.start, sig.found = False, "", None, None
+                elif sig.kind != "cut" and start[0] == sig.index and one_frame_change(pos):
+                    sig.kind = "cut"  # a still picture replaced by another in one frame (a slide's text rewritten)
             if sig.is_boundary:
                 start = sig.start or (sig.index, sig.time)
                 if sig.kind == "cut":
@@ -457,14 +466,35 @@ class Perceiver:
             if on_signal:
                 on_signal(sig)
 
+        def picture_steps(pos: int) -> dict[int, float] | None:
+            """How far each processed frame the level detector's windows either side of ``pos`` hold moved from the one
+            before it: the mean absolute change of its feature map, over the map's mean size.  None where the maps are
+            zeros, no picture (ease track's Mode 2 stream): they say nothing."""
+            steps = {}
+            for q in range(pos - settle + 1, pos + settle):
+                if q - 1 in maps and q in maps:
+                    size = float(np.abs(maps[q - 1]).mean())
+                    if size <= 0:
+                        return None
+                    steps[q] = float(np.abs(maps[q] - maps[q - 1]).mean()) / size
+            return steps or None
+
         def unchanged_around(pos: int) -> bool:
-            """Whether no processed frame the level detector's windows either side of ``pos`` hold differs from the one
-            before it (beyond rounding): a still picture -- slides, a screen, a synthetic clip -- where any change of L_E
-            is the predictor learning the picture.  A codec's refreshed keyframe in a frozen stretch is a change.  Maps
-            of zeros are no picture (ease track's Mode 2 stream): they say nothing."""
-            steps = [(maps[q - 1], maps[q]) for q in range(pos - settle + 1, pos + settle) if q - 1 in maps and q in maps]
-            sizes = [float(np.abs(a).mean()) for a, _b in steps]
-            return bool(steps) and all(size > 0 and float(np.abs(b - a).mean()) <= STILL * size for (a, b), size in zip(steps, sizes))
+            """Whether no frame of those windows differs from the one before it beyond rounding (STILL): a still
+            picture -- slides, a screen, a synthetic clip -- where any change of L_E is the predictor learning the
+            picture.  A codec's refreshed keyframe in a frozen stretch is a change."""
+            steps = picture_steps(pos)
+            return steps is not None and max(steps.values()) <= STILL
+
+        def one_frame_change(pos: int) -> bool:
+            """Whether the picture changed at ``pos`` by at least STILL_CUT of its size and every other frame of those
+            windows by at most STILL_SHARE of that: a still picture replaced by another (a slide whose text is
+            rewritten), whatever the error's spread -- the codec settling the new picture over a few frames included."""
+            steps = picture_steps(pos)
+            if steps is None or pos not in steps or len(steps) < 2:
+                return False
+            at = steps.pop(pos)
+            return at >= STILL_CUT and max(steps.values()) <= STILL_SHARE * at
 
         def settled_error(sig: FrameSignal, start: int) -> float:
             """The error that tells a drop from a rise at a boundary on ``sig`` starting on frame ``start``:
@@ -657,6 +687,10 @@ class Perceiver:
 
 
 STILL = 1e-4  # a processed frame whose feature map moved by less than this share of its size is the same picture
+# a still picture replaced by another in one frame: the map moves by this share of its size, every frame near it by at
+# most STILL_SHARE of that (set from a user trial's slide decks: 0.29-0.57 at a slide change, the codec's refresh of the
+# new picture 0.002-0.033 -- up to 0.10 of the change -- and its keyframes in a frozen stretch 0.02-0.03)
+STILL_CUT, STILL_SHARE = 0.1, 0.25
 
 SCALE_SAMPLED_THRESHOLD = True  # benchmarks/fast_path.py compares
 
