@@ -568,7 +568,10 @@ def test_a_cut_between_flat_pictures_is_found_by_its_pixels_and_a_keyframe_on_on
         segs = list(p.run_observed(iter(triples), "v.mp4", 25.0))
         return {s.start_frame: s.kind for s in segs[1:]} | {e["frame"]: e["kind"] for s in segs for e in s.inner}
 
+    # camera footage: every frame's map moves by 5-60% of its size (a still picture's by none, and a still picture
+    # replaced by another in one frame is a cut whatever its spread: test_cli_fixes8)
+    maps = [slide + 0.04 * rng.normal(size=slide.shape) for _ in range(n)]
     other = rng.uniform(0, 1, size=(320, 7, 7))
-    moved_maps = lambda t: (maps[t] if t < at else other + 0.01 * rng.normal(size=other.shape))  # noqa: E731
+    moved_maps = lambda t: (maps[t] if t < at else other + 0.04 * rng.normal(size=other.shape))  # noqa: E731
     assert kinds_partial(lambda t: red if t < at else green, lambda t: maps[t]).get(at) == "cut"
     assert kinds_partial(lambda t: None, moved_maps).get(at) != "cut"  # the feature branch wants the whole map

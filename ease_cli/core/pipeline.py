@@ -488,13 +488,15 @@ class Perceiver:
 
         def one_frame_change(pos: int) -> bool:
             """Whether the picture changed at ``pos`` by at least STILL_CUT of its size and every other frame of those
-            windows by at most STILL_SHARE of that: a still picture replaced by another (a slide whose text is
-            rewritten), whatever the error's spread -- the codec settling the new picture over a few frames included."""
+            windows by at most STILL_NEAR: a still picture replaced by another (a slide whose text is rewritten),
+            whatever the error's spread -- the codec settling the new picture over a few frames included.  Camera
+            footage never holds still so long: its frames move by 5-60% of the map's size (the benchmarks' real clips:
+            0.047 or more at the 1st percentile)."""
             steps = picture_steps(pos)
             if steps is None or pos not in steps or len(steps) < 2:
                 return False
             at = steps.pop(pos)
-            return at >= STILL_CUT and max(steps.values()) <= STILL_SHARE * at
+            return at >= STILL_CUT and max(steps.values()) <= STILL_NEAR
 
         def settled_error(sig: FrameSignal, start: int) -> float:
             """The error that tells a drop from a rise at a boundary on ``sig`` starting on frame ``start``:
@@ -687,10 +689,10 @@ class Perceiver:
 
 
 STILL = 1e-4  # a processed frame whose feature map moved by less than this share of its size is the same picture
-# a still picture replaced by another in one frame: the map moves by this share of its size, every frame near it by at
-# most STILL_SHARE of that (set from a user trial's slide decks: 0.29-0.57 at a slide change, the codec's refresh of the
-# new picture 0.002-0.033 -- up to 0.10 of the change -- and its keyframes in a frozen stretch 0.02-0.03)
-STILL_CUT, STILL_SHARE = 0.1, 0.25
+# a still picture replaced by another in one frame: the map moves by STILL_CUT of its size or more, every frame near it
+# by STILL_NEAR or less (set from a user trial's slide decks: 0.29-0.57 at a slide change, the codec's refresh of the
+# new picture 0.002-0.033; a codec keyframe in a frozen stretch 0.02-0.03; camera footage 0.047 and more)
+STILL_CUT, STILL_NEAR = 0.1, 0.04
 
 SCALE_SAMPLED_THRESHOLD = True  # benchmarks/fast_path.py compares
 
