@@ -499,7 +499,7 @@ class ThumbnailCuts:
         return out
 
 
-STILL_SHARE, STILL_JUMP = 0.05, 0.1  # exact_frame: a side whose mean change is this share of the other's is a still picture
+STILL_SIDE, STILL_SIDE_JUMP = 0.05, 0.1  # exact_frame: a side whose mean change is this share of the other's is a still picture
 
 
 def exact_frame(intervals: list[tuple], before: tuple | None = None, min_jump: float = 0.5) -> tuple[int, float, int] | None:
@@ -517,7 +517,7 @@ def exact_frame(intervals: list[tuple], before: tuple | None = None, min_jump: f
     not fool the way the largest one-frame jump is fooled.  Returns (index, time, which
     interval), or None when the best split moves the mean by less than ``min_jump``
     levels (nothing to place it by: it stays on the sample) -- or, into or out of a still
-    picture (one side's mean at most STILL_SHARE of the other's), by less than STILL_JUMP."""
+    picture (one side's mean at most STILL_SIDE of the other's), by less than STILL_SIDE_JUMP."""
     # frame 0's change is a made-up 0 (nothing before it), and it never starts a boundary
     frames = [(c, k) for c, k in ([(before, -1)] if before else []) + [(c, k) for k, ch in enumerate(intervals) for c in ch] if c[0] > 0]
     values = np.array([c[2] for c, _k in frames], dtype=float)
@@ -532,10 +532,10 @@ def exact_frame(intervals: list[tuple], before: tuple | None = None, min_jump: f
         stat = jump * math.sqrt(i * (n - i) / n)
         if stat >= best:  # the later of equal splits: the nearer to the sample the detector chose
             best, at, at_jump = stat, i, jump
-            at_still = min(mean_before, mean_after) <= STILL_SHARE * max(mean_before, mean_after)
+            at_still = min(mean_before, mean_after) <= STILL_SIDE * max(mean_before, mean_after)
     # the best split, and only then: is it a change at all?  A small motion that stops dead (or starts from a still
     # picture) moves the mean by less than min_jump -- a ball of 2% of the picture, 0.37 levels -- yet is unmistakable
-    if at is None or at_jump < (STILL_JUMP if at_still else min_jump):
+    if at is None or at_jump < (STILL_SIDE_JUMP if at_still else min_jump):
         return None
     (index, time, _change), k = frames[at]
     return index, time, k
