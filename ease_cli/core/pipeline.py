@@ -435,12 +435,12 @@ class Perceiver:
                 peak = not near or sig.error >= max(near)
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]),
                                                             *(moved_across(pos) if peak else (0.0, None)))
-                if sig.kind != "cut" and (sig.kind == "drop" and start[1] - video_start < self.cfg.action_warmup
-                                          or unchanged_around(pos)):
+                steps = picture_steps(pos) if sig.kind != "cut" else None
+                if sig.kind == "drop" and start[1] - video_start < self.cfg.action_warmup or unchanged(steps):
                     # the predictor's own learning, not an event: its error falls as it settles on a new video, and
                     # keeps falling on a picture that never changes (no noise to stop it) -- not even an inner event
                     sig.is_boundary, sig.level, sig.start, sig.found = False, "", None, None
-                elif sig.kind != "cut" and start[0] == sig.index and one_frame_change(pos):
+                elif start[0] == sig.index and one_frame_change(steps, pos):
                     sig.kind = "cut"  # a still picture replaced by another in one frame (a slide's text rewritten)
             if sig.is_boundary:
                 start = sig.start or (sig.index, sig.time)
@@ -479,24 +479,21 @@ class Perceiver:
                     steps[q] = float(np.abs(maps[q] - maps[q - 1]).mean()) / size
             return steps or None
 
-        def unchanged_around(pos: int) -> bool:
-            """Whether no frame of those windows differs from the one before it beyond rounding (STILL): a still
-            picture -- slides, a screen, a synthetic clip -- where any change of L_E is the predictor learning the
-            picture.  A codec's refreshed keyframe in a frozen stretch is a change."""
-            steps = picture_steps(pos)
+        def unchanged(steps: dict[int, float] | None) -> bool:
+            """Whether no frame of those windows (``picture_steps``) differs from the one before it beyond rounding
+            (STILL): a still picture -- slides, a screen, a synthetic clip -- where any change of L_E is the predictor
+            learning the picture.  A codec's refreshed keyframe in a frozen stretch is a change."""
             return steps is not None and max(steps.values()) <= STILL
 
-        def one_frame_change(pos: int) -> bool:
+        def one_frame_change(steps: dict[int, float] | None, pos: int) -> bool:
             """Whether the picture changed at ``pos`` by at least STILL_CUT of its size and every other frame of those
             windows by at most STILL_NEAR: a still picture replaced by another (a slide whose text is rewritten),
             whatever the error's spread -- the codec settling the new picture over a few frames included.  Camera
             footage never holds still so long: its frames move by 5-60% of the map's size (the benchmarks' real clips:
             0.047 or more at the 1st percentile)."""
-            steps = picture_steps(pos)
             if steps is None or pos not in steps or len(steps) < 2:
                 return False
-            at = steps.pop(pos)
-            return at >= STILL_CUT and max(steps.values()) <= STILL_NEAR
+            return steps[pos] >= STILL_CUT and max(v for q, v in steps.items() if q != pos) <= STILL_NEAR
 
         def settled_error(sig: FrameSignal, start: int) -> float:
             """The error that tells a drop from a rise at a boundary on ``sig`` starting on frame ``start``:
