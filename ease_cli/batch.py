@@ -35,6 +35,7 @@ from pathlib import Path
 
 from .errors import EaseError
 from .io.inputs import VideoInput
+from .logs import log_to_stderr
 
 MANIFEST = "manifest.jsonl"
 TASKS = ("segment", "summarize", "features")
@@ -285,7 +286,7 @@ def _init_worker(threads: int, queue, log_level: int = logging.WARNING) -> None:
     # ... with SIGTERM (terminate()), which must end a worker at once and quietly, not raise a KeyboardInterrupt in it as
     # the CLI's handler does (a spawned worker starts with the default; a forked one would inherit the CLI's)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    logging.getLogger("ease").setLevel(log_level)  # -q / -v reach the workers' warnings too
+    log_to_stderr(log_level)  # -q / -v reach the workers' warnings too, worded as the CLI's ("warning: ...")
     torch.set_num_threads(threads)
     cv2.setNumThreads(1)
     _queue = queue

@@ -15,6 +15,7 @@ from pathlib import Path
 import click
 
 from ..errors import EaseError
+from ..logs import LOG, log_to_stderr  # noqa: F401 (LOG: the commands take it from here, with the rest)
 
 
 class InputError(EaseError):
@@ -187,14 +188,7 @@ def apply_options(fn, opts):
 
 # ---------------------------------------------------------------- how much to say: -q / -v on every command
 
-LOG = logging.getLogger("ease")  # the core and io warn through it; -v adds its info lines
 _state = {"verbosity": 0}  # -1 quiet, 0 normal, 1+ verbose
-
-
-class _Format(logging.Formatter):
-    def format(self, record):
-        prefix = "warning: " if record.levelno >= logging.WARNING else "ease: "
-        return prefix + record.getMessage()
 
 
 def _set_verbosity(ctx, param, value):
@@ -202,13 +196,7 @@ def _set_verbosity(ctx, param, value):
     quiet_, verbose = ctx.meta.get("ease.quiet", False), ctx.meta.get("ease.verbose", 0)
     _state["verbosity"] = -1 if quiet_ else int(verbose or 0)
     level = {-1: logging.ERROR, 0: logging.WARNING}.get(_state["verbosity"], logging.INFO)
-    for h in list(LOG.handlers):
-        LOG.removeHandler(h)
-    handler = logging.StreamHandler(sys.stderr)  # made now: the stderr of this very run
-    handler.setFormatter(_Format())
-    LOG.addHandler(handler)
-    LOG.setLevel(level)
-    LOG.propagate = False
+    log_to_stderr(level)
 
 
 def _set_threads(ctx, param, value):

@@ -1,0 +1,16 @@
+"""Defects found after the round of 2026-12-24: each test builds the case that showed it."""
+
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("level, expected", [("logging.WARNING", "warning: a worker's warning\n"), ("logging.ERROR", "")])
+def test_a_batch_worker_words_its_warnings_as_the_cli_does(level, expected):
+    # a spawned worker starts with no handler on the "ease" logger: Python's last-resort handler printed the bare message
+    code = ("import logging; from ease_cli import batch; "
+            f"batch._init_worker(1, None, {level}); logging.getLogger('ease').warning(\"a worker's warning\")")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == expected
