@@ -14,3 +14,12 @@ def test_a_batch_worker_words_its_warnings_as_the_cli_does(level, expected):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stderr == expected
+
+
+def test_render_counts_every_frame_it_writes(tmp_path):
+    # the bar of `ease sim render --steps 100` ended at 99/99 under "100 frames": the first frame was not counted
+    from ease_cli.track.recording import render_clip
+
+    seen = []
+    render_clip("ease/Room-L0-v0", 0, 6, tmp_path / "r.mp4", size=32, on_step=seen.append)
+    assert seen == [0, 1, 2, 3, 4, 5]

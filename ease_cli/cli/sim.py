@@ -83,7 +83,7 @@ def sim_render(env, seed, steps, output, camera, size, scene):
     segments = Path(output).with_suffix(".segments.csv")
     written = {"frames": 0}  # what the clip holds so far: its truth is cut to it
     try:
-        with progress("rendering", steps - 1, interactive()) as advance:
+        with progress("rendering", steps, interactive()) as advance:
             truth = render_clip(env_id(env), seed, steps, output, camera, size, scene, on_step=lambda t: advance(1),
                                 written=written)
     except KeyboardInterrupt:

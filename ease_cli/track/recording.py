@@ -107,6 +107,8 @@ def render_clip(env_id: str, seed: int, steps: int, out: str | Path, camera: str
     try:
         written["frames"] = 1
         writer.write(obs[..., ::-1])
+        if on_step:  # called once per frame written, the first included
+            on_step(0)
         for t in range(1, steps):  # a clip is as long as asked, not an episode: truncation is ignored
             obs, _r, _term, _trunc, info = env.step(camera_action(camera, t, info, size))
             in_view.append(info["target_in_view"])
