@@ -23,3 +23,15 @@ def test_render_counts_every_frame_it_writes(tmp_path):
     seen = []
     render_clip("ease/Room-L0-v0", 0, 6, tmp_path / "r.mp4", size=32, on_step=seen.append)
     assert seen == [0, 1, 2, 3, 4, 5]
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["-q", "segment", "v.mp4"], "-q goes after the command's name: `ease segment -q ...` (see `ease segment --help`)"),
+    (["--threads", "2", "track", "--sim", "Room"], "--threads goes after the command's name: `ease track --threads ...` (see `ease track --help`)"),
+    (["--bogus", "segment"], "No such option '--bogus'. (see `"),  # any other option: click's words, as before
+])
+def test_an_every_command_option_before_the_command_says_where_it_goes(argv, said):
+    # `ease -q segment v.mp4` said "No such option '-q'", though every command has -q
+    done = subprocess.run([sys.executable, "-m", "ease_cli", *argv], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.startswith(f"ease: error: {said}") and done.stderr.count("\n") == 1

@@ -96,6 +96,9 @@ def main():
     except click.exceptions.NoArgsIsHelpError as e:
         click.echo(e.ctx.get_help() if e.ctx else str(e))
         sys.exit(2)
+    except click.NoSuchOption as e:
+        early = _before_the_command(e)
+        fail(early or f"{e.format_message()} (see `{e.ctx.command_path if e.ctx else 'ease'} --help`)")
     except click.UsageError as e:
         cmd = e.ctx.command_path if e.ctx else "ease"
         if cmd == "ease" and len(sys.argv) > 1 and sys.argv[1] in cli.commands:  # an option's missing value: the parser's
@@ -110,6 +113,17 @@ def main():
         sys.exit(e.exit_code)
     finally:
         stop_at_once_from_now()
+
+
+EVERY_COMMANDS = ("-q", "--quiet", "-v", "--verbose", "--threads")  # add_verbosity_options: on each command, not the group
+
+
+def _before_the_command(e: click.NoSuchOption) -> str | None:
+    """`ease -q segment v.mp4`: say where -q goes rather than that it does not exist."""
+    if not e.ctx or e.ctx.command is not cli or e.option_name not in EVERY_COMMANDS:
+        return None
+    name = next((a for a in sys.argv[1:] if a in cli.commands), "segment")
+    return f"{e.option_name} goes after the command's name: `ease {name} {e.option_name} ...` (see `ease {name} --help`)"
 
 
 if __name__ == "__main__":
