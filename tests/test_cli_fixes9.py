@@ -3,6 +3,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 
@@ -35,3 +36,65 @@ def test_an_every_command_option_before_the_command_says_where_it_goes(argv, sai
     done = subprocess.run([sys.executable, "-m", "ease_cli", *argv], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert done.stderr.startswith(f"ease: error: {said}") and done.stderr.count("\n") == 1
+
+
+def _feats(path, n=40):
+    from test_train import _lite0_feats
+
+    return _lite0_feats(path, n=n)
+
+
+TRAIN_SMALL = ["--seq-len", "8", "--batch", "2", "--hidden", "4", "--lr", "0.01"]
+
+
+def test_ctrl_c_as_the_training_bar_closes_still_finishes_the_run(tmp_path, monkeypatch):
+    # a Ctrl-C after the last epoch, while the bar was closing, left no loss curve and said only "ease: interrupted";
+    # --resume then found nothing to train and never drew it
+    from contextlib import contextmanager
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    train_cli = sys.modules["ease_cli.cli.train"]  # the package's attribute of that name is the command
+
+    real = train_cli.progress
+
+    @contextmanager
+    def closing_with_ctrl_c(description, total, enabled, completed=0):
+        with real(description, total, enabled, completed) as advance:
+            yield advance
+        if description == "training":
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_cli, "progress", closing_with_ctrl_c)
+    out = tmp_path / "p.pt"
+    r = CliRunner().invoke(cli, ["train", _feats(tmp_path / "a.npy"), "-o", str(out), "--epochs", "2", *TRAIN_SMALL])
+    assert r.exit_code == 130, r.output
+    assert "predictor saved to" in r.output and "persistence" in r.output  # the summary and the verdict
+    assert r.output.rstrip().endswith("ease: interrupted after training had ended; everything above was written")
+    assert (tmp_path / "p.loss.png").is_file() and len((tmp_path / "p.loss.csv").read_text().splitlines()) == 3
+
+
+def test_a_finished_run_without_its_curve_gets_it_on_resume(tmp_path):
+    from test_train import _train
+
+    a, out = _feats(tmp_path / "a.npy"), tmp_path / "p.pt"
+    assert _train(a, "-o", out, "--epochs", "2", *TRAIN_SMALL).exit_code == 0
+    (tmp_path / "p.loss.png").unlink()
+    state = (tmp_path / "p.pt.state").read_bytes()
+    r = _train(a, "-o", out, "--epochs", "2", "--resume", *TRAIN_SMALL)
+    assert r.exit_code == 0 and "nothing to train" in r.output and "persistence" in r.output, r.output
+    assert (tmp_path / "p.loss.png").is_file() and (tmp_path / "p.pt.state").read_bytes() == state
+
+
+def test_ctrl_c_in_the_last_epoch_does_not_ask_for_a_resume(tmp_path):
+    from ease_cli.core.train import TrainConfig, train_predictor
+
+    def stop(epoch, *_):
+        if epoch == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt, match=r"interrupted after the last epoch; .*p\.pt holds all 2$"):
+        train_predictor([np.load(_feats(tmp_path / "a.npy"))], tmp_path / "p.pt",
+                        TrainConfig(epochs=2, seq_len=8, batch=2, hidden=4, lr=0.01), on_epoch=stop, log=lambda m: None)

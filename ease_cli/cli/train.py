@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from .common import Finite, InputError, check_run_output, handle_errors, interactive, output_format, progress, say
@@ -68,25 +70,27 @@ def train(inputs, output, **kw):
         st = check_resume(output, cfg, fingerprints) if resume else None
     except ValueError as e:
         raise InputError(str(e)) from None
-    from ..io.features import load_training_features
-    from ..io.outputs import plural
+    from ..io.features import cached_features, is_feature_file, load_training_features
+    from ..io.outputs import plural, write_loss_curve
 
     encoded = encoded_path(output)  # each video's features once encoded, until the run is complete
-    try:
-        feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
-                                       progress=lambda name, total: progress(name, total, interactive()),
-                                       cache=encoded, fingerprints=fingerprints)
-    except KeyboardInterrupt:
-        from ..io.features import cached_features, is_feature_file
 
+    def encodings_kept() -> str:
         n = sum(cached_features(encoded, fp).is_file() for fp, path in zip(fingerprints, inputs) if not is_feature_file(path))
-        raise KeyboardInterrupt("ease: interrupted while encoding the inputs, before training began" +
-                                (f"; the {plural(n, 'video')} encoded so far {'is' if n == 1 else 'are'} kept in {encoded}, and the same command "
-                                 "goes on from there" if n else "; nothing was kept")) from None
-    from ..io.outputs import write_loss_curve
+        return (f"; the {plural(n, 'video')} encoded so far {'is' if n == 1 else 'are'} kept in {encoded}, and the same command "
+                "goes on from there") if n else ""
 
-    done = len(st["losses"]) if st else 0
+    result = None  # set once training has ended: an interrupt after that loses nothing
     try:
+        try:
+            feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
+                                           progress=lambda name, total: progress(name, total, interactive()),
+                                           cache=encoded, fingerprints=fingerprints)
+        except KeyboardInterrupt:
+            kept = encodings_kept()
+            raise KeyboardInterrupt("ease: interrupted while encoding the inputs, before training began" +
+                                    (kept or "; nothing was kept")) from None
+        done = len(st["losses"]) if st else 0
         with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
             try:
                 result = train_predictor(feats, output, cfg, resume=resume, on_epoch=lambda e, loss, held, pers: advance(
@@ -96,24 +100,41 @@ def train(inputs, output, **kw):
             except ValueError as e:
                 raise InputError(str(e)) from None
     except KeyboardInterrupt as e:
+        if result is not None:  # training had ended (the bar was closing): finish as an uninterrupted run would
+            _finish(result, output, cfg, encoded)
+            raise KeyboardInterrupt("ease: interrupted after training had ended; everything above was written") from None
+        if e.args and str(e.args[0]).startswith("ease: "):  # said in full already (the encoding stage)
+            raise
         res = getattr(e, "result", None)
-        msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted"
+        msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted before training began"
         if res and res["losses"]:  # the curves of the epochs that finished are kept too
             curve = write_loss_curve(res["losses"], output, res["heldout"], res["persistence_by_epoch"])
             msg += f"; loss curve in {curve}"
+        if not res or not res["losses"]:
+            msg += encodings_kept()
         raise KeyboardInterrupt(msg) from None
+    _finish(result, output, cfg, encoded)
 
+
+def _finish(result: dict, output, cfg, encoded) -> None:
+    """What a run that trained to its last epoch writes and says (interrupts wait: it is written whole)."""
     import shutil
 
-    shutil.rmtree(encoded, ignore_errors=True)  # the run is complete: a later --resume encodes again
-    if not result["trained"]:  # a finished run resumed to no more epochs: nothing was trained, nothing rewritten
-        say(f"nothing to train: {output} already holds {len(result['losses'])} epochs (--epochs {cfg.epochs}); "
-            "ask for more with a larger --epochs and --resume")
-        return
-    curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence_by_epoch"])
-    say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
-               f"over {plural(len(result['losses']), 'epoch')}; curve in {curve}")
-    say(_verdict(result["heldout"], result["persistence"], cfg.holdout))
+    from ..interrupts import interrupts_held
+    from ..io.outputs import loss_curve_paths, plural, write_loss_curve
+
+    with interrupts_held():
+        shutil.rmtree(encoded, ignore_errors=True)  # the run is complete: a later --resume encodes again
+        if not result["trained"]:  # a finished run resumed to no more epochs: nothing trained; only a missing curve is drawn
+            if not Path(loss_curve_paths(output)[-1]).is_file() and result["losses"]:
+                write_loss_curve(result["losses"], output, result["heldout"], result["persistence_by_epoch"])
+            say(f"nothing to train: {output} already holds {len(result['losses'])} epochs (--epochs {cfg.epochs}); "
+                "ask for more with a larger --epochs and --resume")
+        else:
+            curve = write_loss_curve(result["losses"], output, result["heldout"], result["persistence_by_epoch"])
+            say(f"predictor saved to {output}; loss {result['losses'][0]:.4g} -> {result['losses'][-1]:.4g} "
+                f"over {plural(len(result['losses']), 'epoch')}; curve in {curve}")
+        say(_verdict(result["heldout"], result["persistence"], cfg.holdout))
 
 
 def _verdict(heldout: list[float], persistence: float, share: float) -> str:

@@ -293,7 +293,8 @@ def train_predictor(sequences: list[np.ndarray], output, cfg: TrainConfig, resum
                 on_epoch(epoch + 1, losses[-1], heldout[-1], persistence)
     except KeyboardInterrupt:
         # the caller says what was kept (one message); it gets the curves of the epochs that finished
-        e = KeyboardInterrupt(f"interrupted; checkpoint after epoch {saved} kept in {output} (continue with --resume)" if saved
+        e = KeyboardInterrupt(f"interrupted after the last epoch; {output} holds all {saved}" if saved >= cfg.epochs
+                              else f"interrupted; checkpoint after epoch {saved} kept in {output} (continue with --resume)" if saved
                               else "interrupted before the first epoch ended: nothing was saved")
         e.result = {"losses": losses[:saved], "heldout": heldout[:saved], "persistence": persistence,
                     "persistence_by_epoch": pers[:saved], "model": model}
