@@ -206,7 +206,7 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
     src = VideoSource(str(video.path), fps=cfg.get("fps"))
     try:
         rows = write_features(encode_batches(encoder, src, 8), partial_path(npy), partial_path(frames_csv), FEATURE_SHAPE,
-                              on_frames, encoder=encoder.name, video=src.name, fps=src.fps,
+                              lambda batch: on_frames(len(batch)), encoder=encoder.name, video=src.name, fps=src.fps,
                               rate=src.rate, dtype=cfg.get("dtype", "float32"))
         if rows == 0:
             raise VideoError(f"{video.path}: no decodable frames")

@@ -98,3 +98,93 @@ def test_ctrl_c_in_the_last_epoch_does_not_ask_for_a_resume(tmp_path):
     with pytest.raises(KeyboardInterrupt, match=r"interrupted after the last epoch; .*p\.pt holds all 2$"):
         train_predictor([np.load(_feats(tmp_path / "a.npy"))], tmp_path / "p.pt",
                         TrainConfig(epochs=2, seq_len=8, batch=2, hidden=4, lr=0.01), on_epoch=stop, log=lambda m: None)
+
+
+def _decode_order(n):
+    """Display frames' numbers in the order a B-frame stream reports them after each grab (box.mp4's pattern:
+    0, 3, 2, 4, 1, 7, 6, 8, 5, ...)."""
+    out = [0]
+    for g in range(0, n, 4):
+        out += [g + 3, g + 2, g + 4, g + 1]
+    return [k for k in out if k < n][:n]
+
+
+def test_times_reported_in_decode_order_are_put_in_display_order(clip, monkeypatch):
+    # box.mp4 (opencv-doc) reports each grab's time in decode order: frame 1 was timed 0.101 s and every later
+    # frame two frames late, the last past the video's end
+    import cv2
+
+    from ease_cli.io import video
+
+    path, truth = clip
+    real = cv2.VideoCapture
+
+    class DecodeOrder:
+        def __init__(self, p):
+            self.cap, self.k = real(p), -1
+            self.order = _decode_order(truth.frames)
+
+        def grab(self):
+            ok = self.cap.grab()
+            self.k += ok
+            return ok
+
+        def get(self, prop):
+            if prop == cv2.CAP_PROP_POS_MSEC:
+                return 1000.0 * self.order[self.k] / truth.fps
+            return self.cap.get(prop)
+
+        def __getattr__(self, name):
+            return getattr(self.cap, name)
+
+    monkeypatch.setattr(video.cv2, "VideoCapture", DecodeOrder)
+    assert video.reorder_depth(str(path)) == 3
+    frames = list(video.VideoSource(str(path)))
+    assert [f.index for f in frames] == list(range(truth.frames))
+    assert [f.time for f in frames] == pytest.approx([k / truth.fps for k in range(truth.frames)], abs=1e-9)
+    sampled = list(video.VideoSource(str(path), fps=5))  # sampling reads the times too: every 5th frame, as in order
+    assert [f.index for f in sampled][:4] == [0, 5, 10, 15]
+
+
+def test_times_in_order_are_read_without_delay(clip):
+    from ease_cli.io import video
+
+    path, _ = clip
+    src = video.VideoSource(str(path))
+    assert src.reorder == 0  # no frame is held back for a file whose times come in order
+
+
+def test_a_sampled_encoding_moves_its_bar_through_every_frame_of_the_video(clip):
+    # `ease features --fps 2` and `ease train --fps 2` ended their bars at 9/100: they counted samples, not frames
+    from contextlib import contextmanager
+
+    from ease_cli.io.features import load_training_features
+
+    path, truth = clip
+    seen = {}
+
+    @contextmanager
+    def bar(name, total):
+        seen.update(claimed=total, n=0, total=None)
+
+        def advance(n=1, **fields):
+            seen["n"] += n
+            seen["total"] = fields.get("total", seen["total"])
+        yield advance
+
+    (feats,) = load_training_features([str(path)], "tiny", None, 2.0, progress=bar)
+    assert len(feats) < truth.frames // 5  # sampled
+    assert seen["n"] == truth.frames and seen["total"] == truth.frames
+
+
+def test_the_bar_ends_at_the_frames_decoded_when_the_container_claimed_more():
+    from types import SimpleNamespace
+
+    from ease_cli.io.video import FrameProgress
+
+    calls = []
+    bar = FrameProgress(lambda n=1, **fields: calls.append((n, fields)))
+    for index in (0, 5, 10, 454):
+        bar.to(index)
+    bar.done(SimpleNamespace(total_frames=455))  # box.mp4: 456 claimed, 455 decoded
+    assert sum(n for n, _ in calls) == 455 and calls[-1] == (0, {"total": 455})

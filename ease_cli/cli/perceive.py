@@ -176,19 +176,19 @@ def feature_index(path) -> Path | None:
 def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_signal=None, on_segment=None, keep_segments=True):
     """Run the core over one opened video (``ease_cli.api.segment``) with a progress bar; returns its Result."""
     from ..api import segment as segment_video
+    from ..io.video import FrameProgress
 
     with progress(src.name, src.claimed_frames, show_progress) as advance:
         started = time.perf_counter()
+        bar = FrameProgress(advance)
 
         def signal(sig):
             signal.count += 1
             fps_now = signal.count / max(1e-9, time.perf_counter() - started)
-            advance(max(1, sig.index - signal.last), rate=f"{fps_now:.0f} frames/s")
-            signal.last = sig.index
+            bar.to(sig.index, rate=f"{fps_now:.0f} frames/s")
             if on_signal:
                 on_signal(sig)
 
-        signal.last = -1
         signal.count = 0
         segments = {"n": 0}
 
@@ -199,6 +199,7 @@ def run_video(perceiver, src, show_progress: bool, keep_keyframes=False, on_sign
 
         result = segment_video(src, perceiver=perceiver, keep_keyframes=keep_keyframes, keep_signals=False, on_signal=signal,
                                on_segment=segment, keep_segments=keep_segments)
+        bar.done(src)
     took = time.perf_counter() - started
     from ..io.features import FeatureSource
 
@@ -654,6 +655,7 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
     from ..core.pipeline import encode_batches
     from ..io.features import index_path
     from ..io.outputs import refuse_folder, write_features
+    from ..io.video import FrameProgress
 
     refuse_folder(output, f"{Path(video).stem}.npy")
     output_format(output, ("npy",))
@@ -664,8 +666,10 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
     written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
-            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, advance, written, encoder=enc.name,
-                                  video=src.name, fps=src.fps, rate=src.rate, dtype=dtype)
+            bar = FrameProgress(advance)
+            rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, lambda batch: bar.to(batch[-1].index),
+                                  written, encoder=enc.name, video=src.name, fps=src.fps, rate=src.rate, dtype=dtype)
+            bar.done(src)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         if not n:  # an empty .npy and no index would only be mistaken for a run's features later

@@ -51,7 +51,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
     not encode again what was done."""
     from ..core.encoder import Encoder
     from ..core.pipeline import encode_batches
-    from .video import VideoSource
+    from .video import FrameProgress, VideoSource
 
     enc = None
     out = []
@@ -72,9 +72,11 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
         shown = progress(f"encoding {src.name}", src.claimed_frames) if progress else nullcontext(lambda n: None)
         try:
             with shown as advance:
+                bar = FrameProgress(advance)
                 for batch, feats in encode_batches(enc, src, 8):
                     chunks.append(feats.numpy().astype(np.float16))
-                    advance(len(batch))
+                    bar.to(batch[-1].index)
+                bar.done(src)
         finally:
             src.close()
         out.append(np.concatenate(chunks))

@@ -658,7 +658,7 @@ class FeatureFile:
 
 
 def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape: tuple[int, ...],
-                   on_batch=lambda n: None, written: dict | None = None, encoder: str | None = None,
+                   on_batch=lambda batch: None, written: dict | None = None, encoder: str | None = None,
                    video: str | None = None, fps: float | None = None, rate: float | None = None,
                    dtype: str = "float32") -> int:
     """Stream (frames, features) batches (``core.pipeline.encode_batches``) of feature maps of
@@ -684,7 +684,7 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
             for k, f in enumerate(batch):  # each row after its features, so the index never names a row the .npy lacks
                 index.write({"row": first + k, "frame": f.index, "time": repr(float(f.time))} | said)
                 written.update(rows=index.rows, last_frame=f.index)
-            on_batch(len(batch))
+            on_batch(batch)  # the frames just written
     finally:
         out.keep(index.rows)  # an interrupt between the features and their rows: the .npy ends where the index does
         out.close()

@@ -1,15 +1,17 @@
 """Frame sources: stream frames from a video file or a camera, one at a time.
 
-Frame indices are 0-based in decode order and always refer to the original video,
-whatever the sampling; times come from the stream's own timestamps, so variable frame
-rate works.  Container metadata is only a hint: we decode until the stream ends,
+Frame indices are 0-based in the order frames are shown and always refer to the original
+video, whatever the sampling; times come from the stream's own timestamps, so variable frame
+rate works (put back in display order where a stream with B-frames reports them in decode order).  Container metadata is only a hint: we decode until the stream ends,
 whatever frame count it claims, and skip over frames that fail to decode.
 """
 
 from __future__ import annotations
 
+import heapq
 import logging
 import os
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,13 +25,57 @@ from ..core.boundaries import colour_thumbnail, frame_change
 MAX_CONSECUTIVE_FAILURES = 30
 
 
+REORDER_PROBE = 48  # frames read ahead, once per file, to see whether its timestamps come in decode order
+MAX_REORDER = 16  # H.264's deepest reordering; a larger one is not B-frames, and the nominal-rate fallback takes it
+
+
+def reorder_depth(path: str) -> int:
+    """How many grabs later than its own a frame's time may be reported in this file's first frames (0: in
+    order): the most any of the times, sorted, lies behind its place.  Read by a capture of its own."""
+    cap = cv2.VideoCapture(path)
+    stamps = []
+    try:
+        while len(stamps) < REORDER_PROBE and cap.grab():
+            ms = cap.get(cv2.CAP_PROP_POS_MSEC)
+            if ms is None or not np.isfinite(ms):
+                return 0
+            stamps.append(ms)
+    finally:
+        cap.release()
+    order = sorted(range(len(stamps)), key=stamps.__getitem__)  # the grab at which the k-th smallest time came
+    depth = max((pos - k for k, pos in enumerate(order)), default=0)
+    return depth if depth <= MAX_REORDER else 0
+
+
+class FrameProgress:
+    """A progress callback ``advance(n, **fields)`` moved in a video's own frames: a sampled run moves it by the
+    frames between its samples too, and at the end (``done``) it stands at the frames the video held, whatever
+    its container claimed (the bar's total becomes that)."""
+
+    def __init__(self, advance):
+        self.advance, self.frames = advance, 0
+
+    def to(self, index: int, **fields) -> None:
+        """Frames up to ``index`` (an original frame number) are done."""
+        n = index + 1 - self.frames
+        if n > 0 or fields:
+            self.advance(max(n, 0), **fields)
+        self.frames = max(self.frames, index + 1)
+
+    def done(self, source) -> None:
+        total = getattr(source, "total_frames", None)
+        if total:
+            self.advance(max(0, total - self.frames), total=total)
+            self.frames = max(self.frames, total)
+
+
 class VideoError(RuntimeError):
     """The input cannot be opened or holds no decodable frame."""
 
 
 @dataclass
 class Frame:
-    index: int  # 0-based position in decode order of the original video
+    index: int  # 0-based position of the frame in the original video, as shown
     time: float  # seconds, from the stream timestamps
     image: np.ndarray  # BGR uint8 (H, W, 3)
     # sampled runs (--fps): (index, time, change) of every original frame since the previous
@@ -85,47 +131,96 @@ class VideoSource:
         self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         self.frames_decoded = 0
         self.frames_failed = 0
+        self._reorder: int | None = None
 
     @property
     def name(self) -> str:
         return f"camera{self.path}" if self.is_camera else Path(str(self.path)).name
 
-    def __iter__(self) -> Iterator[Frame]:
+    def _decoded(self) -> Iterator[tuple]:
+        """(index, steps, ms, image or None) per frame grabbed, in the order the decoder gives them: ``steps``
+        frames after the one before (failed grabs count), ``ms`` the stream time OpenCV reports after the grab,
+        ``image`` None where the frame would not convert (it is dropped, its number and time are kept).
+        Sets ``self._last_index`` and ``self._trailing_failures`` as it goes."""
         cap = self.cap
-        index = -1
-        failures = 0
+        index, failures, warned = -1, 0, False
+        while True:
+            ok = cap.grab()
+            if not ok:
+                failures += 1
+                self.frames_failed += 1
+                self._trailing_failures = failures
+                # Past the claimed length (or without one) a failed grab is the end.
+                if self.claimed_frames is None or index + failures >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
+                    return
+                continue
+            if failures and not warned:  # frames failed, yet the stream goes on: say so once
+                _warn(f"{self.name}: some frames failed to decode; skipping them")
+                warned = True
+            steps = failures + 1  # each failed grab was a frame of the stream: numbers stay the original video's
+            index += steps
+            failures = self._trailing_failures = 0
+            self._last_index = index
+            ms = cap.get(cv2.CAP_PROP_POS_MSEC)
+            ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
+            if not ok or image is None:
+                if not warned:
+                    _warn(f"{self.name}: some frames failed to decode; skipping them")
+                    warned = True
+                self.frames_failed += 1
+                image = None
+            yield index, steps, ms, image
+
+    def _in_display_order(self, decoded: Iterator[tuple]) -> Iterator[tuple]:
+        """The frames with the stream times in display order.  A stream with B-frames may report each grab's
+        time in decode order (0, 101, 67, 134, 34 ms ... at 30 fps, as one of the benchmark's phone clips does):
+        each frame then takes the smallest time not yet given out, once ``reorder`` more frames are in."""
+        depth = self.reorder
+        if depth <= 0:
+            yield from decoded
+            return
+        pending: deque = deque()
+        times: list[float] = []
+        for item in decoded:
+            pending.append(item)
+            if item[2] is not None and np.isfinite(item[2]):
+                heapq.heappush(times, item[2])
+            while len(pending) > depth:
+                yield self._retimed(pending.popleft(), times)
+        while pending:
+            yield self._retimed(pending.popleft(), times)
+
+    @staticmethod
+    def _retimed(item: tuple, times: list[float]) -> tuple:
+        index, steps, ms, image = item
+        if ms is not None and np.isfinite(ms) and times:
+            ms = heapq.heappop(times)
+        return index, steps, ms, image
+
+    @property
+    def reorder(self) -> int:
+        """Frames a grab's reported time may come after its own (0: in order), read once from the file's first
+        ``REORDER_PROBE`` frames by a capture of its own; cameras are taken as in order."""
+        if self._reorder is None:
+            self._reorder = 0 if self.is_camera else reorder_depth(str(self.path))
+        return self._reorder
+
+    def __iter__(self) -> Iterator[Frame]:
         last_time = -1.0
+        last_index = -1
         next_sample = 0.0
-        warned = False
         changes: list = []  # since the last processed frame (sampled runs only)
         held = None  # sampled runs: the newest frame not processed
         thumb_prev = None
+        self._last_index, self._trailing_failures = -1, 0
         try:
-            while True:
-                ok = cap.grab()
-                if not ok:
-                    failures += 1
-                    self.frames_failed += 1
-                    # Past the claimed length (or without one) a failed grab is the end.
-                    if self.claimed_frames is None or index + failures >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
-                        break
-                    continue
-                if failures and not warned:  # frames failed, yet the stream goes on: say so once
-                    _warn(f"{self.name}: some frames failed to decode; skipping them")
-                    warned = True
-                steps = failures + 1  # each failed grab was a frame of the stream: numbers stay the original video's
-                index += steps
-                failures = 0
-                t = self._timestamp(index, last_time, steps)
+            for index, steps, ms, image in self._in_display_order(self._decoded()):
+                last_index = index
+                t = self._timestamp(ms, index, last_time, steps)
                 last_time = t
-                skip = self.sample_fps is not None and t + 1e-6 < next_sample
-                ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
-                if not ok or image is None:
-                    if not warned:
-                        _warn(f"{self.name}: some frames failed to decode; skipping them")
-                        warned = True
-                    self.frames_failed += 1
+                if image is None:
                     continue
+                skip = self.sample_fps is not None and t + 1e-6 < next_sample
                 if self.sample_fps is not None:
                     thumb = colour_thumbnail(image)
                     changes.append((index, t, frame_change(thumb_prev, thumb) if thumb_prev is not None else 0.0))
@@ -142,16 +237,16 @@ class VideoSource:
                 self.frames_decoded += 1
                 yield Frame(*held, tuple(changes))
         finally:
-            self.total_frames = index + 1
-        self.frames_failed -= failures  # trailing failures were just the end of the stream
+            self.total_frames = last_index + 1
+        self.frames_failed -= self._trailing_failures  # trailing failures were just the end of the stream
         if self.claimed_frames and not self.is_camera and abs(self.total_frames - self.claimed_frames) > max(2, 0.02 * self.claimed_frames):
             _warn(f"{self.name}: container claims {self.claimed_frames} frames, {self.total_frames} decoded")
         if self.total_frames <= 0:
             raise VideoError(f"{self.path}: no decodable frames")
 
-    def _timestamp(self, index: int, last: float, steps: int = 1) -> float:
-        """The stream time of frame ``index``, ``steps`` frames after the last one kept (at ``last``; -1: none yet)."""
-        ms = self.cap.get(cv2.CAP_PROP_POS_MSEC)
+    def _timestamp(self, ms: float | None, index: int, last: float, steps: int = 1) -> float:
+        """The stream time of frame ``index`` (``ms`` as reported), ``steps`` frames after the last one kept (at
+        ``last``; -1: none yet)."""
         t = ms / 1000.0 if ms is not None and np.isfinite(ms) else -1.0
         if last >= 0 and t <= last:  # missing or non-monotonic timestamps: fall back to the nominal rate
             t = last + steps / self.fps
