@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -188,3 +189,132 @@ def test_the_bar_ends_at_the_frames_decoded_when_the_container_claimed_more():
         bar.to(index)
     bar.done(SimpleNamespace(total_frames=455))  # box.mp4: 456 claimed, 455 decoded
     assert sum(n for n, _ in calls) == 455 and calls[-1] == (0, {"total": 455})
+
+
+# ---------------------------------------------------------------- the serial head (a trial on a pseudo-terminal head)
+def _head(transport, **kw):
+    from ease_cli.track.devices import PanTiltHead, pelco_d
+
+    kw.setdefault("watchdog_s", 5.0)
+    return PanTiltHead(pelco_d, transport, address=1, **kw)
+
+
+def test_a_port_that_opens_again_but_takes_no_write_is_a_lost_head():
+    # a line that stalls: the port reopened, "reconnected" was said, the next write timed out and the run ended with
+    # exit 2 ("THE HEAD MAY STILL BE MOVING") instead of the lost head's exit 1
+    from ease_cli.errors import DeviceLost
+    from ease_cli.track.devices import MemoryTransport, Move
+
+    t, warned = MemoryTransport(), []
+    head = _head(t, reconnect_s=0.3, warn=warned.append)
+    with pytest.raises(DeviceLost, match="lost the head"):
+        with head:
+            t.fail_writes = -1  # every write fails; opening still works
+            head.move(Move(pan=0.7))
+            time.sleep(0.8)
+            head.move(Move(pan=0.7))
+    assert not any("reconnected" in w for w in warned), warned
+
+
+def test_a_reconnect_stops_the_head_before_it_sends_the_move_again():
+    from ease_cli.track.devices import MemoryTransport, Move, pelco_d
+
+    t = MemoryTransport()
+    head = _head(t, reconnect_s=2.0, warn=lambda m: None)
+    with head:
+        t.fail_writes = 3  # the write that fails and two more after the port reopens
+        head.move(Move(pan=0.7))
+        time.sleep(1.0)
+    move, stop = pelco_d.encode(Move(pan=0.7), 1), pelco_d.encode(Move(), 1)
+    first_move = t.writes.index(move)
+    assert t.writes[first_move - 1] == stop and t.writes[-1] == stop
+
+
+def test_a_flush_that_fails_in_termios_is_a_device_error():
+    # an adapter that went away: pyserial's flush (tcdrain) raises termios.error, which is no OSError
+    termios = pytest.importorskip("termios")
+    from ease_cli.errors import DeviceError
+    from ease_cli.track.devices.transport import SerialTransport
+
+    class Gone:
+        in_waiting = 0
+
+        def write(self, data):
+            return len(data)
+
+        def flush(self):
+            raise termios.error(5, "Input/output error")
+
+    t = SerialTransport("/dev/ttyUSB0", 2400)
+    t.ser = Gone()
+    with pytest.raises(DeviceError, match=r"^/dev/ttyUSB0: Input/output error$"):
+        t.write(b"\xff")
+
+
+def test_the_watchdog_stop_does_not_wait_for_the_command_rate():
+    # --command-rate 1 --watchdog 0.1: the stop went out ~0.5 s after the loop stalled, held back by the rate limit
+    from ease_cli.track.devices import MemoryTransport, Move, pelco_d
+
+    t = MemoryTransport()
+    stamps = []
+    real_write = t.write
+    t.write = lambda data: (real_write(data), stamps.append((time.monotonic(), bytes(data))))
+    head = _head(t, rate_hz=1.0, watchdog_s=0.1, keepalive_s=10.0)
+    with head:
+        time.sleep(1.1)  # past the rate limit of the opening stop
+        head.move(Move(pan=0.5))  # sent at once
+        time.sleep(0.05)
+        head.move(Move(pan=-0.5))  # held back by the rate limit (1 a second) ... then the loop stalls
+        stalled = time.monotonic()
+        time.sleep(0.6)
+        stop = pelco_d.encode(Move(), 1)
+        first_stop = next(ts for ts, data in stamps if data == stop and ts > stalled)
+    assert first_stop - stalled < 0.3, first_stop - stalled
+    assert head.watchdog_stops == 1
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.5, 0.4, 0.1])
+def test_pelco_d_zoom_stays_on_at_any_speed_scale(scale):
+    from ease_cli.track.devices import Mapping, Move, pelco_d
+
+    m = Mapping(speed_scale=scale)
+    assert pelco_d.encode(m(Move(zoom=1)))[3] == pelco_d.TELE and pelco_d.encode(m(Move(zoom=-1)))[3] == pelco_d.WIDE
+
+
+@pytest.fixture
+def cam_file(tmp_path):
+    from ease_cli.synthetic import make_video
+
+    path = tmp_path / "cam.mp4"
+    make_video(path, scenes=(12, 12), size=(128, 96), fps=25.0, seed=3)
+    return path
+
+
+DRY = ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--no-events", "--encoder", "tiny", "--json"]
+
+
+def test_an_address_the_protocol_cannot_carry_is_refused_with_no_run_object(cam_file):
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    res = CliRunner().invoke(cli, [*DRY, "--camera", str(cam_file), "--policy", "still", "--protocol", "visca", "--address", "9"])
+    assert res.exit_code == 2 and res.stdout == "", res.output
+    assert res.stderr.strip().splitlines() == ["ease: error: visca addresses are 1..7, not 9"], res.stderr
+
+
+def test_ctrl_c_while_the_policy_loads_still_prints_the_run_object(cam_file, monkeypatch):
+    import json
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    def slow_load(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sys.modules["ease_cli.cli.track"], "build_policy", slow_load)
+    res = CliRunner().invoke(cli, [*DRY, "--camera", str(cam_file), "--policy", "still"])
+    assert res.exit_code == 130, res.output
+    run = json.loads(res.stdout.strip().splitlines()[-1])
+    assert run["ended_by"] == "interrupted" and run["policy"] == "still" and run["steps"] == 0 and run["commands"] == 0

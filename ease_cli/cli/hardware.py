@@ -216,7 +216,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     from pathlib import Path
 
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
-    from ..track.devices import Mapping, Profile
+    from ..track.devices import Mapping, Profile, head_address
     from ..track.devices.live import LiveEnv, box_to_view
     from ..track.intrinsic import reading_of
     from ..track.loop import Perception, run_loop
@@ -225,26 +225,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     from .common import _known_errors
     from .track import build_perceiver, build_policy
 
-    pol = build_policy(policy, encoder)
-    if pol.needs_truth:
-        raise InputError(f"policy {policy} steers from the simulator's truth: there is none on real hardware")
-    if hasattr(pol, "init_box") and box is None:
-        raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
-    if box is not None and not hasattr(pol, "init_box"):
-        LOG.warning(f"--box is for the OpenCV tracker policies; policy {policy} finds its target itself and ignores it")
-    prof = Profile.load(profile) if profile else None
-    if prof is not None and prof.protocol != protocol:
-        LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
-    mapping = Mapping(prof, speed_scale, invert_pan, invert_tilt)
-    limits = {k: v for k, v in (("pan", pan_range), ("tilt", tilt_range)) if v}
-    distinct_files({"--out": out_dir, "--record": record},
-                   {"--camera": camera if Path(str(camera)).is_file() else None, "--profile": profile, "--predictor": predictor})
-    if record:
-        refuse_folder(record, "run.mp4")
-        check_video_file(record)
-    if out_dir:
-        prepare_folder(out_dir)
-    require_hardware(device, camera, dry_run)
+    pol = None
     events = not no_events
     perceiver = perception = None
     cam = head = recorder = writer = None
@@ -275,7 +256,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     def run_record(ended_by: str) -> dict:  # --json: the run as one object, keys as the simulator's episode has them
         st = cam.stats() if cam is not None else {"frames": 0, "dropped": 0, "late": 0}
         seconds = time.monotonic() - started
-        rec = {"policy": pol.name, "camera": str(camera), "device": device, "protocol": protocol, "steps": counts["steps"],
+        rec = {"policy": pol.name if pol is not None else policy, "camera": str(camera), "device": device, "protocol": protocol,
+               "steps": counts["steps"],
                "boundaries": counts["boundaries"] if events else None, "steps_per_s": round(counts["steps"] / max(seconds, 1e-9), 2),
                "frames": st["frames"], "dropped": st["dropped"], "late": st["late"],
                "commands": head.sent_count if head is not None else 0, "dry_run": bool(dry_run),
@@ -290,6 +272,33 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 if writer is not None and writer.entries else [])
         return "; kept " + ", ".join(what) if what else ""
 
+    try:
+        pol = build_policy(policy, encoder)
+    except KeyboardInterrupt as e:  # while the policy loads: --json still gets its object
+        if as_json:
+            click.echo(json.dumps(run_record((e.args[0] if e.args else "ease: interrupted").removeprefix("ease: "))))
+            sys.stdout.flush()
+        raise
+    if pol.needs_truth:
+        raise InputError(f"policy {policy} steers from the simulator's truth: there is none on real hardware")
+    if hasattr(pol, "init_box") and box is None:
+        raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
+    if box is not None and not hasattr(pol, "init_box"):
+        LOG.warning(f"--box is for the OpenCV tracker policies; policy {policy} finds its target itself and ignores it")
+    prof = Profile.load(profile) if profile else None
+    if prof is not None and prof.protocol != protocol:
+        LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
+    mapping = Mapping(prof, speed_scale, invert_pan, invert_tilt)
+    limits = {k: v for k, v in (("pan", pan_range), ("tilt", tilt_range)) if v}
+    distinct_files({"--out": out_dir, "--record": record},
+                   {"--camera": camera if Path(str(camera)).is_file() else None, "--profile": profile, "--predictor": predictor})
+    if record:
+        refuse_folder(record, "run.mp4")
+        check_video_file(record)
+    if out_dir:
+        prepare_folder(out_dir)
+    require_hardware(device, camera, dry_run)
+    address = head_address(protocol, address)  # a bad --address is bad input: refused before the run, with no --json object
     ended_by = "error"
     try:  # from the models' loading on: a Ctrl-C there still gives --json its object
         perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None  # before a file camera plays

@@ -32,7 +32,7 @@ def head_address(protocol: str, address: int | None) -> int:
     """The address a head of ``protocol`` answers to (the protocol's default for None); one the
     protocol cannot carry is a DeviceError, and ascii, which has none, ignores it with a warning."""
     codec = codec_for(protocol)
-    if codec is ascii and address is not None:
+    if codec is ascii and address not in (None, 0):  # 0: what this gave for ascii before (the call may come twice)
         logging.getLogger("ease").warning(f"the ascii protocol has no address: --address {address} is ignored")
         address = None
     address = (0 if codec is ascii else 1) if address is None else address

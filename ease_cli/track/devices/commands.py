@@ -45,5 +45,10 @@ def from_action(action: int) -> Move:
 
 
 def quantize(value: float, top: int) -> int:
-    """A signed rate in [-1, 1] as a whole speed step in -top .. top (0: that axis stands still)."""
-    return int(round(max(-1.0, min(1.0, value)) * top))
+    """A signed rate in [-1, 1] as a whole speed step in -top .. top (0: that axis stands still).  An axis with no
+    speeds (top 1: on or off, as Pelco-D's zoom) is on for any rate but 0: rounded, --speed-scale 0.5 made every
+    zoom a stop."""
+    v = max(-1.0, min(1.0, value))
+    if top == 1:
+        return (v > 0) - (v < 0)
+    return int(round(v * top))

@@ -5,10 +5,10 @@
   times a second, skips a command equal to the last one sent (repeating it every
   ``keepalive_s`` for heads that stop unless refreshed), and keeps the soft limits.
 - Watchdog: when no ``move`` arrives for ``watchdog_s`` (a stalled policy, a slow encoder),
-  the sender sends STOP.
+  the sender sends STOP, at once (past the rate limit).
 - ``stop()`` writes STOP at once (past the rate limit), and may be called any number of times.
-- A write that fails (unplugged adapter) closes the port and tries to open it again for
-  ``reconnect_s``; after that the next ``move`` raises ``DeviceError``.
+- A write that fails (unplugged adapter, a line that stalls) closes the port and tries to open it again, and
+  to send STOP and the command, for ``reconnect_s``; after that the next ``move`` raises ``DeviceLost``.
 - ``__exit__`` stops, then closes, and never hides the exception already in flight.
 """
 
@@ -95,15 +95,20 @@ class PanTiltHead:
                     return
                 now = time.monotonic()
                 wanted = self._wanted
-                if not wanted.still and now - self._last_move > self.watchdog_s:
+                watchdog = not wanted.still and now - self._last_move > self.watchdog_s
+                if watchdog:
                     self._wanted = wanted = STOP
                     self.watchdog_stops += 1
                     self.warn(f"{self.name}: no command for {self.watchdog_s:g} s: stopped the head (watchdog)")
                 wanted = self._within_limits(wanted, now)
                 gap = 1.0 / self.rate_hz - (now - self._sent_at)
                 due = wanted != self._sent or now - self._sent_at >= self.keepalive_s
-                if not due or gap > 0 or self._failed is not None:
-                    self._cond.wait(timeout=max(gap, 0.005) if due else min(self.keepalive_s, self.watchdog_s / 2))
+                # the watchdog's stop goes out at once, past the rate limit, as stop() does
+                if self._failed is not None or not (watchdog and wanted != self._sent or due and gap <= 0):
+                    timeout = max(gap, 0.005) if due else min(self.keepalive_s, self.watchdog_s / 2)
+                    if not wanted.still:  # and is not held back by it: wake when the watchdog is due
+                        timeout = min(timeout, max(self.watchdog_s - (now - self._last_move), 0.005))
+                    self._cond.wait(timeout=timeout)
                     continue
             try:
                 self._write(self.codec.encode(wanted, self.address), wanted)
@@ -154,20 +159,22 @@ class PanTiltHead:
                 except DeviceError as e:
                     if attempt < retries:
                         continue
-                    self._reconnect(e)
-                    self.transport.write(self.codec.encode(STOP, self.address))
-                    self.transport.write(data)
+                    self._reconnect(e, data)
             self._pos_at_send = dict(self.position)
             self._sent, self._sent_at = move, time.monotonic()
             self.sent_count += 1
 
-    def _reconnect(self, error: DeviceError) -> None:
+    def _reconnect(self, error: DeviceError, data: bytes) -> None:
+        """Open the port again and send STOP, then ``data``, until that works or ``reconnect_s`` has passed: a port
+        that opens again but still does not take a write (a line that stalls) is not reconnected yet."""
         self.warn(f"{error}; trying to reconnect for {self.reconnect_s:g} s")
         deadline = time.monotonic() + self.reconnect_s
         while True:
             self.transport.close()
             try:
                 self.transport.open()
+                self.transport.write(self.codec.encode(STOP, self.address))
+                self.transport.write(data)
                 self.warn(f"{self.name}: reconnected")
                 return
             except DeviceError:

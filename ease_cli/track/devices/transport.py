@@ -28,7 +28,7 @@ class SerialTransport:
         try:
             self.ser = serial.Serial(self.port, self.baud, bytesize=8, parity="N", stopbits=1, timeout=0, write_timeout=1.0,
                                      **lock)
-        except (serial.SerialException, OSError) as e:
+        except (serial.SerialException, *_PORT_ERRORS) as e:
             raise DeviceError(explain_open_error(self.port, e)) from None
 
     def write(self, data: bytes) -> None:
@@ -42,7 +42,7 @@ class SerialTransport:
             waiting = self.ser.in_waiting
             if waiting:
                 self.ser.read(waiting)  # ACKs and completions: not needed, not left to pile up
-        except (serial.SerialException, OSError) as e:
+        except (serial.SerialException, *_PORT_ERRORS) as e:
             raise DeviceError(f"{self.port}: {_reason(e)}") from None
 
     def close(self) -> None:
@@ -54,8 +54,22 @@ class SerialTransport:
             self.ser = None
 
 
+def _port_errors() -> tuple:
+    """What a port's calls raise besides pyserial's own: OSError, and termios.error from the drain of a flush on
+    an adapter that went away (POSIX; it is no OSError)."""
+    try:
+        import termios
+    except ImportError:  # Windows
+        return (OSError,)
+    return (OSError, termios.error)
+
+
+_PORT_ERRORS = _port_errors()
+
+
 def _reason(e: Exception) -> str:
-    return str(getattr(e, "strerror", None) or e).splitlines()[0] if str(e) else type(e).__name__
+    pair = e.args[1] if len(e.args) == 2 and isinstance(e.args[1], str) else None  # termios.error(5, "Input/output error")
+    return str(getattr(e, "strerror", None) or pair or e).splitlines()[0] if str(e) else type(e).__name__
 
 
 LIST_PORTS = "`ls /dev/ttyUSB* /dev/ttyACM*` or `python -m serial.tools.list_ports`"
