@@ -318,3 +318,36 @@ def test_ctrl_c_while_the_policy_loads_still_prints_the_run_object(cam_file, mon
     assert res.exit_code == 130, res.output
     run = json.loads(res.stdout.strip().splitlines()[-1])
     assert run["ended_by"] == "interrupted" and run["policy"] == "still" and run["steps"] == 0 and run["commands"] == 0
+
+
+def test_ctrl_c_between_encoding_and_training_names_the_encodings_kept(cam_file, tmp_path, monkeypatch):
+    # a Ctrl-C once both inputs were encoded, before training began, said only "ease: interrupted"
+    from click.testing import CliRunner
+
+    import ease_cli.core.train as core_train
+    from ease_cli.cli import cli
+
+    def not_yet(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(core_train, "train_predictor", not_yet)
+    out = tmp_path / "p.pt"
+    res = CliRunner().invoke(cli, ["train", str(cam_file), "-o", str(out), "--encoder", "tiny", *TRAIN_SMALL])
+    assert res.exit_code == 130, res.output
+    assert res.stderr.strip().splitlines()[-1] == (f"ease: interrupted before training began; the 1 video encoded so far is kept in "
+                                                   f"{out}.encoded, and the same command goes on from there"), res.stderr
+
+
+def test_ctrl_c_while_encoding_says_what_was_kept(cam_file, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    import ease_cli.io.features as features
+    from ease_cli.cli import cli
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(features, "load_training_features", interrupted)
+    res = CliRunner().invoke(cli, ["train", str(cam_file), "-o", str(tmp_path / "p.pt"), "--encoder", "tiny", *TRAIN_SMALL])
+    assert res.exit_code == 130
+    assert res.stderr.strip().splitlines()[-1] == "ease: interrupted while encoding the inputs, before training began; nothing was kept"

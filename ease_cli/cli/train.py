@@ -86,10 +86,9 @@ def train(inputs, output, **kw):
             feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
                                            progress=lambda name, total: progress(name, total, interactive()),
                                            cache=encoded, fingerprints=fingerprints)
-        except KeyboardInterrupt:
-            kept = encodings_kept()
-            raise KeyboardInterrupt("ease: interrupted while encoding the inputs, before training began" +
-                                    (kept or "; nothing was kept")) from None
+        except KeyboardInterrupt as e:
+            e.said = "ease: interrupted while encoding the inputs, before training began" + (encodings_kept() or "; nothing was kept")
+            raise
         done = len(st["losses"]) if st else 0
         with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
             try:
@@ -103,8 +102,8 @@ def train(inputs, output, **kw):
         if result is not None:  # training had ended (the bar was closing): finish as an uninterrupted run would
             _finish(result, output, cfg, encoded)
             raise KeyboardInterrupt("ease: interrupted after training had ended; everything above was written") from None
-        if e.args and str(e.args[0]).startswith("ease: "):  # said in full already (the encoding stage)
-            raise
+        if hasattr(e, "said"):  # the encoding stage's own words
+            raise KeyboardInterrupt(e.said) from e
         res = getattr(e, "result", None)
         msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted before training began"
         if res and res["losses"]:  # the curves of the epochs that finished are kept too
