@@ -397,8 +397,8 @@ def test_exports_edl_otio_and_ffmpeg_cuts_tile_the_video(clip, tmp_path):
     assert [e[0] for e in events] == ["001", "002", "003", "004", "005"]
     assert events[4][4:] == ["00:00:03:00", "00:00:04:05", "00:00:03:00", "00:00:04:05"]
     assert events[0][4:6] == ["00:00:00:00", "00:00:01:05"]
-    # ffmpeg -segment_times: the starts after the first, in seconds
-    assert (tmp_path / "x" / "clip.cuts.txt").read_text() == "1.200,1.800,2.440,3.000\n"
+    # ffmpeg -segment_times: each cut halfway between the frames either side (frames 29 and 30 at 1.16 and 1.20 s ...)
+    assert (tmp_path / "x" / "clip.cuts.txt").read_text() == "1.1800,1.7800,2.4200,2.9800\n"
     r = run(["segment", str(path), "--export", "xml", *TINY])
     assert r.exit_code == 2 and "choose from edl, otio, ffmpeg-cuts" in r.output
 
@@ -530,7 +530,7 @@ def test_split_writes_one_clip_per_segment_covering_every_frame(clip, tmp_path):
     assert [row["clip"] for row in rows] == [f"clip-{i:03d}.mp4" for i in range(1, len(rows) + 1)] and len(rows) == 5
     counts = [int(cv2.VideoCapture(str(tmp_path / "clips" / row["clip"])).get(cv2.CAP_PROP_FRAME_COUNT)) for row in rows]
     assert counts == [int(row["frames"]) for row in rows] and sum(counts) == truth.frames
-    assert "-segment_times 1.200,1.800,2.440,3.000" in r.output  # the ffmpeg command for lossless cuts
+    assert "-segment_times 1.1800,1.7800,2.4200,2.9800" in r.output  # the ffmpeg command for lossless cuts
 
 
 def test_split_interrupted_keeps_the_segments_and_the_finished_clips(clip, tmp_path, monkeypatch, interrupt_on_call):

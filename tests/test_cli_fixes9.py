@@ -31,10 +31,14 @@ def test_render_counts_every_frame_it_writes(tmp_path):
     (["-q", "segment", "v.mp4"], "-q goes after the command's name: `ease segment -q ...` (see `ease segment --help`)"),
     (["--threads", "2", "track", "--sim", "Room"], "--threads goes after the command's name: `ease track --threads ...` (see `ease track --help`)"),
     (["--bogus", "segment"], "No such option '--bogus'. (see `"),  # any other option: click's words, as before
+    (["sim", "-q", "render", "Room"], "-q goes after the command's name: `"),  # a group under the top one too
 ])
 def test_an_every_command_option_before_the_command_says_where_it_goes(argv, said):
     # `ease -q segment v.mp4` said "No such option '-q'", though every command has -q
-    done = subprocess.run([sys.executable, "-m", "ease_cli", *argv], capture_output=True, text=True, timeout=120)
+    from pathlib import Path
+
+    ease = Path(sys.executable).with_name("ease")  # the installed command: its name is what the line says
+    done = subprocess.run([str(ease), *argv], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert done.stderr.startswith(f"ease: error: {said}") and done.stderr.count("\n") == 1
 
@@ -220,14 +224,13 @@ def test_a_reconnect_stops_the_head_before_it_sends_the_move_again():
     from ease_cli.track.devices import MemoryTransport, Move, pelco_d
 
     t = MemoryTransport()
-    head = _head(t, reconnect_s=2.0, warn=lambda m: None)
+    head = _head(t, reconnect_s=2.0, keepalive_s=10.0, warn=lambda m: None)
     with head:
-        t.fail_writes = 3  # the write that fails and two more after the port reopens
+        t.fail_writes = 3  # the move's write fails, and the stops of two reopenings; the third takes its stop
         head.move(Move(pan=0.7))
         time.sleep(1.0)
     move, stop = pelco_d.encode(Move(pan=0.7), 1), pelco_d.encode(Move(), 1)
-    first_move = t.writes.index(move)
-    assert t.writes[first_move - 1] == stop and t.writes[-1] == stop
+    assert t.opened == 4 and t.writes == [stop, stop, move, stop]  # opening, reconnected, the move wanted still, exit
 
 
 def test_a_flush_that_fails_in_termios_is_a_device_error():
@@ -351,3 +354,85 @@ def test_ctrl_c_while_encoding_says_what_was_kept(cam_file, tmp_path, monkeypatc
     res = CliRunner().invoke(cli, ["train", str(cam_file), "-o", str(tmp_path / "p.pt"), "--encoder", "tiny", *TRAIN_SMALL])
     assert res.exit_code == 130
     assert res.stderr.strip().splitlines()[-1] == "ease: interrupted while encoding the inputs, before training began; nothing was kept"
+
+
+def test_ffmpeg_cut_times_lie_between_the_frames_at_29_97_fps():
+    # at 30000/1001 fps the start time 23.7905 (frame 713's 23.790457, rounded for the CSV) was written 23.791: past the
+    # frame, so ffmpeg's segment muxer (first frame at or after the time) would start the part one frame late
+    from ease_cli.io.exports import ffmpeg_cuts
+
+    fps = 30000 / 1001
+    cuts = (520, 637, 713)
+    bounds = [0, *cuts, 887]
+    segs = [{"start_frame": a, "end_frame": b - 1, "start_time": round(a / fps, 4), "end_time": round((b - 1) / fps, 4)}
+            for a, b in zip(bounds, bounds[1:])]
+    times = [float(t) for t in ffmpeg_cuts({"segments": segs}, "ntsc.mp4").split(",")]
+    assert all((k - 1) / fps < t < k / fps for t, k in zip(times, cuts)), times
+
+
+def test_training_features_load_without_a_progress_callback(clip):
+    from ease_cli.io.features import load_training_features
+
+    path, truth = clip
+    (feats,) = load_training_features([str(path)], "tiny")  # the default: no bar (it raised TypeError on total=)
+    assert len(feats) == truth.frames
+
+
+def test_ctrl_c_in_the_last_epochs_report_still_finishes_the_run(tmp_path, monkeypatch):
+    from contextlib import contextmanager
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    train_cli = sys.modules["ease_cli.cli.train"]
+    real = train_cli.progress
+
+    @contextmanager
+    def ctrl_c_at_epoch_2(description, total, enabled, completed=0):
+        with real(description, total, enabled, completed) as advance:
+            def stop_at_2(n=1, **fields):
+                if "epoch 2:" in fields.get("rate", ""):
+                    raise KeyboardInterrupt
+                advance(n, **fields)
+            yield stop_at_2
+
+    monkeypatch.setattr(train_cli, "progress", ctrl_c_at_epoch_2)
+    out = tmp_path / "p.pt"
+    r = CliRunner().invoke(cli, ["train", _feats(tmp_path / "a.npy"), "-o", str(out), "--epochs", "2", *TRAIN_SMALL])
+    assert r.exit_code == 130, r.output
+    assert "predictor saved to" in r.output and "persistence" in r.output
+    assert r.output.rstrip().endswith("ease: interrupted after training had ended; everything above was written")
+    assert (tmp_path / "p.loss.png").is_file() and not (tmp_path / "p.pt.encoded").exists()
+
+
+def test_ctrl_c_while_the_exit_stop_waits_for_a_reconnect_still_leaves_a_stop():
+    # the sender reconnects holding the write lock; a Ctrl-C while __exit__'s stop waited for it cut the stop out, and
+    # the reconnect then sent the old move again: the head was left moving
+    import os
+    import signal
+    import threading
+
+    from ease_cli.track.devices import MemoryTransport, Move, pelco_d
+
+    t = MemoryTransport()
+    head = _head(t, reconnect_s=3.0, keepalive_s=10.0, warn=lambda m: None)
+    timer = threading.Timer(0.35, lambda: os.kill(os.getpid(), signal.SIGINT))
+    with pytest.raises(KeyboardInterrupt):
+        with head:
+            t.fail_writes, t.fail_opens = 1, 3  # the move's write fails; the port opens again on the fourth try (~0.75 s)
+            head.move(Move(pan=0.7))
+            time.sleep(0.1)
+            timer.start()  # comes while the stop on the way out waits for the reconnect
+    timer.join()
+    stop = pelco_d.encode(Move(), 1)
+    assert t.writes[-1] == stop and pelco_d.encode(Move(pan=0.7), 1) not in t.writes[1:], t.writes
+
+
+def test_the_options_every_command_has_are_the_ones_named_there():
+    from ease_cli.cli import cli
+    from ease_cli.cli.common import EVERY_COMMAND_OPTIONS
+
+    for cmd in (cli.commands["segment"], cli.commands["sim"].commands["render"], cli.commands["track"]):
+        names = {o for p in cmd.params for o in p.opts}
+        assert set(EVERY_COMMAND_OPTIONS) <= names, cmd.name

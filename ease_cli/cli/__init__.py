@@ -15,6 +15,7 @@ import click
 
 from .. import __version__
 from .common import (
+    EVERY_COMMAND_OPTIONS,
     add_verbosity_options,
     fail,
     handle_errors,
@@ -115,15 +116,15 @@ def main():
         stop_at_once_from_now()
 
 
-EVERY_COMMANDS = ("-q", "--quiet", "-v", "--verbose", "--threads")  # add_verbosity_options: on each command, not the group
-
-
 def _before_the_command(e: click.NoSuchOption) -> str | None:
-    """`ease -q segment v.mp4`: say where -q goes rather than that it does not exist."""
-    if not e.ctx or e.ctx.command is not cli or e.option_name not in EVERY_COMMANDS:
+    """`ease -q segment v.mp4`, `ease sim -q render ...`: say where -q goes rather than that it does not exist."""
+    group = e.ctx.command if e.ctx else None
+    if not isinstance(group, click.Group) or e.option_name not in EVERY_COMMAND_OPTIONS:
         return None
-    name = next((a for a in sys.argv[1:] if a in cli.commands), "segment")
-    return f"{e.option_name} goes after the command's name: `ease {name} {e.option_name} ...` (see `ease {name} --help`)"
+    name = next((a for a in sys.argv[1:] if a in group.commands), None)
+    where = f"{e.ctx.command_path} {name or 'COMMAND'}"
+    helps = f"{e.ctx.command_path} {name}" if name else e.ctx.command_path
+    return f"{e.option_name} goes after the command's name: `{where} {e.option_name} ...` (see `{helps} --help`)"
 
 
 if __name__ == "__main__":

@@ -236,6 +236,9 @@ def _spelled(opt: click.Option) -> str:
     return max(opt.opts, key=len)
 
 
+EVERY_COMMAND_OPTIONS = ("-q", "--quiet", "-v", "--verbose", "--threads")  # what add_verbosity_options puts on every command
+
+
 def add_verbosity_options(group: click.Group) -> None:
     """-q/--quiet, -v/--verbose and --threads on every command of ``group`` (and of its subgroups)."""
     for cmd in group.commands.values():

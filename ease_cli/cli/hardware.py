@@ -285,6 +285,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
     if box is not None and not hasattr(pol, "init_box"):
         LOG.warning(f"--box is for the OpenCV tracker policies; policy {policy} finds its target itself and ignores it")
+    address = head_address(protocol, address)  # bad input: refused before the run (no --json object, no --out folder)
     prof = Profile.load(profile) if profile else None
     if prof is not None and prof.protocol != protocol:
         LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")
@@ -298,7 +299,6 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     if out_dir:
         prepare_folder(out_dir)
     require_hardware(device, camera, dry_run)
-    address = head_address(protocol, address)  # a bad --address is bad input: refused before the run, with no --json object
     ended_by = "error"
     try:  # from the models' loading on: a Ctrl-C there still gives --json its object
         perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None  # before a file camera plays

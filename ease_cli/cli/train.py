@@ -81,6 +81,7 @@ def train(inputs, output, **kw):
                 "goes on from there") if n else ""
 
     result = None  # set once training has ended: an interrupt after that loses nothing
+    done = len(st["losses"]) if st else 0
     try:
         try:
             feats = load_training_features(inputs, kw["encoder"], kw["weights"], kw["fps"],
@@ -89,7 +90,6 @@ def train(inputs, output, **kw):
         except KeyboardInterrupt as e:
             e.said = "ease: interrupted while encoding the inputs, before training began" + (encodings_kept() or "; nothing was kept")
             raise
-        done = len(st["losses"]) if st else 0
         with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
             try:
                 result = train_predictor(feats, output, cfg, resume=resume, on_epoch=lambda e, loss, held, pers: advance(
@@ -105,6 +105,9 @@ def train(inputs, output, **kw):
         if hasattr(e, "said"):  # the encoding stage's own words
             raise KeyboardInterrupt(e.said) from e
         res = getattr(e, "result", None)
+        if res and len(res["losses"]) >= cfg.epochs:  # in the last epoch's report: every epoch is saved, finish the run
+            _finish(res | {"trained": len(res["losses"]) - done}, output, cfg, encoded)
+            raise KeyboardInterrupt("ease: interrupted after training had ended; everything above was written") from None
         msg = f"ease: {e.args[0]}" if e.args else "ease: interrupted before training began"
         if res and res["losses"]:  # the curves of the epochs that finished are kept too
             curve = write_loss_curve(res["losses"], output, res["heldout"], res["persistence_by_epoch"])

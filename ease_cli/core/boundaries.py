@@ -327,8 +327,9 @@ class TransientFilter:
       ``ratio`` of that jump from the previous frame, or
     * its error is a spike (over ``large`` times the median error) and the next frame's
       error is as high (the way out of a bad frame surprises as much as the way in),
-      after which the error falls back below ``ratio / 2`` of the spike.  After a cut
-      the predictor is right again from the second frame of the new shot, or
+      after which the error falls back below ``ratio / 2`` of the spike, with the picture back (a frame after
+      them within ``large`` median steps, or ``ratio`` of the jump, of the frame before).  After a cut
+      the predictor is right again from the second frame of the new shot, but on another picture, or
     * nothing lasting changed across it: over the ``settle`` frames either side, the
       mean feature map (cosine distance of the mean maps, so that where things are
       counts as well as what) moved by less than ``still`` and the error's level (its
@@ -417,7 +418,13 @@ class TransientFilter:
         if e is None or not self.levels or e <= self.large * float(np.median(self.levels)):
             return False
         after = [self.errs[k] for k in range(b + 1, b + self.lookahead + 1) if k in self.errs]
-        return len(after) >= 2 and after[0] >= self.ratio * e and min(after[1:]) < self.ratio / 2 * e
+        if not (len(after) >= 2 and after[0] >= self.ratio * e and min(after[1:]) < self.ratio / 2 * e):
+            return False
+        # ... and the picture is back where it was: a cut through one black or flashed frame spikes twice too, and
+        # the predictor is right again on the new shot, but the frames after it are another picture
+        later = [self.vecs[k] for k in range(b + 2, b + self.lookahead + 1) if k in self.vecs]
+        back = max(self.ratio * jump, self.large * float(np.median(self.steps)))
+        return any(float(np.linalg.norm(v - prev)) < back for v in later)
 
     def _unchanged(self, b: int) -> bool:
         if self.settle <= 0:

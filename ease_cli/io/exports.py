@@ -8,8 +8,8 @@ with start/end frames and times) and the video's path, and writes one file atomi
 * ``otio``: OpenTimelineIO's JSON (``.otio``): one video track, one clip per segment
   referring to the source file, times as RationalTime at the video's exact rate.  Written
   by hand (the schema is plain JSON); the tests read it back with opentimelineio.
-* ``ffmpeg-cuts``: the segment start times after the first, in seconds, comma-separated
-  -- what ffmpeg's segment muxer takes:
+* ``ffmpeg-cuts``: the cut times, in seconds, comma-separated, each halfway between a segment's last frame and
+  the next one's first -- what ffmpeg's segment muxer takes:
   ``ffmpeg -i V -f segment -segment_times "$(cat V.cuts.txt)" -reset_timestamps 1 -c copy part%03d.mp4``
   (with ``-c copy`` ffmpeg can cut only on keyframes; re-encode for frame-exact cuts).
 """
@@ -74,7 +74,11 @@ def otio(rec: dict, video: str | Path) -> str:
 
 
 def ffmpeg_cuts(rec: dict, video: str | Path) -> str:
-    return ",".join(f"{float(s['start_time']):.3f}" for s in rec["segments"][1:]) + "\n"
+    """Each cut halfway between a segment's last frame and the next one's first: ffmpeg's segment muxer starts a part
+    at the first frame at or after the time given, so a start time rounded up (29.97 fps: 23.7905 -> 23.791, past
+    the frame's 23.790457) would start the part a frame late; halfway, no rounding reaches either frame."""
+    segs = rec["segments"]
+    return ",".join(f"{(float(a['end_time']) + float(b['start_time'])) / 2:.4f}" for a, b in zip(segs, segs[1:])) + "\n"
 
 
 WRITERS = {"edl": edl, "otio": otio, "ffmpeg-cuts": ffmpeg_cuts}

@@ -43,7 +43,8 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
                            progress: Callable[[str, int | None], AbstractContextManager] | None = None,
                            cache: Path | None = None, fingerprints: list[dict] | None = None) -> list[np.ndarray]:
     """One (T, 320, 7, 7) float16 array per input.  ``progress(name, total)`` gives a context whose
-    value is called with the frames done, for the encoding of each video.
+    value, ``advance(n, **fields)``, is called with the video's frames done (those between samples too), for the
+    encoding of each video; at its end once more with ``total=`` the frames it held (io.video.FrameProgress).
 
     ``cache``: a folder where each video's features are kept once it is wholly encoded, named by its
     ``fingerprints`` entry (core.train.input_fingerprints: the file's bytes and how it is encoded), and read
@@ -69,7 +70,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
         src = VideoSource(path, fps=fps)
         enc = enc or Encoder(encoder, weights, "auto")
         chunks = []
-        shown = progress(f"encoding {src.name}", src.claimed_frames) if progress else nullcontext(lambda n: None)
+        shown = progress(f"encoding {src.name}", src.claimed_frames) if progress else nullcontext(lambda n=1, **fields: None)
         try:
             with shown as advance:
                 bar = FrameProgress(advance)

@@ -27,6 +27,7 @@ MAX_CONSECUTIVE_FAILURES = 30
 
 REORDER_PROBE = 48  # frames read ahead, once per file, to see whether its timestamps come in decode order
 MAX_REORDER = 16  # H.264's deepest reordering; a larger one is not B-frames, and the nominal-rate fallback takes it
+REORDER_BYTES = 256 * 2**20  # the most frames held back for it may take (1080p: 41 frames; 4K: 10)
 
 
 def reorder_depth(path: str) -> int:
@@ -141,7 +142,7 @@ class VideoSource:
         """(index, steps, ms, image or None) per frame grabbed, in the order the decoder gives them: ``steps``
         frames after the one before (failed grabs count), ``ms`` the stream time OpenCV reports after the grab,
         ``image`` None where the frame would not convert (it is dropped, its number and time are kept).
-        Sets ``self._last_index`` and ``self._trailing_failures`` as it goes."""
+        Sets ``self._trailing_failures`` as it goes."""
         cap = self.cap
         index, failures, warned = -1, 0, False
         while True:
@@ -160,7 +161,6 @@ class VideoSource:
             steps = failures + 1  # each failed grab was a frame of the stream: numbers stay the original video's
             index += steps
             failures = self._trailing_failures = 0
-            self._last_index = index
             ms = cap.get(cv2.CAP_PROP_POS_MSEC)
             ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
             if not ok or image is None:
@@ -202,7 +202,13 @@ class VideoSource:
         """Frames a grab's reported time may come after its own (0: in order), read once from the file's first
         ``REORDER_PROBE`` frames by a capture of its own; cameras are taken as in order."""
         if self._reorder is None:
-            self._reorder = 0 if self.is_camera else reorder_depth(str(self.path))
+            depth = 0 if self.is_camera else reorder_depth(str(self.path))
+            frame_bytes = max(1, self.width * self.height * 3)
+            if depth and (depth + 1) * frame_bytes > REORDER_BYTES:  # held back frames cost memory: 4K at depth 16, 400 MB
+                _warn(f"{self.name}: its times come in decode order, {depth} frames deep; too many frames of this size to hold "
+                      "back, so they are timed at the nominal rate where they go back")
+                depth = 0
+            self._reorder = depth
         return self._reorder
 
     def __iter__(self) -> Iterator[Frame]:
@@ -212,7 +218,7 @@ class VideoSource:
         changes: list = []  # since the last processed frame (sampled runs only)
         held = None  # sampled runs: the newest frame not processed
         thumb_prev = None
-        self._last_index, self._trailing_failures = -1, 0
+        self._trailing_failures = 0
         try:
             for index, steps, ms, image in self._in_display_order(self._decoded()):
                 last_index = index

@@ -7,8 +7,9 @@
 - Watchdog: when no ``move`` arrives for ``watchdog_s`` (a stalled policy, a slow encoder),
   the sender sends STOP, at once (past the rate limit).
 - ``stop()`` writes STOP at once (past the rate limit), and may be called any number of times.
-- A write that fails (unplugged adapter, a line that stalls) closes the port and tries to open it again, and
-  to send STOP and the command, for ``reconnect_s``; after that the next ``move`` raises ``DeviceLost``.
+- A write that fails (unplugged adapter, a line that stalls) closes the port and tries to open it again and send
+  STOP, for ``reconnect_s``; then the sender sends the move wanted at that time.  After that the next ``move``
+  raises ``DeviceLost``.
 - ``__exit__`` stops, then closes, and never hides the exception already in flight.
 """
 
@@ -55,8 +56,11 @@ class PanTiltHead:
         return self
 
     def __exit__(self, exc_type, exc, tb):
+        from ...interrupts import interrupts_held
+
         try:
-            self.stop()
+            with interrupts_held():  # a Ctrl-C while the stop waits for a reconnect must not keep it from going out
+                self.stop()
         except DeviceError as e:
             if exc is None:
                 raise
@@ -104,7 +108,10 @@ class PanTiltHead:
                 gap = 1.0 / self.rate_hz - (now - self._sent_at)
                 due = wanted != self._sent or now - self._sent_at >= self.keepalive_s
                 # the watchdog's stop goes out at once, past the rate limit, as stop() does
-                if self._failed is not None or not (watchdog and wanted != self._sent or due and gap <= 0):
+                if self._failed is not None:  # lost: nothing more to send; wake only to see the run close
+                    self._cond.wait(timeout=0.5)
+                    continue
+                if not (watchdog and wanted != self._sent or due and gap <= 0):
                     timeout = max(gap, 0.005) if due else min(self.keepalive_s, self.watchdog_s / 2)
                     if not wanted.still:  # and is not held back by it: wake when the watchdog is due
                         timeout = min(timeout, max(self.watchdog_s - (now - self._last_move), 0.005))
@@ -152,6 +159,8 @@ class PanTiltHead:
         with self._lock:
             if self._failed is not None:  # another thread has already tried to reconnect, and given up
                 raise self._failed
+            if not move.still and (self._wanted.still or self._closing):
+                return  # a stop came while this move waited for the lock: the move is stale, the stop stands
             for attempt in range(retries + 1):
                 try:
                     self.transport.write(data)
@@ -159,14 +168,17 @@ class PanTiltHead:
                 except DeviceError as e:
                     if attempt < retries:
                         continue
-                    self._reconnect(e, data)
+                    self._reconnect(e)
+                    move = STOP  # what the head got; the sender sends what is wanted now, if it still moves
+                    break
             self._pos_at_send = dict(self.position)
             self._sent, self._sent_at = move, time.monotonic()
             self.sent_count += 1
 
-    def _reconnect(self, error: DeviceError, data: bytes) -> None:
-        """Open the port again and send STOP, then ``data``, until that works or ``reconnect_s`` has passed: a port
-        that opens again but still does not take a write (a line that stalls) is not reconnected yet."""
+    def _reconnect(self, error: DeviceError) -> None:
+        """Open the port again and send STOP until that works or ``reconnect_s`` has passed: a port that opens again
+        but still takes no write (a line that stalls) is not reconnected yet.  The move that failed is not sent again:
+        it may be stale by now, and the sender sends what is wanted once the head is back."""
         self.warn(f"{error}; trying to reconnect for {self.reconnect_s:g} s")
         deadline = time.monotonic() + self.reconnect_s
         while True:
@@ -174,11 +186,10 @@ class PanTiltHead:
             try:
                 self.transport.open()
                 self.transport.write(self.codec.encode(STOP, self.address))
-                self.transport.write(data)
                 self.warn(f"{self.name}: reconnected")
                 return
             except DeviceError:
-                if time.monotonic() >= deadline:
+                if time.monotonic() + 0.25 >= deadline:  # each try may block on a write timeout: none starts past it
                     break
                 time.sleep(0.25)
         self._failed = DeviceLost(f"lost the head ({error}); no reconnect within {self.reconnect_s:g} s")
