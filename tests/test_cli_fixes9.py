@@ -436,3 +436,31 @@ def test_the_options_every_command_has_are_the_ones_named_there():
     for cmd in (cli.commands["segment"], cli.commands["sim"].commands["render"], cli.commands["track"]):
         names = {o for p in cmd.params for o in p.opts}
         assert set(EVERY_COMMAND_OPTIONS) <= names, cmd.name
+
+
+def test_two_cuts_just_over_min_gap_apart_both_stand(tmp_path):
+    # at 25 fps the default --min-gap 0.3 s was rounded to 8 frames and judged "8 or fewer apart": of two cuts 8 frames
+    # (0.32 s) apart one was lost; 7 frames (0.28 s) apart are within it
+    import json
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+    from ease_cli.synthetic import make_video
+
+    found = {}
+    for shot in (8, 7):
+        path = tmp_path / f"short{shot}.mp4"
+        make_video(path, scenes=(40, shot, 40), size=(160, 120), fps=25.0, seed=5)
+        res = CliRunner().invoke(cli, ["segment", str(path), "--level", "coarse", "--json", "--encoder", "tiny", "-q"])
+        assert res.exit_code == 0, res.output
+        found[shot] = [e["frame"] for e in json.loads(res.stdout)["events"] if e["kind"] == "cut"]
+    assert found[8] == [40, 48]
+    assert len(found[7]) == 1 and found[7][0] in (40, 47)
+
+
+def test_frames_apart_is_the_fewest_frames_that_span_the_gap():
+    from ease_cli.core.pipeline import frames_apart
+
+    assert [frames_apart(0.3, r) for r in (25.0, 30.0, 30000 / 1001, 10.0, 5.0)] == [8, 9, 9, 3, 2]
+    assert frames_apart(0.0, 25.0) == 1 and frames_apart(float("inf"), 25.0) == 10**9

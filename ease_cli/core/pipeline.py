@@ -250,8 +250,7 @@ class Perceiver:
         return self._encoder
 
     def _detector(self, rate: float):
-        gap = max(1, int(round(self.cfg.min_gap * rate)))
-        return make_detector(self.cfg.mode, self.cfg.window, self.cfg.threshold, min_gap=gap)
+        return make_detector(self.cfg.mode, self.cfg.window, self.cfg.threshold, min_gap=frames_apart(self.cfg.min_gap, rate))
 
     def _glitch_filter(self, rate: float) -> TransientFilter | None:
         """The filter of boundaries with nothing lasting behind them; what lasts is read over the
@@ -318,8 +317,10 @@ class Perceiver:
         detector = self._detector(rate)
         action_gap = max(1, int(round(self.cfg.action_gap * rate)))
         # a fine boundary keeps the action gap from any other and --min-gap too: it holds at every level
-        gap = max(action_gap, int(round(min(self.cfg.min_gap * rate, 1e9))))
-        medium_gap = max(1, int(round(min(self.cfg.min_gap * rate, 1e9))))  # the Eq. 4-5 detector's own
+        # boundaries at most this many frames apart are "near": fewer than --min-gap seconds apart (0.3 s at 25 fps:
+        # 7 frames; 8, 0.32 s, are not -- rounded, 0.3 s was 8 frames, and two cuts 0.32 s apart lost one)
+        medium_gap = frames_apart(self.cfg.min_gap, rate) - 1
+        gap = max(action_gap, medium_gap)
         window = self._action_frames(rate)
         stream = BoundaryStream(detector, self._glitch_filter(rate))
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
@@ -692,6 +693,12 @@ STILL = 1e-4  # a processed frame whose feature map moved by less than this shar
 STILL_CUT, STILL_NEAR = 0.1, 0.04
 
 SCALE_SAMPLED_THRESHOLD = True  # benchmarks/fast_path.py compares
+
+
+def frames_apart(seconds: float, rate: float) -> int:
+    """The fewest whole frames at ``rate`` that span at least ``seconds`` (at least 1): two boundaries closer than that
+    are within ``seconds`` of each other (--min-gap)."""
+    return max(1, math.ceil(min(seconds * rate, 1e9) - 1e-9))
 
 
 def sampled_scale(window: int, seconds: float, native_fps: float | None) -> float:
