@@ -418,13 +418,18 @@ def test_ctrl_c_while_the_exit_stop_waits_for_a_reconnect_still_leaves_a_stop():
     t = MemoryTransport()
     head = _head(t, reconnect_s=3.0, keepalive_s=10.0, warn=lambda m: None)
     timer = threading.Timer(0.35, lambda: os.kill(os.getpid(), signal.SIGINT))
-    with pytest.raises(KeyboardInterrupt):
-        with head:
-            t.fail_writes, t.fail_opens = 1, 3  # the move's write fails; the port opens again on the fourth try (~0.75 s)
-            head.move(Move(pan=0.7))
-            time.sleep(0.1)
-            timer.start()  # comes while the stop on the way out waits for the reconnect
-    timer.join()
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C as a plain Python process takes it
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with head:
+                t.fail_writes, t.fail_opens = 1, 3  # the move's write fails; the port opens again on the 4th try (~0.75 s)
+                head.move(Move(pan=0.7))
+                time.sleep(0.1)
+                timer.start()  # comes while the stop on the way out waits for the reconnect
+            time.sleep(1.0)  # should the stop not wait, the signal still lands in here
+    finally:
+        timer.join()
+        signal.signal(signal.SIGINT, previous)
     stop = pelco_d.encode(Move(), 1)
     assert t.writes[-1] == stop and pelco_d.encode(Move(pan=0.7), 1) not in t.writes[1:], t.writes
 
