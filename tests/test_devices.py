@@ -189,12 +189,14 @@ def test_unplugged_then_back_reconnects():
     t = MemoryTransport()
     head = make_head(t, reconnect_s=2.0, warn=lambda m: None)
     with head:
-        t.fail_writes, t.fail_opens = 1, 2  # the adapter drops out; it takes three tries to open it again
-        head.move(Move(pan=0.7))
-        time.sleep(0.3)
-        head.move(Move(pan=0.7))
+        t.fail_writes, t.fail_opens = 1, 2  # the adapter drops out; it takes three tries to open it again (~0.5 s)
+        for _ in range(20):  # the loop goes on wanting the move while the head reconnects
+            head.move(Move(pan=0.7))
+            time.sleep(0.05)
     assert t.opened == 2  # opened again, on the third try
-    assert pelco_d.encode(Move(pan=0.7), 1) in t.writes and t.writes[-1] == STOP_BYTES
+    move = pelco_d.encode(Move(pan=0.7), 1)
+    # back, the head is stopped first, then gets the move still wanted; the failed write is not sent again
+    assert t.writes[:3] == [STOP_BYTES, STOP_BYTES, move] and t.writes[-1] == STOP_BYTES, t.writes
 
 
 def test_unplugged_for_good_raises_one_clear_error():
