@@ -216,7 +216,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     from pathlib import Path
 
     from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
-    from ..track.devices import Mapping, Profile, head_address
+    from ..track.devices import Mapping, Profile, check_address
     from ..track.devices.live import LiveEnv, box_to_view
     from ..track.intrinsic import reading_of
     from ..track.loop import Perception, run_loop
@@ -285,7 +285,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         raise InputError(f"policy {policy} starts from the target's box: give --box X,Y,W,H in the first camera frame")
     if box is not None and not hasattr(pol, "init_box"):
         LOG.warning(f"--box is for the OpenCV tracker policies; policy {policy} finds its target itself and ignores it")
-    address = head_address(protocol, address)  # bad input: refused before the run (no --json object, no --out folder)
+    check_address(protocol, address)  # bad input: refused before the run (no --json object, no --out folder)
     prof = Profile.load(profile) if profile else None
     if prof is not None and prof.protocol != protocol:
         LOG.warning(f"{profile} was measured over {prof.protocol}, this run speaks {protocol}")

@@ -364,10 +364,13 @@ class Perceiver:
             keyframe 12 frames before a cut read the cut's new picture; None with none on a side; the second frame
             of a video has one before it, and a cut there is one)."""
             at = errs.get(pos, float("nan"))
-            before_n, after_n = settle, settle
-            if math.isfinite(at):  # full rate: the errors are at hand
-                before_n = next((k - 1 for k in range(1, settle + 1) if errs.get(pos - k, 0.0) > at), settle)
-                after_n = next((k - 1 for k in range(1, settle + 1) if errs.get(pos + k, 0.0) > at), settle)
+
+            def reach(step: int) -> int:  # frames on that side up to the first of larger L_E (full rate: errors at hand)
+                if not math.isfinite(at):
+                    return settle
+                return next((k - 1 for k in range(1, settle + 1) if errs.get(pos + step * k, 0.0) > at), settle)
+
+            before_n, after_n = reach(-1), reach(1)
             before, after = either_side(maps, pos, before_n, after_n)
             t_before, t_after = either_side(thumbs, pos, before_n, after_n)
             return (picture_change(before, after, centred=True) if before and after else None,

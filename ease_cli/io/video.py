@@ -145,6 +145,13 @@ class VideoSource:
         Sets ``self._trailing_failures`` as it goes."""
         cap = self.cap
         index, failures, warned = -1, 0, False
+
+        def warn_once():
+            nonlocal warned
+            if not warned:
+                _warn(f"{self.name}: some frames failed to decode; skipping them")
+                warned = True
+
         while True:
             ok = cap.grab()
             if not ok:
@@ -155,18 +162,15 @@ class VideoSource:
                 if self.claimed_frames is None or index + failures >= self.claimed_frames or failures >= MAX_CONSECUTIVE_FAILURES:
                     return
                 continue
-            if failures and not warned:  # frames failed, yet the stream goes on: say so once
-                _warn(f"{self.name}: some frames failed to decode; skipping them")
-                warned = True
+            if failures:  # frames failed, yet the stream goes on: say so once
+                warn_once()
             steps = failures + 1  # each failed grab was a frame of the stream: numbers stay the original video's
             index += steps
             failures = self._trailing_failures = 0
             ms = cap.get(cv2.CAP_PROP_POS_MSEC)
             ok, image = cap.retrieve()  # sampled runs too: every frame's thumbnail places cuts exactly
             if not ok or image is None:
-                if not warned:
-                    _warn(f"{self.name}: some frames failed to decode; skipping them")
-                    warned = True
+                warn_once()
                 self.frames_failed += 1
                 image = None
             yield index, steps, ms, image

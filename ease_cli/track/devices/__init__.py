@@ -28,17 +28,22 @@ def codec_for(protocol: str):
         raise DeviceError(f"unknown protocol {protocol!r}: choose {', '.join(PROTOCOLS)}") from None
 
 
+def check_address(protocol: str, address: int | None) -> None:
+    """A DeviceError for an address the protocol cannot carry (None: the protocol's default; ascii takes any)."""
+    codec = codec_for(protocol)
+    if address is not None and address not in codec.ADDRESSES:
+        raise DeviceError(f"{protocol} addresses are {codec.ADDRESSES.start}..{codec.ADDRESSES.stop - 1}, not {address}")
+
+
 def head_address(protocol: str, address: int | None) -> int:
     """The address a head of ``protocol`` answers to (the protocol's default for None); one the
     protocol cannot carry is a DeviceError, and ascii, which has none, ignores it with a warning."""
+    check_address(protocol, address)
     codec = codec_for(protocol)
-    if codec is ascii and address not in (None, 0):  # 0: what this gave for ascii before (the call may come twice)
+    if codec is ascii and address is not None:
         logging.getLogger("ease").warning(f"the ascii protocol has no address: --address {address} is ignored")
         address = None
-    address = (0 if codec is ascii else 1) if address is None else address
-    if address not in codec.ADDRESSES:
-        raise DeviceError(f"{protocol} addresses are {codec.ADDRESSES.start}..{codec.ADDRESSES.stop - 1}, not {address}")
-    return address
+    return (0 if codec is ascii else 1) if address is None else address
 
 
 def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, address: int | None = None,
@@ -53,5 +58,5 @@ def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, 
     return PanTiltHead(codec, transport, address=address, name=port, **kw)
 
 
-__all__ = ["PROTOCOLS", "STOP", "DryRunTransport", "head_address", "Mapping", "MemoryTransport", "Move", "PanTiltHead", "Profile",
+__all__ = ["PROTOCOLS", "STOP", "DryRunTransport", "check_address", "head_address", "Mapping", "MemoryTransport", "Move", "PanTiltHead", "Profile",
            "SerialTransport", "codec_for", "from_action", "open_head"]

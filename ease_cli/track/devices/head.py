@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable
 
 from ...errors import DeviceError, DeviceLost
+from ...interrupts import interrupts_held
 from .commands import AXES, STOP, Move
 from .profile import Mapping
 
@@ -56,8 +57,6 @@ class PanTiltHead:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        from ...interrupts import interrupts_held
-
         try:
             with interrupts_held():  # a Ctrl-C while the stop waits for a reconnect must not keep it from going out
                 self.stop()
