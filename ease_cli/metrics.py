@@ -135,16 +135,20 @@ def _matched_scores(pred_segments, true_segments, classes) -> dict:
     return {"mof": correct / total if total else float("nan"), "iou": float(np.mean(ious)), "frames": total}
 
 
-def _in_frames(ev, fps, video: str, warn) -> list:
-    """``ev.segments`` in frames (inclusive ends); segments given in seconds need the frame rate."""
+def _in_frames(ev, fps, video: str, warn, clock=()) -> list:
+    """``ev.segments`` in frames (inclusive ends); segments given in seconds need the frame rate, or the (frame,
+    time) pairs of the run scored (``clock``)."""
     if getattr(ev, "unit", "frame") == "frame":
         return ev.segments
-    if not fps:
+    from .io.annotations import SegmentLabel, VideoEvents
+
+    by = VideoEvents(video, clock=list(clock or ev.clock))
+    if not fps and len(by.clock) < 2:
         warn(f"{video}: segments in seconds and no frame rate known: no MoF / IoU (pass --fps)")
         return []
-    from .io.annotations import SegmentLabel
-
-    return [SegmentLabel(round(s.start * fps), max(round(s.start * fps), round(s.end * fps)), s.label) for s in ev.segments]
+    starts = by.frame_numbers([s.start for s in ev.segments], fps)
+    ends = by.frame_numbers([s.end for s in ev.segments], fps)
+    return [SegmentLabel(a, max(a, b), s.label) for a, b, s in zip(starts, ends, ev.segments)]
 
 
 # ---------------------------------------------------------------- whole evaluation
@@ -153,19 +157,24 @@ class ScoreError(ValueError):
     pass
 
 
-def positions(ev, unit: str, fps: float | None) -> list[float]:
-    """Boundary positions of one VideoEvents in frames or seconds."""
+def positions(ev, unit: str, fps: float | None, clock=None) -> list[float]:
+    """Boundary positions of one VideoEvents in frames or seconds.  Frames and times convert through ``clock`` (the
+    (frame, time) pairs of the run scored, so that truth in frames meets a run's times as its frames came, gaps and
+    all), else ``ev``'s own, else at ``fps``."""
+    from .io.annotations import VideoEvents
+
+    by = VideoEvents(ev.video, clock=list(clock or ev.clock))
     if unit == "frame":
         if ev.frames or not ev.times:
             return list(ev.frames)
-        if not fps:
+        if not fps and len(by.clock) < 2:
             raise ScoreError(f"{ev.video or 'video'}: truth is in seconds, tolerance in frames: pass --fps")
-        return [round(t * fps) for t in ev.times]
+        return by.frame_numbers(ev.times, fps)
     if ev.times or not ev.frames:
         return list(ev.times)
-    if not fps:
+    if not fps and len(by.clock) < 2:
         raise ScoreError(f"{ev.video or 'video'}: boundaries are frame numbers, tolerance in seconds: pass --fps")
-    return [f / fps for f in ev.frames]
+    return by.seconds(ev.frames, fps)
 
 
 @dataclass
@@ -223,14 +232,15 @@ def evaluate(preds: dict, truths: dict, windows: list[WindowSet], missing: str =
                     unit = "frame"
                 else:
                     tols, unit = w.tolerances, w.unit
+                clock = pred.clock if len(pred.clock) >= 2 else truth.clock  # the run's own frame times first
                 try:
-                    p, t = positions(pred, unit, vfps), positions(truth, unit, vfps)
+                    p, t = positions(pred, unit, vfps, clock), positions(truth, unit, vfps, clock)
                 except ScoreError:
                     # Frames only and no frame rate anywhere: the paper's windows were
                     # frame counts at 30 fps, so that is the honest fallback.
                     warn(f"{v}: no frame rate known; using the paper's 30 fps windows (pass --fps to set it)")
                     vfps = 30.0
-                    p, t = positions(pred, unit, vfps), positions(truth, unit, vfps)
+                    p, t = positions(pred, unit, vfps, clock), positions(truth, unit, vfps, clock)
                 counts = [boundary_counts(p, t, tol) for tol in tols]
                 f1 = _mean(c.f1 for c in counts)
                 ann_f1s.append(f1)
@@ -248,10 +258,10 @@ def evaluate(preds: dict, truths: dict, windows: list[WindowSet], missing: str =
                 row[f"{w.name}_annotator"] = ann
                 row[f"{w.name}_f1_annotator_mean"] = _mean(ann_f1s)
         # segments matched to segments need no labels; truth in seconds is put in frames, as the predictions are
-        segs = [_in_frames(a, vfps, v, warn) for a in anns.values() if a.segments]
+        segs = [_in_frames(a, vfps, v, warn, pred.clock) for a in anns.values() if a.segments]
         segs = [a for a in segs if a]
         if segs and pred.segments:
-            sc = max((segment_scores(_in_frames(pred, vfps, v, warn), a) for a in segs), key=lambda d: d["iou"])
+            sc = max((segment_scores(_in_frames(pred, vfps, v, warn, pred.clock), a) for a in segs), key=lambda d: d["iou"])
             row["mof"], row["iou"], row["_seg_frames"] = sc["mof"], sc["iou"], sc.get("frames", 0)
             row["mof_label"], row["iou_label"] = sc["mof_label"], sc["iou_label"]
         rows.append(row)

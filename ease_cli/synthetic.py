@@ -152,3 +152,64 @@ def make_still_video(path: str | Path, frames: int = 150, size=(160, 120), fps: 
         writer.write(img)
     writer.release()
     return Truth([], [], frames, fps)
+
+
+def retime_mp4(path: str | Path, out: str | Path, seconds_apart: list[float]) -> None:
+    """Copy an mp4 of one video track (as OpenCV writes them: moov after mdat) with its frames shown
+    ``seconds_apart[i]`` after frame i: a pause in the recording, or a rate that varies, without ffmpeg.
+    Rewrites the track's sample durations (``stts``) and the durations that sum them."""
+    import struct
+
+    buf = bytearray(Path(path).read_bytes())
+
+    def boxes(start, end):
+        i = start
+        while i < end:
+            size, kind = struct.unpack(">I4s", buf[i:i + 8])
+            yield i, size, kind.decode("latin1")
+            i += size
+
+    def find(names, start=0, end=None):
+        chain, end = [], len(buf) if end is None else end
+        for name in names:
+            off, size = next((o, s) for o, s, k in boxes(start, end) if k == name)
+            chain.append((off, size))
+            start, end = off + 8, off + size
+        return chain
+
+    mdhd = find(["moov", "trak", "mdia", "mdhd"])[-1][0]
+    if buf[mdhd + 8] != 0:
+        raise ValueError(f"{path}: a version-1 mdhd; only OpenCV's version-0 files are handled")
+    timescale = struct.unpack(">I", buf[mdhd + 20:mdhd + 24])[0]
+    deltas = [max(1, round(s * timescale)) for s in seconds_apart]
+    chain = find(["moov", "trak", "mdia", "minf", "stbl", "stts"])
+    off, size = chain[-1]
+    entries = struct.unpack(">I", buf[off + 12:off + 16])[0]
+    counts = struct.unpack(f">{2 * entries}I", buf[off + 16:off + 16 + 8 * entries])[0::2]
+    if sum(counts) != len(deltas):
+        raise ValueError(f"{path}: {sum(counts)} frames, {len(deltas)} durations given")
+    runs: list[list[int]] = []
+    for d in deltas:
+        if runs and runs[-1][1] == d:
+            runs[-1][0] += 1
+        else:
+            runs.append([1, d])
+    body = buf[off + 8:off + 12] + struct.pack(">I", len(runs)) + b"".join(struct.pack(">II", c, d) for c, d in runs)
+    new = struct.pack(">I4s", 8 + len(body), b"stts") + body
+    buf[off:off + size] = new
+    for o, s in chain[:-1]:  # the boxes that hold it grow or shrink with it
+        buf[o:o + 4] = struct.pack(">I", s + len(new) - size)
+    total = sum(deltas)
+    mdhd = find(["moov", "trak", "mdia", "mdhd"])[-1][0]
+    buf[mdhd + 24:mdhd + 28] = struct.pack(">I", total)
+    mvhd = find(["moov", "mvhd"])[-1][0]
+    movie = total * struct.unpack(">I", buf[mvhd + 20:mvhd + 24])[0] // timescale
+    buf[mvhd + 24:mvhd + 28] = struct.pack(">I", movie)
+    tkhd = find(["moov", "trak", "tkhd"])[-1][0]
+    buf[tkhd + 28:tkhd + 32] = struct.pack(">I", movie)
+    try:
+        elst = find(["moov", "trak", "edts", "elst"])[-1][0]
+        buf[elst + 16:elst + 20] = struct.pack(">I", movie)
+    except StopIteration:  # no edit list
+        pass
+    Path(out).write_bytes(bytes(buf))

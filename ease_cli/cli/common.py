@@ -8,6 +8,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -49,9 +50,39 @@ REPEAT_S = 1.0  # a signal this soon after the last one raised is the same reque
 _stops = {"raised_at": None, "sigint_ignored": False}
 
 
+# Modules whose import runs native code that calls back into Python (torch: its C++ start-up, e.g.
+# ``torch._C._c10d_init()``): a KeyboardInterrupt raised in such a callback crosses C++ that cannot pass it on,
+# and the process aborts (exit 134, a dump of C++ and Python frames).  A stop while one of them is being
+# imported waits for the import's end.
+NATIVE_IMPORTS = ("torch",)
+IMPORT_POLL_S = 0.02
+
+
+def _importing_native() -> bool:
+    for name in NATIVE_IMPORTS:
+        spec = getattr(sys.modules.get(name), "__spec__", None)
+        if getattr(spec, "_initializing", False):
+            return True
+    return False
+
+
+def _after_native_import(signum: int) -> None:
+    """Send ``signum`` again once no module of NATIVE_IMPORTS is being imported (from a helper thread; the
+    handler then runs in the main thread, where the import has returned)."""
+
+    def wait_then_send():
+        while _importing_native():
+            time.sleep(IMPORT_POLL_S)
+        signal.raise_signal(signum)
+
+    threading.Thread(target=wait_then_send, name="ease-stop-after-import", daemon=True).start()
+
+
 def _stop_signal(signum, frame):
     """SIGINT, and SIGTERM as if it were SIGINT: a KeyboardInterrupt, so every Ctrl-C path runs on either
     (partial outputs, checkpoints, the head's stop)."""
+    if _importing_native():
+        return _after_native_import(signum)
     now = time.monotonic()
     if _stops["raised_at"] is not None and now - _stops["raised_at"] < REPEAT_S:
         return  # raised again, it would cut short the saving the first one started

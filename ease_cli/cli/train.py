@@ -75,10 +75,10 @@ def train(inputs, output, **kw):
 
     encoded = encoded_path(output)  # each video's features once encoded, until the run is complete
 
-    def encodings_kept() -> str:
+    def encodings_kept(then: str = "the same command goes on from there") -> str:
         n = sum(cached_features(encoded, fp).is_file() for fp, path in zip(fingerprints, inputs) if not is_feature_file(path))
-        return (f"; the {plural(n, 'video')} encoded so far {'is' if n == 1 else 'are'} kept in {encoded}, and the same command "
-                "goes on from there") if n else ""
+        return (f"; the {plural(n, 'video')} encoded so far {'is' if n == 1 else 'are'} kept in {encoded}, and {then}"
+                if n else "")
 
     result = None  # set once training has ended: an interrupt after that loses nothing
     done = len(st["losses"]) if st else 0
@@ -96,8 +96,8 @@ def train(inputs, output, **kw):
                     1, rate=f"epoch {e}: loss {loss:.4g}, held out {held:.4g} (persistence {pers:.4g})"),
                     log=lambda m: click.echo(m, err=True), inputs=fingerprints,
                     stale=loss_curve_paths(output))
-            except ValueError as e:
-                raise InputError(str(e)) from None
+            except ValueError as e:  # settings the inputs cannot serve: what was encoded waits for other settings
+                raise InputError(f"{e}{encodings_kept('a run of the same inputs with other settings reads it from there')}") from None
     except KeyboardInterrupt as e:
         if result is not None:  # training had ended (the bar was closing): finish as an uninterrupted run would
             _finish(result, output, cfg, encoded)

@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from ..core.boundaries import LEVELS
 
 
@@ -40,6 +42,44 @@ class VideoEvents:
     length_frames: float | None = None
     length_time: float | None = None
     partial: bool = False  # predictions of a run cut short (`"partial": true` in `ease segment` JSON): its length is where it stopped
+    # (frame, time) pairs the file gives for this video (`ease segment` output: each segment's first and last frame), in
+    # frame order: frames and times convert by them, so a file with a gap or a varying rate converts as its frames came
+    clock: list[tuple[float, float]] = field(default_factory=list)
+
+    def seconds(self, frames, fps: float | None) -> list[float]:
+        """``frames`` in seconds: by ``clock`` where it holds two pairs or more (beyond its ends at ``fps``), else at ``fps``."""
+        return [float(v) for v in _through_clock(self.clock, fps, frames, from_frames=True)]
+
+    def frame_numbers(self, times, fps: float | None) -> list[float]:
+        """``times`` as frame numbers (rounded), the inverse of ``seconds``."""
+        return [float(round(v)) for v in _through_clock(self.clock, fps, times, from_frames=False)]
+
+
+def _through_clock(clock, fps, values, from_frames: bool):
+    values = np.asarray(list(values), dtype=np.float64)
+    pairs = sorted(set(clock))
+    if len(pairs) < 2:
+        if not fps:
+            raise ValueError("no frame rate")
+        return values / fps if from_frames else values * fps
+    f = np.array([p[0] for p in pairs])
+    t = np.array([p[1] for p in pairs])
+    x, y = (f, t) if from_frames else (t, f)
+    rate = (1 / fps if from_frames else fps) if fps else (y[-1] - y[0]) / (x[-1] - x[0] or 1)
+    out = np.interp(values, x, y)
+    out = np.where(values < x[0], y[0] + (values - x[0]) * rate, out)
+    return np.where(values > x[-1], y[-1] + (values - x[-1]) * rate, out)
+
+
+def clock_of(rows) -> list[tuple[float, float]]:
+    """(frame, time) pairs of segment rows (start_frame, end_frame, start_time, end_time), times known."""
+    def known(v) -> bool:
+        return isinstance(v, (int, float)) and math.isfinite(v)
+
+    pairs = set()
+    for a, b, ta, tb in rows:
+        pairs |= {(float(f), float(t)) for f, t in ((a, ta), (b, tb)) if known(f) and known(t)}
+    return sorted(pairs)
 
 
 def truth_rows(video: str, boundaries) -> list[tuple]:
@@ -302,6 +342,7 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
         ev.segments = [SegmentLabel(a, b, str(k)) for k, (a, b, _, _) in enumerate(ss)]
         ev.length_frames = ss[-1][1] + 1
         ev.fps = _fps_from(ss)
+        ev.clock = clock_of(ss)
         if ss[-1][3] is not None:
             ev.length_time = _length_time(ss[-1][3], ev.fps)
         out[(video, "")] = ev
@@ -311,8 +352,12 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
 
 
 def _fps_from(ss) -> float | None:
-    """Frame rate implied by frame/time pairs of an `ease segment` table."""
-    pts = [(s[1], s[3]) for s in ss if s[3] is not None and s[3] > 0]
+    """Frame rate implied by frame/time pairs of an `ease segment` table: the median over its segments (a segment
+    across a gap in the recording, or at another rate, does not set it for the others)."""
+    rates = [(b - a) / (tb - ta) for a, b, ta, tb in ss if ta is not None and tb is not None and tb > ta and b > a]
+    if rates:
+        return float(np.median(rates))
+    pts = [(s[1], s[3]) for s in ss if s[3] is not None and s[3] > 0]  # one-frame segments only: from the start
     if not pts:
         return None
     f, t = pts[-1]
@@ -381,6 +426,8 @@ def _read_prediction_json(path: Path, level: str | None = None) -> dict[tuple[st
             if all(f in by_start for f in ev.frames):
                 ev.times = [float(by_start[f]) for f in ev.frames]
         ev.segments = [SegmentLabel(float(s["start_frame"]), float(s["end_frame"]), str(i)) for i, s in enumerate(segs)]
+        ev.clock = clock_of((s.get("start_frame"), s.get("end_frame"), s.get("start_time"), s.get("end_time"))
+                            for s in segs if isinstance(s, dict))
         out[(ev.video, "")] = ev
     if repeats:
         _warn_repeats(path, repeats)

@@ -36,11 +36,26 @@ def smpte(frame: int, fps: float) -> str:
     return f"{f // (3600 * rate):02d}:{f // (60 * rate) % 60:02d}:{f // rate % 60:02d}:{f % rate:02d}"
 
 
+def timeline_frames(rec: dict) -> list[tuple[int, int]]:
+    """Each segment's (in, out) on an editor's timeline, in frames at the record's rate, out exclusive: its frame numbers
+    -- or, where its frames' times depart from them (a pause in the recording, a rate that varies: more than a frame off
+    somewhere), its times from the first frame's on, as an editor conforms such a file to one
+    rate."""
+    segs, fps = rec["segments"], float(rec["fps"])
+    frames = [(int(s["start_frame"]), int(s["end_frame"]) + 1) for s in segs]
+    if not segs or not all(isinstance(s.get(k), (int, float)) for s in segs for k in ("start_time", "end_time")):
+        return frames
+    t0, f0 = float(segs[0]["start_time"]), int(segs[0]["start_frame"])
+    timed = [(f0 + round((float(s["start_time"]) - t0) * fps), f0 + round((float(s["end_time"]) - t0) * fps) + 1) for s in segs]
+    if all(abs(a - b) <= 1 and abs(c - d) <= 1 for (a, c), (b, d) in zip(frames, timed)):  # a frame's jitter is no pause
+        return frames
+    return timed
+
+
 def edl(rec: dict, video: str | Path) -> str:
     name = Path(video).name
     lines = [f"TITLE: {Path(video).stem}", "FCM: NON-DROP FRAME", ""]
-    for i, s in enumerate(rec["segments"], 1):
-        a, b = int(s["start_frame"]), int(s["end_frame"]) + 1  # EDL out points are exclusive
+    for i, (a, b) in enumerate(timeline_frames(rec), 1):  # EDL out points are exclusive
         tc = f"{smpte(a, rec['fps'])} {smpte(b, rec['fps'])}"
         lines += [f"{i:03d}  AX       V     C        {tc} {tc}", f"* FROM CLIP NAME: {name}", ""]
     return "\n".join(lines)
@@ -59,8 +74,8 @@ def otio(rec: dict, video: str | Path) -> str:
     url = Path(video).resolve().as_uri()
     rate = float(rec["fps"])
     clips = []
-    for s in rec["segments"]:
-        a, n = int(s["start_frame"]), int(s["end_frame"]) - int(s["start_frame"]) + 1
+    for s, (a, b) in zip(rec["segments"], timeline_frames(rec)):
+        n = b - a
         clip = _item("Clip.2", f"segment {s['segment']}", metadata={"ease": {k: s.get(k) for k in ("kind", "level", "strength", "keyframe")}},
                      media_references={"DEFAULT_MEDIA": {"OTIO_SCHEMA": "ExternalReference.1", "metadata": {}, "name": "",
                                                          "available_range": None, "available_image_bounds": None, "target_url": url}},

@@ -30,22 +30,44 @@ MAX_REORDER = 16  # H.264's deepest reordering; a larger one is not B-frames, an
 REORDER_BYTES = 256 * 2**20  # the most frames held back for it may take (1080p: 41 frames; 4K: 10)
 
 
-def reorder_depth(path: str) -> int:
-    """How many grabs later than its own a frame's time may be reported in this file's first frames (0: in
-    order): the most any of the times, sorted, lies behind its place.  Read by a capture of its own."""
+RATE_MISMATCH = 0.05  # the frames' own spacing off the container's average rate by more: the spacing counts
+
+
+def probe_stamps(path: str) -> list[float]:
+    """The stream times (ms) OpenCV reports after each of the file's first ``REORDER_PROBE`` grabs, in grab
+    order, read by a capture of its own ([] when it reports none)."""
     cap = cv2.VideoCapture(path)
     stamps = []
     try:
         while len(stamps) < REORDER_PROBE and cap.grab():
             ms = cap.get(cv2.CAP_PROP_POS_MSEC)
             if ms is None or not np.isfinite(ms):
-                return 0
+                return []
             stamps.append(ms)
     finally:
         cap.release()
+    return stamps
+
+
+def reorder_depth(path_or_stamps) -> int:
+    """How many grabs later than its own a frame's time may be reported in this file's first frames (0: in
+    order): the most any of the times, sorted, lies behind its place."""
+    stamps = probe_stamps(path_or_stamps) if isinstance(path_or_stamps, str) else list(path_or_stamps)
     order = sorted(range(len(stamps)), key=stamps.__getitem__)  # the grab at which the k-th smallest time came
     depth = max((pos - k for k, pos in enumerate(order)), default=0)
     return depth if depth <= MAX_REORDER else 0
+
+
+def stamped_rate(stamps) -> float | None:
+    """Frames per second from the median spacing of the probed times (None with fewer than 8 frames, or none
+    apart): what the frames themselves say, where a container's average rate counts a gap in the recording
+    as if frames filled it (25 fps with one 10 s pause in 4 s of frames: 7.2 fps)."""
+    times = np.sort(np.asarray(stamps, dtype=np.float64))
+    gaps = np.diff(times)
+    gaps = gaps[gaps > 0]
+    if len(gaps) < 7:
+        return None
+    return 1000.0 / float(np.median(gaps))
 
 
 class FrameProgress:
@@ -89,6 +111,15 @@ def _warn(msg: str) -> None:
     logging.getLogger("ease").warning(msg)  # the CLI shows it as "warning: ..." (none with -q)
 
 
+_SAID: set[str] = set()  # what the file says about itself is said once a process, though commands open it twice
+
+
+def _warn_once(msg: str) -> None:
+    if msg not in _SAID:
+        _SAID.add(msg)
+        _warn(msg)
+
+
 class VideoSource:
     """Iterate ``Frame`` objects from a file path or a camera index.
 
@@ -122,6 +153,13 @@ class VideoSource:
             raise VideoError(f"{path}: cannot open as a video (not a video file, or an unsupported codec)")
         fps_meta = self.cap.get(cv2.CAP_PROP_FPS)
         self.fps = float(fps_meta) if fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000 else 25.0
+        self._stamps = None if self.is_camera else probe_stamps(str(path))  # cameras: in order, at their own rate
+        spaced = stamped_rate(self._stamps) if self._stamps else None
+        if spaced is not None and 0 < spaced < 1000 and abs(spaced / self.fps - 1) > RATE_MISMATCH:
+            # gaps, seconds and timecodes are counted in frames at the rate the frames come at, not the average
+            _warn_once(f"{self.name}: the container says {self.fps:.4g} fps, its frames come {1000 / spaced:.4g} ms apart: "
+                  f"counted at {spaced:.4g} fps (each frame keeps its own time)")
+            self.fps = spaced
         # the frames processed per second, as `ease segment` runs at it (ease_cli.api.segment)
         self.rate = min(fps, self.fps) if fps else self.fps
         if self.sample_fps is not None and self.sample_fps >= self.fps * 0.999 and not self.is_camera:
@@ -206,7 +244,7 @@ class VideoSource:
         """Frames a grab's reported time may come after its own (0: in order), read once from the file's first
         ``REORDER_PROBE`` frames by a capture of its own; cameras are taken as in order."""
         if self._reorder is None:
-            depth = 0 if self.is_camera else reorder_depth(str(self.path))
+            depth = 0 if self.is_camera else reorder_depth(self._stamps or [])
             frame_bytes = max(1, self.width * self.height * 3)
             if depth and (depth + 1) * frame_bytes > REORDER_BYTES:  # held back frames cost memory: 4K at depth 16, 400 MB
                 _warn(f"{self.name}: its times come in decode order, {depth} frames deep; too many frames of this size to hold "

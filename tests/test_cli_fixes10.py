@@ -1,0 +1,172 @@
+"""Defects found in the round after 2026-12-24's: each test builds the case that showed it."""
+
+import os
+import signal
+import sys
+import time
+import types
+
+import pytest
+
+
+def test_a_stop_while_torch_imports_waits_for_the_import(monkeypatch):
+    # a Ctrl-C 0.9 s into `ease segment` landed in torch's C++ start-up (torch._C._c10d_init calls back into
+    # Python): the KeyboardInterrupt could not cross the C++ frames and the process aborted, exit 134
+    from ease_cli.cli import common
+
+    fake = types.ModuleType("ease_fake_native")
+    fake.__spec__ = types.SimpleNamespace(_initializing=True)
+    monkeypatch.setitem(sys.modules, "ease_fake_native", fake)
+    monkeypatch.setattr(common, "NATIVE_IMPORTS", ("ease_fake_native",))
+    monkeypatch.setitem(common._stops, "raised_at", None)
+    old = signal.signal(signal.SIGINT, common._stop_signal)
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.3)  # the handler has run (signals reach Python between bytecodes): no stop yet
+        fake.__spec__._initializing = False  # the import ends
+        with pytest.raises(KeyboardInterrupt):
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def test_a_stop_with_no_import_under_way_stops_at_once(monkeypatch):
+    from ease_cli.cli import common
+
+    monkeypatch.setattr(common, "NATIVE_IMPORTS", ("ease_fake_native_absent",))
+    monkeypatch.setitem(common._stops, "raised_at", None)
+    with pytest.raises(KeyboardInterrupt):
+        common._stop_signal(signal.SIGINT, None)
+
+
+def test_train_refused_after_encoding_says_what_it_kept_and_a_run_with_other_settings_reads_it(tmp_path, monkeypatch):
+    # `ease train` of a 3-frame clip was refused (inputs shorter than --seq-len) after encoding it, and left
+    # its encodings folder behind without a word
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+    from ease_cli.io import video as video_io
+    from ease_cli.synthetic import make_still_video
+
+    video = tmp_path / "short.mp4"
+    make_still_video(video, frames=3, size=(64, 64))
+    out = tmp_path / "p.pt"
+    r = CliRunner().invoke(cli, ["train", str(video), "-o", str(out), "--encoder", "tiny", "--epochs", "1"])
+    assert r.exit_code == 2
+    encoded = tmp_path / "p.pt.encoded"
+    assert f"kept in {encoded}" in r.output and "other settings" in r.output
+    assert len(list(encoded.iterdir())) == 1
+
+    opened = []
+    real = video_io.VideoSource
+    monkeypatch.setattr(video_io, "VideoSource", lambda *a, **k: opened.append(a) or real(*a, **k))
+    r = CliRunner().invoke(cli, ["train", str(video), "-o", str(out), "--encoder", "tiny", "--epochs", "1", "--seq-len", "2",
+                                 "--batch", "1"])
+    assert r.exit_code == 0, r.output
+    assert opened == []  # the second run read the kept encodings: it never decoded the video
+    assert out.is_file() and not encoded.exists()  # the run completed: its encodings go
+
+
+@pytest.fixture(scope="module")
+def paused(tmp_path_factory):
+    """The same 100 frames (cuts at 25, 50, 75; 25 fps) twice: evenly timed, and with a 10 s pause in the recording
+    after frame 49 -- whose container then claims 7.16 fps on average."""
+    from ease_cli.synthetic import make_video, retime_mp4
+
+    d = tmp_path_factory.mktemp("paused")
+    make_video(d / "even.mp4", scenes=(25, 25, 25, 25), size=(96, 72))
+    apart = [0.04] * 100
+    apart[49] = 10.0
+    retime_mp4(d / "even.mp4", d / "gap.mp4", apart)
+    return d
+
+
+def _segment_json(path, *args):
+    import json
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    r = CliRunner().invoke(cli, ["segment", str(path), "--encoder", "tiny", "--json", *args])
+    assert r.exit_code == 0, r.output
+    return json.loads(r.stdout[r.stdout.index("{"):]), r
+
+
+def test_a_pause_in_the_recording_counts_frames_at_the_rate_they_come(paused):
+    # one 10 s pause: the container's average (7.16 fps) turned --min-gap 1.0 into 8 frames (0.32 s at the frames'
+    # 25 fps), and the run gave 20 segments where the evenly timed copy gives 4
+    even, _ = _segment_json(paused / "even.mp4", "--min-gap", "1.0")
+    gap, r = _segment_json(paused / "gap.mp4", "--min-gap", "1.0")
+    assert gap["fps"] == pytest.approx(25.0)
+    assert "the container says 7.163 fps, its frames come 40 ms apart: counted at 25 fps" in r.stderr
+    assert gap["boundaries"] == even["boundaries"]
+    times = {e["frame"]: e["time"] for e in gap["events"]}
+    assert times[50] == pytest.approx(11.96, abs=1e-3)  # each frame keeps its own time
+    assert len(gap["segments"]) == len(even["segments"])
+
+
+def test_a_runs_own_boundaries_score_perfect_on_a_paused_recording(paused, tmp_path):
+    # truth made from the run's own start frames scored F1 0.28 (frames were put in seconds at the average rate)
+    import csv
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    run = tmp_path / "run.csv"
+    r = CliRunner().invoke(cli, ["segment", str(paused / "gap.mp4"), "--encoder", "tiny", "-o", str(run), "--min-gap", "1.0"])
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(run.open()))
+    assert len(rows) >= 3
+    (tmp_path / "frames.csv").write_text("video,frame\n" + "".join(f"gap.mp4,{x['start_frame']}\n" for x in rows[1:]))
+    (tmp_path / "times.csv").write_text("video,time\n" + "".join(f"gap.mp4,{x['start_time']}\n" for x in rows[1:]))
+    (tmp_path / "segs.csv").write_text("video,start_time,end_time,label\n" + "".join(
+        f"gap.mp4,{x['start_time']},{x['end_time']},{i}\n" for i, x in enumerate(rows)))
+    for truth in ("frames", "times", "segs"):
+        import json
+
+        r = CliRunner().invoke(cli, ["score", str(run), "--gt", str(tmp_path / f"{truth}.csv"), "--json"])
+        assert r.exit_code == 0, r.output
+        rep = json.loads(r.stdout[r.stdout.index("{"):])
+        assert rep["strict"]["micro"]["f1"] == 1.0 and rep["relaxed"]["micro"]["f1"] == 1.0, truth
+        if truth == "segs":
+            assert rep["segments"]["mof"] == 1.0 and rep["segments"]["iou"] == 1.0
+
+
+def test_an_edl_of_a_paused_recording_places_cuts_at_their_times(paused, tmp_path):
+    # the EDL counted frames: the cut at frame 50 (11.96 s) was at 00:00:02:00 at 25 fps
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    r = CliRunner().invoke(cli, ["segment", str(paused / "gap.mp4"), "--encoder", "tiny", "-o", str(tmp_path / "r.csv"),
+                                 "--min-gap", "1.0", "--export", "edl,otio", "--export-dir", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    edl = (tmp_path / "gap.edl").read_text()
+    assert "00:00:11:24 00:00:12:24" in edl  # frame 50 at 11.96 s: 11 s and 24 frames
+    assert "00:00:01:00 00:00:02:00" in edl  # before the pause, frames and times agree
+    from ease_cli.io.exports import timeline_frames
+
+    even = {"fps": 25.0, "segments": [{"start_frame": 0, "end_frame": 24, "start_time": 0.0, "end_time": 0.96},
+                                      {"start_frame": 25, "end_frame": 49, "start_time": 1.0, "end_time": 1.96}]}
+    assert timeline_frames(even) == [(0, 25), (25, 50)]  # an evenly timed file: its frame numbers, as before
+
+
+def test_plot_truth_in_seconds_lands_on_the_frames_of_those_times(paused, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+    from ease_cli.io import outputs
+
+    drawn = []
+    real = outputs.plot_curve
+    monkeypatch.setattr(outputs, "plot_curve", lambda *a, **k: drawn.append(k.get("truth")) or real(*a, **k))
+    (tmp_path / "gt.csv").write_text("video,time\ngap.mp4,1.0\ngap.mp4,11.96\ngap.mp4,12.96\n")
+    r = CliRunner().invoke(cli, ["segment", str(paused / "gap.mp4"), "--encoder", "tiny", "-o", str(tmp_path / "r.csv"),
+                                 "--plot", str(tmp_path / "p.png"), "--gt", str(tmp_path / "gt.csv")])
+    assert r.exit_code == 0, r.output
+    assert drawn == [[25, 50, 75]]
+    assert "past the video's end" not in r.output
