@@ -170,3 +170,114 @@ def test_plot_truth_in_seconds_lands_on_the_frames_of_those_times(paused, tmp_pa
     assert r.exit_code == 0, r.output
     assert drawn == [[25, 50, 75]]
     assert "past the video's end" not in r.output
+
+
+def test_a_run_from_init_takes_the_network_settings_of_the_file_it_starts_from(tmp_path, monkeypatch):
+    # the documented `ease track train --policy HYBRID --init EASE` was refused: "trained with other follow" (the shipped
+    # ease has the "follow" choice, a new run's default has not)
+    import torch
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    monkeypatch.chdir(tmp_path)
+    base = ["track", "train", "--sim", "Room", "--encoder", "tiny", "--steps", "8", "--set", "num_envs=1",
+            "--set", "align_steps=4", "--set", "batch=2", "--set", "seq_len=2", "--set", "burn_in=0"]
+    r = CliRunner().invoke(cli, [*base, "-o", "a.pt", "--set", "follow=true", "--set", "hidden=32"])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, [*base, "-o", "b.pt", "--policy", "HYBRID", "--init", "a.pt"])
+    assert r.exit_code == 0, r.output
+    cfg = torch.load(tmp_path / "b.pt", weights_only=True)["config"]
+    assert cfg["follow"] is True and cfg["hidden"] == 32 and cfg["init"] == "a.pt"
+
+
+def test_eval_of_policies_on_different_encoders_says_they_disagree(tmp_path, monkeypatch):
+    # each file's hint sent the user to the other's: "p.pt: ... run it with --encoder tiny", then with it, "the shipped
+    # ease policy: ... run it with --encoder lite0"
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(cli, ["track", "train", "--sim", "Room", "--encoder", "tiny", "--steps", "8", "-o", "p.pt",
+                                 "--set", "num_envs=1", "--set", "align_steps=4", "--set", "batch=2", "--set", "seq_len=2",
+                                 "--set", "burn_in=0", "--set", "hidden=8"])
+    assert r.exit_code == 0, r.output
+    for extra in ([], ["--encoder", "tiny"], ["--encoder", "lite0"]):
+        r = CliRunner().invoke(cli, ["track", "eval", "--policy", "p.pt,ease", "--envs", "Room", "--episodes", "1", "--steps", "2",
+                                     "--no-events", *extra])
+        assert r.exit_code == 2, (extra, r.output)
+        assert "trained on different encoders (" in r.output and "p.pt on tiny" in r.output and "ease on lite0" in r.output
+
+
+def test_encoders_freed_in_the_order_they_were_made_leave_a_ctrl_c_working():
+    # each OpenVINO Core gave the main thread an alternate signal stack and, freed, put back the one it had found: two
+    # encoders freed first-made-first left that stack unmapped, and the next Ctrl-C was a segmentation fault (exit 139;
+    # the suite's in-process Ctrl-C tests crashed after tests that had built encoders)
+    import subprocess
+
+    pytest.importorskip("openvino")
+    code = ("import gc, signal, time, numpy as np\n"
+            "from ease_cli.core.encoder import Encoder\n"
+            "a = Encoder('lite0', None, 'auto'); b = Encoder('lite0', None, 'auto')\n"
+            "assert a.runtime == b.runtime == 'openvino', a.runtime\n"
+            "a([np.zeros((64, 64, 3), np.uint8)]); b([np.zeros((64, 64, 3), np.uint8)])\n"
+            "del a; gc.collect(); del b; gc.collect()\n"
+            "got = []\n"
+            "signal.signal(signal.SIGINT, lambda s, f: got.append(s))\n"
+            "signal.raise_signal(signal.SIGINT); time.sleep(0.1)\n"
+            "print('handled' if got else 'not handled')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, (done.returncode, done.stderr[-2000:])
+    assert done.stdout.strip() == "handled"
+
+
+@pytest.mark.parametrize("spec, said", [("nope.mp4", "camera nope.mp4: no such file"),
+                                        ("clips/nope", "camera clips/nope: no such file"),
+                                        ("webcam", "camera 'webcam': not a camera index, /dev/video*, stream URL or existing file")])
+def test_a_missing_camera_file_is_named_as_ease_segment_names_it(spec, said, tmp_path, monkeypatch):
+    from ease_cli.errors import DeviceError
+    from ease_cli.track.devices.camera import Camera
+
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(DeviceError) as e:
+        Camera(spec)
+    assert str(e.value) == said
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["track", "--sim", "City-L2", "train", "-o", "new.pt", "--steps", "8"],
+     "--sim goes after the command's name: `ease track train --sim ...` (see `ease track train --help`)"),
+    (["track", "-q", "eval", "--policy", "still", "--envs", "Room"],
+     "-q goes after the command's name: `ease track eval -q ...` (see `ease track eval --help`)"),
+    (["track", "--json", "train", "-o", "zz.pt"],
+     "--json is an option of `ease track` itself, not of `ease track train` (see `ease track train --help`)"),
+    (["-q", "sim", "list"], "-q goes after the command's name: `ease sim list -q ...` (see `ease sim list --help`)"),
+    (["--threads", "1", "sim", "list"], "--threads goes after the command's name: `ease sim list --threads ...`"),
+])
+def test_options_before_a_subcommand_are_refused_saying_where_they_go(argv, said, tmp_path):
+    # `ease track --sim City-L2 train` trained on Room-L4 and `ease track -q eval` printed its table: the group's options
+    # were dropped without a word; `ease -q sim list` sent the user to `ease sim -q`, which is refused too
+    import subprocess
+    from pathlib import Path
+
+    ease = Path(sys.executable).with_name("ease")
+    done = subprocess.run([str(ease), *argv], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith(f"ease: error: {said}") and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not list(tmp_path.iterdir())  # nothing trained, nothing written
+
+
+def test_quiet_help_names_json_only_where_the_command_has_it():
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    def quiet_help(*path):
+        out = CliRunner().invoke(cli, [*path, "--help"], terminal_width=200).output
+        return " ".join(out.split())
+
+    assert "(output asked for, as --json, still prints)" in quiet_help("segment")
+    for path in (("split",), ("train",), ("demo",), ("sim", "list")):
+        text = quiet_help(*path)
+        assert "--json" not in text and "the files asked for are still written" in text, path

@@ -205,7 +205,7 @@ def test_dueling_heads_split_value_and_advantage(tiny, tmp_path):
     z = loaded.head[:-1](h)
     assert torch.allclose(q, loaded.value(z) + loaded.head[-1](z) - loaded.head[-1](z).mean(dim=1, keepdim=True), atol=1e-6)
     # --init from a dueling file into a plain run is refused in one line
-    with pytest.raises(PolicyError, match="other dueling"):
+    with pytest.raises(PolicyError, match="trained with dueling=true, this run asks for dueling=false"):
         train_dqn(DQNConfig(**{**cfg.__dict__, "dueling": False, "init": str(tmp_path / "d.pt")}), tmp_path / "p.pt",
                   perceiver=tiny, log=lambda m: None)
     assert QNetwork(11, hidden=8, reduce=2).value is None  # the default is the plain head of the shipped files
@@ -615,7 +615,7 @@ def test_training_can_start_from_another_policy(tiny, tmp_path):
     train_dqn(DQNConfig(**{**cfg.__dict__, "total_steps": 32, "init": ""}), tuned, resume=True, perceiver=tiny, log=lambda m: None)
     assert load_dqn(tuned)[1].init == str(first)
     # settings that do not fit the init file, or no file: one clear error before anything runs
-    with pytest.raises(PolicyError, match="other hidden"):
+    with pytest.raises(PolicyError, match="trained with hidden=8, this run asks for hidden=16"):
         train_dqn(DQNConfig(total_steps=16, align_steps=16, init=str(first), **{**small, "hidden": 16}), tmp_path / "x.pt",
                   perceiver=tiny, log=lambda m: None)
     r = CliRunner().invoke(cli, ["track", "train", "--encoder", "tiny", "--steps", "16", "-o", str(tmp_path / "y.pt"),

@@ -62,7 +62,8 @@ def test_init_names_the_settings_to_pass_and_takes_names_in_any_case(run, tmp_pa
     monkeypatch.chdir(tmp_path)
     code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "h.pt", "--policy", "HYBRID", "--init",
                             str(root / name), "--steps", "8", *TINY, "--set", "follow=true")
-    one_error_line(code, err, "trained with other follow; train with its settings: --set follow=false")
+    one_error_line(code, err, "its network was trained with follow=false, this run asks for follow=true; a run from it keeps "
+                              "its network's settings: drop those --set")
     # EASE is the shipped ease (a lite0 policy): the hint names the encoder, and the policy by its name
     code, _, err = run_main(monkeypatch, capsys, "track", "train", "-o", "h.pt", "--policy", "Hybrid", "--init", "EASE",
                             "--steps", "8", *TINY)
@@ -305,4 +306,5 @@ def test_a_shipped_policy_beside_a_tiny_file_keeps_the_default_and_the_refusal_n
     policy = str(root / name)  # trained with --encoder tiny; the shipped ease runs on lite0: they cannot run together
     code, _, err = run_main(monkeypatch, capsys, "track", "eval", "--policy", f"ease,{policy}", "--envs", "Room",
                             "--episodes", "1", "--steps", "5", "--no-events")
-    one_error_line(code, err, f"{policy}: trained on the tiny encoder, not lite0: run it with --encoder tiny")
+    one_error_line(code, err, f"the policies were trained on different encoders (ease on lite0, {policy} on tiny): one run "
+                              "uses one encoder; give them to separate runs")

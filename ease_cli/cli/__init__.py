@@ -121,10 +121,13 @@ def _before_the_command(e: click.NoSuchOption) -> str | None:
     group = e.ctx.command if e.ctx else None
     if not isinstance(group, click.Group) or e.option_name not in EVERY_COMMAND_OPTIONS:
         return None
-    name = next((a for a in sys.argv[1:] if a in group.commands), None)
-    where = f"{e.ctx.command_path} {name or 'COMMAND'}"
-    helps = f"{e.ctx.command_path} {name}" if name else e.ctx.command_path
-    return f"{e.option_name} goes after the command's name: `{where} {e.option_name} ...` (see `{helps} --help`)"
+    path, cmd = e.ctx.command_path, group  # down to the command that runs: `ease -q sim list` -> `ease sim list -q`
+    for arg in sys.argv[1:]:
+        if isinstance(cmd, click.Group) and arg in cmd.commands:
+            path, cmd = f"{path} {arg}", cmd.commands[arg]
+    runs = not isinstance(cmd, click.Group) or cmd.invoke_without_command
+    where = path if runs else f"{path} COMMAND"
+    return f"{e.option_name} goes after the command's name: `{where} {e.option_name} ...` (see `{path} --help`)"
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import _thread
 import functools
 import logging
 import math
@@ -67,13 +68,13 @@ def _importing_native() -> bool:
 
 
 def _after_native_import(signum: int) -> None:
-    """Send ``signum`` again once no module of NATIVE_IMPORTS is being imported (from a helper thread; the
-    handler then runs in the main thread, where the import has returned)."""
+    """Deliver ``signum`` again once no module of NATIVE_IMPORTS is being imported (watched from a helper thread;
+    the handler then runs in the main thread, where the import has returned)."""
 
     def wait_then_send():
         while _importing_native():
             time.sleep(IMPORT_POLL_S)
-        signal.raise_signal(signum)
+        _thread.interrupt_main(signum)  # the handler runs in the main thread, as for a signal that came there
 
     threading.Thread(target=wait_then_send, name="ease-stop-after-import", daemon=True).start()
 
@@ -267,6 +268,23 @@ def _spelled(opt: click.Option) -> str:
     return max(opt.opts, key=len)
 
 
+def refuse_group_options(ctx: click.Context) -> None:
+    """A group that does work itself (`ease track`), asked to run one of its subcommands: its own options given on the
+    command line would be dropped without a word (`ease track --sim City train` trained on Room), so each is refused,
+    saying where it goes."""
+    from click.core import ParameterSource
+
+    sub = ctx.command.commands[ctx.invoked_subcommand]
+    sub_ctx = click.Context(sub, info_name=ctx.invoked_subcommand, parent=ctx)  # its --help is the one to see
+    for p in ctx.command.params:
+        if isinstance(p, click.Option) and ctx.get_parameter_source(p.name) == ParameterSource.COMMANDLINE:
+            name = next((o for o in p.opts if o in sys.argv[1:]), _spelled(p))  # as typed, where it can be told
+            path = sub_ctx.command_path
+            if any(name in q.opts + q.secondary_opts for q in sub.params if isinstance(q, click.Option)):
+                raise click.UsageError(f"{name} goes after the command's name: `{path} {name} ...`", sub_ctx)
+            raise click.UsageError(f"{name} is an option of `{ctx.command_path}` itself, not of `{path}`", sub_ctx)
+
+
 EVERY_COMMAND_OPTIONS = ("-q", "--quiet", "-v", "--verbose", "--threads")  # what add_verbosity_options puts on every command
 
 
@@ -281,9 +299,11 @@ def add_verbosity_options(group: click.Group) -> None:
             click.Option(["--threads"], type=Threads(1, 256), default=None, expose_value=False, callback=_set_threads,
                          envvar="EASE_THREADS", help="CPU threads for torch and OpenCV [$EASE_THREADS, else all cores]."),
         ]
+        has_json = any(isinstance(p, click.Option) and "--json" in p.opts for p in cmd.params)
         cmd.params[:0] = [
             click.Option(["-q", "--quiet"], is_flag=True, expose_value=False, is_eager=True, callback=_set_verbosity,
-                         help="Only errors: no progress, tables, messages or warnings (output asked for, as --json, still prints)."),
+                         help="Only errors: no progress, tables, messages or warnings" +
+                              (" (output asked for, as --json, still prints)." if has_json else "; the files asked for are still written.")),
             click.Option(["-v", "--verbose"], count=True, expose_value=False, is_eager=True, callback=_set_verbosity,
                          help="Also say what runs: models, settings, timings (on stderr)."),
         ]
@@ -297,9 +317,10 @@ class Threads(click.IntRange):
 
         try:
             return super().convert(value, param, ctx)
-        except click.BadParameter as e:
+        except click.BadParameter:
             if ctx is not None and param is not None and ctx.get_parameter_source(param.name) == ParameterSource.ENVIRONMENT:
-                raise click.UsageError(f"$EASE_THREADS={value!r}: {e.message} (it sets --threads)", ctx) from None
+                raise click.UsageError(f"$EASE_THREADS={value!r}: not a whole number of threads from 1 to 256 (it sets "
+                                       "--threads)", ctx) from None
             raise
 
 

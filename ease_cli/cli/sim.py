@@ -116,7 +116,7 @@ def _refuse_others_truth(output) -> None:
               help="Who moves the camera: random actions, or follow: keeps the target in view (from the truth, as "
                    "`ease sim render --camera follow`).")
 @click.option("-o", "--output", required=True, type=click.Path(),
-              help="The agent's view beside the whole scene, as a video (.mp4 or .avi).")
+              help="The agent's view beside the whole scene, as a video (.mp4, .avi, .mkv, .mov or .m4v).")
 @click.option("--seed", type=SEED, default=0, show_default=True,
               help="Episode seed.")
 @click.option("--steps", type=click.IntRange(1, None), default=500, show_default=True,

@@ -20,6 +20,7 @@ from .common import (
     interactive,
     progress,
     quiet,
+    refuse_group_options,
     say,
 )
 from .hardware import SEED, head_options, motion_options, refuse_given, run_device, track_calibrate
@@ -46,8 +47,6 @@ def adopted_encoder(ctx, specs: list[str], encoder: str) -> str:
     (a policy trained with --encoder tiny runs with tiny without saying so again), else the default."""
     from click.core import ParameterSource
 
-    if ctx.get_parameter_source("encoder") != ParameterSource.DEFAULT:
-        return encoder  # typed (or from a config file): a file trained on another one is refused, in one wording
     from ..track.dqn import load_dqn
     from ..track.policies import PolicyError, policy_name
     from ..track.policies.learned import SHIPPED
@@ -59,6 +58,12 @@ def adopted_encoder(ctx, specs: list[str], encoder: str) -> str:
             trained.setdefault(load_dqn(spec)[1].encoder, spec)
         except PolicyError:
             continue  # not a policy: build_policy says so, in its one wording
+    if len(trained) > 1:  # no --encoder serves them all: each file's own hint would send the user to the other's
+        said = ", ".join(f"{spec} on {enc}" for enc, spec in trained.items())
+        raise InputError(f"the policies were trained on different encoders ({said}): one run uses one encoder; "
+                         "give them to separate runs")
+    if ctx.get_parameter_source("encoder") != ParameterSource.DEFAULT:
+        return encoder  # typed (or from a config file): a file trained on another one is refused, in one wording
     if len(trained) == 1 and (other := next(iter(trained))) != encoder:
         LOG.info(f"encoder {other}: the one {trained[other]} was trained on")
         return other
@@ -144,6 +149,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     ease track --device /dev/ttyUSB0 --camera 0 --policy ease     a real camera on a pan/tilt head
     """
     if ctx.invoked_subcommand is not None:
+        refuse_group_options(ctx)
         return
     if out_dir and no_events:  # --out holds what the events make: there would be nothing to write
         raise InputError(f"--out {out_dir} writes segments and keyframes, which come from the events: drop --no-events or --out")
@@ -392,6 +398,10 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
             fields["total_steps"] = steps
         if init is not None:
             fields["init"] = init
+            from ..track.dqn import INIT_SHAPE, load_init_file
+
+            _, init_cfg, _ = load_init_file(init, encoder)  # its network's settings, but for those a --set names
+            fields |= {k: getattr(init_cfg, k) for k in INIT_SHAPE if k not in settings}
         fresh = DQNConfig(**fields)
     check_run_output(output, checkpoint_path(output), resume, overwrite, "a file")
     if resume and not checkpoint_path(output).is_file():

@@ -116,6 +116,19 @@ def _save(ov, converted, xml: Path) -> None:
         LOG.info(f"cannot keep the compiled encoder in {xml.parent} ({_message(e)}); it is converted again next run")
 
 
+_CORES: dict = {}
+
+
+def _core(ov):
+    """One OpenVINO Core for the process.  Each Core's CPU plugin gives the thread an alternate signal stack of its
+    own and, freed, puts back the one it found: two encoders freed in the order they were made (not the reverse) left
+    the main thread on an unmapped stack, and the next signal -- a Ctrl-C -- ended the process in a segmentation fault
+    (exit 139) instead of saving what it had (tests/test_cli_fixes10.py)."""
+    if "core" not in _CORES:
+        _CORES["core"] = ov.Core()
+    return _CORES["core"]
+
+
 def compile_encoder(model: torch.nn.Module, name: str, precision: str, weights, required: bool = False) -> CompiledEncoder | None:
     try:
         import openvino as ov
@@ -130,7 +143,7 @@ def compile_encoder(model: torch.nn.Module, name: str, precision: str, weights, 
     config = {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32", "PERFORMANCE_HINT": "LATENCY",
               "INFERENCE_NUM_THREADS": THREADS or torch.get_num_threads()}
     try:
-        core = ov.Core()
+        core = _core(ov)
         xml = cache_dir() / f"{name}-{_digest(model)}-g{GRAPH_VERSION}-ease{__version__}-ov{ov.__version__.split('-')[0]}.xml"
         compiled = None
         if xml.is_file():

@@ -435,22 +435,33 @@ def locator_state(loc: Locator) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.as_tensor(like, dtype=torch.float32), torch.tensor(loc.u, dtype=torch.float32)
 
 
-def load_init(cfg: DQNConfig):
-    """``cfg.init``'s (Q-network, adapted predictor), its settings checked against ``cfg``'s."""
+INIT_SHAPE = ("state", "hidden", "reduce", "follow", "dueling", "location", "size")  # what a run from --init shares with it
+
+
+def load_init_file(init: str, encoder: str):
+    """The (Q-network, settings, adapted predictor) of ``init``: a shipped policy's name or a policy file."""
     from .policies import policy_suffix
     from .policies.learned import SHIPPED, shipped_path
 
-    if cfg.init in SHIPPED:
-        path = shipped_path(cfg.init)
+    if init in SHIPPED:
+        path = shipped_path(init)
     else:
-        path = Path(cfg.init)
+        path = Path(init)
         if path.is_file():  # a file that is no policy, refused in the words `ease track --policy` uses
             policy_suffix(path)
-    net, init_cfg, predictor = load_dqn(path, encoder=cfg.encoder, name=f"--init {cfg.init}")
-    differ = [k for k in ("state", "hidden", "reduce", "follow", "dueling", "location", "size") if getattr(init_cfg, k) != getattr(cfg, k)]
+    return load_dqn(path, encoder=encoder, name=f"--init {init}")
+
+
+def load_init(cfg: DQNConfig):
+    """``cfg.init``'s (Q-network, adapted predictor), its network's settings (INIT_SHAPE) checked against ``cfg``'s
+    (`ease track train` takes them from the file where no --set names them)."""
+    net, init_cfg, predictor = load_init_file(cfg.init, cfg.encoder)
+    differ = [k for k in INIT_SHAPE if getattr(init_cfg, k) != getattr(cfg, k)]
     if differ:
-        sets = " ".join(f"--set {k}={_typed(getattr(init_cfg, k))}" for k in differ)
-        raise PolicyError(f"--init {cfg.init}: trained with other {', '.join(differ)}; train with its settings: {sets}")
+        theirs = ", ".join(f"{k}={_typed(getattr(init_cfg, k))}" for k in differ)
+        ours = ", ".join(f"{k}={_typed(getattr(cfg, k))}" for k in differ)
+        raise PolicyError(f"--init {cfg.init}: its network was trained with {theirs}, this run asks for {ours}; a run "
+                          f"from it keeps its network's settings: drop those --set")
     return net, predictor
 
 

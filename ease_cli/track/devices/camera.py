@@ -45,6 +45,8 @@ class Camera:
             raise DeviceError(f"camera {s}: no such device (list cameras with `ls /dev/video*`)")
         path = os.path.exists(s) and not s.startswith("/dev/")  # a file, or a folder named by mistake
         if not (s.isdigit() or path or s.startswith("/dev/") or s.lower().startswith(URL_SCHEMES)):
+            if os.path.splitext(s)[1] or os.sep in s:  # meant as a file: in the words `ease segment` uses
+                raise DeviceError(f"camera {s}: no such file")
             raise DeviceError(f"camera {s!r}: not a camera index, /dev/video*, stream URL or existing file")
         self.frames = self.dropped = self.late = 0
         self.fps = 0.0
