@@ -281,3 +281,31 @@ def test_quiet_help_names_json_only_where_the_command_has_it():
     for path in (("split",), ("train",), ("demo",), ("sim", "list")):
         text = quiet_help(*path)
         assert "--json" not in text and "the files asked for are still written" in text, path
+
+
+def test_the_decode_thread_leaves_ctrl_c_to_the_main_thread():
+    # a SIGTERM the kernel handed to the decode thread could cut a read of the decoder short: `ease segment vtest.avi`
+    # said "container claims 795 frames, 358 decoded" before "terminated"
+    import signal
+
+    import numpy as np
+
+    from ease_cli.core.pipeline import encode_batches
+    from ease_cli.io.video import Frame
+
+    masks = []
+
+    class Enc:
+        compiled = None
+
+        def prepare(self, images):
+            masks.append(signal.pthread_sigmask(signal.SIG_BLOCK, []))
+            return images
+
+        def encode(self, x):
+            return [np.zeros(1) for _ in x]
+
+    frames = [Frame(i, i / 25, np.zeros((4, 4, 3), np.uint8)) for i in range(8)]
+    assert sum(len(b) for b, _ in encode_batches(Enc(), frames, 4)) == 8
+    assert masks and all({signal.SIGINT, signal.SIGTERM} <= m for m in masks)
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # the main thread still takes it

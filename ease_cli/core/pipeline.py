@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import math
 import queue
+import signal
 import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
@@ -736,6 +737,10 @@ def encode_batches(encoder, frames: Iterable, n: int) -> Iterator[tuple]:
     done = object()
 
     def produce():
+        # Ctrl-C and SIGTERM go to the main thread, which acts on them: one that the kernel handed to this thread
+        # could cut a read of the decoder short (EINTR), end the stream there and have it warned of as a short file
+        if hasattr(signal, "pthread_sigmask"):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             for batch in _batched(frames, n):
                 item = (batch, encoder.prepare([f.image for f in batch]))
