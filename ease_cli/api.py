@@ -9,11 +9,17 @@
     result.signals           # one dict per processed frame: the columns of `--curve FILE.csv`
     result.to_json()         # the object `ease segment --json` prints
 
-``source`` is a video file, a camera index or stream URL, or an iterable of BGR uint8
+``source`` is a video file or a camera index, or an iterable of BGR uint8
 frames (numpy arrays, ``rate`` frames per second).  Options are the command's, with
 underscores (``min_gap``, ``no_adapt`` as ``adapt=False``, ...): any field of
 :class:`ease_cli.core.pipeline.PerceptionConfig`.  The CLI runs through this function
 too, so the two always agree.  Modelled on PySceneDetect's ``detect()``.
+
+What a caller catches (all importable from here): ``VideoError`` (a source that cannot be read, a frame that is not
+H x W x 3 uint8), ``EncoderError`` and ``CheckpointError`` (an encoder or predictor that cannot be built or loaded),
+``EaseError`` (the base of the other errors a user can cause, e.g. ``FeatureInputError`` for a bad ``.npy``), and
+``ValueError`` / ``TypeError`` for an option that cannot work or does not exist.  A KeyboardInterrupt ends the call
+with no Result: what ``on_segment`` was given is what was kept.
 """
 
 from __future__ import annotations
@@ -26,7 +32,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .core.encoder import EncoderError  # noqa: F401  (what a caller catches; see above)
 from .core.pipeline import FrameSignal, Perceiver, PerceptionConfig, Segment
+from .core.predictor import CheckpointError  # noqa: F401
+from .errors import EaseError  # noqa: F401
 from .io.features import FeatureInputError, FeatureSource, is_feature_file
 from .io.outputs import video_record
 from .io.video import Frame, VideoError, VideoSource
@@ -80,6 +89,8 @@ class ArraySource:
     """Frames given as arrays: what ``Perceiver.run`` reads from a video, from memory."""
 
     def __init__(self, frames: Iterable[np.ndarray], rate: float = 25.0, name: str = "frames"):
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 < rate < math.inf:
+            raise ValueError(f"rate {rate!r}: the frames' rate, a finite number of frames per second above 0")
         self.frames, self.fps, self.name = frames, float(rate), name
         self.total_frames = None
 
@@ -87,9 +98,11 @@ class ArraySource:
         n = -1
         for n, image in enumerate(self.frames):
             image = np.asarray(image)
-            if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8 or 0 in image.shape:
                 raise VideoError(f"frame {n}: expected an H x W x 3 uint8 BGR array, got {image.dtype} {image.shape}")
-            yield Frame(n, n / self.fps, image)
+            # a copy: frames wait in batches, read on a thread of their own, while a camera driver may fill the
+            # same buffer again for the next one
+            yield Frame(n, n / self.fps, image.copy())
         self.total_frames = n + 1
 
     def close(self) -> None:
@@ -103,6 +116,9 @@ def open_source(source, fps: float | None = None, rate: float = 25.0):
         return FeatureSource(source)
     if isinstance(source, (str, Path, int)):
         return VideoSource(source if isinstance(source, int) else str(source), fps=fps)
+    if fps is not None:  # the detectors would be set for fps while every frame is processed: other boundaries, silently
+        raise ValueError(f"fps={fps:g} samples a video by its stream time; frames given as arrays are all processed: "
+                         "pass the frames to keep and their rate as rate=")
     return ArraySource(source, rate)
 
 

@@ -157,6 +157,12 @@ class ScoreError(ValueError):
     pass
 
 
+def run_clock(pred, truth) -> list:
+    """The (frame, time) pairs frames and times of one video convert by: the run's own (an `ease segment` table or
+    JSON) where it has two or more, else the truth's."""
+    return pred.clock if len(pred.clock) >= 2 else truth.clock
+
+
 def positions(ev, unit: str, fps: float | None, clock=None) -> list[float]:
     """Boundary positions of one VideoEvents in frames or seconds.  Frames and times convert through ``clock`` (the
     (frame, time) pairs of the run scored, so that truth in frames meets a run's times as its frames came, gaps and
@@ -232,7 +238,7 @@ def evaluate(preds: dict, truths: dict, windows: list[WindowSet], missing: str =
                     unit = "frame"
                 else:
                     tols, unit = w.tolerances, w.unit
-                clock = pred.clock if len(pred.clock) >= 2 else truth.clock  # the run's own frame times first
+                clock = run_clock(pred, truth)
                 try:
                     p, t = positions(pred, unit, vfps, clock), positions(truth, unit, vfps, clock)
                 except ScoreError:
@@ -258,10 +264,11 @@ def evaluate(preds: dict, truths: dict, windows: list[WindowSet], missing: str =
                 row[f"{w.name}_annotator"] = ann
                 row[f"{w.name}_f1_annotator_mean"] = _mean(ann_f1s)
         # segments matched to segments need no labels; truth in seconds is put in frames, as the predictions are
-        segs = [_in_frames(a, vfps, v, warn, pred.clock) for a in anns.values() if a.segments]
+        segs = [_in_frames(a, vfps, v, warn, run_clock(pred, a)) for a in anns.values() if a.segments]
         segs = [a for a in segs if a]
         if segs and pred.segments:
-            sc = max((segment_scores(_in_frames(pred, vfps, v, warn, pred.clock), a) for a in segs), key=lambda d: d["iou"])
+            sc = max((segment_scores(_in_frames(pred, vfps, v, warn, run_clock(pred, pred)), a) for a in segs),
+                     key=lambda d: d["iou"])
             row["mof"], row["iou"], row["_seg_frames"] = sc["mof"], sc["iou"], sc.get("frames", 0)
             row["mof_label"], row["iou_label"] = sc["mof_label"], sc["iou_label"]
         rows.append(row)

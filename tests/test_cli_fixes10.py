@@ -24,10 +24,10 @@ def test_a_stop_while_torch_imports_waits_for_the_import(monkeypatch):
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(0.3)  # the handler has run (signals reach Python between bytecodes): no stop yet
         fake.__spec__._initializing = False  # the import ends
+        started = time.monotonic()
         with pytest.raises(KeyboardInterrupt):
-            deadline = time.monotonic() + 5
-            while time.monotonic() < deadline:
-                time.sleep(0.01)
+            time.sleep(5)  # the stop is a signal again: it wakes a wait, not only the next bytecode after it
+        assert time.monotonic() - started < 2
     finally:
         signal.signal(signal.SIGINT, old)
 
@@ -309,3 +309,95 @@ def test_the_decode_thread_leaves_ctrl_c_to_the_main_thread():
     assert sum(len(b) for b, _ in encode_batches(Enc(), frames, 4)) == 8
     assert masks and all({signal.SIGINT, signal.SIGTERM} <= m for m in masks)
     assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # the main thread still takes it
+
+
+def test_the_rate_of_millisecond_timestamps_is_their_mean_spacing():
+    # a 180 fps mkv, evenly timed, stores times to the millisecond (5 and 6 ms apart): their median said 167 fps, and the
+    # file was warned of and counted at that
+    import numpy as np
+
+    from ease_cli.io.video import stamped_rate
+
+    assert stamped_rate(np.round(np.arange(48) * 1000 / 180)) == pytest.approx(180, rel=0.002)
+    paused = list(np.arange(30) * 40.0) + list(30 * 40.0 + 10_000 + np.arange(18) * 40.0)
+    assert stamped_rate(paused) == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize("argv, said", [
+    (["track", "--out", "runs", "train", "-o", "p.pt"], "--out is an option of `ease track` itself, not of `ease track train`"),
+    (["track", "--steps", "300", "train", "-o", "p.pt"],
+     "--steps is an option of `ease track` itself, not of `ease track train`, whose own --steps means another thing"),
+])
+def test_a_group_option_that_means_another_thing_below_is_not_sent_there(argv, said, tmp_path):
+    # `ease track --out runs train -o p.pt` said "-o goes after the command's name" (train's -o is the policy file)
+    import subprocess
+    from pathlib import Path
+
+    ease = Path(sys.executable).with_name("ease")
+    done = subprocess.run([str(ease), *argv], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 2 and done.stderr.startswith(f"ease: error: {said}"), done.stderr
+
+
+def test_a_camera_file_plays_at_the_rate_ease_segment_counts(paused):
+    # `ease track --camera gap.mp4` warned "counted at 25 fps" and played at the container's 7.16
+    from ease_cli.track.devices.camera import Camera
+
+    cam = Camera(str(paused / "gap.mp4")).open()
+    try:
+        assert cam.fps == pytest.approx(25.0) and cam.fps_from == "file"
+    finally:
+        cam.close()
+
+
+def test_a_generator_that_refills_one_buffer_segments_as_separate_frames(paused):
+    # a camera driver's cap.read(buf) gave [8, 16, 28, 40, 61, 80, 100] for [40, 60, 80, 100]: frames wait in batches,
+    # read on a thread of their own, and were not copied
+    import cv2
+
+    from ease_cli import api
+
+    def refilled():
+        cap, buf = cv2.VideoCapture(str(paused / "even.mp4")), None
+        while True:
+            ok, buf = cap.read(buf)
+            if not ok:
+                return
+            yield buf
+
+    from ease_cli.io.video import VideoSource
+
+    frames = [f.image.copy() for f in VideoSource(str(paused / "even.mp4"))]
+    a = api.segment(refilled(), encoder="tiny").to_json()
+    b = api.segment(frames, encoder="tiny").to_json()
+    assert a["boundaries"] == b["boundaries"] and a["segments"] == b["segments"]
+
+
+@pytest.mark.parametrize("kw, said", [
+    (dict(fps=5), "fps=5 samples a video by its stream time"),
+    (dict(rate=0), "rate 0: the frames' rate"),
+    (dict(batch=2.5), "batch 2.5: must be a whole number"),
+    (dict(lr="0.1"), "lr '0.1': must be a number"),
+    (dict(adapt="no"), "adapt 'no': must be True or False"),
+    (dict(precision="fp8"), "precision 'fp8': choose"),
+    (dict(action_threshold=-1), "action_threshold -1"),
+])
+def test_api_options_that_cannot_work_are_one_value_error(kw, said):
+    # fps= on frames was ignored yet set the detectors for 5 fps (other boundaries); batch=2.5 turned streaming off;
+    # lr="0.1" and adapt="no" failed in torch's words, rate=0 as a ZeroDivisionError
+    import numpy as np
+
+    from ease_cli import api
+
+    frames = [np.zeros((32, 32, 3), np.uint8)] * 4
+    with pytest.raises(ValueError, match=said.replace("(", r"\(").replace("?", r"\?")):
+        api.segment(frames, encoder="tiny", **kw)
+
+
+def test_a_zero_size_frame_is_named_not_an_opencv_error():
+    import numpy as np
+
+    from ease_cli import api
+    from ease_cli.io.video import VideoError
+
+    with pytest.raises(VideoError, match=r"frame 0: expected an H x W x 3 uint8 BGR array, got uint8 \(0, 0, 3\)"):
+        api.segment([np.zeros((0, 0, 3), np.uint8)] * 3, encoder="tiny")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import _thread
 import functools
 import logging
 import math
@@ -74,7 +73,8 @@ def _after_native_import(signum: int) -> None:
     def wait_then_send():
         while _importing_native():
             time.sleep(IMPORT_POLL_S)
-        _thread.interrupt_main(signum)  # the handler runs in the main thread, as for a signal that came there
+        signal.pthread_kill(threading.main_thread().ident, signum)  # the signal itself: it wakes a wait, and meets the
+        # handler in place then (the default one, once the command has ended, acts as the signal would have)
 
     threading.Thread(target=wait_then_send, name="ease-stop-after-import", daemon=True).start()
 
@@ -268,6 +268,11 @@ def _spelled(opt: click.Option) -> str:
     return max(opt.opts, key=len)
 
 
+# options a group (`ease track`) shares with its subcommands in the same meaning; --steps (an episode's cap there, the
+# training's length in `track train`) and --seed (the first episode's; the training's) are not among them
+SAME_MEANING = ("sim_env", "encoder", "predictor", "no_events", "quiet", "verbose", "threads")
+
+
 def refuse_group_options(ctx: click.Context) -> None:
     """A group that does work itself (`ease track`), asked to run one of its subcommands: its own options given on the
     command line would be dropped without a word (`ease track --sim City train` trained on Room), so each is refused,
@@ -276,13 +281,17 @@ def refuse_group_options(ctx: click.Context) -> None:
 
     sub = ctx.command.commands[ctx.invoked_subcommand]
     sub_ctx = click.Context(sub, info_name=ctx.invoked_subcommand, parent=ctx)  # its --help is the one to see
+    argv = sys.argv[1:]
+    before = argv[:argv.index(ctx.invoked_subcommand)] if ctx.invoked_subcommand in argv else []
     for p in ctx.command.params:
         if isinstance(p, click.Option) and ctx.get_parameter_source(p.name) == ParameterSource.COMMANDLINE:
-            name = next((o for o in p.opts if o in sys.argv[1:]), _spelled(p))  # as typed, where it can be told
+            name = next((o for o in p.opts if o in before), _spelled(p))  # as typed, where it can be told
             path = sub_ctx.command_path
-            if any(name in q.opts + q.secondary_opts for q in sub.params if isinstance(q, click.Option)):
+            same = [q for q in sub.params if isinstance(q, click.Option) and q.name == p.name and name in q.opts]
+            if same and p.name in SAME_MEANING:
                 raise click.UsageError(f"{name} goes after the command's name: `{path} {name} ...`", sub_ctx)
-            raise click.UsageError(f"{name} is an option of `{ctx.command_path}` itself, not of `{path}`", sub_ctx)
+            raise click.UsageError(f"{name} is an option of `{ctx.command_path}` itself, not of `{path}`"
+                                   + (f", whose own {name} means another thing" if same else ""), sub_ctx)
 
 
 EVERY_COMMAND_OPTIONS = ("-q", "--quiet", "-v", "--verbose", "--threads")  # what add_verbosity_options puts on every command

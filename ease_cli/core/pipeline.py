@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 import queue
 import signal
 import threading
@@ -80,6 +81,20 @@ class PerceptionConfig:
         def bad(msg):
             raise ValueError(msg)
 
+        numeric = ("min_gap", "min_length", "lr", "lam", "tau", "action_window", "action_gap", "action_warmup",
+                   "action_threshold", "threshold", "fps")
+        for name in numeric:  # a string or a flag would fail deep in a run, in torch's or NumPy's words
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+                bad(f"{name} {value!r}: must be a number")
+        for name in ("window", "transient", "keyframes", "batch", "seed"):  # counts: 2.5 frames per batch is no batch
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Integral)):
+                bad(f"{name} {value!r}: must be a whole number")
+        if not isinstance(self.adapt, bool):
+            bad(f"adapt {self.adapt!r}: must be True or False")
+        if self.precision not in ("fp32", "bf16", "auto"):
+            bad(f"precision {self.precision!r}: choose fp32, bf16 or auto")
         if self.mode not in MODES:
             bad(f"mode {self.mode!r}: choose {', '.join(MODES)}")
         if self.device not in DEVICES:
@@ -103,8 +118,17 @@ class PerceptionConfig:
             value = getattr(self, name)
             if value is not None and not 0 < value < math.inf:
                 bad(f"{name} {value}: must be a finite number above 0")
-        if self.min_length_unit not in ("s", "frames") or self.keyframes < 1 or self.batch < 1:
-            bad("min_length_unit is s or frames; keyframes and batch are at least 1")
+        if self.min_length_unit not in ("s", "frames"):
+            bad(f"min_length_unit {self.min_length_unit!r}: choose s or frames")
+        for name in ("keyframes", "batch"):
+            if getattr(self, name) < 1:
+                bad(f"{name} {getattr(self, name)}: must be at least 1")
+        if self.window is not None and self.window < 2:
+            bad(f"window {self.window}: must be at least 2 frames")
+        if self.transient < 0:
+            bad(f"transient {self.transient}: must be 0 or more")
+        if not 0 <= self.action_threshold < math.inf:
+            bad(f"action_threshold {self.action_threshold}: must be a finite number, 0 or more")
 
 
 @dataclass

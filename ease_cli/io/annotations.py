@@ -334,6 +334,7 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
                 merged[-1] = (p[0], s[1], p[2], s[3], p[4])
             else:
                 merged.append(s)
+        every_row = [s[:4] for s in ss]  # before --level merged rows: their frames and times still tell the clock
         ss = [s[:4] for s in merged]
         ev = VideoEvents(video)
         ev.frames = [s[0] for s in ss[1:] if s[0] > 0]
@@ -341,8 +342,8 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
             ev.times = [s[2] for s in ss[1:] if s[0] > 0]
         ev.segments = [SegmentLabel(a, b, str(k)) for k, (a, b, _, _) in enumerate(ss)]
         ev.length_frames = ss[-1][1] + 1
-        ev.fps = _fps_from(ss)
-        ev.clock = clock_of(ss)
+        ev.fps = _fps_from(every_row)
+        ev.clock = clock_of(every_row)
         if ss[-1][3] is not None:
             ev.length_time = _length_time(ss[-1][3], ev.fps)
         out[(video, "")] = ev
@@ -352,11 +353,11 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
 
 
 def _fps_from(ss) -> float | None:
-    """Frame rate implied by frame/time pairs of an `ease segment` table: the median over its segments (a segment
-    across a gap in the recording, or at another rate, does not set it for the others)."""
+    """Frame rate implied by frame/time pairs of an `ease segment` table: the upper quartile of its segments' rates (a
+    segment across a pause in the recording, slower, does not set it for the others)."""
     rates = [(b - a) / (tb - ta) for a, b, ta, tb in ss if ta is not None and tb is not None and tb > ta and b > a]
-    if rates:
-        return float(np.median(rates))
+    if rates:  # the fastest segments' rate: a pause in the recording only ever slows the segment it falls in
+        return float(np.percentile(rates, 75))
     pts = [(s[1], s[3]) for s in ss if s[3] is not None and s[3] > 0]  # one-frame segments only: from the start
     if not pts:
         return None

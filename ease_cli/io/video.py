@@ -67,7 +67,10 @@ def stamped_rate(stamps) -> float | None:
     gaps = gaps[gaps > 0]
     if len(gaps) < 7:
         return None
-    return 1000.0 / float(np.median(gaps))
+    # the mean of the regular spacings, not their median: times stored to the millisecond (mkv, webm) come 5 and 6 ms
+    # apart at 180 fps, whose median says 167
+    regular = gaps[gaps <= 1.5 * np.median(gaps)]
+    return 1000.0 / float(regular.mean())
 
 
 class FrameProgress:
@@ -152,13 +155,16 @@ class VideoSource:
                 raise VideoError(f"no camera at index {path} (or it is in use, or this user may not open it)")
             raise VideoError(f"{path}: cannot open as a video (not a video file, or an unsupported codec)")
         fps_meta = self.cap.get(cv2.CAP_PROP_FPS)
-        self.fps = float(fps_meta) if fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000 else 25.0
+        claimed = bool(fps_meta and np.isfinite(fps_meta) and 0 < fps_meta < 1000)
+        self.fps = float(fps_meta) if claimed else 25.0
         self._stamps = None if self.is_camera else probe_stamps(str(path))  # cameras: in order, at their own rate
         spaced = stamped_rate(self._stamps) if self._stamps else None
-        if spaced is not None and 0 < spaced < 1000 and abs(spaced / self.fps - 1) > RATE_MISMATCH:
+        if spaced is not None and 0 < spaced < 1000 and abs(spaced / self.fps - 1) > RATE_MISMATCH \
+                and abs(1000 / spaced - 1000 / self.fps) > 1.0:  # more than the times' own resolution (1 ms) apart
             # gaps, seconds and timecodes are counted in frames at the rate the frames come at, not the average
-            _warn_once(f"{self.name}: the container says {self.fps:.4g} fps, its frames come {1000 / spaced:.4g} ms apart: "
-                  f"counted at {spaced:.4g} fps (each frame keeps its own time)")
+            said = f"the container says {self.fps:.4g} fps" if claimed else "the container gives no frame rate"
+            _warn_once(f"{self.name}: {said}, its frames come {1000 / spaced:.4g} ms apart: counted at {spaced:.4g} fps "
+                       "(each frame keeps its own time)")
             self.fps = spaced
         # the frames processed per second, as `ease segment` runs at it (ease_cli.api.segment)
         self.rate = min(fps, self.fps) if fps else self.fps

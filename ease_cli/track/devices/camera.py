@@ -7,7 +7,8 @@ than 2.5x the usual interval) as late, and the first of each is warned about onc
 stream that breaks is reopened; no frame for ``timeout_s`` raises ``DeviceLost``.  A FILE
 plays at its own frame rate, as a camera would, and its end ends the run.
 
-``fps``: a file's own rate (25 when it names none, as `ease segment` assumes); a live camera's
+``fps``: a file's own rate, as `ease segment` counts it (io.video.VideoSource: the spacing of its frames where the
+container's average says otherwise, 25 when it names none); a live camera's
 reported rate, else the rate its first frames come at, else 25 (``fps_from`` says which).
 A camera index and a file are opened as `ease segment` opens them (io.video.VideoSource),
 so a camera that cannot be opened is named in the same words.
@@ -52,6 +53,7 @@ class Camera:
         self.fps = 0.0
         self.fps_from = ""  # "file", "reported", "measured" or "assumed"
         self.last_time = 0.0  # time.monotonic() when the frame read() returned last arrived
+        self._file_fps: float | None = None  # a file's rate as `ease segment` counts it (set by _capture)
         self._cap = self._capture() if path else None  # a file that is no video fails here, before the head opens
         self._cond = threading.Condition()
         self._latest: tuple[int, float, np.ndarray] | None = None
@@ -70,7 +72,9 @@ class Camera:
             from ...io.video import VideoError, VideoSource
 
             try:  # as `ease segment` opens them: its checks (empty, not a video, no such camera) and its words
-                return VideoSource(int(s) if s.isdigit() else s).cap
+                src = VideoSource(int(s) if s.isdigit() else s)
+                self._file_fps = src.fps if self.is_file else None  # a file's rate as ease segment counts it
+                return src.cap
             except VideoError as e:
                 if not explain:
                     return None
@@ -125,7 +129,7 @@ class Camera:
     def open(self) -> Camera:
         if self._cap is None:
             self._cap = self._capture()
-        reported = float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        reported = self._file_fps or float(self._cap.get(cv2.CAP_PROP_FPS) or 0.0)
         if math.isfinite(reported) and 0 < reported < 1000:
             self.fps, self.fps_from = reported, "file" if self.is_file else "reported"
         else:  # a live camera is measured once its frames come (below)
