@@ -194,8 +194,14 @@ class FeatureSource:
             self.check_encoder(encoder)
         self.name = rows[0].get("video") or self.path.name
         span = self.times[-1] - self.times[0]
-        self.fps = said.get("fps") or ((self.frames[-1] - self.frames[0]) / span if span > 0 else 25.0)
-        self.rate = said.get("rate") or ((len(rows) - 1) / span if span > 0 else self.fps)
+        # an index that names no rates (written before it did): from the rows' frames and times, as the frames came --
+        # the upper quartile of their steps, since a pause in the recording only ever slows the step it falls in
+        f, t = np.diff(self.frames), np.diff(self.times)
+        steps = f[t > 0] / t[t > 0]
+        read = float(np.percentile(steps, 75)) if len(steps) else None
+        self.fps = said.get("fps") or read or 25.0
+        rows_apart = np.percentile(f[t > 0], 50) if len(steps) else 1.0
+        self.rate = said.get("rate") or (read / rows_apart if read else ((len(rows) - 1) / span if span > 0 else self.fps))
         self.total_frames = self.claimed_frames = self.frames[-1] + 1
 
     def check_encoder(self, encoder: str) -> None:
