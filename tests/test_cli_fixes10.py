@@ -401,3 +401,25 @@ def test_a_zero_size_frame_is_named_not_an_opencv_error():
 
     with pytest.raises(VideoError, match=r"frame 0: expected an H x W x 3 uint8 BGR array, got uint8 \(0, 0, 3\)"):
         api.segment([np.zeros((0, 0, 3), np.uint8)] * 3, encoder="tiny")
+
+
+def test_an_old_feature_index_of_a_paused_recording_reads_the_frames_rate(paused, tmp_path):
+    # an index that names no rates (row, frame, time: written before it did) took the average over its span, 7.1 fps
+    import csv
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    npy = tmp_path / "g.npy"
+    r = CliRunner().invoke(cli, ["features", str(paused / "gap.mp4"), "--encoder", "tiny", "-o", str(npy)])
+    assert r.exit_code == 0, r.output
+    index = tmp_path / "g.frames.csv"
+    rows = list(csv.DictReader(index.open()))
+    with index.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["row", "frame", "time"])
+        w.writeheader()
+        w.writerows({k: row[k] for k in ("row", "frame", "time")} for row in rows)
+    old, _ = _segment_json(npy, "--min-gap", "1.0")
+    even, _ = _segment_json(paused / "even.mp4", "--min-gap", "1.0")
+    assert old["fps"] == pytest.approx(25.0) and old["boundaries"] == even["boundaries"]

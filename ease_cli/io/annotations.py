@@ -353,11 +353,13 @@ def _read_segment_csv(path: Path, level: str | None = None) -> dict[tuple[str, s
 
 
 def _fps_from(ss) -> float | None:
-    """Frame rate implied by frame/time pairs of an `ease segment` table: the upper quartile of its segments' rates (a
-    segment across a pause in the recording, slower, does not set it for the others)."""
-    rates = [(b - a) / (tb - ta) for a, b, ta, tb in ss if ta is not None and tb is not None and tb > ta and b > a]
-    if rates:  # the fastest segments' rate: a pause in the recording only ever slows the segment it falls in
-        return float(np.percentile(rates, 75))
+    """Frame rate implied by frame/time pairs of an `ease segment` table: its segments' (io.video.rate_of_steps)."""
+    from .video import rate_of_steps
+
+    steps = [(b - a, tb - ta) for a, b, ta, tb in ss if ta is not None and tb is not None]
+    rate = rate_of_steps(*zip(*steps)) if steps else None
+    if rate:
+        return rate
     pts = [(s[1], s[3]) for s in ss if s[3] is not None and s[3] > 0]  # one-frame segments only: from the start
     if not pts:
         return None

@@ -196,11 +196,12 @@ class FeatureSource:
         span = self.times[-1] - self.times[0]
         # an index that names no rates (written before it did): from the rows' frames and times, as the frames came --
         # the upper quartile of their steps, since a pause in the recording only ever slows the step it falls in
+        from .video import rate_of_steps
+
         f, t = np.diff(self.frames), np.diff(self.times)
-        steps = f[t > 0] / t[t > 0]
-        read = float(np.percentile(steps, 75)) if len(steps) else None
+        read = rate_of_steps(f, t)
         self.fps = said.get("fps") or read or 25.0
-        rows_apart = np.percentile(f[t > 0], 50) if len(steps) else 1.0
+        rows_apart = float(np.median(f[t > 0])) if read else 1.0  # a sampled index: frames per row
         self.rate = said.get("rate") or (read / rows_apart if read else ((len(rows) - 1) / span if span > 0 else self.fps))
         self.total_frames = self.claimed_frames = self.frames[-1] + 1
 

@@ -73,6 +73,15 @@ def stamped_rate(stamps) -> float | None:
     return 1000.0 / float(regular.mean())
 
 
+def rate_of_steps(frames, times) -> float | None:
+    """Frames per second from (frame, time) steps -- rows of a feature index, a table's segments: the upper quartile of
+    frames over seconds across each step, since a pause in the recording only ever slows the step it falls in (None
+    with no step forward in time)."""
+    f, t = np.asarray(frames, dtype=np.float64), np.asarray(times, dtype=np.float64)
+    ok = (t > 0) & (f > 0)
+    return float(np.percentile(f[ok] / t[ok], 75)) if ok.any() else None
+
+
 class FrameProgress:
     """A progress callback ``advance(n, **fields)`` moved in a video's own frames: a sampled run moves it by the
     frames between its samples too, and at the end (``done``) it stands at the frames the video held, whatever
