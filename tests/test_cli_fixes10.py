@@ -423,3 +423,20 @@ def test_an_old_feature_index_of_a_paused_recording_reads_the_frames_rate(paused
     old, _ = _segment_json(npy, "--min-gap", "1.0")
     even, _ = _segment_json(paused / "even.mp4", "--min-gap", "1.0")
     assert old["fps"] == pytest.approx(25.0) and old["boundaries"] == even["boundaries"]
+
+
+def test_the_otio_of_a_paused_recording_holds_the_pause_as_the_edl_does(paused, tmp_path):
+    # the EDL left the pause as a hole in its record times, the OTIO put its clips back to back: two timelines
+    otio = pytest.importorskip("opentimelineio")
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    r = CliRunner().invoke(cli, ["segment", str(paused / "gap.mp4"), "--encoder", "tiny", "-o", str(tmp_path / "r.csv"),
+                                 "--min-gap", "1.0", "--export", "otio", "--export-dir", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    track = otio.adapters.read_from_file(str(tmp_path / "gap.otio")).tracks[0]
+    kinds = [type(c).__name__ for c in track]
+    assert kinds == ["Clip", "Clip", "Gap", "Clip", "Clip"], kinds
+    starts = [track.range_of_child_at_index(i).start_time.value for i in range(len(track))]
+    assert starts == [0, 25, 50, 299, 324]  # frame 50 at 11.96 s: 299 frames at 25 fps, as the EDL's 00:00:11:24

@@ -74,8 +74,14 @@ def otio(rec: dict, video: str | Path) -> str:
     url = Path(video).resolve().as_uri()
     rate = float(rec["fps"])
     clips = []
-    for s, (a, b) in zip(rec["segments"], timeline_frames(rec)):
+    placed = timeline_frames(rec)
+    cursor = placed[0][0] if placed else 0
+    for s, (a, b) in zip(rec["segments"], placed):
         n = b - a
+        if a > cursor:  # a pause in the recording: a gap on the track, as the EDL leaves a hole in its record times
+            clips.append(_item("Gap.1", "pause", source_range={
+                "OTIO_SCHEMA": "TimeRange.1", "duration": _rational(a - cursor, rate), "start_time": _rational(0, rate)}))
+        cursor = max(cursor, b)
         clip = _item("Clip.2", f"segment {s['segment']}", metadata={"ease": {k: s.get(k) for k in ("kind", "level", "strength", "keyframe")}},
                      media_references={"DEFAULT_MEDIA": {"OTIO_SCHEMA": "ExternalReference.1", "metadata": {}, "name": "",
                                                          "available_range": None, "available_image_bounds": None, "target_url": url}},
