@@ -140,14 +140,14 @@ def _in_frames(ev, fps, video: str, warn, clock=()) -> list:
     time) pairs of the run scored (``clock``)."""
     if getattr(ev, "unit", "frame") == "frame":
         return ev.segments
-    from .io.annotations import SegmentLabel, VideoEvents
+    from .io.annotations import SegmentLabel, clock_frames
 
-    by = VideoEvents(video, clock=list(clock or ev.clock))
-    if not fps and len(by.clock) < 2:
+    clock = clock or ev.clock
+    if not fps and len(clock) < 2:
         warn(f"{video}: segments in seconds and no frame rate known: no MoF / IoU (pass --fps)")
         return []
-    starts = by.frame_numbers([s.start for s in ev.segments], fps)
-    ends = by.frame_numbers([s.end for s in ev.segments], fps)
+    starts = clock_frames(clock, [s.start for s in ev.segments], fps)
+    ends = clock_frames(clock, [s.end for s in ev.segments], fps)
     return [SegmentLabel(a, max(a, b), s.label) for a, b, s in zip(starts, ends, ev.segments)]
 
 
@@ -167,20 +167,20 @@ def positions(ev, unit: str, fps: float | None, clock=None) -> list[float]:
     """Boundary positions of one VideoEvents in frames or seconds.  Frames and times convert through ``clock`` (the
     (frame, time) pairs of the run scored, so that truth in frames meets a run's times as its frames came, gaps and
     all), else ``ev``'s own, else at ``fps``."""
-    from .io.annotations import VideoEvents
+    from .io.annotations import clock_frames, clock_seconds
 
-    by = VideoEvents(ev.video, clock=list(clock or ev.clock))
+    clock = clock or ev.clock
     if unit == "frame":
         if ev.frames or not ev.times:
             return list(ev.frames)
-        if not fps and len(by.clock) < 2:
+        if not fps and len(clock) < 2:
             raise ScoreError(f"{ev.video or 'video'}: truth is in seconds, tolerance in frames: pass --fps")
-        return by.frame_numbers(ev.times, fps)
+        return clock_frames(clock, ev.times, fps)
     if ev.times or not ev.frames:
         return list(ev.times)
-    if not fps and len(by.clock) < 2:
+    if not fps and len(clock) < 2:
         raise ScoreError(f"{ev.video or 'video'}: boundaries are frame numbers, tolerance in seconds: pass --fps")
-    return by.seconds(ev.frames, fps)
+    return clock_seconds(clock, ev.frames, fps)
 
 
 @dataclass
@@ -267,8 +267,7 @@ def evaluate(preds: dict, truths: dict, windows: list[WindowSet], missing: str =
         segs = [_in_frames(a, vfps, v, warn, run_clock(pred, a)) for a in anns.values() if a.segments]
         segs = [a for a in segs if a]
         if segs and pred.segments:
-            sc = max((segment_scores(_in_frames(pred, vfps, v, warn, run_clock(pred, pred)), a) for a in segs),
-                     key=lambda d: d["iou"])
+            sc = max((segment_scores(_in_frames(pred, vfps, v, warn), a) for a in segs), key=lambda d: d["iou"])
             row["mof"], row["iou"], row["_seg_frames"] = sc["mof"], sc["iou"], sc.get("frames", 0)
             row["mof_label"], row["iou_label"] = sc["mof_label"], sc["iou_label"]
         rows.append(row)

@@ -341,18 +341,18 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
         `ease score` warns of it.  Truth past the video's last frame (or, cut short, the last one
         processed) is not drawn: the frame axis stays the video's."""
         target = _plot_path(plot, video, len(videos))
-        from ..io.annotations import VideoEvents
+        from ..io.annotations import VideoEvents, clock_frames
         from ..scoring import warn_truth_past_end
 
         mine = _truth_of(name, truths)
-        clock = VideoEvents(name, clock=[(sig.index, sig.time) for sig in signals])  # the frames' own times: gaps and all
+        clock = [(sig.index, sig.time) for sig in signals]  # the frames' own times: gaps and all
         if mine and frames:
             end = signals[-1].time + 1 / fps if signals and fps and signals[-1].index == frames - 1 else None
             warn_truth_past_end({name: VideoEvents(name, fps=fps, length_frames=frames, length_time=end)}, {name: mine},
                                 told="as decoded", beyond="the plot leaves out what lies beyond")
         true_frames = {int(f) for ev in mine.values() for f in ev.frames}
-        if fps or len(clock.clock) >= 2:  # truth in seconds, placed on the frames that came at those times
-            true_frames |= {int(f) for ev in mine.values() if not ev.frames for f in clock.frame_numbers(ev.times, fps)}
+        if fps or len(clock) >= 2:  # truth in seconds, placed on the frames that came at those times
+            true_frames |= {int(f) for ev in mine.values() if not ev.frames for f in clock_frames(clock, ev.times, fps)}
         last = frames - 1 if frames else (signals[-1].index if signals else 0)
         plot_curve(signals, target, title=name + note, truth=sorted(f for f in true_frames if f <= last))
         return target

@@ -46,13 +46,16 @@ class VideoEvents:
     # frame order: frames and times convert by them, so a file with a gap or a varying rate converts as its frames came
     clock: list[tuple[float, float]] = field(default_factory=list)
 
-    def seconds(self, frames, fps: float | None) -> list[float]:
-        """``frames`` in seconds: by ``clock`` where it holds two pairs or more (beyond its ends at ``fps``), else at ``fps``."""
-        return [float(v) for v in _through_clock(self.clock, fps, frames, from_frames=True)]
 
-    def frame_numbers(self, times, fps: float | None) -> list[float]:
-        """``times`` as frame numbers (rounded), the inverse of ``seconds``."""
-        return [float(round(v)) for v in _through_clock(self.clock, fps, times, from_frames=False)]
+def clock_seconds(clock, frames, fps: float | None) -> list[float]:
+    """``frames`` in seconds by ``clock``'s (frame, time) pairs where it holds two or more (beyond its ends at ``fps``),
+    else at ``fps``."""
+    return [float(v) for v in _through_clock(clock, fps, frames, from_frames=True)]
+
+
+def clock_frames(clock, times, fps: float | None) -> list[float]:
+    """``times`` as frame numbers (rounded), the inverse of ``clock_seconds``."""
+    return [float(round(v)) for v in _through_clock(clock, fps, times, from_frames=False)]
 
 
 def _through_clock(clock, fps, values, from_frames: bool):
