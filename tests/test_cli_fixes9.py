@@ -143,6 +143,7 @@ def test_times_reported_in_decode_order_are_put_in_display_order(clip, monkeypat
             return getattr(self.cap, name)
 
     monkeypatch.setattr(video.cv2, "VideoCapture", DecodeOrder)
+    monkeypatch.setattr(video, "_PROBED", {})  # a probe made through the real decoder is not this fake one's
     assert video.reorder_depth(str(path)) == 3
     frames = list(video.VideoSource(str(path)))
     assert [f.index for f in frames] == list(range(truth.frames))

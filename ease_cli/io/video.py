@@ -33,9 +33,27 @@ REORDER_BYTES = 256 * 2**20  # the most frames held back for it may take (1080p:
 RATE_MISMATCH = 0.05  # the frames' own spacing off the container's average rate by more: the spacing counts
 
 
+_PROBED: dict[tuple, list[float]] = {}  # per file (path, size, mtime): a command that opens it to check it, then
+# to run, reads its first frames once
+
+
 def probe_stamps(path: str) -> list[float]:
     """The stream times (ms) OpenCV reports after each of the file's first ``REORDER_PROBE`` grabs, in grab
-    order, read by a capture of its own ([] when it reports none)."""
+    order, read by a capture of its own ([] when it reports none); once per file and process."""
+    try:
+        st = os.stat(path)
+        key = (os.path.abspath(path), st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None
+    if key is not None and key in _PROBED:
+        return list(_PROBED[key])
+    stamps = _read_stamps(path)
+    if key is not None:
+        _PROBED[key] = stamps
+    return list(stamps)
+
+
+def _read_stamps(path: str) -> list[float]:
     cap = cv2.VideoCapture(path)
     stamps = []
     try:
@@ -59,7 +77,7 @@ def reorder_depth(path_or_stamps) -> int:
 
 
 def stamped_rate(stamps) -> float | None:
-    """Frames per second from the median spacing of the probed times (None with fewer than 8 frames, or none
+    """Frames per second from the regular spacing of the probed times (None with fewer than 8 frames, or none
     apart): what the frames themselves say, where a container's average rate counts a gap in the recording
     as if frames filled it (25 fps with one 10 s pause in 4 s of frames: 7.2 fps)."""
     times = np.sort(np.asarray(stamps, dtype=np.float64))
