@@ -407,7 +407,7 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
                 kept += [str(p) for p in plots]
                 if exports and done:
                     rec = video_record(src.name, src.fps, done[-1]["end_frame"] + 1, done, inner)
-                    exported += [str(p) for p in write_exports(rec, Path(v).with_name(names[v]), exports, export_dir)]
+                    exported += [str(p) for p in write_exports(rec, Path(v).with_name(names[v]), exports, export_dir, partial=True)]
                 kept += exported
                 if not output and not as_json and not quiet() and (table_rows or seen["n"]):
                     # the terminal table is the only output asked for: print what was found, the open video marked
@@ -629,12 +629,13 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
               help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
 @click.option("--dtype", type=click.Choice(["float32", "float16"]), default="float32", show_default=True,
               help="Number format stored: float16 halves the file (what `ease segment F.npy` finds from it: docs/usage.md).")
+@click.option("--overwrite", is_flag=True, help="Replace -o and its index if they exist (refused otherwise: they may be the only copy).")
 @DEVICE_OPTION
 @RUNTIME_OPTION
 @batch_options
 @handle_errors
-def features(videos, output, fps, encoder, weights, precision, dtype, device, runtime, recursive, from_list, workers, ray_address,
-             force):
+def features(videos, output, fps, encoder, weights, precision, dtype, overwrite, device, runtime, recursive, from_list, workers,
+             ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
     Also writes OUT.frames.csv: row, frame, time, encoder, video, fps, rate (what `ease segment OUT.npy`
@@ -643,11 +644,14 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
     \b
     Example:
       ease features talk.mp4 -o talk.npy --fps 5
+      ease features talk.mp4 -o talk.npy --overwrite   replace the features written before
       ease features archive/ -r -o feats/ --fps 5      a batch: feats/<video>.npy each
     """
     need_videos(videos, from_list)
     check_device(device, runtime)
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or len(videos) > 1:
+        if overwrite:
+            raise InputError("--overwrite replaces one video's -o file; a batch skips the videos it has done (--force redoes them)")
         run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
                                                        "device": device, "runtime": runtime, "dtype": dtype},
                           recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
@@ -663,6 +667,10 @@ def features(videos, output, fps, encoder, weights, precision, dtype, device, ru
     output_format(output, ("npy",))
     index = index_path(output)
     distinct_files({"-o": output, "the index of -o,": index}, {f"video {video}": video, "--weights": weights})  # a link onto the video
+    kept = [str(p) for p in (Path(output), index) if p.exists()]
+    if kept and not overwrite:  # once the video is gone, the features may be all there is of it
+        raise InputError(f"{' and '.join(kept)} {'exist' if len(kept) > 1 else 'exists'}: --overwrite to replace "
+                         f"{'them' if len(kept) > 1 else 'it'}, or choose another -o")
     enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
     written: dict = {}

@@ -105,15 +105,17 @@ def ffmpeg_cuts(rec: dict, video: str | Path) -> str:
 WRITERS = {"edl": edl, "otio": otio, "ffmpeg-cuts": ffmpeg_cuts}
 
 
-def export_path(video: str | Path, fmt: str, folder: str | Path) -> Path:
-    return Path(folder) / (Path(video).stem + EXPORTS[fmt])
+def export_path(video: str | Path, fmt: str, folder: str | Path, partial: bool = False) -> Path:
+    """``folder``/<video stem><format's suffix>; ``partial``: <stem>.partial<suffix>, the exports of an interrupted run,
+    which must not replace a whole run's exports of the same video."""
+    return Path(folder) / (Path(video).stem + (".partial" if partial else "") + EXPORTS[fmt])
 
 
-def write_exports(rec: dict, video: str | Path, formats: tuple[str, ...], folder: str | Path) -> list[Path]:
-    """Write each format for one video into ``folder``; returns the paths written."""
+def write_exports(rec: dict, video: str | Path, formats: tuple[str, ...], folder: str | Path, partial: bool = False) -> list[Path]:
+    """Write each format for one video into ``folder``; returns the paths written (``partial``: see export_path)."""
     out = []
     for fmt in formats:
-        path = export_path(video, fmt, folder)
+        path = export_path(video, fmt, folder, partial)
         _atomic_write(path, WRITERS[fmt](rec, video))
         if fmt == "ffmpeg-cuts" and len(rec["segments"]) < 2:  # an empty list: ffmpeg would be given -segment_times ""
             logging.getLogger("ease").warning(f"{path}: one segment, so no cut times: the video itself is the only part")
