@@ -55,3 +55,26 @@ def test_an_interrupted_run_leaves_a_whole_runs_exports_alone(clip, tmp_path, mo
         return [ln for ln in p.read_text().splitlines() if ln[:3].isdigit()]
 
     assert 0 < len(events(partial)) < len(events(tmp_path / "clip.edl"))
+
+
+def test_edl_of_a_recording_with_a_short_pause_counts_its_times_at_the_timecodes_rate(tmp_path, monkeypatch, capsys):
+    # a 5 s pause in 12 minutes at 25 fps: the container's average, 24.83, is within 5% of the frames' 25, so the run
+    # keeps it; the EDL counted the segments' times at 24.83 and wrote them as 25 fps timecodes -- 4 s early by the end
+    import json
+
+    from ease_cli.io.exports import smpte
+    from ease_cli.synthetic import make_video, retime_mp4
+
+    make_video(tmp_path / "even.mp4", scenes=(50,) * 8, size=(96, 72))
+    apart = [0.04] * 400
+    apart[299] = 0.2  # a 0.16 s pause after 12 s: the container averages 24.75 fps, 1% off, whose timecodes count at 25
+    retime_mp4(tmp_path / "even.mp4", tmp_path / "gap.mp4", apart)
+    code, _o, err = run_main(monkeypatch, capsys, "segment", str(tmp_path / "gap.mp4"), *TINY, "-o", str(tmp_path / "g.json"),
+                             "--export", "edl", "--export-dir", str(tmp_path), "-q")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "g.json").read_text())
+    rec = rec["videos"][0] if "videos" in rec else rec
+    assert round(rec["fps"]) == 25 and abs(rec["fps"] - 24.75) < 0.05 and len(rec["segments"]) >= 6
+    events = [ln.split() for ln in (tmp_path / "gap.edl").read_text().splitlines() if ln[:3].isdigit()]
+    assert [e[-2] for e in events] == [smpte(round(s["start_time"] * 25), 25) for s in rec["segments"]]
+    assert events[-1][-1] == smpte(round(rec["segments"][-1]["end_time"] * 25) + 1, 25)

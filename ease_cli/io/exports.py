@@ -36,26 +36,30 @@ def smpte(frame: int, fps: float) -> str:
     return f"{f // (3600 * rate):02d}:{f // (60 * rate) % 60:02d}:{f // rate % 60:02d}:{f % rate:02d}"
 
 
-def timeline_frames(rec: dict) -> list[tuple[int, int]]:
-    """Each segment's (in, out) on an editor's timeline, in frames at the record's rate, out exclusive: its frame numbers
-    -- or, where its frames' times depart from them (a pause in the recording, a rate that varies: more than a frame off
-    somewhere), its times from the first frame's on, as an editor conforms such a file to one
-    rate."""
+def timeline_frames(rec: dict, rate: float | None = None) -> list[tuple[int, int]]:
+    """Each segment's (in, out) on an editor's timeline, in frames, out exclusive: its frame numbers -- or, where its
+    frames' times depart from them at the record's rate (a pause in the recording, a rate that varies: more than a frame
+    off somewhere), its times from the first frame's on counted at ``rate`` (the record's, unless given: the EDL's
+    timecodes count at the whole-number rate, and a container's average over a pause is not the frames' own rate), as an
+    editor conforms such a file to one rate."""
     segs, fps = rec["segments"], float(rec["fps"])
     frames = [(int(s["start_frame"]), int(s["end_frame"]) + 1) for s in segs]
     if not segs or not all(isinstance(s.get(k), (int, float)) for s in segs for k in ("start_time", "end_time")):
         return frames
     t0, f0 = float(segs[0]["start_time"]), int(segs[0]["start_frame"])
-    timed = [(f0 + round((float(s["start_time"]) - t0) * fps), f0 + round((float(s["end_time"]) - t0) * fps) + 1) for s in segs]
-    if all(abs(a - b) <= 1 and abs(c - d) <= 1 for (a, c), (b, d) in zip(frames, timed)):  # a frame's jitter is no pause
+
+    def timed(r):
+        return [(f0 + round((float(s["start_time"]) - t0) * r), f0 + round((float(s["end_time"]) - t0) * r) + 1) for s in segs]
+
+    if all(abs(a - b) <= 1 and abs(c - d) <= 1 for (a, c), (b, d) in zip(frames, timed(fps))):  # a frame's jitter is no pause
         return frames
-    return timed
+    return timed(rate or fps)
 
 
 def edl(rec: dict, video: str | Path) -> str:
     name = Path(video).name
     lines = [f"TITLE: {Path(video).stem}", "FCM: NON-DROP FRAME", ""]
-    for i, (a, b) in enumerate(timeline_frames(rec), 1):  # EDL out points are exclusive
+    for i, (a, b) in enumerate(timeline_frames(rec, max(1, round(float(rec["fps"])))), 1):  # EDL out points are exclusive
         tc = f"{smpte(a, rec['fps'])} {smpte(b, rec['fps'])}"
         lines += [f"{i:03d}  AX       V     C        {tc} {tc}", f"* FROM CLIP NAME: {name}", ""]
     return "\n".join(lines)
