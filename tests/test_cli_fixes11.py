@@ -78,3 +78,36 @@ def test_edl_of_a_recording_with_a_short_pause_counts_its_times_at_the_timecodes
     events = [ln.split() for ln in (tmp_path / "gap.edl").read_text().splitlines() if ln[:3].isdigit()]
     assert [e[-2] for e in events] == [smpte(round(s["start_time"] * 25), 25) for s in rec["segments"]]
     assert events[-1][-1] == smpte(round(rec["segments"][-1]["end_time"] * 25) + 1, 25)
+
+
+def test_truth_in_clock_times_and_spreadsheet_headers_scores_as_seconds(tmp_path):
+    # `--gt` with 00:00:47.200 (ease segment's own start_timecode) was "not a number", a header Video,Frame "unknown"
+    import json
+
+    from click.testing import CliRunner
+
+    from ease_cli.cli import cli
+
+    pred = tmp_path / "pred.csv"
+    pred.write_text("video,segment,start_frame,end_frame,start_time,end_time\n"
+                    "a.mp4,0,0,29,0.0,1.16\na.mp4,1,30,1599,1.2,63.96\na.mp4,2,1600,1799,64.0,71.96\n")
+
+    def scored(text, *args):
+        (tmp_path / "gt.csv").write_text(text)
+        return CliRunner().invoke(cli, ["score", str(pred), "--gt", str(tmp_path / "gt.csv"), "--json", *args])
+
+    def f1s(r):
+        assert r.exit_code == 0, r.output
+        rep = json.loads(r.stdout)
+        return [rep[b]["micro"]["f1"] for b in ("strict", "relaxed")] + [rep["relaxed"]["micro"]["recall"]]
+
+    seconds = f1s(scored("video,time\na.mp4,1.2\na.mp4,64.4\n"))
+    assert seconds[-1] == 1.0 and seconds[0] < 1.0  # 64.4 is 0.4 s late: found at the relaxed tolerances only
+    assert f1s(scored("video,time\na.mp4,00:00:01.200\na.mp4,00:01:04.400\n")) == seconds
+    assert f1s(scored("video,time\na.mp4,0:01.2\na.mp4,1:04.4\n")) == seconds
+    assert f1s(scored("Video,Time\na.mp4,1.2\na.mp4,64.4\n")) == seconds
+    assert f1s(scored("video,start_time,end_time\na.mp4,0,00:00:01.16\na.mp4,00:00:01.2,1:04.36\na.mp4,1:04.4,1:11.96\n"))[-1] == 1.0
+    for bad, why in (("00:01:04:10", "a timecode with frames (HH:MM:SS:FF)"), ("1:75.0", "neither seconds nor a time"),
+                     ("1:2:3:4:5", "neither seconds nor a time"), ("a:04", "neither seconds nor a time")):
+        r = scored(f"video,time\na.mp4,{bad}\n")
+        assert r.exit_code == 2 and why in r.output and len(r.output.strip().splitlines()) == 1, r.output

@@ -111,6 +111,29 @@ def _number(value: str, path, row: int, col: str, integer=False, nonneg=True) ->
     return x
 
 
+def _seconds(value: str, path, row: int, col: str) -> float:
+    """A time column's value: seconds (47.2), or a clock time [HH:]MM:SS[.mmm] (00:00:47.200, as `ease segment`'s
+    start_timecode writes it).  A timecode with frames (HH:MM:SS:FF) is refused: its frames need the rate."""
+    v = (value or "").strip()
+    if ":" not in v:
+        return _number(v, path, row, col)
+    parts = v.split(":")
+    if len(parts) == 4:
+        raise AnnotationError(f"{path}: row {row}, column '{col}': {v!r} is a timecode with frames (HH:MM:SS:FF), whose "
+                              "frames need the rate: write HH:MM:SS.mmm or seconds, or frame numbers under 'frame'")
+    try:
+        units = [float(p) if k == len(parts) - 1 else int(p) for k, p in enumerate(parts)]
+    except ValueError:
+        units = None
+    if len(parts) > 3 or units is None or any(u < 0 for u in units) or any(u >= 60 for u in units[1:]) \
+            or not math.isfinite(units[-1]):
+        raise AnnotationError(f"{path}: row {row}, column '{col}': {v!r} is neither seconds nor a time HH:MM:SS.mmm")
+    total = 0.0
+    for u in units:
+        total = total * 60 + u
+    return total
+
+
 def _must_be_a_file(path: Path) -> None:
     if not path.is_file():
         raise AnnotationError(f"{path}: is a folder; give a CSV or JSON file" if path.is_dir() else f"{path}: no such file")
@@ -126,7 +149,7 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:  # -sig: a spreadsheet's byte-order mark is not a column name
             reader = csv.DictReader(fh, strict=True)  # strict: a quote never closed is an error, not a field to the file's end
-            cols = [c.strip() for c in (reader.fieldnames or [])]
+            cols = [c.strip().lower() for c in (reader.fieldnames or [])]  # Video,Frame as a spreadsheet writes it
             rows = []
             for r in reader:
                 # more fields than the header names, or a value under a last column with no name (a header that
@@ -137,7 +160,7 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
                     raise AnnotationError(f"{path}: line {reader.line_num}: " + (
                         f"{n} fields where the header names {len(cols)}" if extra else "a value under the header's last column, "
                         "which has no name") + " (a decimal comma, as in 2,5? write 2.5, or quote the field)")
-                rows.append({(k or "").strip(): v for k, v in r.items() if k is not None})
+                rows.append({(k or "").strip().lower(): v for k, v in r.items() if k is not None})
     except UnicodeDecodeError:
         raise AnnotationError(f"{path}: not UTF-8 text (a binary file, or a CSV saved in another encoding: save it as UTF-8)") from None
     except csv.Error as e:
@@ -190,11 +213,11 @@ def read_events_csv(path: str | Path, prediction=False) -> dict[tuple[str, str],
         if layout == "frame":
             ev.frames.append(_number(r["frame"], path, i, "frame", integer=True))
         elif layout == "time":
-            ev.times.append(_number(r["time"], path, i, "time"))
+            ev.times.append(_seconds(r["time"], path, i, "time"))
         else:
             unit = "frame" if layout == "segments_frame" else "time"
-            a = _number(r[f"start_{unit}"], path, i, f"start_{unit}", integer=unit == "frame")
-            b = _number(r[f"end_{unit}"], path, i, f"end_{unit}", integer=unit == "frame")
+            a, b = (_number(r[f"{end}_frame"], path, i, f"{end}_frame", integer=True) if unit == "frame" else
+                    _seconds(r[f"{end}_time"], path, i, f"{end}_time") for end in ("start", "end"))
             if b < a:
                 raise AnnotationError(f"{path}: row {i}, column 'end_{unit}': end {b:g} is before start {a:g}")
             seg_rows.setdefault((video, ann), []).append((a, b, (r.get("label") or "").strip(), i, unit))
