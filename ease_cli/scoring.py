@@ -84,7 +84,8 @@ def load(pred_path, gt_path, level=None):
     return preds, truths
 
 
-def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None, told: str = "as the predictions say",
+def warn_truth_past_end(preds: dict, truths: dict, fps: float | None = None,
+                        told: str = "as the predictions say; or they stop short there, as an interrupted run's CSV does",
                         beyond: str = "the scores count what lies beyond as missed") -> None:
     """One warning per video whose truth lies past the video's end, where the predictions tell
     that end (an `ease segment` table or JSON: its last segment's end_frame / end_time): such

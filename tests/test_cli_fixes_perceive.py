@@ -85,7 +85,8 @@ def test_the_warning_is_the_one_score_gives():
     finally:
         log.removeHandler(handler)
     assert got == ["a.mp4: the truth goes past the video's end: its last time is 9 s, the video ends at 4.000 s "
-                   "(as the predictions say); the scores count what lies beyond as missed"]
+                   "(as the predictions say; or they stop short there, as an interrupted run's CSV does); the scores count what lies "
+                   "beyond as missed"]
 
 
 # ---------------------------------------------------------------- -o that is a folder
