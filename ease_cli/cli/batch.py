@@ -105,7 +105,8 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
         if not (Path(out_dir) / MANIFEST).is_file():
             raise KeyboardInterrupt("ease: interrupted before any video was begun: nothing to keep") from None
         raise KeyboardInterrupt(f"ease: interrupted; the videos finished so far are kept ({Path(out_dir) / MANIFEST}"
-                                + (f", {index}" if index else "") + "); run the same command again to go on") from None
+                                + (f", {index}" if index else "") + "); run the same command again to go on (a video stopped part-way starts "
+                                "again from its first frame)") from None
     took = max(result.seconds, 1e-9)
     parts = [f"{result.done} done"] + ([f"{result.failed} failed"] if result.failed else []) + \
             ([f"{result.skipped} already done"] if result.skipped else [])
