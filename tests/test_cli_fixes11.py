@@ -1,7 +1,6 @@
 """Defects found in the round of 2026-12-25 (an analyst's trial on long footage): each test builds the case."""
 
 import numpy as np
-
 from conftest import run_main
 
 TINY = ("--encoder", "tiny")
