@@ -110,3 +110,52 @@ def test_truth_in_clock_times_and_spreadsheet_headers_scores_as_seconds(tmp_path
                      ("1:2:3:4:5", "neither seconds nor a time"), ("a:04", "neither seconds nor a time")):
         r = scored(f"video,time\na.mp4,{bad}\n")
         assert r.exit_code == 2 and why in r.output and len(r.output.strip().splitlines()) == 1, r.output
+
+
+# ---------------------------------------------------------------- a tracking researcher's trial (the same round)
+
+TRACK_TINY = ["--set", "num_envs=2", "--set", "size=32", "--set", "hidden=8", "--set", "reduce=2", "--set", "buffer_size=64",
+              "--set", "batch=8", "--set", "align_steps=8", "--set", "target_every=8"]
+
+
+def test_a_tiny_policy_beside_a_baseline_says_the_baseline_runs_on_tiny_and_init_adopts_its_encoder(tmp_path, monkeypatch, capsys):
+    # `ease track eval --policy q.pt,greedy` (q.pt on tiny) ran greedy on tiny too and said so only under -v; and
+    # `ease track train --init q.pt` was refused "trained on the tiny encoder, not lite0" though no --encoder was typed
+    import torch
+
+    q = tmp_path / "q.pt"
+    code, _o, err = run_main(monkeypatch, capsys, "track", "train", "--sim", "Room-L4", "--steps", "8", "--encoder", "tiny",
+                             *TRACK_TINY, "-q", "-o", str(q))
+    assert code == 0, err
+    code, _o, err = run_main(monkeypatch, capsys, "track", "eval", "--policy", f"{q},greedy", "--envs", "Room", "--episodes", "1",
+                             "--steps", "3", "--no-events")
+    assert code == 0, err
+    assert f"greedy runs on encoder tiny too (the one {q} was trained on), not lite0" in err
+    code, _o, err = run_main(monkeypatch, capsys, "track", "eval", "--policy", str(q), "--envs", "Room", "--episodes", "1",
+                             "--steps", "3", "--no-events")
+    assert code == 0 and "runs on encoder" not in err  # the file alone: nothing else changed its figures
+    y = tmp_path / "y.pt"
+    code, _o, err = run_main(monkeypatch, capsys, "track", "train", "--sim", "Room-L4", "--steps", "8", "--init", str(q), "-q",
+                             "-o", str(y))
+    assert code == 0, err
+    assert torch.load(y, weights_only=True)["config"]["encoder"] == "tiny"
+    code, _o, err = run_main(monkeypatch, capsys, "track", "train", "--sim", "Room-L4", "--steps", "8", "--init", str(q),
+                             "--encoder", "lite0", "-o", str(tmp_path / "z.pt"))
+    assert code == 2 and "run it with --encoder tiny" in err  # a typed --encoder that differs is still refused
+
+
+def test_a_learning_curve_draws_a_log_row_between_rows_with_no_episode(tmp_path):
+    # a row whose neighbours are NaN (no episode ended there) was a line of one point: not drawn, and a one-row log
+    # gave empty axes
+    import cv2
+    import numpy as np
+
+    from ease_cli.io.outputs import plot_learning_curve
+
+    nan = float("nan")
+    rows = [{"step": s, "extrinsic_return": r, "intrinsic_per_step": i, "length": n}
+            for s, r, i, n in ((400, nan, nan, nan), (800, 40.0, -0.3, 120.0), (1200, nan, nan, nan))]
+    plot_learning_curve(rows, tmp_path / "c.png")
+    img = cv2.imread(str(tmp_path / "c.png")).astype(int)
+    for bgr in ((14, 127, 255), (180, 119, 31), (44, 160, 44)):  # tab:orange, tab:blue, tab:green
+        assert (np.abs(img - np.array(bgr)).sum(axis=2) < 40).sum() > 5, bgr

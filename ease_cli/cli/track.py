@@ -66,6 +66,11 @@ def adopted_encoder(ctx, specs: list[str], encoder: str) -> str:
         return encoder  # typed (or from a config file): a file trained on another one is refused, in one wording
     if len(trained) == 1 and (other := next(iter(trained))) != encoder:
         LOG.info(f"encoder {other}: the one {trained[other]} was trained on")
+        rest = [s for s in specs if s != trained[other]]
+        if rest:  # a baseline beside it runs on that encoder too, and its figures would not be its usual ones
+            LOG.warning(f"{', '.join(rest)} {'run' if len(rest) > 1 else 'runs'} on encoder {other} too (the one "
+                        f"{trained[other]} was trained on), not {encoder}: give --encoder {encoder} to a separate run "
+                        "for the usual figures")
         return other
     return encoder
 
@@ -398,6 +403,7 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
             fields["total_steps"] = steps
         if init is not None:
             fields["init"] = init
+            fields["encoder"] = encoder = adopted_encoder(ctx, [init], encoder)  # the file's, unless --encoder is typed
             from ..track.dqn import INIT_SHAPE, load_init_file
 
             _, init_cfg, _ = load_init_file(init, encoder)  # its network's settings, but for those a --set names
@@ -449,7 +455,8 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
             curve = write_learning_curve(output)
     ended = sum(int(r.get("ended", 0)) for r in result["log"])
     say(f"{output}: {steps_said(result['steps'], cfg)}, {plural(result['episodes'], 'episode')} started ({ended} finished), "
-        f"{plural(result['updates'], 'TD update')} in {result['seconds'] / 60:.1f} min" + (f"; learning curve {curve}" if curve else ""))
+        f"{plural(result['updates'], 'TD update')} in " + (f"{result['seconds'] / 60:.1f} min" if result["seconds"] >= 60 else
+                                                         f"{result['seconds']:.0f} s") + (f"; learning curve {curve}" if curve else ""))
 
 
 def _init_name(spec: str) -> str:

@@ -291,16 +291,17 @@ def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> 
     import matplotlib.pyplot as plt
 
     steps = [r["step"] for r in rows]
+    dots = {"marker": "o", "markersize": 3}  # a row between two with no episode ended (NaN) is a point, not a line
     fig, (a0, a1) = plt.subplots(2, 1, figsize=(8, 5), sharex=True, constrained_layout=True)
-    a0.plot(steps, [r["extrinsic_return"] for r in rows], color="tab:orange", label="simulator return (AR)")
+    a0.plot(steps, [r["extrinsic_return"] for r in rows], color="tab:orange", label="simulator return (AR)", **dots)
     a0.set_ylabel("AR per episode")
     a0.legend(loc="upper left", fontsize=8)
     if "intrinsic_per_step" in rows[0]:  # per step: longer episodes must not look like a worse policy
         a2 = a0.twinx()
-        a2.plot(steps, [r["intrinsic_per_step"] for r in rows], color="tab:blue", label="intrinsic reward per step (Eq. 3)")
+        a2.plot(steps, [r["intrinsic_per_step"] for r in rows], color="tab:blue", label="intrinsic reward per step (Eq. 3)", **dots)
         a2.set_ylabel("intrinsic reward per step")
         a2.legend(loc="lower right", fontsize=8)
-    a1.plot(steps, [r["length"] for r in rows], color="tab:green")
+    a1.plot(steps, [r["length"] for r in rows], color="tab:green", **dots)
     a1.set_ylabel("episode length")
     a1.set_xlabel("environment steps")
     a0.set_title(title)
