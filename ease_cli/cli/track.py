@@ -403,10 +403,15 @@ def track_train(ctx, sim_env, kind, output, steps, seed, resume, overwrite, init
             fields["total_steps"] = steps
         if init is not None:
             fields["init"] = init
-            fields["encoder"] = encoder = adopted_encoder(ctx, [init], encoder)  # the file's, unless --encoder is typed
+            from click.core import ParameterSource
+
             from ..track.dqn import INIT_SHAPE, load_init_file
 
-            _, init_cfg, _ = load_init_file(init, encoder)  # its network's settings, but for those a --set names
+            typed = ctx.get_parameter_source("encoder") != ParameterSource.DEFAULT  # one that differs is refused
+            _, init_cfg, _ = load_init_file(init, encoder if typed else None)
+            if init_cfg.encoder != encoder:
+                LOG.info(f"encoder {init_cfg.encoder}: the one {init} was trained on")
+            fields["encoder"] = encoder = init_cfg.encoder  # its encoder, and its network's settings but for those a --set names
             fields |= {k: getattr(init_cfg, k) for k in INIT_SHAPE if k not in settings}
         fresh = DQNConfig(**fields)
     check_run_output(output, checkpoint_path(output), resume, overwrite, "a file")

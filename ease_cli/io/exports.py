@@ -29,9 +29,14 @@ def _atomic_write(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
+def timecode_rate(fps: float) -> int:
+    """The whole-number rate non-drop-frame timecodes count at (29.97 -> 30)."""
+    return max(1, round(float(fps)))
+
+
 def smpte(frame: int, fps: float) -> str:
     """HH:MM:SS:FF at a whole-number rate (non-drop frame)."""
-    rate = max(1, round(fps))
+    rate = timecode_rate(fps)
     f = int(frame)
     return f"{f // (3600 * rate):02d}:{f // (60 * rate) % 60:02d}:{f // rate % 60:02d}:{f % rate:02d}"
 
@@ -59,7 +64,7 @@ def timeline_frames(rec: dict, rate: float | None = None) -> list[tuple[int, int
 def edl(rec: dict, video: str | Path) -> str:
     name = Path(video).name
     lines = [f"TITLE: {Path(video).stem}", "FCM: NON-DROP FRAME", ""]
-    for i, (a, b) in enumerate(timeline_frames(rec, max(1, round(float(rec["fps"])))), 1):  # EDL out points are exclusive
+    for i, (a, b) in enumerate(timeline_frames(rec, timecode_rate(rec["fps"])), 1):  # EDL out points are exclusive
         tc = f"{smpte(a, rec['fps'])} {smpte(b, rec['fps'])}"
         lines += [f"{i:03d}  AX       V     C        {tc} {tc}", f"* FROM CLIP NAME: {name}", ""]
     return "\n".join(lines)
