@@ -52,17 +52,19 @@ GRID = {"CUT_JUMP": (2.0, 3.0, 4.0, 6.0), "CUT_BACK": (0.3, 0.5, 0.7), "CUT_SPRE
 MOVED = (0.0, 0.1, 0.3, 0.5, 0.7)  # CUT_MOVED (centred), swept with the others at today's values (0: no picture test)
 # CUT_PIXELS x CUT_PIXELS_SPREAD, the same way (CUT_PIXELS inf: no pixel test)
 PIXELS = {"CUT_PIXELS": (10.0, 20.0, 30.0, 40.0, 60.0, float("inf")), "CUT_PIXELS_SPREAD": (0.0, 0.6, 0.7, 0.8, 0.85, 0.9)}
-TODAY = (*GRID, "CUT_MOVED", *PIXELS)
+JUMP = (0.0, 1.5, 2.0, 3.0, 5.0, 8.0)  # CUT_PIXEL_JUMP at today's others (0: the thumbnail need not jump)
+TODAY = (*GRID, "CUT_MOVED", *PIXELS, "CUT_PIXEL_JUMP")
 
 
 def settings(moved: float | None = None) -> list[dict]:
     """The grid of the three L_E constants at CUT_MOVED ``moved`` (default today's) and today's pixel test, then
-    CUT_MOVED swept at today's others, then the pixel test's grid at today's others."""
+    CUT_MOVED swept at today's others, then the pixel test's grid at today's others, then CUT_PIXEL_JUMP."""
     today = {k: getattr(boundaries, k) for k in TODAY}
     at = today["CUT_MOVED"] if moved is None else moved
     out = [today | dict(zip(GRID, v)) | {"CUT_MOVED": at} for v in itertools.product(*GRID.values())]
     out += [s for m in sorted({*MOVED, today["CUT_MOVED"]}) if (s := today | {"CUT_MOVED": m}) not in out]
-    return out + [s for v in itertools.product(*PIXELS.values()) if (s := today | dict(zip(PIXELS, v))) not in out]
+    out += [s for v in itertools.product(*PIXELS.values()) if (s := today | dict(zip(PIXELS, v))) not in out]
+    return out + [s for j in JUMP if (s := today | {"CUT_PIXEL_JUMP": j}) not in out]
 
 
 def edited_clips(perceiver: Perceiver) -> list[dict]:
@@ -197,6 +199,32 @@ def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
     return [encoded_clip(perceiver, path, split, "slide cuts", cuts) for path, split, cuts in slide_cut_videos(per_split)]
 
 
+PANS = HERE / "out" / "pan_shots"
+
+
+def pan_shot_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
+    """(path, split, no cuts) of single shots with no cut at all: a textured background that pans while 2-4 shapes move
+    across it (`ease_cli.synthetic.make_video` with one scene, 500 frames, 320 x 240 mp4v at 25 fps).  The codec's
+    periodic keyframe (every 12th frame) refreshes the texture's detail, which surprises the features over the whole
+    map as a cut does, and the picture moves across it, since the camera pans (before the thumbnail jump of the kind
+    rule: 4-7 false cuts a clip).  Generator seeds 1 (tuning) and 2 (test); made once under benchmarks/out/pan_shots/."""
+    from ease_cli.synthetic import make_video
+
+    PANS.mkdir(parents=True, exist_ok=True)
+    videos = []
+    for gen, split in ((1, "tuning"), (2, "test")):
+        for k in range(per_split):
+            path = PANS / f"pan_{gen}_{k}.mp4"
+            if not path.is_file():
+                make_video(path, scenes=(500,), size=(320, 240), seed=1000 * gen + k)
+            videos.append((path, split, []))
+    return videos
+
+
+def pan_shot_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
+    return [encoded_clip(perceiver, path, split, "panning shots", cuts) for path, split, cuts in pan_shot_videos(per_split)]
+
+
 def action_clips() -> list[dict]:
     out = []
     for split in ("tuning", "test"):
@@ -228,7 +256,7 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
             "slides_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in slides], STRICT),
             "slides_found": sum(len(runs[c["name"]]["coarse"]) for c in slides), "slides_true": sum(len(c["truth"]) for c in slides),
             "false_cuts_in_single_shots": {k: sum(len(runs[c["name"]]["coarse"]) for c in part if c["kind"] == k)
-                                           for k in ("within", "sim actions", "real actions")},
+                                           for k in ("within", "sim actions", "real actions", "panning shots")},
             "freeze_set_medium_strict_f1": actions.f1(medium, STRICT)}
 
 
@@ -240,7 +268,8 @@ def main():
     t0 = time.time()
     print("CPU:", quality.cpu_info())
     perceiver = Perceiver(PerceptionConfig())
-    clips = edited_clips(perceiver) + sim_cut_clips(perceiver) + slide_cut_clips(perceiver) + action_clips()
+    clips = (edited_clips(perceiver) + sim_cut_clips(perceiver) + slide_cut_clips(perceiver) + pan_shot_clips(perceiver)
+             + action_clips())
     for split in ("tuning", "test"):
         part = [c for c in clips if c["split"] == split]
         print(f"{split}: {len(part)} clips ({', '.join(sorted({c['kind'] for c in part}))}), "

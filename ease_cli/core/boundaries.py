@@ -624,6 +624,23 @@ def pixel_change(before, after) -> float:
     return float(np.mean(np.abs(np.mean(after, axis=0) - np.mean(before, axis=0))))
 
 
+def pixel_jump(thumbs: dict, at: int, n_before: int, n_after: int) -> float | None:
+    """How far the colour thumbnail moved into the frame at ``at``, over the median of the same one-frame change
+    between the other frames ``n_before`` before and ``n_after`` after it (None where no such pair is held).
+
+    A cut moves the thumbnail in one frame far more than motion moves it between neighbours (5-244x at the cuts of
+    benchmarks/kind_rule.py's sets, 11.5x and more on its tuning split); a codec's periodic keyframe in a moving,
+    textured picture surprises the features as a cut does and leaves the thumbnail's own motion as it was (0.4-1.7x
+    at the ten such false cuts of two synthetic panning shots)."""
+    if at - 1 not in thumbs or at not in thumbs:
+        return None
+    steps = [frame_change(thumbs[q - 1], thumbs[q]) for q in range(at - n_before + 1, at + n_after + 1)
+             if q != at and q - 1 in thumbs and q in thumbs]
+    if not steps:
+        return None
+    return frame_change(thumbs[at - 1], thumbs[at]) / (float(np.median(steps)) + 0.1)  # + 0.1 level: a still picture
+
+
 def frame_change(before, after) -> float:
     """How far one frame's colour thumbnail moved from the last one's, in levels of 0-255 (ThumbnailCuts reads it for
     every original frame of a sampled run: io.video.Frame.changes).  Colour, not grey: two pictures of one brightness
@@ -639,6 +656,7 @@ BOUNDARY_KINDS = ("cut", "drop", "rise")
 # what the spread says of the features.  benchmarks/kind_rule.py measures other values on a tuning split.
 CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.7, 0.9, 0.5
 CUT_PIXELS, CUT_PIXELS_SPREAD = 20.0, 0.85
+CUT_PIXEL_JUMP = 2.0  # pixel_jump a cut needs, where the frames are at hand: the thumbnail itself jumps
 
 
 def cut_spike(before: float, at: float, after: float, spread: float) -> bool:
@@ -647,7 +665,7 @@ def cut_spike(before: float, at: float, after: float, spread: float) -> bool:
 
 
 def boundary_kind(before: float, at: float, after: float, spread: float, settled: float | None = None,
-                  moved: float | None = None, pixels: float | None = None) -> str:
+                  moved: float | None = None, pixels: float | None = None, jump: float | None = None) -> str:
     """What kind of change a boundary is, from L_E around it.
 
     * ``cut``: a one-frame surprise — at least CUT_JUMP (3) x the level before, back below CUT_BACK
@@ -656,7 +674,9 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
       video's start or end to tell) at least CUT_MOVED (0.5); or, where the frames are at hand, with
       ``pixels`` (pixel_change across it) at least CUT_PIXELS and spread >= CUT_PIXELS_SPREAD.  A
       codec's periodic keyframe in a still or slow picture surprises as a cut does, and leaves the
-      picture as it was.
+      picture as it was.  Where the frames are at hand, either way the colour thumbnail must jump at the
+      frame: ``jump`` (pixel_jump) at least CUT_PIXEL_JUMP (2) -- a keyframe in a moving, textured picture
+      passes the other tests, since the picture moves across it anyway.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).
 
@@ -667,7 +687,7 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
     sees the motion up to the freeze), so its own error can lie on the wrong side of
     ``before``; the cut test still reads it, since a cut's spike is there.
     """
-    if cut_spike(before, at, after, spread):
+    if cut_spike(before, at, after, spread) and (jump is None or jump >= CUT_PIXEL_JUMP):
         if spread >= CUT_SPREAD and (moved is None or moved >= CUT_MOVED):
             return "cut"
         if pixels is not None and pixels >= CUT_PIXELS and spread >= CUT_PIXELS_SPREAD:

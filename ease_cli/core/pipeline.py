@@ -36,6 +36,7 @@ from .boundaries import (
     make_detector,
     picture_change,
     pixel_change,
+    pixel_jump,
     spatial_spread,
 )
 from .encoder import DEVICES, RUNTIMES, Encoder
@@ -383,8 +384,8 @@ class Perceiver:
             so_far = start[0] - seg.start[0] if self.cfg.min_length_unit == "frames" else start[1] - seg.start[1]
             return so_far < self.cfg.min_length
 
-        def moved_across(pos: int) -> tuple[float | None, float | None]:
-            """picture_change across the frame at ``pos``, centred, and pixel_change (``settle`` frames either side,
+        def moved_across(pos: int) -> tuple[float | None, float | None, float | None]:
+            """picture_change across the frame at ``pos``, centred, pixel_change and pixel_jump (``settle`` frames either side,
             but not past a frame of larger L_E: the picture beyond a bigger change is that change's, and a codec's
             keyframe 12 frames before a cut read the cut's new picture; None with none on a side; the second frame
             of a video has one before it, and a cut there is one)."""
@@ -399,7 +400,8 @@ class Perceiver:
             before, after = either_side(maps, pos, before_n, after_n)
             t_before, t_after = either_side(thumbs, pos, before_n, after_n)
             return (picture_change(before, after, centred=True) if before and after else None,
-                    pixel_change(t_before, t_after) if t_before and t_after else None)
+                    pixel_change(t_before, t_after) if t_before and t_after else None,
+                    pixel_jump(thumbs, pos, before_n, after_n))
 
         # Full rate: a frame that passes the cut test on its own is a cut, whether or not Eq. 4-5 fired on it.  Their
         # entropy window misses a cut whose spike is only 5-12x the level before when the new shot's first frames
@@ -423,8 +425,8 @@ class Perceiver:
             before = float(np.median(level))
             if not cut_spike(before, at, errs[c + 1], spreads[c]):  # the L_E tests first: no map is read
                 return False
-            moved, pixels = moved_across(c)  # without the picture's evidence (too near the end) a spike alone is no cut
-            return moved is not None and boundary_kind(before, at, errs[c + 1], spreads[c], None, moved, pixels) == "cut"
+            moved, pixels, jump = moved_across(c)  # without the picture's evidence (too near the end) a spike alone is no cut
+            return moved is not None and boundary_kind(before, at, errs[c + 1], spreads[c], None, moved, pixels, jump) == "cut"
 
         def propose_cuts(positions, last: int):
             first_pos = position - len(pending) + 1
@@ -463,7 +465,7 @@ class Perceiver:
                 near = [e for _first, e in list(recent)[-reach:]] + later[:reach]
                 peak = not near or sig.error >= max(near)
                 sig.kind = sig.forced_kind or boundary_kind(before, sig.error, after, sig.spread, settled_error(sig, start[0]),
-                                                            *(moved_across(pos) if peak else (0.0, None)))
+                                                            *(moved_across(pos) if peak else (0.0, None, None)))
                 steps = picture_steps(pos) if sig.kind != "cut" else None
                 if sig.kind == "drop" and start[1] - video_start < self.cfg.action_warmup or unchanged(steps):
                     # the predictor's own learning, not an event: its error falls as it settles on a new video, and

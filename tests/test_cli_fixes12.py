@@ -1,0 +1,42 @@
+"""Defects found in the round of 2026-12-25 (later): each test builds the case."""
+
+import numpy as np
+
+import ease_cli.core.boundaries as boundaries
+from ease_cli.core.boundaries import pixel_jump
+from ease_cli.core.pipeline import Perceiver, PerceptionConfig
+from ease_cli.io.video import VideoSource
+from ease_cli.synthetic import make_video
+
+
+def _cuts(path) -> list[int]:
+    src = VideoSource(str(path))
+    out = []
+    for seg in Perceiver(PerceptionConfig()).run(iter(src), path.name, src.fps):
+        out += [seg.start_frame] if seg.kind == "cut" else []
+        out += [e["frame"] for e in seg.inner if e["kind"] == "cut"]
+    return sorted(out)
+
+
+def test_a_codec_keyframe_in_a_panning_textured_shot_is_no_cut(tmp_path, monkeypatch):
+    # the encoder's keyframe every 12 frames refreshes the texture's detail: the features are surprised over the
+    # whole map as at a cut, and the picture moves across it since the camera pans -- 6 cuts for 1 on this clip
+    path = tmp_path / "pan.mp4"
+    make_video(path, scenes=(100, 100), size=(320, 240), seed=1)
+    assert _cuts(path) == [100]
+    monkeypatch.setattr(boundaries, "CUT_PIXEL_JUMP", 0.0)  # the thumbnail need not jump: as before
+    before = _cuts(path)
+    assert 100 in before and len(before) >= 4 and all(c % 12 == 0 for c in before if c != 100)
+
+
+def test_pixel_jump_is_the_frames_thumbnail_change_over_its_neighbours():
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0, 255, (16, 16, 3)).astype(np.float32)
+    thumbs = {t: base + 2.0 * t for t in range(20)}  # every frame moves by 2 levels
+    thumbs.update({t: thumbs[t] + 30.0 for t in range(10, 20)})  # and at frame 10 by 32
+    assert abs(pixel_jump(thumbs, 10, 5, 5) - 32.0 / 2.1) < 1e-4
+    assert abs(pixel_jump(thumbs, 15, 3, 3) - 2.0 / 2.1) < 1e-4  # the jump at 10 is out of reach
+    assert pixel_jump(thumbs, 0, 3, 3) is None  # no frame before it
+    assert pixel_jump({0: base, 1: base}, 1, 3, 3) is None  # no other pair to compare with
+    still = {t: base for t in range(10)} | {t: base + 5.0 for t in range(10, 20)}
+    assert pixel_jump(still, 10, 4, 4) == 5.0 / 0.1  # a still picture replaced: far above CUT_PIXEL_JUMP
