@@ -7,7 +7,9 @@ and reported on a test split.
 A boundary is a `cut` -- the `coarse` level, what `--kinds cut` keeps -- when L_E jumps to CUT_JUMP x the level
 before, falls back below CUT_BACK of the jump on the next frame, the jump covers the picture evenly
 (spatial spread >= CUT_SPREAD), and the picture after it is another (picture_change >= CUT_MOVED), or, at full
-rate, pixel_change of the colour thumbnails >= CUT_PIXELS with spread >= CUT_PIXELS_SPREAD.  The constants only label boundaries: which frames are boundaries at the fine
+rate, pixel_change of the colour thumbnails >= CUT_PIXELS with spread >= CUT_PIXELS_SPREAD; at full rate either way
+the thumbnail must jump into the frame (pixel_jump >= CUT_PIXEL_JUMP).  A fade through black is a cut where the
+picture after it is another (FadeCuts: FADE_MOVED).  The constants only label boundaries: which frames are boundaries at the fine
 level does not depend on them, so each setting is one replay of the pipeline's detector path
 (core.pipeline.run_observed) over error streams computed once.
 
@@ -17,8 +19,10 @@ What is scored, on each split, is the coarse level against shot cuts:
   the test split, the bundled demo clip, whose two cuts the rule once missed;
 * cuts between flat pictures that share a fixed part (slide_cut_clips; made here), where the spike does not
   cover the picture evenly;
+* real shots joined by fades through black (fade_videos; made here);
 * and, as material with no cut at all, where every coarse boundary is a false cut: the freeze set of
-  quality.py and the simulator and real action clips of benchmarks/actions.py.
+  quality.py, the simulator and real action clips of benchmarks/actions.py, synthetic panning shots whose codec
+  keyframes surprise as cuts do (pan_shot_videos) and real shots that dip to black and come back (fade_videos).
 The splits are the ones those benchmarks fix (quality.TUNING / TEST, event_clips' seed 0 / seeds 1-3 and
 REAL_TUNING / REAL_TEST).  The objective is the strict F1 of the coarse level, micro over every tuning clip of
 the three sets (false cuts in single-shot footage count against it as they would for a user who asks for
@@ -53,18 +57,21 @@ MOVED = (0.0, 0.1, 0.3, 0.5, 0.7)  # CUT_MOVED (centred), swept with the others 
 # CUT_PIXELS x CUT_PIXELS_SPREAD, the same way (CUT_PIXELS inf: no pixel test)
 PIXELS = {"CUT_PIXELS": (10.0, 20.0, 30.0, 40.0, 60.0, float("inf")), "CUT_PIXELS_SPREAD": (0.0, 0.6, 0.7, 0.8, 0.85, 0.9)}
 JUMP = (0.0, 1.5, 2.0, 3.0, 5.0, 8.0)  # CUT_PIXEL_JUMP at today's others (0: the thumbnail need not jump)
-TODAY = (*GRID, "CUT_MOVED", *PIXELS, "CUT_PIXEL_JUMP")
+FADE = (0.0, 0.1, 0.16, 0.2, 0.25, 0.3, float("inf"))  # FADE_MOVED at today's others (inf: no fade is a cut)
+TODAY = (*GRID, "CUT_MOVED", *PIXELS, "CUT_PIXEL_JUMP", "FADE_MOVED")
 
 
 def settings(moved: float | None = None) -> list[dict]:
     """The grid of the three L_E constants at CUT_MOVED ``moved`` (default today's) and today's pixel test, then
-    CUT_MOVED swept at today's others, then the pixel test's grid at today's others, then CUT_PIXEL_JUMP."""
+    CUT_MOVED swept at today's others, then the pixel test's grid at today's others, then CUT_PIXEL_JUMP, then
+    FADE_MOVED."""
     today = {k: getattr(boundaries, k) for k in TODAY}
     at = today["CUT_MOVED"] if moved is None else moved
     out = [today | dict(zip(GRID, v)) | {"CUT_MOVED": at} for v in itertools.product(*GRID.values())]
     out += [s for m in sorted({*MOVED, today["CUT_MOVED"]}) if (s := today | {"CUT_MOVED": m}) not in out]
     out += [s for v in itertools.product(*PIXELS.values()) if (s := today | dict(zip(PIXELS, v))) not in out]
-    return out + [s for j in JUMP if (s := today | {"CUT_PIXEL_JUMP": j}) not in out]
+    out += [s for j in JUMP if (s := today | {"CUT_PIXEL_JUMP": j}) not in out]
+    return out + [s for m in FADE if (s := today | {"FADE_MOVED": m}) not in out]
 
 
 def edited_clips(perceiver: Perceiver) -> list[dict]:
@@ -225,6 +232,85 @@ def pan_shot_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
     return [encoded_clip(perceiver, path, split, "panning shots", cuts) for path, split, cuts in pan_shot_videos(per_split)]
 
 
+FADES = HERE / "out" / "fades"
+FADE_SOURCES = {"tuning": ("cup.mp4", "carphone_pristine.mp4", "sports2d_demo.mp4", "node_opencv_motion.mov"),
+                "test": ("box.mp4", "vtest.avi", "bigbuckbunny.mp4")}  # single shots; the action benchmark's split
+
+
+def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
+    """(path, split, cut frames) of real shots joined by fades through black: 3 stretches of 60-110 frames of the
+    real single-shot clips (no two in a row from one clip), each fade 2-40 frames out and as many in (linear, the
+    next shot's first frame black: the truth), 320 x 240 mp4v at 25 fps -- and, as material with no cut,
+    per_split // 2 stretches of 200 frames of one clip that dip to black and come back (a light switched off and
+    on: 2-30 frames down, 0-25 black, 2-30 up).  Tuning: the action benchmark's real tuning clips; test: its test
+    clips and bigbuckbunny.mp4 (tree.avi left out: 68 frames).  Generator seeds 1 and 2; made once under
+    benchmarks/out/fades/."""
+    import cv2
+
+    FADES.mkdir(parents=True, exist_ok=True)
+    cache: dict[str, list] = {}
+
+    def frames_of(name):
+        if name not in cache:
+            cache[name] = dataset.read_frames(HERE / "data" / "raw" / name, size=(320, 240))
+        return cache[name]
+
+    def stretch(rng, name, n):
+        frames = frames_of(name)
+        at = int(rng.integers(0, max(1, len(frames) - n)))
+        return [f.astype(np.float32) for f in frames[at:at + n]]
+
+    def write(path, frames):
+        w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (320, 240))
+        for f in frames:
+            w.write(np.clip(f, 0, 255).astype(np.uint8))
+        w.release()
+
+    videos = []
+    for gen, split in ((1, "tuning"), (2, "test")):
+        rng = np.random.default_rng(300 + gen)
+        sources = FADE_SOURCES[split]
+        for k in range(per_split):
+            path = FADES / f"fade_{gen}_{k}.mp4"
+            fade = int(rng.integers(2, 41))
+            names = [sources[int(rng.integers(len(sources)))]]
+            while len(names) < 3:
+                if (name := sources[int(rng.integers(len(sources)))]) != names[-1]:
+                    names.append(name)
+            shots = [stretch(rng, name, int(rng.integers(60, 111))) for name in names]
+            cuts = [int(c) for c in np.cumsum([len(sh) for sh in shots])[:-1]]
+            if not path.is_file():
+                out = []
+                for i, sh in enumerate(shots):
+                    gain = np.ones(len(sh))
+                    if i:
+                        gain[:fade] = np.minimum(gain[:fade], np.arange(fade) / fade)
+                    if i < len(shots) - 1:
+                        gain[-fade:] = np.minimum(gain[-fade:], np.arange(fade, 0, -1) / (fade + 1))
+                    out += [f * g for f, g in zip(sh, gain)]
+                write(path, out)
+            videos.append((path, split, cuts))
+        for k in range(per_split // 2):
+            path = FADES / f"dip_{gen}_{k}.mp4"
+            name = sources[int(rng.integers(len(sources)))]
+            sh = stretch(rng, name, 200)
+            down, hold, up = int(rng.integers(2, 31)), int(rng.integers(0, 26)), int(rng.integers(2, 31))
+            at = int(rng.integers(40, max(41, len(sh) - down - hold - up - 40)))
+            if not path.is_file():
+                gain = np.ones(len(sh))
+                gain[at:at + down] = np.arange(down, 0, -1) / (down + 1)
+                gain[at + down:at + down + hold] = 0.0
+                gain[at + down + hold:at + down + hold + up] = np.arange(1, up + 1) / (up + 1)
+                write(path, [f * g for f, g in zip(sh, gain)])
+            videos.append((path, split, []))
+    return videos
+
+
+def fade_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
+    return [encoded_clip(perceiver, path, split, "fades" if path.name.startswith("fade") else "dips to black", cuts)
+            for path, split, cuts in fade_videos(per_split)]
+
+
 def action_clips() -> list[dict]:
     out = []
     for split in ("tuning", "test"):
@@ -247,6 +333,7 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
     cut_set = [c for c in part if c["kind"] == "cuts"]
     look_alike = [c for c in part if c["kind"] in ("sim cuts", "demo cuts")]
     slides = [c for c in part if c["kind"] == "slide cuts"]
+    fades = [c for c in part if c["kind"] == "fades"]
     return {"coarse_strict_f1": actions.f1(coarse, STRICT), "coarse_relaxed_f1": actions.f1(coarse, RELAXED),
             "cut_set_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in cut_set], STRICT),
             "cuts_found": sum(len(runs[c["name"]]["coarse"]) for c in cut_set), "true_cuts": sum(len(c["truth"]) for c in cut_set),
@@ -255,8 +342,10 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
             "look_alike_true": sum(len(c["truth"]) for c in look_alike),
             "slides_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in slides], STRICT),
             "slides_found": sum(len(runs[c["name"]]["coarse"]) for c in slides), "slides_true": sum(len(c["truth"]) for c in slides),
+            "fades_strict_f1": actions.f1([(secs(c, runs[c["name"]]["coarse"]), secs(c, c["truth"])) for c in fades], STRICT),
+            "fades_found": sum(len(runs[c["name"]]["coarse"]) for c in fades), "fades_true": sum(len(c["truth"]) for c in fades),
             "false_cuts_in_single_shots": {k: sum(len(runs[c["name"]]["coarse"]) for c in part if c["kind"] == k)
-                                           for k in ("within", "sim actions", "real actions", "panning shots")},
+                                           for k in ("within", "sim actions", "real actions", "panning shots", "dips to black")},
             "freeze_set_medium_strict_f1": actions.f1(medium, STRICT)}
 
 
@@ -269,7 +358,7 @@ def main():
     print("CPU:", quality.cpu_info())
     perceiver = Perceiver(PerceptionConfig())
     clips = (edited_clips(perceiver) + sim_cut_clips(perceiver) + slide_cut_clips(perceiver) + pan_shot_clips(perceiver)
-             + action_clips())
+             + fade_clips(perceiver) + action_clips())
     for split in ("tuning", "test"):
         part = [c for c in clips if c["split"] == split]
         print(f"{split}: {len(part)} clips ({', '.join(sorted({c['kind'] for c in part}))}), "
@@ -313,6 +402,7 @@ def main():
                   f"cut set alone {s['cut_set_strict_f1']:.3f} ({s['cuts_found']} found, {s['true_cuts']} true); "
                   f"look-alike cuts {s['look_alike_strict_f1']:.3f} ({s['look_alike_found']} found, {s['look_alike_true']} true); "
                   f"cuts between flat pictures {s['slides_strict_f1']:.3f} ({s['slides_found']} found, {s['slides_true']} true); "
+                  f"fades through black {s['fades_strict_f1']:.3f} ({s['fades_found']} found, {s['fades_true']} true); "
                   f"false cuts in single shots {s['false_cuts_in_single_shots']}; "
                   f"freeze set, medium level {s['freeze_set_medium_strict_f1']:.3f}")
     print(f"({time.time() - t0:.0f} s)")

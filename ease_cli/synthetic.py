@@ -61,10 +61,12 @@ def _scene_frames(rng, n, h, w):
 
 
 def make_video(path: str | Path, scenes=(40, 40, 40), freeze: tuple[int, int] | None = None, size=(320, 240),
-               fps: float = 25.0, seed: int = 0) -> Truth:
+               fps: float = 25.0, seed: int = 0, fade: int = 0) -> Truth:
     """Write an mp4 (mp4v) and return its truth.
 
-    ``scenes``: frame counts of consecutive shots joined by cuts.
+    ``scenes``: frame counts of consecutive shots joined by cuts, or, with ``fade`` > 0, by a fade through black:
+    the last ``fade`` frames of a shot darken to black and the first ``fade`` of the next brighten from it (the
+    boundary is the next shot's first frame, black).
     ``freeze``: (start, length): from frame ``start`` the previous frame is repeated ``length`` times.
     """
     rng = np.random.default_rng(seed)
@@ -75,7 +77,15 @@ def make_video(path: str | Path, scenes=(40, 40, 40), freeze: tuple[int, int] | 
         if i:
             boundaries.append(len(frames))
             kinds.append("cut")
-        frames.extend(_scene_frames(rng, n, h, w))
+        shot = list(_scene_frames(rng, n, h, w))
+        if fade:
+            gain = np.ones(n)
+            if i:
+                gain[:fade] = np.minimum(gain[:fade], np.arange(fade) / fade)  # 0 on the first frame
+            if i < len(scenes) - 1:
+                gain[n - fade:] = np.minimum(gain[n - fade:], np.arange(fade, 0, -1) / (fade + 1))
+            shot = [(f * g).astype(np.uint8) if g < 1 else f for f, g in zip(shot, gain)]
+        frames.extend(shot)
     if freeze:
         start, length = freeze
         held = frames[start - 1]

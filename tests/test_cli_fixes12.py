@@ -40,3 +40,38 @@ def test_pixel_jump_is_the_frames_thumbnail_change_over_its_neighbours():
     assert pixel_jump({0: base, 1: base}, 1, 3, 3) is None  # no other pair to compare with
     still = {t: base for t in range(10)} | {t: base + 5.0 for t in range(10, 20)}
     assert pixel_jump(still, 10, 4, 4) == 5.0 / 0.1  # a still picture replaced: far above CUT_PIXEL_JUMP
+
+
+def test_a_fade_through_black_between_two_shots_is_one_cut(tmp_path, monkeypatch):
+    # a fade has no one-frame surprise and no thumbnail jump: it was no cut at all (or, before the thumbnail had to
+    # jump, a cut at each codec keyframe inside it)
+    path = tmp_path / "fade.mp4"
+    truth = make_video(path, scenes=(80, 80, 80), size=(320, 240), seed=3, fade=20)
+    cuts = _cuts(path)
+    assert len(cuts) == 2 and all(0 <= c - b <= 5 for c, b in zip(cuts, truth.boundaries)), (cuts, truth.boundaries)
+    monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, index, thumb: [])
+    assert _cuts(path) == []
+
+
+def _thumb(level, seed):
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.2, 1.8, (16, 16, 3)).astype(np.float32)
+    return t / t.mean() * level
+
+
+def _fades(levels_and_pictures, reach=10):
+    d = boundaries.FadeCuts(reach=reach)
+    return [c for i, (level, seed) in enumerate(levels_and_pictures) for c in d.update(i, _thumb(level, seed))]
+
+
+def test_fade_cuts_need_a_picture_black_and_another_picture():
+    fade_out = [(100 - 10 * k, 1) for k in range(10)] + [(0.5, 1)] * 3  # picture 1 darkens to black (frames 0-12)
+    fade_in = [(10 * k, 2) for k in range(1, 11)]  # picture 2 from frame 13: level 10 (black still), then 20, ...
+    assert _fades(fade_out + fade_in) == [14]  # the first frame after the black run
+    assert _fades(fade_out + [(lv, 1) for lv, _ in fade_in]) == []  # the same picture back: a light switched off and on
+    assert _fades([(0.5, 1)] * 5 + fade_in) == []  # a video that starts in black
+    assert _fades([(100, 1)] * 5 + fade_out) == []  # or ends in it
+    assert _fades([(8 + 8 * (k % 2), k) for k in range(40)]) == []  # a dark picture about the black level, never bright
+    slow = [(100, 1)] + [(30, 1)] * 12 + [(5, 1)] * 3 + fade_in  # 12 frames between the last bright one and black
+    assert _fades(slow, reach=10) == [] and _fades(slow, reach=14) == [17]
+    assert _fades(fade_out + [(20, 2)] * 12 + [(60, 2)]) == []  # the picture not back within reach of the run's end

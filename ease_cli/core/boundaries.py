@@ -506,6 +506,56 @@ class ThumbnailCuts:
         return out
 
 
+FADE_BLACK, FADE_BRIGHT, FADE_MOVED = 12.0, 36.0, 0.16  # FadeCuts: black, a picture, another picture
+
+
+class FadeCuts:
+    """Shot changes through black: a fade out to black (or a cut to it), then another picture.
+
+    A fade has no one-frame surprise for the cut test, and the thumbnail never jumps (pixel_jump), so without this
+    a fade between two shots is no `cut` at all.  Fed each frame's colour thumbnail, a fade is a run of frames
+    whose mean level is at most ``black`` (FADE_BLACK, 12 of 255: PySceneDetect's `detect-threshold` default) with
+    a frame of at least ``bright`` (FADE_BRIGHT, 36) within ``reach`` frames before the run and another within
+    ``reach`` after it, and the picture after it another: the two thumbnails, each divided by its mean level (a
+    fade scales the picture), differ by at least ``moved`` (FADE_MOVED, 0.16) on average -- the same picture back
+    (a light switched off and on, a frame dropped and shown black) is no shot change.  The cut is on the first
+    frame after the run (where the new shot starts to fade in), reported when the picture is back (``bright``),
+    at most ``reach`` frames later.  A video that starts or ends in black, or a dark picture that never reaches
+    ``bright``, has none.  benchmarks/kind_rule.py measures it.
+    """
+
+    def __init__(self, reach: int, black: float | None = None, bright: float | None = None, moved: float | None = None):
+        self.reach = reach
+        self.black = FADE_BLACK if black is None else black
+        self.bright = FADE_BRIGHT if bright is None else bright
+        self.moved = FADE_MOVED if moved is None else moved
+        self.last_bright = -(10**9)  # the last frame at least ``bright``
+        self.picture = None  # its thumbnail over its mean level
+        self.before = None  # the picture before the current black run (if it followed one within reach)
+        self.candidate: int | None = None  # the first frame after a black run: the new shot's start, until decided
+
+    def update(self, index: int, thumb) -> list[int]:
+        """Feed one frame's colour thumbnail (colour_thumbnail); returns the cut frames now decided."""
+        level = float(np.mean(thumb))
+        out = []
+        if level <= self.black:
+            if self.before is None and index - self.last_bright <= self.reach:
+                self.before = self.picture
+            self.candidate = None
+        else:
+            if self.before is not None and self.candidate is None:
+                self.candidate = index  # the black run ended here
+            if self.candidate is not None and index - self.candidate > self.reach:
+                self.candidate = self.before = None  # the picture did not come back within reach: no fade
+        if level >= self.bright:
+            picture = np.asarray(thumb, dtype=np.float32) / level
+            if self.candidate is not None and float(np.mean(np.abs(picture - self.before))) >= self.moved:
+                out.append(self.candidate)
+            self.candidate = self.before = None
+            self.last_bright, self.picture = index, picture
+        return out
+
+
 STILL_SIDE, STILL_SIDE_JUMP = 0.05, 0.1  # exact_frame: a side whose mean change is this share of the other's is a still picture
 
 

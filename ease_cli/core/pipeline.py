@@ -25,6 +25,7 @@ from ..interrupts import interrupts_held
 from .boundaries import (
     LEVELS,
     BoundaryStream,
+    FadeCuts,
     LevelDetector,
     ThumbnailCuts,
     TransientFilter,
@@ -354,6 +355,7 @@ class Perceiver:
                                 min_gap=action_gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
+        fades = FadeCuts(reach=max(1, round(FADE_REACH * rate)))  # full rate, the frames at hand: shot changes through black
         split_rank = LEVELS.index(self.cfg.level)
         # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
         sampled = bool(native_fps) and rate < native_fps * 0.999
@@ -675,8 +677,10 @@ class Perceiver:
                 feat32 = feat.float()
                 fmap = feat32.numpy()
                 maps[position] = fmap.ravel()
+                fade_cuts = []
                 if not sampled and (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
                     thumbs[position] = thumb
+                    fade_cuts = fades.update(f.index, thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
@@ -686,6 +690,7 @@ class Perceiver:
                 pending.append((sig, f.image.copy() if keep_keyframes else None))
                 appended += 1  # frames ever pending: the position of the oldest pending is appended - len(pending)
                 mark(bounds, "medium")
+                mark_cuts(fade_cuts)
                 if not sampled:
                     errs[position], spreads[position] = error, sig.spread
                     errs.pop(position - settle - 9 - reach, None)
@@ -742,6 +747,7 @@ def sampled_scale(window: int, seconds: float, native_fps: float | None) -> floa
     return math.sqrt(full / window) if full > window else 1.0
 
 
+FADE_REACH = 2.0  # seconds from a picture into black and from black back to one that FadeCuts reads as a fade
 PLACE_REACH = 2  # samples back from the marked one that place() searches
 PLACE_BETWEEN_SAMPLES = True  # sampled runs: boundaries on their exact frame (benchmarks/fast_path.py compares)
 PREFETCH = True  # decode and resize on their own thread (benchmarks/flag.py compares)
