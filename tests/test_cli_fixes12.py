@@ -9,10 +9,10 @@ from ease_cli.io.video import VideoSource
 from ease_cli.synthetic import make_video
 
 
-def _cuts(path) -> list[int]:
-    src = VideoSource(str(path))
+def _cuts(path, fps=None) -> list[int]:
+    src = VideoSource(str(path), fps=fps)
     out = []
-    for seg in Perceiver(PerceptionConfig()).run(iter(src), path.name, src.fps):
+    for seg in Perceiver(PerceptionConfig(fps=fps)).run(iter(src), path.name, fps or src.fps):
         out += [seg.start_frame] if seg.kind == "cut" else []
         out += [e["frame"] for e in seg.inner if e["kind"] == "cut"]
     return sorted(out)
@@ -49,7 +49,9 @@ def test_a_fade_through_black_between_two_shots_is_one_cut(tmp_path, monkeypatch
     truth = make_video(path, scenes=(80, 80, 80), size=(320, 240), seed=3, fade=20)
     cuts = _cuts(path)
     assert len(cuts) == 2 and all(0 <= c - b <= 5 for c, b in zip(cuts, truth.boundaries)), (cuts, truth.boundaries)
-    monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, index, thumb: [])
+    sampled = _cuts(path, fps=5)  # one frame in 5: the fade test reads the processed frames
+    assert len(sampled) == 2 and all(0 <= c - b <= 10 for c, b in zip(sampled, truth.boundaries)), (sampled, truth.boundaries)
+    monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, position, index, thumb: [])
     assert _cuts(path) == []
 
 
@@ -61,17 +63,17 @@ def _thumb(level, seed):
 
 def _fades(levels_and_pictures, reach=10):
     d = boundaries.FadeCuts(reach=reach)
-    return [c for i, (level, seed) in enumerate(levels_and_pictures) for c in d.update(i, _thumb(level, seed))]
+    return [c for i, (level, seed) in enumerate(levels_and_pictures) for c in d.update(i, 1000 + i, _thumb(level, seed))]
 
 
 def test_fade_cuts_need_a_picture_black_and_another_picture():
     fade_out = [(100 - 10 * k, 1) for k in range(10)] + [(0.5, 1)] * 3  # picture 1 darkens to black (frames 0-12)
     fade_in = [(10 * k, 2) for k in range(1, 11)]  # picture 2 from frame 13: level 10 (black still), then 20, ...
-    assert _fades(fade_out + fade_in) == [14]  # the first frame after the black run
+    assert _fades(fade_out + fade_in) == [1014]  # the frame number of the first frame after the black run
     assert _fades(fade_out + [(lv, 1) for lv, _ in fade_in]) == []  # the same picture back: a light switched off and on
     assert _fades([(0.5, 1)] * 5 + fade_in) == []  # a video that starts in black
     assert _fades([(100, 1)] * 5 + fade_out) == []  # or ends in it
     assert _fades([(8 + 8 * (k % 2), k) for k in range(40)]) == []  # a dark picture about the black level, never bright
     slow = [(100, 1)] + [(30, 1)] * 12 + [(5, 1)] * 3 + fade_in  # 12 frames between the last bright one and black
-    assert _fades(slow, reach=10) == [] and _fades(slow, reach=14) == [17]
+    assert _fades(slow, reach=10) == [] and _fades(slow, reach=14) == [1017]
     assert _fades(fade_out + [(20, 2)] * 12 + [(60, 2)]) == []  # the picture not back within reach of the run's end

@@ -525,34 +525,35 @@ class FadeCuts:
     """
 
     def __init__(self, reach: int, black: float | None = None, bright: float | None = None, moved: float | None = None):
-        self.reach = reach
+        self.reach = reach  # in frames fed (a sampled run feeds its processed frames)
         self.black = FADE_BLACK if black is None else black
         self.bright = FADE_BRIGHT if bright is None else bright
         self.moved = FADE_MOVED if moved is None else moved
-        self.last_bright = -(10**9)  # the last frame at least ``bright``
+        self.last_bright = -(10**9)  # the position of the last frame at least ``bright``
         self.picture = None  # its thumbnail over its mean level
         self.before = None  # the picture before the current black run (if it followed one within reach)
-        self.candidate: int | None = None  # the first frame after a black run: the new shot's start, until decided
+        self.candidate: tuple[int, int] | None = None  # (position, index) of the first frame after a black run
 
-    def update(self, index: int, thumb) -> list[int]:
-        """Feed one frame's colour thumbnail (colour_thumbnail); returns the cut frames now decided."""
+    def update(self, position: int, index: int, thumb) -> list[int]:
+        """Feed one frame: its position among the frames fed, its frame number and its colour thumbnail
+        (colour_thumbnail); returns the frame numbers of the cuts now decided."""
         level = float(np.mean(thumb))
         out = []
         if level <= self.black:
-            if self.before is None and index - self.last_bright <= self.reach:
+            if self.before is None and position - self.last_bright <= self.reach:
                 self.before = self.picture
             self.candidate = None
         else:
             if self.before is not None and self.candidate is None:
-                self.candidate = index  # the black run ended here
-            if self.candidate is not None and index - self.candidate > self.reach:
+                self.candidate = (position, index)  # the black run ended here
+            if self.candidate is not None and position - self.candidate[0] > self.reach:
                 self.candidate = self.before = None  # the picture did not come back within reach: no fade
         if level >= self.bright:
             picture = np.asarray(thumb, dtype=np.float32) / level
             if self.candidate is not None and float(np.mean(np.abs(picture - self.before))) >= self.moved:
-                out.append(self.candidate)
+                out.append(self.candidate[1])
             self.candidate = self.before = None
-            self.last_bright, self.picture = index, picture
+            self.last_bright, self.picture = position, picture
         return out
 
 

@@ -355,7 +355,7 @@ class Perceiver:
                                 min_gap=action_gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
-        fades = FadeCuts(reach=max(1, round(FADE_REACH * rate)))  # full rate, the frames at hand: shot changes through black
+        fades = FadeCuts(reach=max(1, round(FADE_REACH * rate)))  # the frames at hand: shot changes through black
         split_rank = LEVELS.index(self.cfg.level)
         # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
         sampled = bool(native_fps) and rate < native_fps * 0.999
@@ -678,9 +678,10 @@ class Perceiver:
                 fmap = feat32.numpy()
                 maps[position] = fmap.ravel()
                 fade_cuts = []
-                if not sampled and (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
-                    thumbs[position] = thumb
-                    fade_cuts = fades.update(f.index, thumb)
+                if (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
+                    fade_cuts = fades.update(position, f.index, thumb)  # a sampled run: its processed frames
+                    if not sampled:
+                        thumbs[position] = thumb
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
