@@ -48,9 +48,9 @@ def test_a_fade_through_black_between_two_shots_is_one_cut(tmp_path, monkeypatch
     path = tmp_path / "fade.mp4"
     truth = make_video(path, scenes=(80, 80, 80), size=(320, 240), seed=3, fade=20)
     cuts = _cuts(path)
-    assert len(cuts) == 2 and all(0 <= c - b <= 5 for c, b in zip(cuts, truth.boundaries)), (cuts, truth.boundaries)
+    assert cuts == truth.boundaries  # the middle of the black: an editor's dip to black is centred on its cut
     sampled = _cuts(path, fps=5)  # one frame in 5: the fade test reads the processed frames
-    assert len(sampled) == 2 and all(0 <= c - b <= 10 for c, b in zip(sampled, truth.boundaries)), (sampled, truth.boundaries)
+    assert len(sampled) == 2 and all(abs(c - b) <= 5 for c, b in zip(sampled, truth.boundaries)), (sampled, truth.boundaries)
     monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, position, index, thumb: [])
     assert _cuts(path) == []
 
@@ -69,11 +69,11 @@ def _fades(levels_and_pictures, reach=10):
 def test_fade_cuts_need_a_picture_black_and_another_picture():
     fade_out = [(100 - 10 * k, 1) for k in range(10)] + [(0.5, 1)] * 3  # picture 1 darkens to black (frames 0-12)
     fade_in = [(10 * k, 2) for k in range(1, 11)]  # picture 2 from frame 13: level 10 (black still), then 20, ...
-    assert _fades(fade_out + fade_in) == [1014]  # the frame number of the first frame after the black run
+    assert _fades(fade_out + fade_in) == [1011]  # the frame number of the middle of the black run, frames 9-13
     assert _fades(fade_out + [(lv, 1) for lv, _ in fade_in]) == []  # the same picture back: a light switched off and on
     assert _fades([(0.5, 1)] * 5 + fade_in) == []  # a video that starts in black
     assert _fades([(100, 1)] * 5 + fade_out) == []  # or ends in it
     assert _fades([(8 + 8 * (k % 2), k) for k in range(40)]) == []  # a dark picture about the black level, never bright
     slow = [(100, 1)] + [(30, 1)] * 12 + [(5, 1)] * 3 + fade_in  # 12 frames between the last bright one and black
-    assert _fades(slow, reach=10) == [] and _fades(slow, reach=14) == [1017]
+    assert _fades(slow, reach=10) == [] and _fades(slow, reach=14) == [1015]
     assert _fades(fade_out + [(20, 2)] * 12 + [(60, 2)]) == []  # the picture not back within reach of the run's end

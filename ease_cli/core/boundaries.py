@@ -518,9 +518,9 @@ class FadeCuts:
     a frame of at least ``bright`` (FADE_BRIGHT, 36) within ``reach`` frames before the run and another within
     ``reach`` after it, and the picture after it another: the two thumbnails, each divided by its mean level (a
     fade scales the picture), differ by at least ``moved`` (FADE_MOVED, 0.16) on average -- the same picture back
-    (a light switched off and on, a frame dropped and shown black) is no shot change.  The cut is on the first
-    frame after the run (where the new shot starts to fade in), reported when the picture is back (``bright``),
-    at most ``reach`` frames later.  A video that starts or ends in black, or a dark picture that never reaches
+    (a light switched off and on, a frame dropped and shown black) is no shot change.  The cut is in the middle of
+    the run (an editor's dip to black is centred on its cut), reported when the picture is back (``bright``), at
+    most ``reach`` frames after the run.  A video that starts or ends in black, or a dark picture that never reaches
     ``bright``, has none.  benchmarks/kind_rule.py measures it.
     """
 
@@ -532,7 +532,8 @@ class FadeCuts:
         self.last_bright = -(10**9)  # the position of the last frame at least ``bright``
         self.picture = None  # its thumbnail over its mean level
         self.before = None  # the picture before the current black run (if it followed one within reach)
-        self.candidate: tuple[int, int] | None = None  # (position, index) of the first frame after a black run
+        self.run: tuple[int, int] | None = None  # frame numbers of the first and the last frame of that run
+        self.candidate: tuple[int, int] | None = None  # (position of the first frame after the run, the cut's frame)
 
     def update(self, position: int, index: int, thumb) -> list[int]:
         """Feed one frame: its position among the frames fed, its frame number and its colour thumbnail
@@ -541,11 +542,14 @@ class FadeCuts:
         out = []
         if level <= self.black:
             if self.before is None and position - self.last_bright <= self.reach:
-                self.before = self.picture
+                self.before, self.run = self.picture, (index, index)
+            elif self.before is not None:
+                self.run = (self.run[0], index)
             self.candidate = None
         else:
             if self.before is not None and self.candidate is None:
-                self.candidate = (position, index)  # the black run ended here
+                # the black run ended: the cut in its middle, as an editor's dip to black is centred on its cut
+                self.candidate = (position, (self.run[0] + self.run[1] + 1) // 2)
             if self.candidate is not None and position - self.candidate[0] > self.reach:
                 self.candidate = self.before = None  # the picture did not come back within reach: no fade
         if level >= self.bright:
