@@ -247,6 +247,8 @@ def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
     benchmarks/out/fades/."""
     import cv2
 
+    from ease_cli.synthetic import fade_gains
+
     FADES.mkdir(parents=True, exist_ok=True)
     cache: dict[str, list] = {}
 
@@ -282,12 +284,7 @@ def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
             if not path.is_file():
                 out = []
                 for i, sh in enumerate(shots):
-                    gain = np.ones(len(sh))
-                    if i:
-                        gain[:fade] = np.minimum(gain[:fade], np.arange(fade) / fade)
-                    if i < len(shots) - 1:
-                        gain[-fade:] = np.minimum(gain[-fade:], np.arange(fade, 0, -1) / (fade + 1))
-                    out += [f * g for f, g in zip(sh, gain)]
+                    out += [f * g for f, g in zip(sh, fade_gains(len(sh), fade, fade_in=i > 0, fade_out=i < len(shots) - 1))]
                 write(path, out)
             videos.append((path, split, cuts))
         for k in range(per_split // 2):
@@ -349,6 +346,33 @@ def scores(perceiver: Perceiver, clips: list[dict], split: str) -> dict:
             "freeze_set_medium_strict_f1": actions.f1(medium, STRICT)}
 
 
+def beside_pyscenedetect(clips: list[dict]) -> None:
+    """PySceneDetect at its defaults on the sets of made clips, each split: `detect-content` (hard cuts) and
+    `detect-threshold` (fades to and from black; its cut at the middle of the black, fade_bias 0)."""
+    try:
+        from scenedetect import ContentDetector, ThresholdDetector, detect
+    except ImportError:
+        print("PySceneDetect not installed (pip install --no-deps scenedetect && pip install platformdirs tqdm): no rows beside it")
+        return
+    print("\nPySceneDetect at its defaults, coarse strict F1 (cuts found, true) / false cuts:")
+    for kind in ("fades", "dips to black", "panning shots", "slide cuts", "sim cuts"):
+        for split in ("tuning", "test"):
+            part = [c for c in clips if c["kind"] == kind and c["split"] == split]
+            if not part:
+                continue
+            row = []
+            for name, make in (("detect-content", ContentDetector), ("detect-threshold", ThresholdDetector)):
+                pairs, found = [], 0
+                for c in part:
+                    cuts = [s[0].frame_num for s in detect(str(c["video"]), make(), show_progress=False)[1:]]
+                    found += len(cuts)
+                    pairs.append(([float(c["times"][min(f, len(c["times"]) - 1)]) for f in cuts],
+                                  [float(c["times"][f]) for f in c["truth"]]))
+                true = sum(len(c["truth"]) for c in part)
+                row.append(f"{name} {actions.f1(pairs, STRICT):.3f} ({found}, {true})" if true else f"{name} {found} false")
+            print(f"  {kind:14s} {split:6s} " + "; ".join(row))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, help="write every setting's figures here")
@@ -405,6 +429,7 @@ def main():
                   f"fades through black {s['fades_strict_f1']:.3f} ({s['fades_found']} found, {s['fades_true']} true); "
                   f"false cuts in single shots {s['false_cuts_in_single_shots']}; "
                   f"freeze set, medium level {s['freeze_set_medium_strict_f1']:.3f}")
+    beside_pyscenedetect(clips)
     print(f"({time.time() - t0:.0f} s)")
     if args.json:
         args.json.write_text(json.dumps({"cpu": quality.cpu_info(), "rows": rows, "chosen": chosen["setting"],

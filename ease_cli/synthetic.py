@@ -60,6 +60,18 @@ def _scene_frames(rng, n, h, w):
         yield img
 
 
+def fade_gains(n: int, fade: int, fade_in: bool = True, fade_out: bool = True) -> np.ndarray:
+    """Per-frame brightness of an ``n``-frame shot that fades in from black over its first ``fade`` frames (0 on
+    the first) and out to black over its last ``fade`` (a shot shorter than its fades is dimmer throughout)."""
+    gain = np.ones(n)
+    k = np.arange(n)
+    if fade_in:
+        gain = np.minimum(gain, k / fade)
+    if fade_out:
+        gain = np.minimum(gain, (n - k) / (fade + 1))
+    return gain
+
+
 def make_video(path: str | Path, scenes=(40, 40, 40), freeze: tuple[int, int] | None = None, size=(320, 240),
                fps: float = 25.0, seed: int = 0, fade: int = 0) -> Truth:
     """Write an mp4 (mp4v) and return its truth.
@@ -79,11 +91,7 @@ def make_video(path: str | Path, scenes=(40, 40, 40), freeze: tuple[int, int] | 
             kinds.append("cut")
         shot = list(_scene_frames(rng, n, h, w))
         if fade:
-            gain = np.ones(n)
-            if i:
-                gain[:fade] = np.minimum(gain[:fade], np.arange(fade) / fade)  # 0 on the first frame
-            if i < len(scenes) - 1:
-                gain[n - fade:] = np.minimum(gain[n - fade:], np.arange(fade, 0, -1) / (fade + 1))
+            gain = fade_gains(n, fade, fade_in=i > 0, fade_out=i < len(scenes) - 1)
             shot = [(f * g).astype(np.uint8) if g < 1 else f for f, g in zip(shot, gain)]
         frames.extend(shot)
     if freeze:

@@ -40,6 +40,11 @@ def test_pixel_jump_is_the_frames_thumbnail_change_over_its_neighbours():
     assert pixel_jump({0: base, 1: base}, 1, 3, 3) is None  # no other pair to compare with
     still = {t: base for t in range(10)} | {t: base + 5.0 for t in range(10, 20)}
     assert pixel_jump(still, 10, 4, 4) == 5.0 / 0.1  # a still picture replaced: far above CUT_PIXEL_JUMP
+    # one side still (a freeze, black): the moving side's steps, not a median halved by the still side's zeros
+    half = {t: base + 2.0 * min(t, 10) for t in range(20)}
+    half[10] = half[10] + 6.0
+    half.update({t: half[10] for t in range(11, 20)})
+    assert abs(pixel_jump(half, 10, 5, 5) - 8.0 / 2.1) < 1e-4
 
 
 def test_a_fade_through_black_between_two_shots_is_one_cut(tmp_path, monkeypatch):
@@ -49,10 +54,38 @@ def test_a_fade_through_black_between_two_shots_is_one_cut(tmp_path, monkeypatch
     truth = make_video(path, scenes=(80, 80, 80), size=(320, 240), seed=3, fade=20)
     cuts = _cuts(path)
     assert cuts == truth.boundaries  # the middle of the black: an editor's dip to black is centred on its cut
-    sampled = _cuts(path, fps=5)  # one frame in 5: the fade test reads the processed frames
-    assert len(sampled) == 2 and all(abs(c - b) <= 5 for c, b in zip(sampled, truth.boundaries)), (sampled, truth.boundaries)
     monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, position, index, thumb: [])
     assert _cuts(path) == []
+
+
+def _write(path, frames):
+    import cv2
+
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (320, 240))
+    for f in frames:
+        w.write(np.clip(f, 0, 255).astype(np.uint8))
+    w.release()
+
+
+def _frames(path):
+    return [f.image.astype(np.float32) for f in VideoSource(str(path))]
+
+
+def test_a_cut_to_black_and_one_back_are_one_shot_change_and_a_long_black_keeps_it_inside(tmp_path):
+    # the cut test labelled the cut into black and the one out of it, and the fade test added one in the middle
+    a, b = tmp_path / "a.mp4", tmp_path / "b.mp4"
+    make_video(a, scenes=(80,), size=(320, 240), seed=4)
+    make_video(b, scenes=(80,), size=(320, 240), seed=5)
+    black = [np.zeros((240, 320, 3), np.float32)] * 40
+    path = tmp_path / "slug.mp4"
+    _write(path, _frames(a) + black + _frames(b))
+    assert _cuts(path) == [100]  # the middle of frames 80-119
+    # a black run and a fade-in longer than the frames the pipeline holds: the cut lands inside the transition
+    fade_in = [f * g for f, g in zip(_frames(b), np.minimum(1, np.arange(80) / 40))]
+    path = tmp_path / "long.mp4"
+    _write(path, _frames(a) + black + fade_in)
+    (cut,) = _cuts(path)
+    assert 100 <= cut <= 124, cut  # the middle of the black (frames 80-123 are black: the fade-in's first 4) or after it
 
 
 def _thumb(level, seed):

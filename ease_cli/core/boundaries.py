@@ -550,7 +550,7 @@ class FadeCuts:
             if self.before is not None and self.candidate is None:
                 # the black run ended: the cut in its middle, as an editor's dip to black is centred on its cut
                 self.candidate = (position, (self.run[0] + self.run[1] + 1) // 2)
-            if self.candidate is not None and position - self.candidate[0] > self.reach:
+            if self.candidate is not None and position - self.candidate[0] >= self.reach:
                 self.candidate = self.before = None  # the picture did not come back within reach: no fade
         if level >= self.bright:
             picture = np.asarray(thumb, dtype=np.float32) / level
@@ -680,8 +680,10 @@ def pixel_change(before, after) -> float:
 
 
 def pixel_jump(thumbs: dict, at: int, n_before: int, n_after: int) -> float | None:
-    """How far the colour thumbnail moved into the frame at ``at``, over the median of the same one-frame change
-    between the other frames ``n_before`` before and ``n_after`` after it (None where no such pair is held).
+    """How far the colour thumbnail moved into the frame at ``at``, over the larger of the medians of the same
+    one-frame change between the other frames ``n_before`` before it and ``n_after`` after it (None where no such
+    pair is held).  The larger side's: where one side is still (a freeze, black) its changes are 0 and a median over
+    both sides would halve.
 
     A cut moves the thumbnail in one frame far more than motion moves it between neighbours (5-244x at the cuts of
     benchmarks/kind_rule.py's sets, 11.5x and more on its tuning split); a codec's periodic keyframe in a moving,
@@ -689,11 +691,21 @@ def pixel_jump(thumbs: dict, at: int, n_before: int, n_after: int) -> float | No
     at the ten such false cuts of two synthetic panning shots)."""
     if at - 1 not in thumbs or at not in thumbs:
         return None
-    steps = [frame_change(thumbs[q - 1], thumbs[q]) for q in range(at - n_before + 1, at + n_after + 1)
-             if q != at and q - 1 in thumbs and q in thumbs]
-    if not steps:
+
+    def median_step(qs) -> float | None:
+        steps = [frame_change(thumbs[q - 1], thumbs[q]) for q in qs if q - 1 in thumbs and q in thumbs]
+        return float(np.median(steps)) if steps else None
+
+    sides = [m for m in (median_step(range(at - n_before + 1, at)), median_step(range(at + 1, at + n_after + 1))) if m is not None]
+    if not sides:
         return None
-    return frame_change(thumbs[at - 1], thumbs[at]) / (float(np.median(steps)) + 0.1)  # + 0.1 level: a still picture
+    return frame_change(thumbs[at - 1], thumbs[at]) / (max(sides) + 0.1)  # + 0.1 level: a still picture
+
+
+def into_or_out_of_black(thumbs: dict, at: int) -> bool:
+    """Whether the frame at ``at`` or the one before it is black (FADE_BLACK): a change into or out of black is
+    FadeCuts' to decide, whether it fades or cuts (a cut to black and one back are one shot change through black)."""
+    return any(q in thumbs and float(np.mean(thumbs[q])) <= FADE_BLACK for q in (at - 1, at))
 
 
 def frame_change(before, after) -> float:

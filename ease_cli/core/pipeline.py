@@ -34,6 +34,7 @@ from .boundaries import (
     cut_spike,
     either_side,
     exact_frame,
+    into_or_out_of_black,
     make_detector,
     picture_change,
     pixel_change,
@@ -355,7 +356,7 @@ class Perceiver:
                                 min_gap=action_gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
-        fades = FadeCuts(reach=max(1, round(FADE_REACH * rate)))  # the frames at hand: shot changes through black
+        fades = FadeCuts(reach=max(1, round(FADE_REACH * rate)))  # full rate, the frames at hand: shot changes through black
         split_rank = LEVELS.index(self.cfg.level)
         # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
         sampled = bool(native_fps) and rate < native_fps * 0.999
@@ -403,7 +404,8 @@ class Perceiver:
             t_before, t_after = either_side(thumbs, pos, before_n, after_n)
             return (picture_change(before, after, centred=True) if before and after else None,
                     pixel_change(t_before, t_after) if t_before and t_after else None,
-                    pixel_jump(thumbs, pos, before_n, after_n))
+                    # a change into or out of black is FadeCuts' to decide: no cut for the kind rule there
+                    0.0 if into_or_out_of_black(thumbs, pos) else pixel_jump(thumbs, pos, before_n, after_n))
 
         # Full rate: a frame that passes the cut test on its own is a cut, whether or not Eq. 4-5 fired on it.  Their
         # entropy window misses a cut whose spike is only 5-12x the level before when the new shot's first frames
@@ -639,7 +641,8 @@ class Perceiver:
             return True
 
         def mark_cuts(frames):
-            """Cuts ThumbnailCuts found between samples: a coarse boundary at the processed frame after each."""
+            """Cuts found by the pictures (ThumbnailCuts between samples, FadeCuts): a coarse boundary at the processed
+            frame of each, or the first after it -- the oldest still held, for a fade decided after its frame was."""
             first_pos = position - len(pending) + 1
             hits = []
             for k in frames:
@@ -647,7 +650,10 @@ class Perceiver:
                 if j is not None and first_pos + j > 0:  # the video's first frame starts a segment anyway
                     pending[j][0].forced_kind = "cut"
                     hits.append(first_pos + j)
-            mark(hits, "medium", exact=False)  # a cut starts on the frame that changed most (finalize)
+            mark(hits, "medium", exact=False)  # a sampled cut starts on the frame that changed most (finalize)
+            for p in hits:  # kept out by a boundary near it (mark's gap): no cut there, nor later on that frame
+                if not (sig := pending[p - first_pos][0]).is_boundary or sig.level == "fine":
+                    sig.forced_kind = ""
 
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
@@ -678,10 +684,9 @@ class Perceiver:
                 fmap = feat32.numpy()
                 maps[position] = fmap.ravel()
                 fade_cuts = []
-                if (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
-                    fade_cuts = fades.update(position, f.index, thumb)  # a sampled run: its processed frames
-                    if not sampled:
-                        thumbs[position] = thumb
+                if not sampled and (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
+                    thumbs[position] = thumb
+                    fade_cuts = fades.update(position, f.index, thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
