@@ -12,7 +12,7 @@ from ease_cli.synthetic import make_video
 def _cuts(path, fps=None) -> list[int]:
     src = VideoSource(str(path), fps=fps)
     out = []
-    for seg in Perceiver(PerceptionConfig(fps=fps)).run(iter(src), path.name, fps or src.fps):
+    for seg in Perceiver(PerceptionConfig(fps=fps)).run(src, path.name, fps or src.fps):
         out += [seg.start_frame] if seg.kind == "cut" else []
         out += [e["frame"] for e in seg.inner if e["kind"] == "cut"]
     return sorted(out)
