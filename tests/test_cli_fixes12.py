@@ -71,21 +71,25 @@ def _frames(path):
     return [f.image.astype(np.float32) for f in VideoSource(str(path))]
 
 
-def test_a_cut_to_black_and_one_back_are_one_shot_change_and_a_long_black_keeps_it_inside(tmp_path):
-    # the cut test labelled the cut into black and the one out of it, and the fade test added one in the middle
+def test_a_cut_to_black_and_one_back_stay_two_cuts_and_a_long_fade_keeps_its_cut_inside(tmp_path):
+    # with the fade test a third cut came between a cut to black and one back
+    from ease_cli.synthetic import fade_gains
+
     a, b = tmp_path / "a.mp4", tmp_path / "b.mp4"
     make_video(a, scenes=(80,), size=(320, 240), seed=4)
     make_video(b, scenes=(80,), size=(320, 240), seed=5)
     black = [np.zeros((240, 320, 3), np.float32)] * 40
     path = tmp_path / "slug.mp4"
     _write(path, _frames(a) + black + _frames(b))
-    assert _cuts(path) == [100]  # the middle of frames 80-119
-    # a black run and a fade-in longer than the frames the pipeline holds: the cut lands inside the transition
-    fade_in = [f * g for f, g in zip(_frames(b), np.minimum(1, np.arange(80) / 40))]
+    assert _cuts(path) == [80, 120]  # a black segment between the two shots
+    # a fade out, a black run and a fade in longer than the frames the pipeline holds: the cut is decided when the
+    # picture is back, 30 frames after the middle of the black, and lands inside the transition
+    out = [f * g for f, g in zip(_frames(a), fade_gains(80, 20, fade_in=False))]
+    into = [f * g for f, g in zip(_frames(b), fade_gains(80, 40, fade_out=False))]
     path = tmp_path / "long.mp4"
-    _write(path, _frames(a) + black + fade_in)
+    _write(path, out + black + into)
     (cut,) = _cuts(path)
-    assert 100 <= cut <= 124, cut  # the middle of the black (frames 80-123 are black: the fade-in's first 4) or after it
+    assert 100 <= cut <= 125, cut
 
 
 def _thumb(level, seed):

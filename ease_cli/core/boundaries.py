@@ -510,10 +510,12 @@ FADE_BLACK, FADE_BRIGHT, FADE_MOVED = 12.0, 36.0, 0.16  # FadeCuts: black, a pic
 
 
 class FadeCuts:
-    """Shot changes through black: a fade out to black (or a cut to it), then another picture.
+    """Shot changes through black: a fade out to black, then one in to another picture.
 
     A fade has no one-frame surprise for the cut test, and the thumbnail never jumps (pixel_jump), so without this
-    a fade between two shots is no `cut` at all.  Fed each frame's colour thumbnail, a fade is a run of frames
+    a fade between two shots is no `cut` at all.  A cut into black or out of it (a frame at least ``bright`` next to a
+    black one) is the kind rule's: the fade test leaves such a run alone, so that a cut to black and one back are
+    those two cuts, not three.  Fed each frame's colour thumbnail, a fade is a run of frames
     whose mean level is at most ``black`` (FADE_BLACK, 12 of 255: PySceneDetect's `detect-threshold` default) with
     a frame of at least ``bright`` (FADE_BRIGHT, 36) within ``reach`` frames before the run and another within
     ``reach`` after it, and the picture after it another: the two thumbnails, each divided by its mean level (a
@@ -534,6 +536,8 @@ class FadeCuts:
         self.before = None  # the picture before the current black run (if it followed one within reach)
         self.run: tuple[int, int] | None = None  # frame numbers of the first and the last frame of that run
         self.candidate: tuple[int, int] | None = None  # (position of the first frame after the run, the cut's frame)
+        self.level = 0.0  # the last frame's mean level
+        self.hard = False  # the run began with a cut to black: the kind rule's cut, no fade
 
     def update(self, position: int, index: int, thumb) -> list[int]:
         """Feed one frame: its position among the frames fed, its frame number and its colour thumbnail
@@ -542,16 +546,19 @@ class FadeCuts:
         out = []
         if level <= self.black:
             if self.before is None and position - self.last_bright <= self.reach:
-                self.before, self.run = self.picture, (index, index)
+                self.before, self.run, self.hard = self.picture, (index, index), self.level >= self.bright
             elif self.before is not None:
                 self.run = (self.run[0], index)
             self.candidate = None
         else:
             if self.before is not None and self.candidate is None:
-                # the black run ended: the cut in its middle, as an editor's dip to black is centred on its cut
-                self.candidate = (position, (self.run[0] + self.run[1] + 1) // 2)
+                if self.hard or level >= self.bright:  # a cut into or out of black: the kind rule's, not a fade
+                    self.before = None
+                else:  # the black run ended: the cut in its middle, as an editor's dip to black is centred on its cut
+                    self.candidate = (position, (self.run[0] + self.run[1] + 1) // 2)
             if self.candidate is not None and position - self.candidate[0] >= self.reach:
                 self.candidate = self.before = None  # the picture did not come back within reach: no fade
+        self.level = level
         if level >= self.bright:
             picture = np.asarray(thumb, dtype=np.float32) / level
             if self.candidate is not None and float(np.mean(np.abs(picture - self.before))) >= self.moved:
@@ -700,12 +707,6 @@ def pixel_jump(thumbs: dict, at: int, n_before: int, n_after: int) -> float | No
     if not sides:
         return None
     return frame_change(thumbs[at - 1], thumbs[at]) / (max(sides) + 0.1)  # + 0.1 level: a still picture
-
-
-def into_or_out_of_black(thumbs: dict, at: int) -> bool:
-    """Whether the frame at ``at`` or the one before it is black (FADE_BLACK): a change into or out of black is
-    FadeCuts' to decide, whether it fades or cuts (a cut to black and one back are one shot change through black)."""
-    return any(q in thumbs and float(np.mean(thumbs[q])) <= FADE_BLACK for q in (at - 1, at))
 
 
 def frame_change(before, after) -> float:

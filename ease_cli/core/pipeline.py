@@ -34,7 +34,6 @@ from .boundaries import (
     cut_spike,
     either_side,
     exact_frame,
-    into_or_out_of_black,
     make_detector,
     picture_change,
     pixel_change,
@@ -404,8 +403,7 @@ class Perceiver:
             t_before, t_after = either_side(thumbs, pos, before_n, after_n)
             return (picture_change(before, after, centred=True) if before and after else None,
                     pixel_change(t_before, t_after) if t_before and t_after else None,
-                    # a change into or out of black is FadeCuts' to decide: no cut for the kind rule there
-                    0.0 if into_or_out_of_black(thumbs, pos) else pixel_jump(thumbs, pos, before_n, after_n))
+                    pixel_jump(thumbs, pos, before_n, after_n))
 
         # Full rate: a frame that passes the cut test on its own is a cut, whether or not Eq. 4-5 fired on it.  Their
         # entropy window misses a cut whose spike is only 5-12x the level before when the new shot's first frames
