@@ -527,7 +527,7 @@ class FadeCuts:
     """
 
     def __init__(self, reach: int, black: float | None = None, bright: float | None = None, moved: float | None = None):
-        self.reach = reach  # in frames fed (a sampled run feeds its processed frames)
+        self.reach = reach  # in frames fed
         self.black = FADE_BLACK if black is None else black
         self.bright = FADE_BRIGHT if bright is None else bright
         self.moved = FADE_MOVED if moved is None else moved
