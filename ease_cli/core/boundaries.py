@@ -724,7 +724,7 @@ BOUNDARY_KINDS = ("cut", "drop", "rise")
 # what the spread says of the features.  benchmarks/kind_rule.py measures other values on a tuning split.
 CUT_JUMP, CUT_BACK, CUT_SPREAD, CUT_MOVED = 3.0, 0.7, 0.9, 0.5
 CUT_PIXELS, CUT_PIXELS_SPREAD = 20.0, 0.85
-CUT_PIXEL_JUMP = 2.0  # pixel_jump a cut needs, where the frames are at hand: the thumbnail itself jumps
+CUT_PIXEL_JUMP = 3.0  # pixel_jump a cut needs, where the frames are at hand: the thumbnail itself jumps
 
 
 def cut_spike(before: float, at: float, after: float, spread: float) -> bool:
@@ -743,7 +743,7 @@ def boundary_kind(before: float, at: float, after: float, spread: float, settled
       ``pixels`` (pixel_change across it) at least CUT_PIXELS and spread >= CUT_PIXELS_SPREAD.  A
       codec's periodic keyframe in a still or slow picture surprises as a cut does, and leaves the
       picture as it was.  Where the frames are at hand, either way the colour thumbnail must jump at the
-      frame: ``jump`` (pixel_jump) at least CUT_PIXEL_JUMP (2) -- a keyframe in a moving, textured picture
+      frame: ``jump`` (pixel_jump) at least CUT_PIXEL_JUMP (3) -- a keyframe in a moving, textured picture
       passes the other tests, since the picture moves across it anyway.
     * ``drop``: the picture became easier to predict (motion stopped, a freeze).
     * ``rise``: it became harder to predict (motion started, an action began, a resume).
