@@ -54,7 +54,7 @@ def test_a_fade_through_black_between_two_shots_is_one_cut(tmp_path, monkeypatch
     truth = make_video(path, scenes=(80, 80, 80), size=(320, 240), seed=3, fade=20)
     cuts = _cuts(path)
     assert cuts == truth.boundaries  # the middle of the black: an editor's dip to black is centred on its cut
-    monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, position, index, thumb: [])
+    monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, index, thumb: [])
     assert _cuts(path) == []
 
 
@@ -100,7 +100,7 @@ def _thumb(level, seed):
 
 def _fades(levels_and_pictures, reach=10):
     d = boundaries.FadeCuts(reach=reach)
-    return [c for i, (level, seed) in enumerate(levels_and_pictures) for c in d.update(i, 1000 + i, _thumb(level, seed))]
+    return [c for i, (level, seed) in enumerate(levels_and_pictures) for c in d.update(1000 + i, _thumb(level, seed))]
 
 
 def test_fade_cuts_need_a_picture_black_and_another_picture():

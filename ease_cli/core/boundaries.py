@@ -527,25 +527,25 @@ class FadeCuts:
     """
 
     def __init__(self, reach: int, black: float | None = None, bright: float | None = None, moved: float | None = None):
-        self.reach = reach  # in frames fed
+        self.reach = reach  # in frames
         self.black = FADE_BLACK if black is None else black
         self.bright = FADE_BRIGHT if bright is None else bright
         self.moved = FADE_MOVED if moved is None else moved
-        self.last_bright = -(10**9)  # the position of the last frame at least ``bright``
+        self.last_bright = -(10**9)  # the last frame at least ``bright``
         self.picture = None  # its thumbnail over its mean level
         self.before = None  # the picture before the current black run (if it followed one within reach)
         self.run: tuple[int, int] | None = None  # frame numbers of the first and the last frame of that run
-        self.candidate: tuple[int, int] | None = None  # (position of the first frame after the run, the cut's frame)
+        self.candidate: tuple[int, int] | None = None  # (the first frame after the run, the cut's frame)
         self.level = 0.0  # the last frame's mean level
         self.hard = False  # the run began with a cut to black: the kind rule's cut, no fade
 
-    def update(self, position: int, index: int, thumb) -> list[int]:
-        """Feed one frame: its position among the frames fed, its frame number and its colour thumbnail
-        (colour_thumbnail); returns the frame numbers of the cuts now decided."""
+    def update(self, index: int, thumb) -> list[int]:
+        """Feed one frame (every frame, in order): its number and its colour thumbnail (colour_thumbnail); returns
+        the frame numbers of the cuts now decided."""
         level = float(np.mean(thumb))
         out = []
         if level <= self.black:
-            if self.before is None and position - self.last_bright <= self.reach:
+            if self.before is None and index - self.last_bright <= self.reach:
                 self.before, self.run, self.hard = self.picture, (index, index), self.level >= self.bright
             elif self.before is not None:
                 self.run = (self.run[0], index)
@@ -555,8 +555,8 @@ class FadeCuts:
                 if self.hard or level >= self.bright:  # a cut into or out of black: the kind rule's, not a fade
                     self.before = None
                 else:  # the black run ended: the cut in its middle, as an editor's dip to black is centred on its cut
-                    self.candidate = (position, (self.run[0] + self.run[1] + 1) // 2)
-            if self.candidate is not None and position - self.candidate[0] >= self.reach:
+                    self.candidate = (index, (self.run[0] + self.run[1] + 1) // 2)
+            if self.candidate is not None and index - self.candidate[0] >= self.reach:
                 self.candidate = self.before = None  # the picture did not come back within reach: no fade
         self.level = level
         if level >= self.bright:
@@ -564,7 +564,7 @@ class FadeCuts:
             if self.candidate is not None and float(np.mean(np.abs(picture - self.before))) >= self.moved:
                 out.append(self.candidate[1])
             self.candidate = self.before = None
-            self.last_bright, self.picture = position, picture
+            self.last_bright, self.picture = index, picture
         return out
 
 

@@ -684,7 +684,7 @@ class Perceiver:
                 fade_cuts = []
                 if not sampled and (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
                     thumbs[position] = thumb
-                    fade_cuts = fades.update(position, f.index, thumb)
+                    fade_cuts = fades.update(f.index, thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")
