@@ -110,13 +110,16 @@ def commit(partial: Path, final: Path) -> None:
     os.replace(partial, final)
 
 
+FEATURE_FILES = (".npy", ".frames.csv", ".thumbs.npy", ".changes.csv")  # io.features.sidecars: what `ease features` writes
+
+
 def partial_outputs(spec: BatchSpec, video: VideoInput) -> list[Path]:
     """What a task writes for ``video`` before its outputs are complete (each task below writes these)."""
     out = Path(spec.out_dir)
     if spec.task == "summarize":  # a folder per video, beside where it goes (day2/c -> day2/.c.partial)
         final = out / video.name
         return [final.with_name(f".{final.name}.partial")]
-    finals = {"segment": (".csv", ".json"), "features": (".npy", ".frames.csv")}.get(spec.task, ())
+    finals = {"segment": (".csv", ".json"), "features": FEATURE_FILES}.get(spec.task, ())
     return [partial_path(out / f"{video.name}{ext}") for ext in finals]
 
 
@@ -201,13 +204,16 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
 
     cfg = spec.config
     encoder = _cached(spec, lambda: Encoder(cfg["encoder"], cfg.get("weights"), cfg.get("precision", "fp32"), cfg.get("device", "auto"), cfg.get("runtime", "auto")))
-    npy, frames_csv = Path(spec.out_dir) / f"{video.name}.npy", Path(spec.out_dir) / f"{video.name}.frames.csv"
+    npy, frames_csv, thumbs, changes = (Path(spec.out_dir) / f"{video.name}{ext}" for ext in FEATURE_FILES)
     npy.parent.mkdir(parents=True, exist_ok=True)
     src = VideoSource(str(video.path), fps=cfg.get("fps"))
+    pictures = cfg.get("thumbnails", True)
     try:
         rows = write_features(encode_batches(encoder, src, 8), partial_path(npy), partial_path(frames_csv), FEATURE_SHAPE,
                               lambda batch: on_frames(len(batch)), encoder=encoder.name, video=src.name, fps=src.fps,
-                              rate=src.rate, dtype=cfg.get("dtype", "float32"))
+                              rate=src.rate, dtype=cfg.get("dtype", "float32"),
+                              thumbs_path=partial_path(thumbs) if pictures else None,
+                              changes_path=partial_path(changes) if pictures else None)
         if rows == 0:
             raise VideoError(f"{video.path}: no decodable frames")
     except BaseException:  # Ctrl-C or a failure: no half-written files are left behind
@@ -216,9 +222,14 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
         raise
     finally:
         src.close()
-    commit(partial_path(npy), npy)
-    commit(partial_path(frames_csv), frames_csv)
-    return [f"{video.name}.npy", f"{video.name}.frames.csv"], rows, {}
+    done = []
+    for final in (thumbs, changes, npy, frames_csv):  # the index last: its presence says the rest is there
+        if partial_path(final).exists():
+            commit(partial_path(final), final)
+            done.append(final.name)
+        elif final in (thumbs, changes):
+            final.unlink(missing_ok=True)  # an earlier run's (--force), at another rate or with thumbnails
+    return done[-2:] + done[:-2], rows, {}
 
 
 RUNNERS = {"segment": _segment, "summarize": _summarize, "features": _features}

@@ -368,7 +368,9 @@ def test_partial_outputs_of_a_video_in_a_subfolder_lie_beside_its_outputs(tmp_pa
     out = tmp_path / "out"
     assert partial_outputs(BatchSpec("summarize", {}, str(out)), video) == [out / "day2" / ".c.partial"]
     assert partial_outputs(BatchSpec("features", {}, str(out)), video) == [out / "day2" / ".c.partial.npy",
-                                                                            out / "day2" / ".c.frames.partial.csv"]
+                                                                            out / "day2" / ".c.frames.partial.csv",
+                                                                            out / "day2" / ".c.thumbs.partial.npy",
+                                                                            out / "day2" / ".c.changes.partial.csv"]
 
 
 @pytest.mark.parametrize("task", ["segment", "summarize"])

@@ -14,10 +14,15 @@ def test_features_never_replace_an_index_unasked(clip, tmp_path, monkeypatch, ca
     before, rows = out.read_bytes(), len(np.load(out))
     code, _out, err = run_main(monkeypatch, capsys, "features", str(path), "-o", str(out), *TINY, "--fps", "5")
     assert code == 2 and err.strip().splitlines() == [
-        f"ease: error: {out} and {tmp_path / 'f.frames.csv'} exist: --overwrite to replace them, or choose another -o"]
+        f"ease: error: {out}, {tmp_path / 'f.frames.csv'} and {tmp_path / 'f.thumbs.npy'} exist: --overwrite to replace "
+        "them, or choose another -o"]
     assert out.read_bytes() == before
     assert run_main(monkeypatch, capsys, "features", str(path), "-o", str(out), *TINY, "--fps", "5", "--overwrite", "-q")[0] == 0
     assert 0 < len(np.load(out)) < rows  # replaced, by the features at 5 fps
+    # and the full-rate run's thumbnails go with it: they are not the new rows'
+    assert not (tmp_path / "f.thumbs.npy").exists() and (tmp_path / "f.changes.csv").is_file()
+    assert run_main(monkeypatch, capsys, "features", str(path), "-o", str(out), *TINY, "--no-thumbnails", "--overwrite", "-q")[0] == 0
+    assert sorted(p.name for p in tmp_path.glob("f.*")) == ["f.frames.csv", "f.npy"]
     code, _out, err = run_main(monkeypatch, capsys, "features", str(path), str(path), "-o", str(tmp_path / "b"), *TINY, "--overwrite")
     assert code == 2 and "--force redoes them" in err
 

@@ -55,14 +55,20 @@ def test_stored_features_keep_the_frames_times_and_rate_of_a_sampled_run(clip, t
     index = list(csv.DictReader(open(tmp_path / "f.frames.csv")))
     stored = [int(r["frame"]) for r in index]
     assert len(stored) < 30 and stored[-1] == 104 and {r["rate"] for r in index} == {"5.0"}  # every 5th frame, and the last
+    changes = list(csv.DictReader(open(tmp_path / "f.changes.csv")))
+    assert [int(r["frame"]) for r in changes] == list(range(105))  # every original frame's thumbnail change
+    assert not (tmp_path / "f.thumbs.npy").exists()  # a sampled run reads no thumbnail, only their changes
     res = ease.segment(str(npy), encoder="tiny")
     assert res.fps == 25.0 and res.frames == 105  # the video's frames and rate, not the rows'
-    assert len(res.segments) > 1
-    for seg in res.segments:
-        assert seg["start_frame"] in stored and abs(seg["start_time"] - seg["start_frame"] / 25.0) < 1e-6, seg
     video = ease.segment(str(path), encoder="tiny", fps=5)
-    # the video's run also reads the thumbnails of the frames between samples; without them a boundary is on a sample
-    assert video.frames == res.frames and len(res.segments) >= len(video.segments) - 2
+    # with the changes the run is the video's: boundaries on the frames between samples that the thumbnails show
+    assert res.segments == video.segments and len(res.segments) > 1
+    assert any(seg["start_frame"] not in stored for seg in res.segments)
+    (tmp_path / "f.changes.csv").unlink()  # features alone (--no-thumbnails, or a file from before): on stored frames
+    alone = ease.segment(str(npy), encoder="tiny")
+    assert alone.segments != video.segments and len(alone.segments) > 1
+    for seg in alone.segments:
+        assert seg["start_frame"] in stored and abs(seg["start_time"] - seg["start_frame"] / 25.0) < 1e-6, seg
 
 
 def test_an_index_written_before_it_named_the_video_still_reads(clip, tmp_path):

@@ -242,6 +242,9 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
       ease segment talk.npy -o events.csv              from `ease features` output, the video gone
     """
     need_videos(videos, from_list)
+    from ..io.features import without_thumbnails
+
+    videos = without_thumbnails(videos)
     # -o results/ (or several videos and an existing folder): a batch, one CSV + JSON per video
     into_folder = bool(output) and (str(output).endswith(("/", "\\")) or (len(videos) > 1 and Path(output).is_dir()))
     if wants_batch(videos, recursive, from_list, workers, ray_address, force) or into_folder:
@@ -629,17 +632,22 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
               help="Encoder arithmetic of the saved features; auto picks bf16 on CPUs with AMX/AVX512-BF16.")
 @click.option("--dtype", type=click.Choice(["float32", "float16"]), default="float32", show_default=True,
               help="Number format stored: float16 halves the file (what `ease segment F.npy` finds from it: docs/usage.md).")
+@click.option("--thumbnails/--no-thumbnails", default=True, show_default=True,
+              help="Keep what the kind rule reads of the pictures beside the features: 16x16 colour thumbnails (OUT.thumbs.npy), "
+                   "or with --fps their frame-to-frame change (OUT.changes.csv), so that `ease segment OUT.npy` tells cuts "
+                   "and fades as from the video.")
 @click.option("--overwrite", is_flag=True, help="Replace -o and its index if they exist (refused otherwise: they may be the only copy).")
 @DEVICE_OPTION
 @RUNTIME_OPTION
 @batch_options
 @handle_errors
-def features(videos, output, fps, encoder, weights, precision, dtype, overwrite, device, runtime, recursive, from_list, workers,
-             ray_address, force):
+def features(videos, output, fps, encoder, weights, precision, dtype, thumbnails, overwrite, device, runtime, recursive, from_list,
+             workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
-    Also writes OUT.frames.csv: row, frame, time, encoder, video, fps, rate (what `ease segment OUT.npy`
-    reads to segment the features as it would the video).
+    Also writes OUT.frames.csv: row, frame, time, encoder, video, fps, rate, and OUT.thumbs.npy (or
+    with --fps OUT.changes.csv): what `ease segment OUT.npy` reads to segment the features as it
+    would the video.
 
     \b
     Example:
@@ -653,40 +661,47 @@ def features(videos, output, fps, encoder, weights, precision, dtype, overwrite,
         if overwrite:
             raise InputError("--overwrite replaces one video's -o file; a batch skips the videos it has done (--force redoes them)")
         run_batch_command("features", videos, output, {"encoder": encoder, "weights": weights, "precision": precision, "fps": fps,
-                                                       "device": device, "runtime": runtime, "dtype": dtype},
+                                                       "device": device, "runtime": runtime, "dtype": dtype,
+                                                       "thumbnails": thumbnails},
                           recursive=recursive, from_list=from_list, workers=workers, ray_address=ray_address, force=force)
         return
     video = videos[0]
     from ..core.encoder import FEATURE_SHAPE, Encoder
     from ..core.pipeline import encode_batches
-    from ..io.features import index_path
+    from ..io.features import changes_path, sidecars, thumbs_path
     from ..io.outputs import refuse_folder, write_features
     from ..io.video import FrameProgress
 
     refuse_folder(output, f"{Path(video).stem}.npy")
     output_format(output, ("npy",))
-    index = index_path(output)
-    distinct_files({"-o": output, "the index of -o,": index}, {f"video {video}": video, "--weights": weights})  # a link onto the video
-    kept = [str(p) for p in (Path(output), index) if p.exists()]
+    index, *pictures = sidecars(output)
+    distinct_files({"-o": output, "the index of -o,": index, "the thumbnails of -o,": pictures[0], "the changes of -o,": pictures[1]},
+                   {f"video {video}": video, "--weights": weights})  # a link onto the video
+    kept = [str(p) for p in (Path(output), index, *pictures) if p.exists()]
     if kept and not overwrite:  # once the video is gone, the features may be all there is of it
-        raise InputError(f"{' and '.join(kept)} {'exist' if len(kept) > 1 else 'exists'}: --overwrite to replace "
+        raise InputError(f"{', '.join(kept[:-1]) + ' and ' if len(kept) > 1 else ''}{kept[-1]} {'exist' if len(kept) > 1 else 'exists'}: --overwrite to replace "
                          f"{'them' if len(kept) > 1 else 'it'}, or choose another -o")
     enc = Encoder(encoder, weights, precision, device, runtime)  # a bad --device fails before the video is opened
     src = open_video(video, fps)
+    for old in pictures:  # an earlier run's, at another rate or with thumbnails: not this run's rows
+        old.unlink(missing_ok=True)
     written: dict = {}
     try:
         with progress(src.name, src.claimed_frames, interactive()) as advance:
             bar = FrameProgress(advance)
             rows = write_features(encode_batches(enc, src, 8), output, index, FEATURE_SHAPE, lambda batch: bar.to(batch[-1].index),
-                                  written, encoder=enc.name, video=src.name, fps=src.fps, rate=src.rate, dtype=dtype)
+                                  written, encoder=enc.name, video=src.name, fps=src.fps, rate=src.rate, dtype=dtype,
+                                  thumbs_path=thumbs_path(output) if thumbnails else None,
+                                  changes_path=changes_path(output) if thumbnails else None)
             bar.done(src)
     except KeyboardInterrupt:  # the .npy is valid with the rows written so far (FeatureFile): say so
         n = written.get("rows", 0)
         if not n:  # an empty .npy and no index would only be mistaken for a run's features later
-            for path in (Path(output), index):
+            for path in (Path(output), index, *pictures):
                 path.unlink(missing_ok=True)
-        raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}) "
-                                f"and {index}" if n else "ease: interrupted before any frame was encoded; nothing kept") from None
+        also = "".join(f", {p}" for p in pictures if p.exists())
+        raise KeyboardInterrupt(f"ease: interrupted; kept {output} ({n} frames, a valid .npy, up to frame {written['last_frame']}), "
+                                f"{index}{also}" if n else "ease: interrupted before any frame was encoded; nothing kept") from None
     finally:
         src.close()
     if rows == 0:

@@ -51,7 +51,9 @@ def train(inputs, output, **kw):
       ease train clip3.mp4 -o predictor.pt --overwrite            a new run over the old one
       ease segment talk.mp4 --predictor predictor.pt
     """
+    from ..io.features import without_thumbnails
 
+    inputs = without_thumbnails(inputs)
     from ..core.train import TrainConfig, check_one_encoder, check_resume, encoded_path, input_fingerprints, state_path, train_predictor
 
     cfg = TrainConfig(epochs=kw["epochs"], seq_len=kw["seq_len"], batch=kw["batch"], lr=kw["lr"], lam=kw["lam"],

@@ -246,6 +246,12 @@ class _OpenSegment:
         )
 
 
+def thumbnail_of(frame) -> np.ndarray | None:
+    """A frame's colour thumbnail: the one stored with it (io.features.FeatureFrame), or from its picture."""
+    stored = getattr(frame, "thumbnail", None)
+    return stored if stored is not None else colour_thumbnail(getattr(frame, "image", None))
+
+
 class Perceiver:
     """Holds the encoder and the initial predictor; ``run`` processes one video."""
 
@@ -682,7 +688,7 @@ class Perceiver:
                 fmap = feat32.numpy()
                 maps[position] = fmap.ravel()
                 fade_cuts = []
-                if not sampled and (thumb := colour_thumbnail(getattr(f, "image", None))) is not None:
+                if not sampled and (thumb := thumbnail_of(f)) is not None:
                     thumbs[position] = thumb
                     fade_cuts = fades.update(f.index, thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)

@@ -34,6 +34,28 @@ def index_path(npy) -> Path:
     return Path(npy).with_suffix(".frames.csv")
 
 
+def thumbs_path(npy) -> Path:
+    """The F.thumbs.npy that `ease features` keeps beside F.npy at full rate: each row's colour thumbnail."""
+    return Path(npy).with_suffix(".thumbs.npy")
+
+
+def changes_path(npy) -> Path:
+    """The F.changes.csv that `ease features --fps` keeps beside F.npy: every original frame's thumbnail change."""
+    return Path(npy).with_suffix(".changes.csv")
+
+
+def sidecars(npy) -> list[Path]:
+    """What `ease features` writes beside F.npy: its index, and what the kind rule reads of the pictures."""
+    return [index_path(npy), thumbs_path(npy), changes_path(npy)]
+
+
+def without_thumbnails(inputs) -> tuple:
+    """``inputs`` less each F.thumbs.npy whose F.npy is among them: `ease segment feats/*.npy` and `ease train
+    feats/*.npy` mean the features, not what `ease features` keeps beside them."""
+    kept_beside = {thumbs_path(i) for i in inputs if str(i).lower().endswith(".npy")}
+    return tuple(i for i in inputs if not (str(i).lower().endswith(".thumbs.npy") and Path(i) in kept_beside))
+
+
 def named_encoders(rows) -> set[str]:
     """The encoders the rows of an F.frames.csv name (none: an index written before it said)."""
     return {r.get("encoder") for r in rows} - {None, ""}
@@ -104,6 +126,9 @@ def read_feature_array(path) -> np.ndarray:
 
     if not Path(path).is_file():
         raise FeatureInputError(f"{path}: no such file")
+    if str(path).lower().endswith(".thumbs.npy"):
+        raise FeatureInputError(f"{path}: the thumbnails `ease features` keeps beside the features, not features: give "
+                                f"{Path(path).name[:-len('.thumbs.npy')]}.npy")
     with open(path, "rb") as fh:
         is_npy = fh.read(6) == b"\x93NUMPY"
     try:
@@ -145,7 +170,8 @@ class FeatureFrame:
     time: float
     features: np.ndarray
     image: None = None
-    changes: tuple = ()
+    changes: tuple = ()  # (frame, time, thumbnail change) of the original frames up to this row (a sampled file)
+    thumbnail: np.ndarray | None = None  # its colour thumbnail (a full-rate file)
 
 
 class FeatureSource:
@@ -204,6 +230,48 @@ class FeatureSource:
         rows_apart = float(np.median(f[t > 0])) if read else 1.0  # a sampled index: frames per row
         self.rate = said.get("rate") or (read / rows_apart if read else ((len(rows) - 1) / span if span > 0 else self.fps))
         self.total_frames = self.claimed_frames = self.frames[-1] + 1
+        self.thumbs = self._thumbnails()
+        self.changes = self._changes()
+
+    def _thumbnails(self) -> np.ndarray | None:
+        """F.thumbs.npy, memory-mapped (None where `ease features` kept none: the kind rule then reads the maps alone)."""
+        from ..core.boundaries import THUMB_SIDE
+
+        path = thumbs_path(self.path)
+        if not path.is_file():
+            return None
+        try:
+            arr = np.load(path, mmap_mode="r")
+        except Exception:
+            raise FeatureInputError(f"{path}: not the thumbnails `ease features` keeps beside {self.path.name}") from None
+        if arr.shape != (len(self.frames), THUMB_SIDE, THUMB_SIDE, 3):
+            raise FeatureInputError(f"{path}: thumbnails of shape {arr.shape} for the {len(self.frames)} rows of "
+                                    f"{self.path.name}; they are not one run's")
+        return arr
+
+    def _changes(self) -> list[tuple] | None:
+        """F.changes.csv grouped by row: the (frame, time, change) of the original frames after the row before, up to
+        this one's -- what io.video.VideoSource gives each sampled frame (None where there is no such file)."""
+        import csv
+
+        path = changes_path(self.path)
+        if not path.is_file():
+            return None
+        try:
+            with open(path, newline="") as fh:
+                rows = [(int(r["frame"]), float(r["time"]), float(r["change"])) for r in csv.DictReader(fh)]
+        except (OSError, UnicodeDecodeError, csv.Error, KeyError, TypeError, ValueError):
+            raise FeatureInputError(f"{path}: not the thumbnail changes `ease features --fps` writes (frame, time, change)") from None
+        groups, k = [[] for _ in self.frames], 0
+        for row in rows:
+            while k < len(self.frames) and row[0] > self.frames[k]:
+                k += 1
+            if k == len(self.frames):
+                break  # after the last row (a run stopped between the two files): read by no row
+            groups[k].append(row)
+        if any(not g or g[-1][0] != f for g, f in zip(groups, self.frames)):
+            raise FeatureInputError(f"{path}: its frames are not those of {index_path(self.path).name}; they are not one run's")
+        return [tuple(g) for g in groups]
 
     def check_encoder(self, encoder: str) -> None:
         """Refuse features that another encoder made than the one whose features the predictor reads."""
@@ -214,7 +282,9 @@ class FeatureSource:
 
     def __iter__(self):
         for k, (i, t) in enumerate(zip(self.frames, self.times)):
-            yield FeatureFrame(i, t, np.array(self.array[k], dtype=np.float32))  # a copy: the file stays read-only
+            yield FeatureFrame(i, t, np.array(self.array[k], dtype=np.float32),  # a copy: the file stays read-only
+                               changes=self.changes[k] if self.changes else (),
+                               thumbnail=np.array(self.thumbs[k], dtype=np.float32) if self.thumbs is not None else None)
 
     def close(self) -> None:
-        self.array = None
+        self.array = self.thumbs = None

@@ -661,7 +661,8 @@ class FeatureFile:
 def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape: tuple[int, ...],
                    on_batch=lambda batch: None, written: dict | None = None, encoder: str | None = None,
                    video: str | None = None, fps: float | None = None, rate: float | None = None,
-                   dtype: str = "float32") -> int:
+                   dtype: str = "float32", thumbs_path: str | Path | None = None,
+                   changes_path: str | Path | None = None) -> int:
     """Stream (frames, features) batches (``core.pipeline.encode_batches``) of feature maps of
     ``shape`` into a .npy and its row -> frame, time index CSV (`ease features`, alone and in
     a batch); -> rows written.  ``written``: also gets ``rows`` (in the .npy) and ``last_frame``
@@ -671,10 +672,20 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
     the source video's name and frame rate and the rate the rows were taken at, in every row too, so that
     `ease segment F.npy` names, times and runs its segments as `ease segment` of the video would
     (io.features.FeatureSource); times and rates are written in full (repr), not to the 6 digits of other CSVs.
-    ``dtype``: float32 or float16 (half the file) in the .npy."""
+    ``dtype``: float32 or float16 (half the file) in the .npy.
+
+    What the kind rule reads of the pictures, kept beside the features when its path is given (io.features.
+    thumbs_path, changes_path): at full rate each row's colour thumbnail (THUMB_SIDE x THUMB_SIDE x 3, in ``dtype``:
+    3 KB a row in float32, 5% of its features); in a sampled run (frames that carry ``changes``) the thumbnail
+    change of every original frame instead (frame, time, change), which is all a sampled run reads of them."""
+    from ..core.boundaries import THUMB_SIDE, colour_thumbnail
+
     written = {} if written is None else written
     written.update(rows=0, last_frame=None)
-    out = FeatureFile(npy_path, shape, {"float32": "<f4", "float16": "<f2"}[dtype])
+    descr = {"float32": "<f4", "float16": "<f2"}[dtype]
+    out = FeatureFile(npy_path, shape, descr)
+    thumbs: FeatureFile | None = None  # opened with the first full-rate frame
+    changes = StreamingCSV(changes_path, ["frame", "time", "change"]) if changes_path else None
     said = {k: v if isinstance(v, str) else repr(float(v))
             for k, v in (("encoder", encoder), ("video", video), ("fps", fps), ("rate", rate)) if v}
     index = StreamingCSV(frames_path, ["row", "frame", "time", *said])
@@ -682,13 +693,22 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
         for batch, feats in batches:
             first = out.count
             out.write(feats.numpy())
+            if thumbs_path and not any(f.changes for f in batch):
+                thumbs = thumbs or FeatureFile(thumbs_path, (THUMB_SIDE, THUMB_SIDE, 3), descr)
+                thumbs.write(np.stack([colour_thumbnail(f.image) for f in batch]))
+            for f in batch if changes else ():
+                for i, t, c in f.changes:
+                    changes.write({"frame": i, "time": repr(float(t)), "change": repr(float(c))})
             for k, f in enumerate(batch):  # each row after its features, so the index never names a row the .npy lacks
                 index.write({"row": first + k, "frame": f.index, "time": repr(float(f.time))} | said)
                 written.update(rows=index.rows, last_frame=f.index)
             on_batch(batch)  # the frames just written
     finally:
-        out.keep(index.rows)  # an interrupt between the features and their rows: the .npy ends where the index does
-        out.close()
+        for kept in (out, thumbs):  # an interrupt between the features and their rows: the .npy ends where the index does
+            if kept is not None:
+                kept.keep(index.rows)
+                kept.close()
         index.close()
+        if changes:
+            changes.close()
     return out.count
-

@@ -1,0 +1,107 @@
+"""What `ease features` keeps of the pictures beside the features (F.thumbs.npy, F.changes.csv), so that
+`ease segment F.npy` tells cuts and fades as `ease segment VIDEO` does."""
+
+import csv
+
+import numpy as np
+from click.testing import CliRunner
+
+from ease_cli.cli import cli
+from ease_cli.synthetic import make_video
+
+TINY = ["--encoder", "tiny"]
+
+
+def run(args):
+    return CliRunner().invoke(cli, args)
+
+
+def cuts(csv_text: str) -> list[int]:
+    return [int(r["start_frame"]) for r in csv.DictReader(csv_text.splitlines()) if r["kind"] == "cut"]
+
+
+def segment_both(video, tmp_path, *feature_args):
+    """The CSV of `ease segment` on the video and on its stored features (Lite0, the default encoder)."""
+    npy = tmp_path / f"{video.stem}.npy"
+    assert run(["features", str(video), "-o", str(npy), "--overwrite", *feature_args]).exit_code == 0
+    out = []
+    for source in (video, npy):
+        r = run(["segment", str(source), "-o", str(tmp_path / "s.csv")])
+        assert r.exit_code == 0, r.output
+        out.append((tmp_path / "s.csv").read_text())
+    return out
+
+
+def test_stored_thumbnails_keep_a_fade_and_no_codec_keyframe_cut(tmp_path):
+    # the kind rule reads the colour thumbnails (a fade through black, the jump a cut must make, which a codec
+    # keyframe in a panning textured shot does not): with them kept, the features give the video's rows
+    fade = tmp_path / "fade.mp4"
+    truth = make_video(fade, scenes=(80, 80, 80), size=(320, 240), seed=3, fade=20)
+    pan = tmp_path / "pan.mp4"
+    make_video(pan, scenes=(100, 100), size=(320, 240), seed=1)
+    for video, want in ((fade, truth.boundaries), (pan, [100])):
+        from_video, from_features = segment_both(video, tmp_path)
+        assert from_features == from_video and cuts(from_video) == want  # the same rows, to the digit
+        thumbs = np.load(tmp_path / f"{video.stem}.thumbs.npy")
+        assert thumbs.shape == (len(list(csv.DictReader(open(tmp_path / f"{video.stem}.frames.csv")))), 16, 16, 3)
+    # without them, what the maps alone give: the fade's cuts off the black's middle, its other rows as they fall
+    from_video, alone = segment_both(fade, tmp_path, "--no-thumbnails")
+    assert alone != from_video and cuts(alone) != truth.boundaries
+
+
+def one_line_exit_2(args, words):
+    r = run(args)
+    assert r.exit_code == 2 and words in r.output and len(r.output.strip().splitlines()) == 1, r.output
+
+
+def test_thumbnails_or_changes_of_another_run_are_one_line_and_exit_2(clip, tmp_path):
+    path, _ = clip
+    npy = tmp_path / "f.npy"
+    assert run(["features", str(path), "-o", str(npy), *TINY]).exit_code == 0
+    thumbs = tmp_path / "f.thumbs.npy"
+    one_line_exit_2(["segment", str(thumbs), *TINY], "f.thumbs.npy: the thumbnails `ease features` keeps beside the features, "
+                    "not features: give f.npy")
+    np.save(thumbs, np.load(thumbs)[:-1])
+    one_line_exit_2(["segment", str(npy), *TINY], "thumbnails of shape (104, 16, 16, 3) for the 105 rows of f.npy")
+    thumbs.write_text("not an array")
+    one_line_exit_2(["segment", str(npy), *TINY], "f.thumbs.npy: not the thumbnails `ease features` keeps beside f.npy")
+    assert run(["features", str(path), "-o", str(npy), "--fps", "5", "--overwrite", *TINY]).exit_code == 0
+    changes = tmp_path / "f.changes.csv"
+    text = changes.read_text()
+    changes.write_text(text.replace("\n5,", "\n6,", 1).replace("\n6,", "\n5,", 1).replace("\n10,", "\n12,", 1))
+    one_line_exit_2(["segment", str(npy), *TINY], "its frames are not those of f.frames.csv")
+    changes.write_text(text.replace(",", ";"))
+    one_line_exit_2(["segment", str(npy), *TINY], "not the thumbnail changes `ease features --fps` writes")
+    changes.write_text(text)
+    assert run(["segment", str(npy), *TINY]).exit_code == 0
+
+
+def test_a_batch_keeps_the_thumbnails_and_a_rerun_at_another_rate_drops_them(clip, tmp_path):
+    path, _ = clip
+    out = tmp_path / "feats"
+    r = run(["features", str(path), "-o", str(out) + "/", "-r", *TINY])
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in out.iterdir() if p.name.startswith("clip"))
+    assert names == ["clip.frames.csv", "clip.npy", "clip.thumbs.npy"]  # no partial file left
+    as_video = [run(["segment", str(x), "--json", *TINY]).stdout for x in (path, out / "clip.npy")]
+    assert as_video[0] == as_video[1]
+    r = run(["features", str(path), "-o", str(out) + "/", "-r", "--fps", "5", "--force", *TINY])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith("clip")) == ["clip.changes.csv", "clip.frames.csv", "clip.npy"]
+    as_video = [run(["segment", str(x), "--json", *TINY] + (["--fps", "5"] if x == path else [])).stdout for x in (path, out / "clip.npy")]
+    assert as_video[0] == as_video[1]
+
+
+def test_a_glob_of_feature_files_means_the_features_not_their_thumbnails(clip, tmp_path):
+    from ease_cli.io.features import without_thumbnails
+
+    path, _ = clip
+    npy = tmp_path / "f.npy"
+    assert run(["features", str(path), "-o", str(npy), *TINY]).exit_code == 0
+    glob = sorted(str(p) for p in tmp_path.glob("*.npy"))  # what the shell gives for `ease segment *.npy`
+    assert glob == [str(npy), str(tmp_path / "f.thumbs.npy")]
+    assert without_thumbnails(glob) == (str(npy),)
+    assert without_thumbnails([str(tmp_path / "f.thumbs.npy")]) == (str(tmp_path / "f.thumbs.npy"),)  # alone: said why (above)
+    r = run(["segment", *glob, "--json", *TINY])
+    assert r.exit_code == 0, r.output
+    assert r.stdout == run(["segment", str(npy), "--json", *TINY]).stdout
