@@ -19,8 +19,8 @@ def test_features_never_replace_an_index_unasked(clip, tmp_path, monkeypatch, ca
     assert out.read_bytes() == before
     assert run_main(monkeypatch, capsys, "features", str(path), "-o", str(out), *TINY, "--fps", "5", "--overwrite", "-q")[0] == 0
     assert 0 < len(np.load(out)) < rows  # replaced, by the features at 5 fps
-    # and the full-rate run's thumbnails go with it: they are not the new rows'
-    assert not (tmp_path / "f.thumbs.npy").exists() and (tmp_path / "f.changes.csv").is_file()
+    # and the full-rate run's thumbnails with it: one for every frame now, beside every frame's change
+    assert len(np.load(tmp_path / "f.thumbs.npy")) == rows and (tmp_path / "f.changes.csv").is_file()
     assert run_main(monkeypatch, capsys, "features", str(path), "-o", str(out), *TINY, "--no-thumbnails", "--overwrite", "-q")[0] == 0
     assert sorted(p.name for p in tmp_path.glob("f.*")) == ["f.frames.csv", "f.npy"]
     code, _out, err = run_main(monkeypatch, capsys, "features", str(path), str(path), "-o", str(tmp_path / "b"), *TINY, "--overwrite")

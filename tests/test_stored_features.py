@@ -57,7 +57,8 @@ def test_stored_features_keep_the_frames_times_and_rate_of_a_sampled_run(clip, t
     assert len(stored) < 30 and stored[-1] == 104 and {r["rate"] for r in index} == {"5.0"}  # every 5th frame, and the last
     changes = list(csv.DictReader(open(tmp_path / "f.changes.csv")))
     assert [int(r["frame"]) for r in changes] == list(range(105))  # every original frame's thumbnail change
-    assert not (tmp_path / "f.thumbs.npy").exists()  # a sampled run reads no thumbnail, only their changes
+    thumbs = np.load(tmp_path / "f.thumbs.npy")  # a sampled run reads every frame's thumbnail: each one's, as uint8
+    assert thumbs.shape == (105, 16, 16, 3) and thumbs.dtype == np.uint8 and thumbs.std() > 0
     res = ease.segment(str(npy), encoder="tiny")
     assert res.fps == 25.0 and res.frames == 105  # the video's frames and rate, not the rows'
     video = ease.segment(str(path), encoder="tiny", fps=5)
@@ -65,6 +66,7 @@ def test_stored_features_keep_the_frames_times_and_rate_of_a_sampled_run(clip, t
     assert res.segments == video.segments and len(res.segments) > 1
     assert any(seg["start_frame"] not in stored for seg in res.segments)
     (tmp_path / "f.changes.csv").unlink()  # features alone (--no-thumbnails, or a file from before): on stored frames
+    (tmp_path / "f.thumbs.npy").unlink()
     alone = ease.segment(str(npy), encoder="tiny")
     assert alone.segments != video.segments and len(alone.segments) > 1
     for seg in alone.segments:

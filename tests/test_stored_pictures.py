@@ -76,7 +76,7 @@ def test_thumbnails_or_changes_of_another_run_are_one_line_and_exit_2(clip, tmp_
     assert run(["segment", str(npy), *TINY]).exit_code == 0
 
 
-def test_a_batch_keeps_the_thumbnails_and_a_rerun_at_another_rate_drops_them(clip, tmp_path):
+def test_a_batch_keeps_the_thumbnails_and_a_rerun_at_another_rate_replaces_them(clip, tmp_path):
     path, _ = clip
     out = tmp_path / "feats"
     r = run(["features", str(path), "-o", str(out) + "/", "-r", *TINY])
@@ -87,7 +87,9 @@ def test_a_batch_keeps_the_thumbnails_and_a_rerun_at_another_rate_drops_them(cli
     assert as_video[0] == as_video[1]
     r = run(["features", str(path), "-o", str(out) + "/", "-r", "--fps", "5", "--force", *TINY])
     assert r.exit_code == 0, r.output
-    assert sorted(p.name for p in out.iterdir() if p.name.startswith("clip")) == ["clip.changes.csv", "clip.frames.csv", "clip.npy"]
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith("clip")) == ["clip.changes.csv", "clip.frames.csv", "clip.npy",
+                                                                                  "clip.thumbs.npy"]
+    assert len(np.load(out / "clip.thumbs.npy")) == 105  # every frame's, not one a row: this run's
     as_video = [run(["segment", str(x), "--json", *TINY] + (["--fps", "5"] if x == path else [])).stdout for x in (path, out / "clip.npy")]
     assert as_video[0] == as_video[1]
 
@@ -105,3 +107,24 @@ def test_a_glob_of_feature_files_means_the_features_not_their_thumbnails(clip, t
     r = run(["segment", *glob, "--json", *TINY])
     assert r.exit_code == 0, r.output
     assert r.stdout == run(["segment", str(npy), "--json", *TINY]).stdout
+
+
+def test_a_sampled_run_finds_a_fade_through_black_on_its_frame(tmp_path, monkeypatch):
+    # every frame is decoded for the thumbnail check between samples, so the fade test reads them all: before, a
+    # sampled run found no fade (4 of 24 in benchmarks/stored_features.py at --fps 5)
+    import ease_cli.core.boundaries as boundaries
+
+    fade = tmp_path / "fade.mp4"
+    truth = make_video(fade, scenes=(82, 81, 80), size=(320, 240), seed=3, fade=20)
+    from_video, from_features = [], []
+    for source, into in ((fade, from_video), (tmp_path / "f.npy", from_features)):
+        if source != fade:
+            assert run(["features", str(fade), "-o", str(source), "--fps", "5"]).exit_code == 0
+        r = run(["segment", str(source), "-o", str(tmp_path / "s.csv")] + (["--fps", "5"] if source == fade else []))
+        assert r.exit_code == 0, r.output
+        into.append((tmp_path / "s.csv").read_text())
+    assert cuts(from_video[0]) == truth.boundaries == [82, 163]  # the black's middle, between samples (every 5th frame)
+    assert from_features == from_video
+    monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, index, thumb: [])
+    assert run(["segment", str(fade), "--fps", "5", "-o", str(tmp_path / "s.csv")]).exit_code == 0
+    assert cuts((tmp_path / "s.csv").read_text()) == []

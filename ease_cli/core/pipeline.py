@@ -146,7 +146,8 @@ class FrameSignal:
     strength: float = float("nan")  # the score of the detector that found it
     kind: str = ""  # cut | drop | rise, set when the boundary is finalized
     changes: tuple = field(default=(), repr=False)  # io.video.Frame.changes: the original frames up to this one (sampled runs)
-    forced_kind: str = ""  # "cut" when boundaries.ThumbnailCuts found a cut among ``changes``
+    forced_kind: str = ""  # "cut" when the pictures found a cut at or before this frame (ThumbnailCuts, FadeCuts)
+    cut_at: tuple | None = field(default=None, repr=False)  # sampled runs: (index, time) of the frame among ``changes`` they found it on
     start: tuple | None = field(default=None, repr=False)  # sampled runs: (index, time) of the exact frame a boundary here starts on
     found: int | None = field(default=None, repr=False)  # sampled runs: index of the sample a detector marked it on (place() may move it earlier)
 
@@ -361,10 +362,11 @@ class Perceiver:
                                 min_gap=action_gap, warmup=max(3, int(round(self.cfg.action_warmup * rate))))
         action_stream = BoundaryStream(actions)
         thumb_cuts = ThumbnailCuts()  # sampled runs only: every original frame's thumbnail change
-        fades = FadeCuts(reach=max(1, round(FADE_REACH * rate)))  # full rate, the frames at hand: shot changes through black
         split_rank = LEVELS.index(self.cfg.level)
         # a boundary can still be marked this many frames back, and in a sampled run place() may move it PLACE_REACH samples further
         sampled = bool(native_fps) and rate < native_fps * 0.999
+        # shot changes through black, from every frame's thumbnail (a sampled run's too: it decodes every frame)
+        fades = FadeCuts(reach=max(1, round(FADE_REACH * (native_fps if sampled else rate))))
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         settle = window  # hold > the level detector's window: every frame after a boundary that moved_across reads is here
         # the cut test marks a frame settle frames back: it must still be pending, and so must a boundary within
@@ -486,7 +488,7 @@ class Perceiver:
                 if sig.kind == "cut":
                     sig.level = "coarse"
                     if len(sig.changes) > 1:  # a sampled run: the cut is on the frame that changed most since the last sample
-                        start = max(sig.changes, key=lambda c: c[2])[:2]
+                        start = sig.cut_at or max(sig.changes, key=lambda c: c[2])[:2]  # or where the pictures found it
                 sig.start = start  # where the segment it opens starts (outputs.boundary_start reads it)
                 last_start = start[0]  # whether it splits the segment or stays an inner event
                 if sig.kind in self.cfg.kinds and LEVELS.index(sig.level) <= split_rank and not too_short(start):
@@ -624,7 +626,7 @@ class Perceiver:
             if sig.start:
                 return sig.start[1]
             if sig.forced_kind == "cut" and len(sig.changes) > 1:
-                return max(sig.changes, key=lambda c: c[2])[1]
+                return (sig.cut_at or max(sig.changes, key=lambda c: c[2]))[1]
             return sig.time
 
         def yield_to(p: int, sig: FrameSignal) -> bool:
@@ -652,12 +654,14 @@ class Perceiver:
             for k in frames:
                 j = next((j for j, (sig, _img) in enumerate(pending) if sig.index >= k), None)
                 if j is not None and first_pos + j > 0:  # the video's first frame starts a segment anyway
-                    pending[j][0].forced_kind = "cut"
+                    sig = pending[j][0]
+                    sig.forced_kind = "cut"
+                    sig.cut_at = next((c[:2] for c in sig.changes if c[0] == k), None)  # sampled: on its frame
                     hits.append(first_pos + j)
-            mark(hits, "medium", exact=False)  # a sampled cut starts on the frame that changed most (finalize)
+            mark(hits, "medium", exact=False)  # a sampled cut starts on the frame found, or that changed most (finalize)
             for p in hits:  # kept out by a boundary near it (mark's gap): no cut there, nor later on that frame
                 if not (sig := pending[p - first_pos][0]).is_boundary or sig.level == "fine":
-                    sig.forced_kind = ""
+                    sig.forced_kind, sig.cut_at = "", None
 
         def release(keep: int):
             """Finalize pending frames until ``keep`` remain; yield the segments that close."""
@@ -691,6 +695,8 @@ class Perceiver:
                 if not sampled and (thumb := thumbnail_of(f)) is not None:
                     thumbs[position] = thumb
                     fade_cuts = fades.update(f.index, thumb)
+                for c, thumb in zip(getattr(f, "changes", ()) if sampled else (), getattr(f, "thumbnails", ())):
+                    fade_cuts += fades.update(c[0], thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")

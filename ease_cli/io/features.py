@@ -171,6 +171,7 @@ class FeatureFrame:
     features: np.ndarray
     image: None = None
     changes: tuple = ()  # (frame, time, thumbnail change) of the original frames up to this row (a sampled file)
+    thumbnails: tuple = ()  # their colour thumbnails (a sampled file)
     thumbnail: np.ndarray | None = None  # its colour thumbnail (a full-rate file)
 
 
@@ -230,11 +231,12 @@ class FeatureSource:
         rows_apart = float(np.median(f[t > 0])) if read else 1.0  # a sampled index: frames per row
         self.rate = said.get("rate") or (read / rows_apart if read else ((len(rows) - 1) / span if span > 0 else self.fps))
         self.total_frames = self.claimed_frames = self.frames[-1] + 1
-        self.thumbs = self._thumbnails()
         self.changes = self._changes()
+        self.thumbs = self._thumbnails()
 
     def _thumbnails(self) -> np.ndarray | None:
-        """F.thumbs.npy, memory-mapped (None where `ease features` kept none: the kind rule then reads the maps alone)."""
+        """F.thumbs.npy, memory-mapped: one a row, or with F.changes.csv one for each of its frames (None where
+        `ease features` kept none: the kind rule then reads the maps alone)."""
         from ..core.boundaries import THUMB_SIDE
 
         path = thumbs_path(self.path)
@@ -244,9 +246,9 @@ class FeatureSource:
             arr = np.load(path, mmap_mode="r")
         except Exception:
             raise FeatureInputError(f"{path}: not the thumbnails `ease features` keeps beside {self.path.name}") from None
-        if arr.shape != (len(self.frames), THUMB_SIDE, THUMB_SIDE, 3):
-            raise FeatureInputError(f"{path}: thumbnails of shape {arr.shape} for the {len(self.frames)} rows of "
-                                    f"{self.path.name}; they are not one run's")
+        rows, of = (self.original_frames, changes_path(self.path).name) if self.changes else (len(self.frames), f"rows of {self.path.name}")
+        if arr.shape[:1] != (rows,) or arr.shape[1:] != (THUMB_SIDE, THUMB_SIDE, 3):
+            raise FeatureInputError(f"{path}: thumbnails of shape {arr.shape} for the {rows} {of}; they are not one run's")
         return arr
 
     def _changes(self) -> list[tuple] | None:
@@ -271,6 +273,7 @@ class FeatureSource:
             groups[k].append(row)
         if any(not g or g[-1][0] != f for g, f in zip(groups, self.frames)):
             raise FeatureInputError(f"{path}: its frames are not those of {index_path(self.path).name}; they are not one run's")
+        self.original_frames = len(rows)
         return [tuple(g) for g in groups]
 
     def check_encoder(self, encoder: str) -> None:
@@ -281,10 +284,14 @@ class FeatureSource:
                                     f"the features of {encoder}: run with --encoder {made_by[0]}")
 
     def __iter__(self):
+        first = 0  # a sampled file: the thumbnail of this row's first original frame
         for k, (i, t) in enumerate(zip(self.frames, self.times)):
+            changes = self.changes[k] if self.changes else ()
+            pictures = self.thumbs[first:first + len(changes)] if self.thumbs is not None else ()
+            first += len(changes)
             yield FeatureFrame(i, t, np.array(self.array[k], dtype=np.float32),  # a copy: the file stays read-only
-                               changes=self.changes[k] if self.changes else (),
-                               thumbnail=np.array(self.thumbs[k], dtype=np.float32) if self.thumbs is not None else None)
+                               changes=changes, thumbnails=tuple(p.astype(np.float32) for p in pictures),
+                               thumbnail=self.thumbs[k].astype(np.float32) if self.thumbs is not None and not changes else None)
 
     def close(self) -> None:
         self.array = self.thumbs = None

@@ -674,17 +674,19 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
     (io.features.FeatureSource); times and rates are written in full (repr), not to the 6 digits of other CSVs.
     ``dtype``: float32 or float16 (half the file) in the .npy.
 
-    What the kind rule reads of the pictures, kept beside the features when its path is given (io.features.
-    thumbs_path, changes_path): at full rate each row's colour thumbnail (THUMB_SIDE x THUMB_SIDE x 3, in ``dtype``:
-    3 KB a row in float32, 5% of its features); in a sampled run (frames that carry ``changes``) the thumbnail
-    change of every original frame instead (frame, time, change), which is all a sampled run reads of them."""
+    What the kind rule reads of the pictures, kept beside the features when their paths are given (io.features.
+    thumbs_path, changes_path): the colour thumbnails (THUMB_SIDE x THUMB_SIDE x 3, uint8 as the frames' area
+    resize gives them: 768 bytes, 1.2% of a row's float32 features) -- at full rate one a row; in a sampled run
+    (frames that carry ``changes``) one for every original frame, each with its frame, time and thumbnail change
+    in the changes CSV, since a sampled run reads every frame's thumbnail."""
     from ..core.boundaries import THUMB_SIDE, colour_thumbnail
 
     written = {} if written is None else written
     written.update(rows=0, last_frame=None)
     descr = {"float32": "<f4", "float16": "<f2"}[dtype]
     out = FeatureFile(npy_path, shape, descr)
-    thumbs: FeatureFile | None = None  # opened with the first full-rate frame
+    thumbs: FeatureFile | None = None  # opened with the first batch
+    sampled = False  # frames that carry ``changes``: one thumbnail per original frame, one changes row each
     changes = StreamingCSV(changes_path, ["frame", "time", "change"]) if changes_path else None
     said = {k: v if isinstance(v, str) else repr(float(v))
             for k, v in (("encoder", encoder), ("video", video), ("fps", fps), ("rate", rate)) if v}
@@ -693,10 +695,12 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
         for batch, feats in batches:
             first = out.count
             out.write(feats.numpy())
-            if thumbs_path and not any(f.changes for f in batch):
-                thumbs = thumbs or FeatureFile(thumbs_path, (THUMB_SIDE, THUMB_SIDE, 3), descr)
-                thumbs.write(np.stack([colour_thumbnail(f.image) for f in batch]))
-            for f in batch if changes else ():
+            sampled = any(f.changes for f in batch)
+            if thumbs_path:
+                thumbs = thumbs or FeatureFile(thumbs_path, (THUMB_SIDE, THUMB_SIDE, 3), "|u1")
+                pictures = [t for f in batch for t in f.thumbnails] if sampled else [colour_thumbnail(f.image) for f in batch]
+                thumbs.write(np.rint(np.stack(pictures)))  # integers already (a uint8 frame's resize): kept exactly
+            for f in batch if changes and sampled else ():
                 for i, t, c in f.changes:
                     changes.write({"frame": i, "time": repr(float(t)), "change": repr(float(c))})
             for k, f in enumerate(batch):  # each row after its features, so the index never names a row the .npy lacks
@@ -704,10 +708,11 @@ def write_features(batches, npy_path: str | Path, frames_path: str | Path, shape
                 written.update(rows=index.rows, last_frame=f.index)
             on_batch(batch)  # the frames just written
     finally:
-        for kept in (out, thumbs):  # an interrupt between the features and their rows: the .npy ends where the index does
-            if kept is not None:
-                kept.keep(index.rows)
-                kept.close()
+        out.keep(index.rows)  # an interrupt between the features and their rows: the .npy ends where the index does
+        out.close()
+        if thumbs is not None:  # and the thumbnails with them (a sampled run's: where the changes do)
+            thumbs.keep(changes.rows if sampled else index.rows)
+            thumbs.close()
         index.close()
         if changes:
             changes.close()

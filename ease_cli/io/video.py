@@ -135,6 +135,7 @@ class Frame:
     # processed one, this one included; change = core.boundaries.frame_change of its colour thumbnail
     # against the frame before's -- what puts a cut found between samples on its exact frame
     changes: tuple = ()
+    thumbnails: tuple = ()  # sampled runs: the colour thumbnail of each of those frames, in the order of ``changes``
 
 
 def _warn(msg: str) -> None:
@@ -291,6 +292,7 @@ class VideoSource:
         last_index = -1
         next_sample = 0.0
         changes: list = []  # since the last processed frame (sampled runs only)
+        thumbs: list = []  # their thumbnails
         held = None  # sampled runs: the newest frame not processed
         thumb_prev = None
         self._trailing_failures = 0
@@ -305,18 +307,19 @@ class VideoSource:
                 if self.sample_fps is not None:
                     thumb = colour_thumbnail(image)
                     changes.append((index, t, frame_change(thumb_prev, thumb) if thumb_prev is not None else 0.0))
+                    thumbs.append(thumb)
                     thumb_prev = thumb
                     if skip:
                         held = (index, t, image)  # the last frame after the last sample, should the stream end here
                         continue
                     next_sample = max(next_sample + 1.0 / self.sample_fps, t - 0.5 / self.sample_fps)
                 self.frames_decoded += 1
-                yield Frame(index, t, image, tuple(changes))
-                changes, held = [], None
+                yield Frame(index, t, image, tuple(changes), tuple(thumbs))
+                changes, thumbs, held = [], [], None
             if changes and held is not None and not self.is_camera:
                 # a sampled run ends on the video's last frame: a cut after the last regular sample is seen too
                 self.frames_decoded += 1
-                yield Frame(*held, tuple(changes))
+                yield Frame(*held, tuple(changes), tuple(thumbs))
         finally:
             self.total_frames = last_index + 1
         self.frames_failed -= self._trailing_failures  # trailing failures were just the end of the stream
