@@ -48,10 +48,11 @@ def read_frames(path: Path, size=SIZE) -> list[np.ndarray]:
     return out
 
 
-def write(path: Path, frames) -> None:
-    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, SIZE)
+def write(path: Path, frames, size=SIZE) -> None:
+    """An mp4v file at FPS of ``frames`` (BGR, ``size`` = (width, height); float frames clipped to 0-255)."""
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), FPS, size)
     for f in frames:
-        w.write(f)
+        w.write(f if f.dtype == np.uint8 else np.clip(f, 0, 255).astype(np.uint8))
     w.release()
 
 

@@ -131,10 +131,7 @@ def sim_cut_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
                           ("fixed", "follow", "scripted")[rng.integers(3)], int(rng.integers(50, 90))) for _ in range(3)]
             cuts = list(np.cumsum([len(s) for s in shots])[:-1])
             if not path.is_file():
-                w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (224, 224))
-                for f in (f for s in shots for f in s):
-                    w.write(cv2.resize(f, (224, 224)))
-                w.release()
+                dataset.write(path, (cv2.resize(f, (224, 224)) for s in shots for f in s), size=(224, 224))
             videos.append((path, split, [int(c) for c in cuts]))
     videos.append((HERE.parent / "ease_cli" / "data" / "example.mp4", "test", [50, 135]))
     return videos
@@ -165,7 +162,6 @@ def slide_cut_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
     stays, the cut surprises nothing, so the spike does not cover the picture evenly (a user trial found two of
     three such cuts labelled `rise`).  160 x 120 mp4 at 25 fps; generator seed 1 tuning, seed 2 test; made once
     under benchmarks/out/slide_cuts/."""
-    import cv2
 
     SLIDES.mkdir(parents=True, exist_ok=True)
     videos = []
@@ -184,22 +180,29 @@ def slide_cut_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
                       rng.uniform(20, 100), rng.uniform(-4, 4), int(rng.integers(n // 3, n)), int(rng.integers(6, 16)))
                      for n in lengths]  # drawn whether or not the clip is made: the same truth either way
             if not path.is_file():
-                w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (160, 120))
-                for n, a, b, graded, x0, y0, vx, stop, r in shots:
-                    ramp = np.linspace(0, 1, 160)[None, :, None] if graded else np.zeros((1, 1, 1))
-                    back = (a + (b - a) * ramp) * np.ones((120, 160, 1))
-                    for i in range(n):
-                        f = back.astype(np.uint8)
-                        x = int(np.clip(x0 + vx * min(i, stop), r, 160 - r))
-                        cv2.circle(f, (x, int(y0)), r, tuple(int(c) for c in 255 - a), -1)
-                        if disc:
-                            cv2.ellipse(f, (ex + ew // 2, ey + eh // 2), (ew // 2, eh // 2), 0, 0, 360, colour, -1)
-                        else:
-                            cv2.rectangle(f, (ex, ey), (ex + ew, ey + eh), colour, -1)
-                        w.write(f)
-                w.release()
+                dataset.write(path, slide_frames(shots, disc, (ex, ey, ew, eh), colour), size=(160, 120))
             videos.append((path, split, cuts))
     return videos
+
+
+def slide_frames(shots, disc: bool, element: tuple[int, int, int, int], colour):
+    """The frames of slide_cut_videos' shots: a plain or graded background, a disc that moves and stops, and the
+    static element (a disc or a box) in one place."""
+    import cv2
+
+    ex, ey, ew, eh = element
+    for n, a, b, graded, x0, y0, vx, stop, r in shots:
+        ramp = np.linspace(0, 1, 160)[None, :, None] if graded else np.zeros((1, 1, 1))
+        back = (a + (b - a) * ramp) * np.ones((120, 160, 1))
+        for i in range(n):
+            f = back.astype(np.uint8)
+            x = int(np.clip(x0 + vx * min(i, stop), r, 160 - r))
+            cv2.circle(f, (x, int(y0)), r, tuple(int(c) for c in 255 - a), -1)
+            if disc:
+                cv2.ellipse(f, (ex + ew // 2, ey + eh // 2), (ew // 2, eh // 2), 0, 0, 360, colour, -1)
+            else:
+                cv2.rectangle(f, (ex, ey), (ex + ew, ey + eh), colour, -1)
+            yield f
 
 
 def slide_cut_clips(perceiver: Perceiver, per_split: int = 6) -> list[dict]:
@@ -245,7 +248,6 @@ def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
     on: 2-30 frames down, 0-25 black, 2-30 up).  Tuning: the action benchmark's real tuning clips; test: its test
     clips and bigbuckbunny.mp4 (tree.avi left out: 68 frames).  Generator seeds 1 and 2; made once under
     benchmarks/out/fades/."""
-    import cv2
 
     from ease_cli.synthetic import fade_gains
 
@@ -261,12 +263,6 @@ def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
         frames = frames_of(name)
         at = int(rng.integers(0, max(1, len(frames) - n)))
         return [f.astype(np.float32) for f in frames[at:at + n]]
-
-    def write(path, frames):
-        w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (320, 240))
-        for f in frames:
-            w.write(np.clip(f, 0, 255).astype(np.uint8))
-        w.release()
 
     videos = []
     for gen, split in ((1, "tuning"), (2, "test")):
@@ -285,7 +281,7 @@ def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
                 out = []
                 for i, sh in enumerate(shots):
                     out += [f * g for f, g in zip(sh, fade_gains(len(sh), fade, fade_in=i > 0, fade_out=i < len(shots) - 1))]
-                write(path, out)
+                dataset.write(path, out, size=(320, 240))
             videos.append((path, split, cuts))
         for k in range(per_split // 2):
             path = FADES / f"dip_{gen}_{k}.mp4"
@@ -298,7 +294,7 @@ def fade_videos(per_split: int = 6) -> list[tuple[Path, str, list[int]]]:
                 gain[at:at + down] = np.arange(down, 0, -1) / (down + 1)
                 gain[at + down:at + down + hold] = 0.0
                 gain[at + down + hold:at + down + hold + up] = np.arange(1, up + 1) / (up + 1)
-                write(path, [f * g for f, g in zip(sh, gain)])
+                dataset.write(path, [f * g for f, g in zip(sh, gain)], size=(320, 240))
             videos.append((path, split, []))
     return videos
 
