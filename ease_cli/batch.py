@@ -222,14 +222,14 @@ def _features(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str],
         raise
     finally:
         src.close()
+    for old in (thumbs, changes):  # an earlier run's (--force): gone before its features are, never read with others
+        old.unlink(missing_ok=True)
     done = []
-    for final in (thumbs, changes, npy, frames_csv):  # the index last: its presence says the rest is there
+    for final in (npy, frames_csv, thumbs, changes):  # a failure between two renames leaves the features alone, valid
         if partial_path(final).exists():
             commit(partial_path(final), final)
             done.append(final.name)
-        elif final in (thumbs, changes):
-            final.unlink(missing_ok=True)  # an earlier run's (--force), at another rate or with thumbnails
-    return done[-2:] + done[:-2], rows, {}
+    return done, rows, {}
 
 
 RUNNERS = {"segment": _segment, "summarize": _summarize, "features": _features}

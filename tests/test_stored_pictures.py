@@ -61,15 +61,25 @@ def test_thumbnails_or_changes_of_another_run_are_one_line_and_exit_2(clip, tmp_
     thumbs = tmp_path / "f.thumbs.npy"
     one_line_exit_2(["segment", str(thumbs), *TINY], "f.thumbs.npy: the thumbnails `ease features` keeps beside the features, "
                     "not features: give f.npy")
-    np.save(thumbs, np.load(thumbs)[:-1])
-    one_line_exit_2(["segment", str(npy), *TINY], "thumbnails of shape (104, 16, 16, 3) for the 105 rows of f.npy")
+    good = np.load(thumbs)
+    np.save(thumbs, good[:-1])
+    one_line_exit_2(["segment", str(npy), *TINY], "thumbnails of shape (104, 16, 16, 3) (uint8) for the 105 rows of f.npy")
+    np.save(thumbs, good.astype(str))
+    one_line_exit_2(["segment", str(npy), *TINY], "(<U3) for the 105 rows of f.npy")
     thumbs.write_text("not an array")
     one_line_exit_2(["segment", str(npy), *TINY], "f.thumbs.npy: not the thumbnails `ease features` keeps beside f.npy")
-    assert run(["features", str(path), "-o", str(npy), "--fps", "5", "--overwrite", *TINY]).exit_code == 0
     changes = tmp_path / "f.changes.csv"
+    changes.write_text("frame,time,change\n" + "".join(f"{i},{i / 25},0.0\n" for i in range(105)))
+    one_line_exit_2(["segment", str(npy), *TINY], "its frames are not those of f.frames.csv (every frame)")  # not a sampled index
+    changes.unlink()
+    one_line_exit_2(["features", str(path), "-o", str(tmp_path / "x.thumbs.npy"), *TINY], "a .thumbs.npy name is the thumbnails")
+    assert run(["features", str(path), "-o", str(npy), "--fps", "5", "--overwrite", *TINY]).exit_code == 0
     text = changes.read_text()
-    changes.write_text(text.replace("\n5,", "\n6,", 1).replace("\n6,", "\n5,", 1).replace("\n10,", "\n12,", 1))
-    one_line_exit_2(["segment", str(npy), *TINY], "its frames are not those of f.frames.csv")
+    lines = text.splitlines(keepends=True)
+    for broken in (text.replace("\n10,", "\n12,", 1),  # a stored frame missing
+                   "".join(lines[:3] + [lines[4], lines[3]] + lines[5:])):  # two frames of one interval swapped
+        changes.write_text(broken)
+        one_line_exit_2(["segment", str(npy), *TINY], "its frames are not those of f.frames.csv (sampled)")
     changes.write_text(text.replace(",", ";"))
     one_line_exit_2(["segment", str(npy), *TINY], "not the thumbnail changes `ease features --fps` writes")
     changes.write_text(text)
@@ -81,20 +91,20 @@ def test_a_batch_keeps_the_thumbnails_and_a_rerun_at_another_rate_replaces_them(
     out = tmp_path / "feats"
     r = run(["features", str(path), "-o", str(out) + "/", "-r", *TINY])
     assert r.exit_code == 0, r.output
-    names = sorted(p.name for p in out.iterdir() if p.name.startswith("clip"))
-    assert names == ["clip.frames.csv", "clip.npy", "clip.thumbs.npy"]  # no partial file left
+    names = sorted(p.name for p in out.iterdir() if p.suffix != ".jsonl")  # the batch's manifest aside
+    assert names == ["clip.frames.csv", "clip.npy", "clip.thumbs.npy"]  # and no partial file left
     as_video = [run(["segment", str(x), "--json", *TINY]).stdout for x in (path, out / "clip.npy")]
     assert as_video[0] == as_video[1]
     r = run(["features", str(path), "-o", str(out) + "/", "-r", "--fps", "5", "--force", *TINY])
     assert r.exit_code == 0, r.output
-    assert sorted(p.name for p in out.iterdir() if p.name.startswith("clip")) == ["clip.changes.csv", "clip.frames.csv", "clip.npy",
-                                                                                  "clip.thumbs.npy"]
+    assert sorted(p.name for p in out.iterdir() if p.suffix != ".jsonl") == ["clip.changes.csv", "clip.frames.csv", "clip.npy",
+                                                                              "clip.thumbs.npy"]
     assert len(np.load(out / "clip.thumbs.npy")) == 105  # every frame's, not one a row: this run's
     as_video = [run(["segment", str(x), "--json", *TINY] + (["--fps", "5"] if x == path else [])).stdout for x in (path, out / "clip.npy")]
     assert as_video[0] == as_video[1]
 
 
-def test_a_glob_of_feature_files_means_the_features_not_their_thumbnails(clip, tmp_path):
+def test_a_glob_of_feature_files_means_the_features_not_their_thumbnails(clip, tmp_path, monkeypatch):
     from ease_cli.io.features import without_thumbnails
 
     path, _ = clip
@@ -104,6 +114,8 @@ def test_a_glob_of_feature_files_means_the_features_not_their_thumbnails(clip, t
     assert glob == [str(npy), str(tmp_path / "f.thumbs.npy")]
     assert without_thumbnails(glob) == (str(npy),)
     assert without_thumbnails([str(tmp_path / "f.thumbs.npy")]) == (str(tmp_path / "f.thumbs.npy"),)  # alone: said why (above)
+    monkeypatch.chdir(tmp_path)  # the two spelt differently: one path absolute, the other relative
+    assert without_thumbnails([str(npy), "f.thumbs.npy"]) == (str(npy),)
     r = run(["segment", *glob, "--json", *TINY])
     assert r.exit_code == 0, r.output
     assert r.stdout == run(["segment", str(npy), "--json", *TINY]).stdout

@@ -633,10 +633,11 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
 @click.option("--dtype", type=click.Choice(["float32", "float16"]), default="float32", show_default=True,
               help="Number format stored: float16 halves the file (what `ease segment F.npy` finds from it: docs/usage.md).")
 @click.option("--thumbnails/--no-thumbnails", default=True, show_default=True,
-              help="Keep what the kind rule reads of the pictures beside the features: 16x16 colour thumbnails (OUT.thumbs.npy), "
-                   "or with --fps their frame-to-frame change (OUT.changes.csv), so that `ease segment OUT.npy` tells cuts "
-                   "and fades as from the video.")
-@click.option("--overwrite", is_flag=True, help="Replace -o and its index if they exist (refused otherwise: they may be the only copy).")
+              help="Keep what the kind rule reads of the pictures beside the features: 16x16 colour thumbnails, uint8 "
+                   "(OUT.thumbs.npy: one a row; with --fps one for every frame, and OUT.changes.csv), so that `ease segment "
+                   "OUT.npy` tells cuts and fades as from the video.")
+@click.option("--overwrite", is_flag=True, help="Replace -o and what is kept beside it (index, thumbnails) if they exist "
+                                                "(refused otherwise: they may be the only copy).")
 @DEVICE_OPTION
 @RUNTIME_OPTION
 @batch_options
@@ -645,8 +646,8 @@ def features(videos, output, fps, encoder, weights, precision, dtype, thumbnails
              workers, ray_address, force):
     """Write encoder features f_t, (T, 320, 7, 7), for research use.
 
-    Also writes OUT.frames.csv: row, frame, time, encoder, video, fps, rate, and OUT.thumbs.npy (or
-    with --fps OUT.changes.csv): what `ease segment OUT.npy` reads to segment the features as it
+    Also writes OUT.frames.csv (row, frame, time, encoder, video, fps, rate), OUT.thumbs.npy and,
+    with --fps, OUT.changes.csv: what `ease segment OUT.npy` reads to segment the features as it
     would the video.
 
     \b
@@ -674,6 +675,8 @@ def features(videos, output, fps, encoder, weights, precision, dtype, thumbnails
 
     refuse_folder(output, f"{Path(video).stem}.npy")
     output_format(output, ("npy",))
+    if str(output).lower().endswith(".thumbs.npy"):  # the name of the thumbnails kept beside another F.npy
+        raise InputError(f"-o {output}: a .thumbs.npy name is the thumbnails `ease features` keeps beside F.npy; choose another -o")
     index, *pictures = sidecars(output)
     distinct_files({"-o": output, "the index of -o,": index, "the thumbnails of -o,": pictures[0], "the changes of -o,": pictures[1]},
                    {f"video {video}": video, "--weights": weights})  # a link onto the video

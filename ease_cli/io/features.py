@@ -52,8 +52,8 @@ def sidecars(npy) -> list[Path]:
 def without_thumbnails(inputs) -> tuple:
     """``inputs`` less each F.thumbs.npy whose F.npy is among them: `ease segment feats/*.npy` and `ease train
     feats/*.npy` mean the features, not what `ease features` keeps beside them."""
-    kept_beside = {thumbs_path(i) for i in inputs if str(i).lower().endswith(".npy")}
-    return tuple(i for i in inputs if not (str(i).lower().endswith(".thumbs.npy") and Path(i) in kept_beside))
+    kept_beside = {thumbs_path(Path(i).resolve()) for i in inputs if str(i).lower().endswith(".npy")}
+    return tuple(i for i in inputs if not (str(i).lower().endswith(".thumbs.npy") and Path(i).resolve() in kept_beside))
 
 
 def named_encoders(rows) -> set[str]:
@@ -231,7 +231,7 @@ class FeatureSource:
         rows_apart = float(np.median(f[t > 0])) if read else 1.0  # a sampled index: frames per row
         self.rate = said.get("rate") or (read / rows_apart if read else ((len(rows) - 1) / span if span > 0 else self.fps))
         self.total_frames = self.claimed_frames = self.frames[-1] + 1
-        self.changes = self._changes()
+        self.changes = self._changes()  # (frames, times, changes) arrays and each row's [start, end) in them
         self.thumbs = self._thumbnails()
 
     def _thumbnails(self) -> np.ndarray | None:
@@ -246,35 +246,41 @@ class FeatureSource:
             arr = np.load(path, mmap_mode="r")
         except Exception:
             raise FeatureInputError(f"{path}: not the thumbnails `ease features` keeps beside {self.path.name}") from None
-        rows, of = (self.original_frames, changes_path(self.path).name) if self.changes else (len(self.frames), f"rows of {self.path.name}")
-        if arr.shape[:1] != (rows,) or arr.shape[1:] != (THUMB_SIDE, THUMB_SIDE, 3):
-            raise FeatureInputError(f"{path}: thumbnails of shape {arr.shape} for the {rows} {of}; they are not one run's")
+        rows, of = ((len(self.changes[0]), f"frames of {changes_path(self.path).name}") if self.changes
+                    else (len(self.frames), f"rows of {self.path.name}"))
+        if arr.shape[:1] != (rows,) or arr.shape[1:] != (THUMB_SIDE, THUMB_SIDE, 3) or arr.dtype.kind not in "uf":
+            raise FeatureInputError(f"{path}: thumbnails of shape {arr.shape} ({arr.dtype}) for the {rows} {of}; "
+                                    "they are not one run's")
         return arr
 
-    def _changes(self) -> list[tuple] | None:
-        """F.changes.csv grouped by row: the (frame, time, change) of the original frames after the row before, up to
-        this one's -- what io.video.VideoSource gives each sampled frame (None where there is no such file)."""
+    def _changes(self) -> tuple | None:
+        """F.changes.csv (None where there is none): its frames, times and changes as arrays, and for each row the
+        slice of them that io.video.VideoSource gives that sampled frame -- the original frames after the row
+        before, up to this one's.  Rows after the last stored frame (a run stopped between the two files) are read
+        by no row."""
         import csv
+        from array import array
 
         path = changes_path(self.path)
         if not path.is_file():
             return None
+        frames, times, changes = array("q"), array("d"), array("d")  # 24 bytes a frame: an 11-hour video's is 24 MB
         try:
             with open(path, newline="") as fh:
-                rows = [(int(r["frame"]), float(r["time"]), float(r["change"])) for r in csv.DictReader(fh)]
+                for r in csv.DictReader(fh):
+                    frames.append(int(r["frame"]))
+                    times.append(float(r["time"]))
+                    changes.append(float(r["change"]))
         except (OSError, UnicodeDecodeError, csv.Error, KeyError, TypeError, ValueError):
             raise FeatureInputError(f"{path}: not the thumbnail changes `ease features --fps` writes (frame, time, change)") from None
-        groups, k = [[] for _ in self.frames], 0
-        for row in rows:
-            while k < len(self.frames) and row[0] > self.frames[k]:
-                k += 1
-            if k == len(self.frames):
-                break  # after the last row (a run stopped between the two files): read by no row
-            groups[k].append(row)
-        if any(not g or g[-1][0] != f for g, f in zip(groups, self.frames)):
-            raise FeatureInputError(f"{path}: its frames are not those of {index_path(self.path).name}; they are not one run's")
-        self.original_frames = len(rows)
-        return [tuple(g) for g in groups]
+        frames, times, changes = np.frombuffer(frames, np.int64), np.frombuffer(times), np.frombuffer(changes)
+        sampled = self.rate < self.fps * 0.999
+        ends = np.searchsorted(frames, self.frames, side="right")
+        if (not sampled or np.any(np.diff(frames) <= 0) or not np.isfinite(times).all() or not np.isfinite(changes).all()
+                or np.any(ends == 0) or np.any(frames[np.maximum(ends - 1, 0)] != self.frames)):
+            raise FeatureInputError(f"{path}: its frames are not those of {index_path(self.path).name} ({'sampled' if sampled else 'every frame'})"
+                                    "; they are not one run's")
+        return frames, times, changes, np.r_[0, ends[:-1]], ends
 
     def check_encoder(self, encoder: str) -> None:
         """Refuse features that another encoder made than the one whose features the predictor reads."""
@@ -284,11 +290,13 @@ class FeatureSource:
                                     f"the features of {encoder}: run with --encoder {made_by[0]}")
 
     def __iter__(self):
-        first = 0  # a sampled file: the thumbnail of this row's first original frame
         for k, (i, t) in enumerate(zip(self.frames, self.times)):
-            changes = self.changes[k] if self.changes else ()
-            pictures = self.thumbs[first:first + len(changes)] if self.thumbs is not None else ()
-            first += len(changes)
+            changes, pictures = (), ()
+            if self.changes:  # a sampled file: the original frames up to this row, and their thumbnails
+                frames, times, values, starts, ends = self.changes
+                a, b = starts[k], ends[k]
+                changes = tuple((int(f), float(s), float(c)) for f, s, c in zip(frames[a:b], times[a:b], values[a:b]))
+                pictures = self.thumbs[a:b] if self.thumbs is not None else ()
             yield FeatureFrame(i, t, np.array(self.array[k], dtype=np.float32),  # a copy: the file stays read-only
                                changes=changes, thumbnails=tuple(p.astype(np.float32) for p in pictures),
                                thumbnail=self.thumbs[k].astype(np.float32) if self.thumbs is not None and not changes else None)
