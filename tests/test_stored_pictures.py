@@ -140,3 +140,32 @@ def test_a_sampled_run_finds_a_fade_through_black_on_its_frame(tmp_path, monkeyp
     monkeypatch.setattr(boundaries.FadeCuts, "update", lambda self, index, thumb: [])
     assert run(["segment", str(fade), "--fps", "5", "-o", str(tmp_path / "s.csv")]).exit_code == 0
     assert cuts((tmp_path / "s.csv").read_text()) == []
+
+
+def test_a_long_black_between_two_shots_is_cut_on_its_middle(tmp_path, monkeypatch):
+    # the fade test decides when the picture is back, 2 s and more after the black's middle here: the frames are held
+    # while the fade is open (FADE_HOLD), else the cut fell on the oldest frame still held, late in the black
+    import cv2
+
+    import ease_cli.core.pipeline as pipeline
+    from ease_cli.synthetic import _scene_frames, fade_gains
+
+    rng = np.random.default_rng(5)
+    shots = [list(_scene_frames(rng, 100, 240, 320)) for _ in range(2)]
+    frames = ([(f * g).astype(np.uint8) for f, g in zip(shots[0], fade_gains(100, 15, fade_in=False))]
+              + [np.zeros_like(shots[0][0])] * 100 + [(f * g).astype(np.uint8) for f, g in zip(shots[1], fade_gains(100, 15, fade_out=False))])
+    path = tmp_path / "dark.mp4"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (320, 240))
+    for f in frames:
+        w.write(f)
+    w.release()
+    black = [i for i, f in enumerate(frames) if f.mean() <= 12]
+    middle = (black[0] + black[-1] + 1) // 2
+
+    def cut_frames(*args):
+        assert run(["segment", str(path), "--kinds", "cut", "-o", str(tmp_path / "s.csv"), *args]).exit_code == 0
+        return cuts((tmp_path / "s.csv").read_text())
+
+    assert black[-1] - black[0] > 90 and cut_frames() == [middle] and middle in cut_frames("--fps", "5")
+    monkeypatch.setattr(pipeline, "FADE_HOLD", 0.0)
+    assert cut_frames()[0] > middle + 25  # as before: a second and more late

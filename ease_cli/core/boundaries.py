@@ -539,6 +539,12 @@ class FadeCuts:
         self.level = 0.0  # the last frame's mean level
         self.hard = False  # the run began with a cut to black: the kind rule's cut, no fade
 
+    @property
+    def open_from(self) -> int | None:
+        """The earliest frame a cut not yet decided may land on (the middle of the black run so far), None with none
+        open: a caller holds its frames from there on, so that the cut can still be put on its frame."""
+        return (self.run[0] + self.run[1] + 1) // 2 if self.before is not None and self.run else None
+
     def update(self, index: int, thumb) -> list[int]:
         """Feed one frame (every frame, in order): its number and its colour thumbnail (colour_thumbnail); returns
         the frame numbers of the cuts now decided."""

@@ -367,6 +367,7 @@ class Perceiver:
         sampled = bool(native_fps) and rate < native_fps * 0.999
         # shot changes through black, from every frame's thumbnail (a sampled run's too: it decodes every frame)
         fades = FadeCuts(reach=max(1, round(FADE_REACH * (native_fps if sampled else rate))))
+        extra_fade_hold = round(FADE_HOLD * rate)
         hold = max(stream.delay, action_stream.delay) + 1 + (PLACE_REACH if sampled else 0)
         settle = window  # hold > the level detector's window: every frame after a boundary that moved_across reads is here
         # the cut test marks a frame settle frames back: it must still be pending, and so must a boundary within
@@ -674,6 +675,14 @@ class Perceiver:
                 while ready:
                     yield ready.popleft()
 
+        def fade_hold() -> int:
+            """Frames to hold while a fade through black is open, so that its cut lands on the black's middle: those
+            from the middle so far on, up to FADE_HOLD seconds more than ``hold`` (longer, on the oldest held)."""
+            first = fades.open_from
+            if first is None:
+                return 0
+            return min(sum(1 for sig, _img in pending if sig.index >= first), hold + extra_fade_hold)
+
         def decide_the_rest():
             """The boundaries the detectors still hold, decided from the frames seen (the end of a video)."""
             if not sampled:
@@ -716,7 +725,7 @@ class Perceiver:
                     mark_cuts([k for c in sig.changes for k in thumb_cuts.update(c[0], c[2])])
                 mark(fine, "fine")
                 in_step = False
-                yield from release(hold)
+                yield from release(max(hold, fade_hold()))
             decide_the_rest()
             yield from release(0)
             if seg is not None:
@@ -764,6 +773,9 @@ def sampled_scale(window: int, seconds: float, native_fps: float | None) -> floa
 
 
 FADE_REACH = 2.0  # seconds from a picture into black and from black back to one that FadeCuts reads as a fade
+# seconds of frames held beyond the usual while a fade through black is open, so that its cut lands on the black's
+# middle (a black run and fade-in longer than about twice this land it on the oldest frame held); a bound on memory
+FADE_HOLD = 2.0
 PLACE_REACH = 2  # samples back from the marked one that place() searches
 PLACE_BETWEEN_SAMPLES = True  # sampled runs: boundaries on their exact frame (benchmarks/fast_path.py compares)
 PREFETCH = True  # decode and resize on their own thread (benchmarks/flag.py compares)
