@@ -702,17 +702,26 @@ def pixel_jump(thumbs: dict, at: int, n_before: int, n_after: int) -> float | No
     benchmarks/kind_rule.py's sets, 11.5x and more on its tuning split); a codec's periodic keyframe in a moving,
     textured picture surprises the features as a cut does and leaves the thumbnail's own motion as it was (0.4-1.7x
     at the ten such false cuts of two synthetic panning shots)."""
-    if at - 1 not in thumbs or at not in thumbs:
+    steps = {q: frame_change(thumbs[q - 1], thumbs[q]) for q in range(at - n_before + 1, at + n_after + 1)
+             if q - 1 in thumbs and q in thumbs}
+    return step_jump(steps, at, n_before, n_after)
+
+
+def step_jump(steps: dict, at: int, n_before: int, n_after: int) -> float | None:
+    """pixel_jump from each frame's thumbnail change (``steps``: frame -> frame_change into it): the change into
+    ``at`` over the larger of the medians of the changes into the other frames ``n_before`` before it and ``n_after``
+    after it.  A sampled run has these for every original frame (io.video.Frame.changes), not the thumbnails."""
+    if at not in steps:
         return None
 
     def median_step(qs) -> float | None:
-        steps = [frame_change(thumbs[q - 1], thumbs[q]) for q in qs if q - 1 in thumbs and q in thumbs]
-        return float(np.median(steps)) if steps else None
+        held = [steps[q] for q in qs if q in steps]
+        return float(np.median(held)) if held else None
 
     sides = [m for m in (median_step(range(at - n_before + 1, at)), median_step(range(at + 1, at + n_after + 1))) if m is not None]
     if not sides:
         return None
-    return frame_change(thumbs[at - 1], thumbs[at]) / (max(sides) + 0.1)  # + 0.1 level: a still picture
+    return steps[at] / (max(sides) + 0.1)  # + 0.1 level: a still picture
 
 
 def frame_change(before, after) -> float:

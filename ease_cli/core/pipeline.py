@@ -39,6 +39,7 @@ from .boundaries import (
     pixel_change,
     pixel_jump,
     spatial_spread,
+    step_jump,
 )
 from .encoder import DEVICES, RUNTIMES, Encoder
 from .predictor import EventPredictor, OnlinePredictor, load_default_predictor, load_predictor
@@ -375,6 +376,8 @@ class Perceiver:
         hold = max(hold, settle + min(medium_gap, settle) + 2)
         maps: dict[int, np.ndarray] = {}  # position -> flattened feature map, for how far the picture moved across a boundary
         thumbs: dict[int, np.ndarray] = {}  # position -> colour thumbnail (full rate, frames at hand): the same, in pixels
+        steps: dict[int, float] = {}  # sampled runs: original frame -> its thumbnail change (frame_change), oldest first
+        sample_frames: dict[int, int] = {}  # sampled runs: position -> the sample's frame number
         coarser: deque = deque(maxlen=64)  # positions of recent medium/coarse boundaries
         marked_at: dict[int, float] = {}  # position of a recent medium/coarse boundary -> the time it starts at
         last_fine = -(10**12)  # position of the last fine boundary marked (the gap to it may outlast ``pending``)
@@ -412,7 +415,18 @@ class Perceiver:
             t_before, t_after = either_side(thumbs, pos, before_n, after_n)
             return (picture_change(before, after, centred=True) if before and after else None,
                     pixel_change(t_before, t_after) if t_before and t_after else None,
-                    pixel_jump(thumbs, pos, before_n, after_n))
+                    sampled_jump(pos) if sampled else pixel_jump(thumbs, pos, before_n, after_n))
+
+        def sampled_jump(pos: int) -> float | None:
+            """pixel_jump of a sampled run at the sample ``pos``: into the frame of its interval that changed most, from
+            every original frame's thumbnail change over the ``settle`` samples either side (None at the first sample)."""
+            lo, hi = sample_frames.get(pos - 1), sample_frames.get(pos)
+            if lo is None or hi is None:
+                return None
+            k = max(range(lo + 1, hi + 1), key=lambda q: steps.get(q, -1.0))
+            first = next(sample_frames[q] for q in range(pos - settle, pos) if q in sample_frames)
+            last = max(sample_frames[q] for q in range(pos, pos + settle + 1) if q in sample_frames)
+            return step_jump(steps, k, k - first, last - k)
 
         # Full rate: a frame that passes the cut test on its own is a cut, whether or not Eq. 4-5 fired on it.  Their
         # entropy window misses a cut whose spike is only 5-12x the level before when the new shot's first frames
@@ -672,6 +686,9 @@ class Perceiver:
                     finalize(*pending.popleft(), pos)
                 maps.pop(pos - settle, None)  # what moved_across reads no more
                 thumbs.pop(pos - settle, None)
+                if (gone := sample_frames.pop(pos - settle, None)) is not None:
+                    while steps and next(iter(steps)) <= gone:
+                        del steps[next(iter(steps))]
                 while ready:
                     yield ready.popleft()
 
@@ -704,6 +721,9 @@ class Perceiver:
                 if not sampled and (thumb := thumbnail_of(f)) is not None:
                     thumbs[position] = thumb
                     fade_cuts = fades.update(f.index, thumb)
+                if sampled:
+                    sample_frames[position] = f.index
+                    steps.update((c[0], c[2]) for c in getattr(f, "changes", ()))
                 for c, thumb in zip(getattr(f, "changes", ()) if sampled else (), getattr(f, "thumbnails", ())):
                     fade_cuts += fades.update(c[0], thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
