@@ -166,6 +166,9 @@ def test_a_long_black_between_two_shots_is_cut_on_its_middle(tmp_path, monkeypat
         assert run(["segment", str(path), "--kinds", "cut", "-o", str(tmp_path / "s.csv"), *args]).exit_code == 0
         return cuts((tmp_path / "s.csv").read_text())
 
-    assert black[-1] - black[0] > 90 and cut_frames() == [middle] and middle in cut_frames("--fps", "5")
+    assert black[-1] - black[0] > 90 and cut_frames() == [middle] == cut_frames("--fps", "5")
     monkeypatch.setattr(pipeline, "FADE_HOLD", 0.0)
     assert cut_frames()[0] > middle + 25  # as before: a second and more late
+    # a sampled run sees the fade's ends as big changes between samples: without the thumbnail jump a cut at each
+    monkeypatch.setattr(pipeline, "step_jump", lambda *a: None)
+    assert len(cut_frames("--fps", "5")) > 1
