@@ -172,3 +172,32 @@ def test_a_long_black_between_two_shots_is_cut_on_its_middle(tmp_path, monkeypat
     # a sampled run sees the fade's ends as big changes between samples: without the thumbnail jump a cut at each
     monkeypatch.setattr(pipeline, "step_jump", lambda *a: None)
     assert len(cut_frames("--fps", "5")) > 1
+
+
+def test_a_fades_cut_in_a_long_black_wins_over_a_boundary_decided_in_it(tmp_path):
+    # a dim flash inside the black was a `rise`, decided while the black's middle so far passed it; the fade's cut
+    # then landed 2 frames later, within --min-gap (and with --min-length 0.5s it did not split at all)
+    import cv2
+
+    from ease_cli.synthetic import _scene_frames
+
+    def shot(seed, n):
+        return list(_scene_frames(np.random.default_rng(seed), n, 120, 160))
+
+    out, back = shot(1, 60), shot(2, 80)
+    black = [np.zeros((120, 160, 3), np.uint8)] * 30
+    frames = (out[:48] + [(f * (1 - (i + 1) / 13)).astype(np.uint8) for i, f in enumerate(out[48:])] + black
+              + [(f * 0.08).astype(np.uint8) for f in shot(4, 3)] + black
+              + [(f * ((i + 1) / 21)).astype(np.uint8) for i, f in enumerate(back[:20])] + back[20:])
+    path = tmp_path / "blip.mp4"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (160, 120))
+    for f in frames:
+        w.write(f)
+    w.release()
+    for extra in ([], ["--min-length", "0.5s"]):
+        r = run(["segment", str(path), "-o", str(tmp_path / "s.csv"), *extra])
+        assert r.exit_code == 0, r.output
+        rows = list(csv.DictReader((tmp_path / "s.csv").read_text().splitlines()))
+        cut = [int(x["start_frame"]) for x in rows if x["kind"] == "cut"]
+        assert len(cut) == 1 and 88 <= cut[0] <= 96, rows  # the black runs from 60 to 122: its middle
+        assert all(abs(int(x["start_frame"]) - cut[0]) >= 8 for x in rows if x["kind"] != "cut"), rows  # --min-gap 0.3 s

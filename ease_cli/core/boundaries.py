@@ -542,8 +542,9 @@ class FadeCuts:
     @property
     def open_from(self) -> int | None:
         """The earliest frame a cut not yet decided may land on (the middle of the black run so far), None with none
-        open: a caller holds its frames from there on, so that the cut can still be put on its frame."""
-        return (self.run[0] + self.run[1] + 1) // 2 if self.before is not None and self.run else None
+        open (or only a run that began with a cut to black, which is the kind rule's): a caller holds its frames from
+        there on, so that the cut can still be put on its frame."""
+        return (self.run[0] + self.run[1] + 1) // 2 if self.before is not None and self.run and not self.hard else None
 
     def update(self, index: int, thumb) -> list[int]:
         """Feed one frame (every frame, in order): its number and its colour thumbnail (colour_thumbnail); returns

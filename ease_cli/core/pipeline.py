@@ -694,11 +694,12 @@ class Perceiver:
 
         def fade_hold() -> int:
             """Frames to hold while a fade through black is open, so that its cut lands on the black's middle: those
-            from the middle so far on, up to FADE_HOLD seconds more than ``hold`` (longer, on the oldest held)."""
+            from the middle so far on, and the boundary gap before it (a boundary there gives way to the cut, as one
+            still held does), up to FADE_HOLD seconds more than ``hold`` (longer, on the oldest held)."""
             first = fades.open_from
             if first is None:
                 return 0
-            return min(sum(1 for sig, _img in pending if sig.index >= first), hold + extra_fade_hold)
+            return min(sum(1 for sig, _img in pending if sig.index >= first) + gap, hold + extra_fade_hold)
 
         def decide_the_rest():
             """The boundaries the detectors still hold, decided from the frames seen (the end of a video)."""
@@ -794,7 +795,8 @@ def sampled_scale(window: int, seconds: float, native_fps: float | None) -> floa
 
 FADE_REACH = 2.0  # seconds from a picture into black and from black back to one that FadeCuts reads as a fade
 # seconds of frames held beyond the usual while a fade through black is open, so that its cut lands on the black's
-# middle (a black run and fade-in longer than about twice this land it on the oldest frame held); a bound on memory
+# middle (a black run and fade-in longer than about twice this land it on the oldest frame held).  A bound on memory
+# and latency: `ease summarize` holds each pending frame's picture (2 s of 1080p at 25 fps: 300 MB more while it lasts)
 FADE_HOLD = 2.0
 PLACE_REACH = 2  # samples back from the marked one that place() searches
 PLACE_BETWEEN_SAMPLES = True  # sampled runs: boundaries on their exact frame (benchmarks/fast_path.py compares)
