@@ -709,7 +709,8 @@ def features(videos, output, fps, encoder, weights, precision, dtype, thumbnails
         src.close()
     if rows == 0:
         raise InputError(f"{video}: no decodable frames")
-    say(f"{rows} x {FEATURE_SHAPE} features written to {output}")
+    beside = [p.name for p in (index, *pictures) if p.exists()]
+    say(f"{rows} x {FEATURE_SHAPE} features written to {output} (and beside it {', '.join(beside)})")
 
 
 def _file_key(video):
