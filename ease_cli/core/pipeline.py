@@ -719,14 +719,14 @@ class Perceiver:
                 fmap = feat32.numpy()
                 maps[position] = fmap.ravel()
                 fade_cuts = []
-                if not sampled and (thumb := thumbnail_of(f)) is not None:
-                    thumbs[position] = thumb
-                    fade_cuts = fades.update(f.index, thumb)
-                if sampled:
+                if sampled:  # every original frame since the last sample: its thumbnail change, and its thumbnail
                     sample_frames[position] = f.index
                     steps.update((c[0], c[2]) for c in getattr(f, "changes", ()))
-                for c, thumb in zip(getattr(f, "changes", ()) if sampled else (), getattr(f, "thumbnails", ())):
-                    fade_cuts += fades.update(c[0], thumb)
+                    for c, thumb in zip(getattr(f, "changes", ()), getattr(f, "thumbnails", ())):
+                        fade_cuts += fades.update(c[0], thumb)
+                elif (thumb := thumbnail_of(f)) is not None:
+                    thumbs[position] = thumb
+                    fade_cuts = fades.update(f.index, thumb)
                 bounds = stream.update(error, feat32.mean(dim=(1, 2)).numpy(), fmap)
                 fine = action_stream.update(error, None)
                 ent = getattr(detector, "entropy", float("nan")) if res is not None else float("nan")

@@ -35,7 +35,7 @@ def index_path(npy) -> Path:
 
 
 def thumbs_path(npy) -> Path:
-    """The F.thumbs.npy that `ease features` keeps beside F.npy at full rate: each row's colour thumbnail."""
+    """The F.thumbs.npy that `ease features` keeps beside F.npy: colour thumbnails, one a row (one a frame with --fps)."""
     return Path(npy).with_suffix(".thumbs.npy")
 
 
