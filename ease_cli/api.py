@@ -39,6 +39,7 @@ from .errors import EaseError  # noqa: F401
 from .io.features import FeatureInputError, FeatureSource, is_feature_file
 from .io.outputs import video_record
 from .io.video import Frame, VideoError, VideoSource
+from .logs import LOG
 
 
 @dataclass
@@ -122,6 +123,23 @@ def open_source(source, fps: float | None = None, rate: float = 25.0):
     return ArraySource(source, rate)
 
 
+FEW_ACTION_FRAMES = 6  # frames a side of the action level's window below which its boundaries come 2-3x too often
+
+
+def _warn_of_few_frames(perceiver: Perceiver, src, rate: float) -> None:
+    """Footage at a few frames a second (a time-lapse, a surveillance camera) leaves the fine level's level-change
+    test a handful of frames a side, and it fires on noise: the simulator's tuning clips of benchmarks/actions.py taken at 5-8 fps
+    got 2.7-3.3 fine boundaries for each true one (1.2 at 25 fps; design.md, "Low frame rates").  A sampled run (--fps) scales its threshold for
+    that; footage that comes at that rate is said to be so, once."""
+    frames = perceiver._action_frames(rate)
+    native = getattr(src, "fps", None)
+    if perceiver.cfg.level != "fine" or frames >= FEW_ACTION_FRAMES or (native and rate < native * 0.999):
+        return
+    LOG.warning(f"{src.name}: at {rate:.3g} fps the action level reads {frames} frames a side of each change "
+                f"({perceiver.cfg.action_window:g} s), and its fine boundaries come often on noise: --level medium "
+                "keeps the shot changes, freezes and large changes alone")
+
+
 def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, keep_keyframes: bool = False,
             keep_signals: bool = True, keep_segments: bool = True, on_signal: Callable[[FrameSignal], None] | None = None,
             on_segment: Callable[[Segment], None] | None = None, **options) -> Result:
@@ -152,6 +170,7 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
             src.close()
             raise
     run_rate = src.rate if stored else min(fps, src.fps) if fps else src.fps
+    _warn_of_few_frames(perceiver, src, run_rate)
     rows, inner, signals = [], [], []
     count, last = 0, None
 

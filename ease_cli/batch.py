@@ -177,7 +177,8 @@ def _summarize(spec: BatchSpec, video: VideoInput, on_frames) -> tuple[list[str]
     counter = _Counter(on_frames)
     writer = None
     try:
-        writer = SummaryWriter(work, video.path.name, blur_faces=bool(spec.options.get("blur_faces")), up="../index.html")
+        up = "../" * len(Path(video.name).parts) + "index.html"  # DIR/index.html from DIR/day1/cam/index.html
+        writer = SummaryWriter(work, video.path.name, blur_faces=bool(spec.options.get("blur_faces")), up=up)
         result = segment(str(video.path), perceiver=_perceiver(spec), keep_keyframes=True, keep_signals=False,
                          on_signal=lambda s: (writer.add_signal(s), counter(s)), on_segment=writer.add)
         writer.close()

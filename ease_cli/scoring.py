@@ -230,10 +230,9 @@ def print_report(report, windows, sweep_rows):
 
 
 def plot_sweep(rows, path):
-    import matplotlib
+    from .io.outputs import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
     x = [r["tolerance"] for r in rows]
@@ -243,5 +242,4 @@ def plot_sweep(rows, path):
     ax.set_xlabel("tolerance (s)")
     ax.set_ylim(0, 1.02)
     ax.legend()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)

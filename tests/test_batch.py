@@ -4,6 +4,7 @@ resume after a kill, the manifest's skip rules, Ray, and the input rules."""
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -184,6 +185,23 @@ def test_summarize_and_features_batches(archive, tmp_path):
     assert CliRunner().invoke(cli, ["features", str(archive / "a.mp4"), "-o", str(alone), *TINY]).exit_code == 0
     np.testing.assert_allclose(np.load(feats / "a.npy"), np.load(alone), atol=1e-5)
     assert np.load(feats / "c.npy").shape[0] == 28
+
+
+def test_nested_summaries_link_back_to_the_index_over_all_videos(archive, tmp_path):
+    import re
+
+    src = tmp_path / "src"
+    (src / "day1" / "cam a").mkdir(parents=True)
+    shutil.copy(archive / "a.mp4", src / "day1" / "cam a" / "v.mp4")
+    shutil.copy(archive / "b.avi", src / "top.avi")
+    out = tmp_path / "sums"
+    res = CliRunner().invoke(cli, ["summarize", str(src), "-r", "-o", str(out), "--workers", "1", *TINY])
+    assert res.exit_code == 0, res.output
+    pages = sorted(p for p in out.rglob("index.html") if p != out / "index.html")
+    assert len(pages) == 2
+    for page in pages:
+        (href,) = re.findall(r'<a href="([^"]+)">&larr; all videos</a>', page.read_text())
+        assert (page.parent / href).resolve() == (out / "index.html").resolve(), (page, href)
 
 
 def test_ray_batch_on_a_local_instance(archive, tmp_path):

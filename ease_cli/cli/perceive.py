@@ -455,7 +455,7 @@ def _print_segments(records, output, written=()):
     console = Console()
     for rec in records:
         n = rec.get("count", len(rec["segments"]))
-        title = (f"{rec['video']}: {plural(n, 'segment')}, {rec['frames']} frames @ {rec['fps']:.3g} fps"
+        title = (f"{rec['video']}: {plural(n, 'segment')}, {plural(rec['frames'], 'frame')} @ {rec['fps']:.3g} fps"
                  + (" (interrupted)" if rec.get("partial") else ""))
         t = Table(title=Text(title),  # a file name is shown as it is, never read as rich markup
                   box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1, 0, 1), collapse_padding=True)
@@ -556,7 +556,7 @@ def split(video, out_dir, ext, **kw):
               help="Blur faces (OpenCV's Haar cascade: frontal, upright or tilted) in the saved keyframes; it can miss "
                    "some, and names the keyframes it found none in.")
 @click.option("-n", "--keyframes", "n_keyframes", type=click.IntRange(1, 10), default=1, show_default=True,
-              help="Keyframes per segment: the best-predicted frame of each of N equal parts (1: Eq. 6 alone).")
+              help="Keyframes per segment: the best-predicted frame of each of N nearly equal parts (1: Eq. 6 alone).")
 @perception_options(json_events=False)
 @batch_options
 @handle_errors

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import click
 
+from ..logs import LOG
 from .common import Finite, InputError, check_run_output, handle_errors, interactive, output_format, progress, say
 
 
@@ -92,6 +94,10 @@ def train(inputs, output, **kw):
         except KeyboardInterrupt as e:
             e.said = "ease: interrupted while encoding the inputs, before training began" + (encodings_kept() or "; nothing was kept")
             raise
+        LOG.info(f"{plural(len(feats), 'input')}, {sum(len(f) for f in feats):,} frames; epochs {cfg.epochs}, seq-len {cfg.seq_len}, "
+                 f"batch {cfg.batch}, lr {cfg.lr:g}, lam {cfg.lam:g}, tau {cfg.tau:g}, hidden {cfg.hidden}, seed {cfg.seed}"
+                 + (f"; resuming after epoch {done}" if done else ""))
+        started = time.perf_counter()
         with progress("training", cfg.epochs, interactive(), completed=min(done, cfg.epochs)) as advance:
             try:
                 result = train_predictor(feats, output, cfg, resume=resume, on_epoch=lambda e, loss, held, pers: advance(
@@ -117,6 +123,7 @@ def train(inputs, output, **kw):
         if not res or not res["losses"]:
             msg += encodings_kept()
         raise KeyboardInterrupt(msg) from None
+    LOG.info(f"{plural(result['trained'], 'epoch')} trained in {time.perf_counter() - started:.1f} s")
     _finish(result, output, cfg, encoded)
 
 

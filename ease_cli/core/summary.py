@@ -27,11 +27,12 @@ class RunningKeyframes:
     The frames are cut into blocks of ``size`` frames, keeping only each block's best
     frame; when there are more than ``BLOCKS`` * n blocks, neighbours merge pairwise and the
     block size doubles.  At the end the blocks (more than half of ``BLOCKS`` per part, once
-    the segment is long) are grouped into n runs of nearly equal length and each run's best
-    frame is kept.  So at most ``BLOCKS`` * n payloads (images) are held, whatever the
-    segment's length, and the n keyframes are the argmin of L_E over n parts of the segment
-    whose lengths differ by less than two blocks (on a long segment every part spans at least
-    three).  ``n = 1`` is Eq. 6 itself.
+    the segment is long) are grouped into n runs, cut at the block boundaries nearest an exact
+    split into n, and each run's best frame is kept.  So at most ``BLOCKS`` * n payloads (images)
+    are held, whatever the segment's length, and the n keyframes are the argmin of L_E over n
+    parts whose ends lie within half a block of an exact split's -- a block is at most a
+    quarter of a part, so within an eighth of a part, and exact while the segment is at most
+    ``BLOCKS`` * n frames long.  ``n = 1`` is Eq. 6 itself.
     """
 
     def __init__(self, n: int = 1):
@@ -65,16 +66,25 @@ class RunningKeyframes:
         b = min(self.blocks, key=lambda x: (x[1], x[2]))
         return b[2], b[3]
 
+    def parts(self) -> list[tuple[int, int]]:
+        """(first block, end block) of each of the n parts: each cut at the block boundary nearest the exact cut
+        (p / n of the frames seen), so every part starts within half a block of where an exact split would start it."""
+        k = min(self.n, len(self.blocks))
+        ends, seen = [], 0
+        for b in self.blocks:
+            seen += b[0]
+            ends.append(seen)  # frames in blocks[:j + 1]
+        cuts = [0]
+        for p in range(1, k):
+            target = p * self.seen / k  # the frames before part p in an exact split
+            first = cuts[-1] + 1  # each part holds a block at least, and leaves one for each part after it
+            cuts.append(min(range(first, len(self.blocks) - (k - p) + 1), key=lambda j: (abs(ends[j - 1] - target), j)))
+        return list(zip(cuts, cuts[1:] + [len(self.blocks)])) if k else []
+
     def best(self) -> list[tuple[int, object]]:
         """(index, payload) of each part's best frame, in order; fewer than n when fewer frames were seen."""
-        k = min(self.n, len(self.blocks))
-        if k == 0:
-            return []
-        out, start = [], 0
-        for part in range(k):
-            end = round((part + 1) * len(self.blocks) / k)
-            run = self.blocks[start:end]
-            b = min(run, key=lambda x: (x[1], x[2]))
+        out = []
+        for start, end in self.parts():
+            b = min(self.blocks[start:end], key=lambda x: (x[1], x[2]))
             out.append((b[2], b[3]))
-            start = end
         return out

@@ -69,6 +69,7 @@ def input_fingerprints(paths, encoder: str = "lite0", weights: str | None = None
     """What each training input is -- its name, a hash of its bytes and, for a video, how it is encoded --
     so that ``--resume`` can tell the inputs of the interrupted run from others (before any video is encoded)."""
     from ..io.features import FeatureInputError
+    from .pipeline import PerceptionConfig
 
     out = []
     for path in paths:
@@ -81,7 +82,7 @@ def input_fingerprints(paths, encoder: str = "lite0", weights: str | None = None
             raise FeatureInputError(f"{path}: {'no such file' if not path.exists() else e.strerror}") from None
         if path.suffix.lower() != ".npy":  # the features of a video depend on how it is encoded
             entry["encoding"] = {"encoder": encoder, "weights": _digest(Path(weights)) if weights and Path(weights).is_file()
-                                 else weights, "fps": fps}
+                                 else weights, "fps": fps, "precision": PerceptionConfig.precision}
         elif made_by := _features_encoder(path):  # `ease features` names its encoder in the index beside the .npy
             entry["encoding"] = {"encoder": made_by}
         out.append(entry)

@@ -121,11 +121,14 @@ def export_path(video: str | Path, fmt: str, folder: str | Path, partial: bool =
 
 
 def write_exports(rec: dict, video: str | Path, formats: tuple[str, ...], folder: str | Path, partial: bool = False) -> list[Path]:
-    """Write each format for one video into ``folder``; returns the paths written (``partial``: see export_path)."""
+    """Write each format for one video into ``folder``; returns the paths written (``partial``: see export_path).
+    A whole run's export removes the partial one an interrupted run of the same video left: it is superseded."""
     out = []
     for fmt in formats:
         path = export_path(video, fmt, folder, partial)
         _atomic_write(path, WRITERS[fmt](rec, video))
+        if not partial:
+            export_path(video, fmt, folder, partial=True).unlink(missing_ok=True)
         if fmt == "ffmpeg-cuts" and len(rec["segments"]) < 2:  # an empty list: ffmpeg would be given -segment_times ""
             logging.getLogger("ease").warning(f"{path}: one segment, so no cut times: the video itself is the only part")
         out.append(path)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
@@ -18,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import EaseError
+from ..logs import LOG
 
 
 class FeatureInputError(EaseError):
@@ -73,7 +75,7 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
     from there instead of encoding it again -- so that a Ctrl-C while encoding, or a run resumed later, does
     not encode again what was done."""
     from ..core.encoder import Encoder
-    from ..core.pipeline import encode_batches
+    from ..core.pipeline import PerceptionConfig, encode_batches
     from .video import FrameProgress, VideoSource
 
     enc = None
@@ -90,7 +92,10 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
             out.append(np.load(kept))
             continue
         src = VideoSource(path, fps=fps)
-        enc = enc or Encoder(encoder, weights, "auto")
+        if enc is None:  # encoded as `ease segment` and `ease features` encode by default: the predictor runs on what it learned
+            enc = Encoder(encoder, weights, PerceptionConfig.precision)
+            LOG.info(f"encoder {encoder} in {enc.precision} on {enc.device}")
+        started = time.perf_counter()
         chunks = []
         shown = progress(f"encoding {src.name}", src.claimed_frames) if progress else nullcontext(lambda n=1, **fields: None)
         try:
@@ -103,6 +108,8 @@ def load_training_features(paths, encoder: str = "lite0", weights: str | None = 
         finally:
             src.close()
         out.append(np.concatenate(chunks))
+        took = time.perf_counter() - started
+        LOG.info(f"{src.name}: {len(out[-1])} frames encoded in {took:.1f} s ({len(out[-1]) / max(took, 1e-9):.0f} frames/s)")
         if kept is not None:  # written whole, then renamed: a file there is always complete
             kept.parent.mkdir(parents=True, exist_ok=True)
             part = kept.with_name(f".{kept.stem}.partial.npy")

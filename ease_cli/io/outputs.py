@@ -101,10 +101,18 @@ def check_video_file(path: str | Path, example: str | None = "run.mp4") -> Path:
     return path
 
 
+FILE_EXTENSIONS = (*VIDEO_EXTENSIONS, ".csv", ".json", ".jsonl", ".jpg", ".png", ".html", ".npy", ".pt")
+
+
 def prepare_folder(path: str | Path) -> Path:
+    """The output folder ``path``, made if missing.  A new one named like a file (clips/x.mp4) is refused: the
+    user meant a file, and would find a folder of that name holding the outputs."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"{path}: exists and is not a folder")
+    if not path.exists() and path.suffix.lower() in FILE_EXTENSIONS:
+        raise OutputError(f"{path}: names a {path.suffix} file, and this is the folder the outputs go in: "
+                          f"give a folder (e.g. {path.with_suffix('')}/)")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -190,6 +198,30 @@ def video_record(video: str, fps: float, frames: int, segments: list[dict], inne
     }
 
 
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display is needed or opened)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path: str | Path) -> None:
+    """Write ``fig`` and free it.  A title or label in a script the font lacks (a video named in CJK, say) is drawn
+    as boxes; matplotlib's warning of each missing glyph, with its source line, is not the user's business."""
+    import warnings
+
+    plt = pyplot()
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from font")
+            fig.savefig(path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
 def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int] | None = None,
                keyframes: list[int] | None = None) -> None:
     """Per-frame L_E (log scale) and detector score, with detected (and true) boundaries and keyframes.
@@ -197,10 +229,7 @@ def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int
     The frame axis runs from 0 to the last processed frame (or true boundary): ``truth`` is drawn
     as given, so a caller leaves out what lies past the video's end (`ease segment --plot --gt`
     does, and warns of it)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     frames = np.array([s.index for s in signals])
     last = max([int(frames[-1]) if len(frames) else 0, *(truth or [])])
@@ -230,8 +259,7 @@ def plot_curve(signals: list, path: str | Path, title: str = "", truth: list[int
     a1.legend(handles=handles, loc="upper right", fontsize=8)
     a2.set_xlim(0, max(last, 1))  # shared with a1
     a1.set_title(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def loss_curve_paths(checkpoint: str | Path) -> tuple[Path, Path]:
@@ -263,10 +291,7 @@ def write_loss_curve(losses: list[float], checkpoint: str | Path, heldout: list[
 
 
 def plot_loss(losses: list[float], path: str | Path, heldout: list[float] | None = None, persistence: float | None = None) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
     ax.plot(np.arange(1, len(losses) + 1), losses, marker="o", ms=3, label="training")
@@ -279,16 +304,12 @@ def plot_loss(losses: list[float], path: str | Path, heldout: list[float] | None
     ax.set_xlabel("epoch")
     ax.set_ylabel("free-energy loss (Eq. 1)")
     ax.set_yscale("log")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> None:
     """A DQN training log (``ease track train``): returns and episode length against steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     steps = [r["step"] for r in rows]
     dots = {"marker": "o", "markersize": 3}  # a row between two with no episode ended (NaN) is a point, not a line
@@ -305,8 +326,7 @@ def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> 
     a1.set_ylabel("episode length")
     a1.set_xlabel("environment steps")
     a0.set_title(title)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 # ---------------------------------------------------------------- summaries
@@ -465,7 +485,7 @@ class SummaryWriter:
             if not cv2.imwrite(str(self.folder / name), image, [cv2.IMWRITE_JPEG_QUALITY, 90]):
                 raise OutputError(f"cannot write {self.folder / name}")
             row = {"video": getattr(seg, "video", self.video), "segment": seg.segment, "start_frame": seg.start_frame, "end_frame": seg.end_frame,
-                   "start_time": round(seg.start_time, 3), "end_time": round(seg.end_time, 3), "keyframe": index,
+                   "start_time": round(seg.start_time, 4), "end_time": round(seg.end_time, 4), "keyframe": index,
                    "part": part, "eq6": int(index == seg.keyframe), "level": getattr(seg, "level", ""), "file": name}
             self.csv.write(row)
             self.entries.append(row)

@@ -151,6 +151,9 @@ def _warn_once(msg: str) -> None:
         _warn(msg)
 
 
+IMAGE_EXTENSIONS = frozenset({".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm"})
+
+
 class VideoSource:
     """Iterate ``Frame`` objects from a file path or a camera index.
 
@@ -177,6 +180,9 @@ class VideoSource:
                 raise VideoError(f"{path}: file is empty")
             if not os.access(p, os.R_OK):
                 raise VideoError(f"{path}: not readable")
+            if p.suffix.lower() in IMAGE_EXTENSIONS:  # OpenCV opens one as a video of one frame
+                raise VideoError(f"{path}: a still image, not a video (make a video of an image sequence first, "
+                                 "e.g. ffmpeg -i %04d.jpg frames.mp4)")
         self.cap = cv2.VideoCapture(int(path) if self.is_camera else str(path))
         if not self.cap.isOpened():
             if self.is_camera:

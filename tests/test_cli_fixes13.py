@@ -1,0 +1,122 @@
+"""Defects found by a user trial of 2026-12-25 (the last round): each test builds the case."""
+
+import csv
+import warnings
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ease_cli.core.encoder as encoder_module
+from ease_cli.cli import cli
+from ease_cli.io.features import load_training_features
+from ease_cli.synthetic import make_video
+
+TINY = ["--encoder", "tiny"]
+
+
+def test_train_encodes_a_video_as_segment_and_features_do(tmp_path, monkeypatch):
+    # `ease train VIDEO` asked the encoder for "auto" precision: bf16 on a CPU with AVX512-BF16 or AMX, while
+    # `ease segment` and `ease features` encode in fp32 -- the predictor learned other features than it runs on
+    monkeypatch.setattr(encoder_module, "bf16_is_fast", lambda: True)  # as on such a CPU, wherever the test runs
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(20,), size=(96, 72), seed=4)
+    assert CliRunner().invoke(cli, ["features", str(video), "-o", str(tmp_path / "f.npy"), *TINY]).exit_code == 0
+    stored = np.load(tmp_path / "f.npy").astype(np.float32)
+    (trained,) = load_training_features([str(video)], "tiny")
+    assert trained.dtype == np.float16  # kept in half precision: equal to the stored features to its rounding
+    np.testing.assert_allclose(trained.astype(np.float32), stored, rtol=2e-3, atol=2e-3)
+    bf16 = encoder_module.Encoder("tiny", None, "bf16")  # what it was: farther from them than the rounding
+    frames = [f.image for f in __import__("ease_cli.io.video", fromlist=["VideoSource"]).VideoSource(str(video))]
+    assert np.abs(bf16(frames).numpy() - stored).max() > 5e-3
+
+
+def test_train_verbose_says_how_it_encodes_and_trains(tmp_path):
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(24,), size=(96, 72), seed=5)
+    res = CliRunner().invoke(cli, ["train", str(video), "-o", str(tmp_path / "p.pt"), "--epochs", "1", "--seq-len", "4",
+                                   "-v", *TINY])
+    assert res.exit_code == 0, res.output
+    said = res.output
+    assert "encoder tiny in fp32" in said and "v.mp4: 24 frames encoded in" in said
+    assert "1 input, 24 frames; epochs 1, seq-len 4" in said and "1 epoch trained in" in said
+
+
+def test_a_plot_titled_in_a_script_the_font_lacks_warns_nothing(tmp_path):
+    from ease_cli.io.outputs import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots()
+    ax.set_title("日本の動画.mp4")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        save_figure(fig, tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 0
+    assert not [w for w in seen if "Glyph" in str(w.message)]
+    fig, ax = plt.subplots()
+    ax.set_title("日本")
+    with warnings.catch_warnings(record=True) as seen:  # the warning that save_figure keeps from the user
+        warnings.simplefilter("always")
+        fig.savefig(tmp_path / "q.png")
+    plt.close(fig)
+    assert [w for w in seen if "Glyph" in str(w.message)]
+
+
+def test_a_whole_runs_exports_remove_the_partial_ones_an_interrupted_run_left(tmp_path):
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(20, 20), size=(96, 72), seed=6)
+    for suffix in (".partial.edl", ".partial.cuts.txt"):
+        (tmp_path / f"v{suffix}").write_text("left by an interrupted run\n")
+    (tmp_path / "other.partial.edl").write_text("another video's\n")
+    res = CliRunner().invoke(cli, ["segment", str(video), "-o", str(tmp_path / "v.csv"), "--export", "edl,ffmpeg-cuts", *TINY])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "v.edl").is_file() and (tmp_path / "v.cuts.txt").is_file()
+    assert not (tmp_path / "v.partial.edl").exists() and not (tmp_path / "v.partial.cuts.txt").exists()
+    assert (tmp_path / "other.partial.edl").is_file()
+
+
+def test_summary_and_segment_tables_give_one_time_to_the_same_digits(tmp_path):
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(13, 17), size=(96, 72), fps=24.0, seed=7)
+    runner = CliRunner()
+    assert runner.invoke(cli, ["segment", str(video), "-o", str(tmp_path / "s.csv"), *TINY]).exit_code == 0
+    assert runner.invoke(cli, ["summarize", str(video), "--out", str(tmp_path / "sum"), *TINY]).exit_code == 0
+    with open(tmp_path / "s.csv") as fh:
+        seg = {r["segment"]: r["start_time"] for r in csv.DictReader(fh)}
+    with open(tmp_path / "sum" / "summary.csv") as fh:
+        summ = {r["segment"]: r["start_time"] for r in csv.DictReader(fh)}
+    assert len(seg) >= 2 and seg == summ
+    assert seg["1"] == "0.5417"  # frame 13 at 24 fps, to 4 decimals in both
+
+
+@pytest.mark.parametrize("name", ["clips/x.mp4", "out.csv"])
+def test_an_output_folder_named_like_a_file_is_refused(tmp_path, name):
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(12,), size=(96, 72), seed=8)
+    res = CliRunner().invoke(cli, ["split", str(video), "-o", str(tmp_path / name), *TINY])
+    assert res.exit_code == 2
+    assert "names a" in res.output and "give a folder" in res.output
+    assert not (tmp_path / name).exists()
+    (tmp_path / "old.mp4").mkdir()  # a folder that exists is the user's own: taken as it is
+    assert CliRunner().invoke(cli, ["split", str(video), "-o", str(tmp_path / "old.mp4"), *TINY]).exit_code == 0
+
+
+def test_a_still_image_is_not_taken_for_a_one_frame_video(tmp_path):
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "0000.jpg"), np.full((72, 96, 3), 128, np.uint8))
+    res = CliRunner().invoke(cli, ["segment", str(tmp_path / "0000.jpg"), *TINY])
+    assert res.exit_code == 2 and "a still image, not a video" in res.output
+
+
+def test_footage_at_a_few_frames_a_second_is_told_its_fine_level_is_noisy(tmp_path):
+    slow, usual = tmp_path / "slow.mp4", tmp_path / "usual.mp4"
+    make_video(slow, scenes=(30,), size=(96, 72), fps=5.0, seed=9)
+    make_video(usual, scenes=(30,), size=(96, 72), fps=25.0, seed=9)
+    said = []
+    for args in ([str(slow)], [str(slow), "--level", "medium"], [str(usual)], [str(slow), "-q"]):
+        res = CliRunner().invoke(cli, ["segment", *args, *TINY])
+        assert res.exit_code == 0, res.output
+        said += [ln for ln in res.output.splitlines() if "frames a side" in ln]
+    assert said == ["warning: slow.mp4: at 5 fps the action level reads 2 frames a side of each change (0.48 s), and its fine "
+                    "boundaries come often on noise: --level medium keeps the shot changes, freezes and large changes alone"]
