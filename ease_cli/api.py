@@ -128,9 +128,9 @@ FEW_ACTION_FRAMES = 6  # frames a side of the action level's window below which 
 
 def _warn_of_few_frames(perceiver: Perceiver, src, rate: float) -> None:
     """Footage at a few frames a second (a time-lapse, a surveillance camera) leaves the fine level's level-change
-    test a handful of frames a side, and it fires on noise: the simulator's tuning clips of benchmarks/actions.py taken at 5-8 fps
-    got 2.7-3.3 fine boundaries for each true one (1.2 at 25 fps; docs/benchmarks.md, "Low frame rates").  A sampled run (--fps) scales its threshold for
-    that; footage that comes at that rate is said to be so, once."""
+    test a handful of frames a side, and it fires on noise: the simulator's tuning clips of benchmarks/actions.py
+    taken at 5-8 fps got 2.7-3.3 fine boundaries for each true one (1.2 at 25 fps; docs/benchmarks.md, "Low frame
+    rates").  A sampled run (--fps) scales its threshold for that; footage that comes at that rate is told so, once."""
     frames = perceiver._action_frames(rate)
     native = getattr(src, "fps", None)
     if perceiver.cfg.level != "fine" or frames >= FEW_ACTION_FRAMES or (native and rate < native * 0.999):
