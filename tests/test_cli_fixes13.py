@@ -1,6 +1,7 @@
 """Defects found by a user trial of 2026-12-25 (the last round): each test builds the case."""
 
 import csv
+import json
 import warnings
 
 import numpy as np
@@ -120,3 +121,69 @@ def test_footage_at_a_few_frames_a_second_is_told_its_fine_level_is_noisy(tmp_pa
         said += [ln for ln in res.output.splitlines() if "frames a side" in ln]
     assert said == ["warning: slow.mp4: at 5 fps the action level reads 2 frames a side of each change (0.48 s), and its fine "
                     "boundaries come often on noise: --level medium keeps the shot changes, freezes and large changes alone"]
+
+
+# ---------------------------------------------------------------- ease track (a user trial of the same day)
+
+def test_a_device_run_stopped_while_it_starts_up_still_prints_its_json_object(tmp_path, monkeypatch):
+    # a Ctrl-C in the first second or two -- the policy file read for its encoder, torch imported -- printed nothing
+    import importlib
+
+    track_cli = importlib.import_module("ease_cli.cli.track")  # the module; `ease_cli.cli.track` is the command group
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(track_cli, "adopted_encoder", interrupted)
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(10,), size=(112, 112), fps=10.0)
+    res = CliRunner().invoke(cli, ["track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", str(video), "--policy", "still",
+                                   "--json", *TINY])
+    assert res.exit_code == 130
+    (line,) = [ln for ln in res.output.splitlines() if ln.startswith("{")]
+    run = json.loads(line)
+    assert run["ended_by"] == "interrupted" and run["steps"] == 0 and run["commands"] == 0 and run["policy"] == "still"
+
+
+def test_the_track_bar_counts_steps_to_its_total(monkeypatch):
+    # it counted frames (the reset's too) against a total of steps: 0/100 ... 102/102
+    import contextlib
+    import importlib
+
+    track_cli = importlib.import_module("ease_cli.cli.track")
+    bars = []
+
+    @contextlib.contextmanager
+    def recording(description, total, enabled, completed=0):
+        bar = {"total": total, "done": completed}
+        bars.append(bar)
+        yield lambda n=1, **fields: bar.__setitem__("done", bar["done"] + n)
+
+    monkeypatch.setattr(track_cli, "progress", recording)
+    res = CliRunner().invoke(cli, ["track", "--sim", "Room", "--policy", "still", "--episodes", "2", "--steps", "30",
+                                   "--no-events", *TINY])
+    assert res.exit_code == 0, res.output
+    assert bars == [{"total": 60, "done": 60}]
+    res = CliRunner().invoke(cli, ["track", "--sim", "Room", "--policy", "random", "--episodes", "2", "--steps", "300",
+                                   "--no-events", "--json", *TINY])
+    assert res.exit_code == 0, res.output
+    lengths = [json.loads(ln)["length"] for ln in res.output.splitlines() if ln.startswith("{")]
+    assert min(lengths) < 300 and bars[-1] == {"total": 600, "done": 600}  # one lost its target early: the bar went on
+
+
+def test_a_cameras_frames_are_those_taken_and_those_dropped(tmp_path):
+    # the newest frame, never taken when the run ended, was counted as neither: 116 frames, 93 steps + 1, 21 dropped
+    import time
+
+    from ease_cli.track.devices.camera import Camera
+
+    path = tmp_path / "c.mp4"
+    make_video(path, scenes=(12,), size=(64, 48), fps=50.0)
+    with Camera(str(path), timeout_s=2) as cam:
+        taken = sum(cam.read() is not None for _ in range(3))
+        deadline = time.monotonic() + 5
+        while not cam._ended and time.monotonic() < deadline:  # the file plays on to its end, untaken
+            time.sleep(0.02)
+    st = cam.stats()  # the run's last word on it, once closed
+    assert taken == 3 and st["frames"] >= 11
+    assert st["frames"] == taken + st["dropped"]

@@ -329,6 +329,20 @@ def test_rig_rejects_bad_frames_and_other_addresses(rig):
     assert "checksum" in " ".join(b["why"] for b in result["bad"])
 
 
+def test_a_rig_that_understood_no_frame_does_not_report_a_stop(rig):
+    # a controller on another protocol (or address): the rig decodes nothing, and the head never heard a stop
+    import os
+
+    srv, thread, result = rig("pelco-d", steps=5)
+    fd = os.open(srv.pty_path, os.O_RDWR | os.O_NOCTTY)
+    os.write(fd, b"M 33 0 0\nS\n" + H("FF 02 00 00 00 00 02"))  # ascii lines, then a pelco-d stop for address 2
+    time.sleep(0.3)
+    os.close(fd)
+    thread.join(timeout=10)
+    assert result["frames_ok"] == 0 and (result["frames_bad"] or result["frames_other_address"])
+    assert result["last_is_stop"] is False
+
+
 def test_file_camera_plays_and_ends(tmp_path):
     from ease_cli.synthetic import make_video
     from ease_cli.track.devices.camera import Camera
@@ -496,6 +510,7 @@ def test_sim_serve_interrupted_prints_its_report_and_exits_130(tmp_path, monkeyp
     monkeypatch.setattr(server, "HilServer", Terminated)
     res = CliRunner().invoke(cli, ["sim", "serve", "Room"])
     assert res.exit_code == 130 and "ease: terminated; the report above covers the run so far" in res.output, res.output
+    assert '"ended_by": "terminated"' in res.stdout  # the report tells a SIGTERM from a Ctrl-C too, as `ease track --device`
 
 
 def test_sim_serve_on_a_taken_port_names_it(tmp_path):

@@ -17,6 +17,7 @@ from .common import (
     Finite,
     InputError,
     apply_options,
+    by_sigterm,
     distinct_files,
     env_id,
     handle_errors,
@@ -209,22 +210,11 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     It ends with one line on stderr: how many steps, boundaries, frames and commands, and whether the head
     took the final stop -- on an error or a Ctrl-C that same line is the error's or the interrupt's, so the
     run's last word is always one line.  ``as_json``: one JSON object for the run on stdout at the end, also
-    when the camera or the head cannot be opened (``ended_by`` "error", and ``error`` says why).
+    when the camera or the head cannot be opened (``ended_by`` "error", and ``error`` says why).  ``encoder``: a name,
+    or a callable that gives it (the one a policy file was trained on, read inside the start-up's interrupt guard).
 
     Ctrl-C and SIGTERM (main() turns it into Ctrl-C) that come while a segment or a boundary is written are
     held until the next step: there the event pipeline closes what it holds, as when they come anywhere else."""
-    from pathlib import Path
-
-    from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
-    from ..track.devices import Mapping, Profile, check_address
-    from ..track.devices.live import LiveEnv, box_to_view
-    from ..track.intrinsic import reading_of
-    from ..track.loop import Perception, run_loop
-    from ..track.overlay import RunRecorder
-    from ..track.policies.trackers import TrackerStartError
-    from .common import _known_errors
-    from .track import build_perceiver, build_policy
-
     pol = None
     events = not no_events
     perceiver = perception = None
@@ -272,9 +262,22 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 if writer is not None and writer.entries else [])
         return "; kept " + ", ".join(what) if what else ""
 
-    try:
+    try:  # the modules (torch: a second or two) and the policy load: a Ctrl-C here still gives --json its object
+        from pathlib import Path
+
+        from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
+        from ..track.devices import Mapping, Profile, check_address
+        from ..track.devices.live import LiveEnv, box_to_view
+        from ..track.intrinsic import reading_of
+        from ..track.loop import Perception, run_loop
+        from ..track.overlay import RunRecorder
+        from ..track.policies.trackers import TrackerStartError
+        from .common import _known_errors
+        from .track import build_perceiver, build_policy
+
+        encoder = encoder() if callable(encoder) else encoder
         pol = build_policy(policy, encoder)
-    except KeyboardInterrupt as e:  # while the policy loads: --json still gets its object
+    except KeyboardInterrupt as e:
         if as_json:
             click.echo(json.dumps(run_record((e.args[0] if e.args else "ease: interrupted").removeprefix("ease: "))))
             sys.stdout.flush()
@@ -492,12 +495,14 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
     click.echo(json.dumps(server.banner()))
     sys.stdout.flush()
     result = server.run()  # SIGTERM stops it as Ctrl-C does (common.sigterm_as_interrupt)
+    if result.get("ended_by") == "interrupted" and by_sigterm(getattr(server, "interrupt", None)):
+        result["ended_by"] = "terminated"  # as `ease track --device` tells the two apart
     line = json.dumps(result)
     if report:
         with open(report, "w") as fh:
             fh.write(line + "\n")
     click.echo(line)
-    if result.get("ended_by") == "interrupted":  # the report is out; the exit status says how it ended (130)
+    if result.get("ended_by") in ("interrupted", "terminated"):  # the report is out; the exit status says how it ended (130)
         raise KeyboardInterrupt("ease: interrupted; the report above" + (f" and in {report}" if report else "") + " covers the run so far") \
             from getattr(server, "interrupt", None)  # common.stop_message reads "terminated" for a SIGTERM from it
 

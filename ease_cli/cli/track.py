@@ -162,8 +162,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         if sim_env:
             raise InputError("--sim and --device/--camera exclude each other: track in the simulator or on hardware")
         refuse_given(ctx, SIM_ONLY, "--sim")
-        encoder = adopted_encoder(ctx, [policy], encoder)
-        run_device(policy=policy, encoder=encoder, predictor=predictor, steps=steps, out_dir=out_dir, record=record,
+        run_device(policy=policy, encoder=lambda: adopted_encoder(ctx, [policy], encoder), predictor=predictor, steps=steps, out_dir=out_dir, record=record,
                    no_events=no_events, as_json=as_json, device=device, camera=camera, **hardware)
         return
     refuse_given(ctx, hardware, "--device and --camera")  # every hardware option, each only when given
@@ -222,7 +221,8 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                     # reached the step cap (without losing the target): a success, as run_episode scores it, also
                     # when Ctrl-C comes after the last step (while the events are closed and scored)
                     so_far["success"] = bool(step.truncated and not step.terminated)
-                    advance(1)
+                    if step.t > 0:  # the bar counts steps (the first frame is the reset's): --steps per episode
+                        advance(1)
 
                 def on_segment(seg, writer=writer, so_far=so_far):
                     if seg.start_frame > 0:
@@ -238,6 +238,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
                     if writer:
                         writer.close()
                 results.append(ep)
+                advance(max(0, steps - ep.length))  # an episode that lost its target ended early: the bar goes on from its end
                 so_far = writer = None  # between episodes nothing is open
                 if as_json:
                     click.echo(json.dumps(ep.record()))

@@ -191,6 +191,10 @@ class Camera:
         if self._cap is not None and (self._thread is None or not self._thread.is_alive()):
             self._cap.release()
         self._cap = None
+        with self._cond:  # the newest frame, if the loop never took it, is one it never saw
+            if self._latest is not None and self._latest[0] > self._consumed:
+                self.dropped += 1
+                self._consumed = self._latest[0]
 
     # ------------------------------------------------------------------ the reader thread
     def _reader(self) -> None:
@@ -254,4 +258,6 @@ class Camera:
         return self._latest[2].shape if self._latest is not None else (0, 0, 3)
 
     def stats(self) -> dict:
+        """frames: every frame the camera gave; dropped: those the loop never took (once closed, the newest too, had
+        it not been taken: frames = taken + dropped at the end of a run); late: those after a long gap."""
         return {"frames": self.frames, "dropped": self.dropped, "late": self.late}

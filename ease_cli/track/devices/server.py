@@ -69,7 +69,7 @@ class Report:
     frames_other_address: int = 0
     bad: list = field(default_factory=list)  # the first BAD_KEPT rejected frames and why
     last_frame: str = ""  # hex of the last well-formed frame
-    last_move: tuple = (0.0, 0.0, 0.0)  # the motion it left the head in
+    last_move: tuple = (0.0, 0.0, 0.0)  # the motion it left the head in (at rest until a frame was understood: no stop heard)
     trailing_bytes: int = 0  # bytes after the last complete frame
     stream_cut_at: int | None = None
     ended_by: str = ""
@@ -80,7 +80,7 @@ class Report:
                 "in_view": round(self.in_view / n, 4), "success": self.steps > 0 and self.lost_at is None,
                 "lost_at": self.lost_at, "frames_ok": self.frames_ok, "frames_bad": self.frames_bad,
                 "frames_other_address": self.frames_other_address, "bad": self.bad, "last_frame": self.last_frame,
-                "last_move": list(self.last_move), "last_is_stop": Move(*self.last_move) == STOP and self.trailing_bytes == 0,
+                "last_move": list(self.last_move), "last_is_stop": self.frames_ok > 0 and Move(*self.last_move) == STOP and self.trailing_bytes == 0,
                 "trailing_bytes": self.trailing_bytes, "stream_cut_at": self.stream_cut_at, "ended_by": self.ended_by}
 
 
