@@ -187,3 +187,39 @@ def test_a_cameras_frames_are_those_taken_and_those_dropped(tmp_path):
     st = cam.stats()  # the run's last word on it, once closed
     assert taken == 3 and st["frames"] >= 11
     assert st["frames"] == taken + st["dropped"]
+
+
+def test_a_learning_curve_with_no_episode_ended_says_so(tmp_path, monkeypatch):
+    import ease_cli.io.outputs as outputs
+
+    drawn = []
+    monkeypatch.setattr(outputs, "save_figure", lambda fig, path: drawn.append(fig))
+    nan = float("nan")
+    rows = [{"step": s, "extrinsic_return": nan, "intrinsic_per_step": nan, "length": nan, "td_loss": 0.01} for s in (96, 192)]
+    outputs.plot_learning_curve(rows, tmp_path / "c.png")
+    said = [t.get_text() for t in drawn[0].axes[0].texts]
+    assert said and said[0].startswith("no episode has ended by step 192") and "TD loss" in said[0]
+    rows[1]["length"], rows[1]["extrinsic_return"] = 300.0, 12.0
+    outputs.plot_learning_curve(rows, tmp_path / "c.png")
+    assert not drawn[1].axes[0].texts  # one episode ended: the curve speaks for itself
+
+
+def test_a_calibration_at_one_rate_warns_that_it_cannot_fit_the_dead_band(tmp_path):
+    args = ["track", "calibrate", "--device", str(tmp_path / "ttyUSB9"), "--camera", "http://127.0.0.1:9/x.mjpg",
+            "-o", str(tmp_path / "h.json"), "--camera-timeout", "1"]
+    one = CliRunner().invoke(cli, [*args, "--rates", "0.5"])
+    two = CliRunner().invoke(cli, [*args, "--rates", "0.5,1"])
+    assert one.exit_code == two.exit_code == 2  # no such port: nothing moved either way
+    assert "one rate cannot tell the head's gain from its dead band" in one.stderr
+    assert "dead band" not in two.stderr
+
+
+def test_track_eval_told_sim_names_the_option_it_takes_and_track_without_a_target_names_both():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "ease_cli", "track", "eval", "--sim", "Room"], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 2 and "`ease track eval` takes --envs Room,City,UrbanCity" in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, "-m", "ease_cli", "track", "--steps", "10"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "--sim ENV" in done.stderr and "--device PORT --camera SRC" in done.stderr, done.stderr

@@ -173,6 +173,10 @@ def test_dry_run_logs_the_bytes_and_ends_on_a_stop(tmp_path):
     assert sent[0] == "FF 01 00 00 00 00 01" and sent[-1] == "FF 01 00 00 00 00 01" and len(set(sent)) > 2, sent
     assert "camera: 20 frames" in done.stderr, done.stderr  # every frame of the file, at its own rate
     assert "ease: 20 steps (no events looked for); " in done.stderr, done.stderr  # one step per frame: none repeats the file's last one
+    done = subprocess.run([*EASE, "track", "--device", "/dev/ttyUSB7", "--dry-run", "--camera", str(video), "--policy", "random",
+                           "--no-events", "--protocol", "ascii"], capture_output=True, text=True, timeout=120, env=ENV)
+    sent = [ln.split(": ", 1)[1] for ln in done.stderr.splitlines() if ln.startswith("dry run -> /dev/ttyUSB7")]
+    assert done.returncode == 0 and sent[-1] == "S" and any(s.startswith("M ") for s in sent), sent  # a line protocol's text
 
 
 @pytest.mark.slow

@@ -98,7 +98,7 @@ def main():
         click.echo(e.ctx.get_help() if e.ctx else str(e))
         sys.exit(2)
     except click.NoSuchOption as e:
-        early = _before_the_command(e)
+        early = _before_the_command(e) or _named_otherwise(e)
         fail(early or f"{e.format_message()} (see `{e.ctx.command_path if e.ctx else 'ease'} --help`)")
     except click.UsageError as e:
         cmd = e.ctx.command_path if e.ctx else "ease"
@@ -128,6 +128,21 @@ def _before_the_command(e: click.NoSuchOption) -> str | None:
     runs = not isinstance(cmd, click.Group) or cmd.invoke_without_command
     where = path if runs else f"{path} COMMAND"
     return f"{e.option_name} goes after the command's name: `{where} {e.option_name} ...` (see `{path} --help`)"
+
+
+# options a neighbouring command has under another name: (the command's path, the option typed) -> what it takes
+NAMED_OTHERWISE = {("track eval", "--sim"): "--envs Room,City,UrbanCity (several layouts, comma-separated)"}
+
+
+def _named_otherwise(e: click.NoSuchOption) -> str | None:
+    """`ease track eval --sim Room`: click's guess (--csv) misleads; say the option that does it here."""
+    names, ctx = [], e.ctx
+    while ctx is not None and ctx.parent is not None:  # the subcommands' names, below the program's (ease, python -m ease_cli)
+        names.insert(0, ctx.info_name)
+        ctx = ctx.parent
+    takes = NAMED_OTHERWISE.get((" ".join(names), e.option_name))
+    return f"No such option: {e.option_name}: `ease {' '.join(names)}` takes {takes} (see `{e.ctx.command_path} --help`)" \
+        if takes else None
 
 
 if __name__ == "__main__":

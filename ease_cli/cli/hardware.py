@@ -265,7 +265,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     try:  # the modules (torch: a second or two) and the policy load: a Ctrl-C here still gives --json its object
         from pathlib import Path
 
-        from ..io.outputs import SummaryWriter, check_video_file, prepare_folder, refuse_folder
+        from ..io.outputs import SummaryWriter, check_video_file, plural, prepare_folder, refuse_folder
         from ..track.devices import Mapping, Profile, check_address
         from ..track.devices.live import LiveEnv, box_to_view
         from ..track.intrinsic import reading_of
@@ -368,7 +368,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
                 recorder.close()
             seconds = time.monotonic() - started
             if counts["steps"]:
-                LOG.info(f"{counts['steps']} steps in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
+                LOG.info(f"{plural(counts['steps'], 'step')} in {seconds:.1f} s ({counts['steps'] / max(seconds, 1e-9):.1f}/s)")
             if as_json:  # what the run did, also when it ends by an error or Ctrl-C, or the camera could not be opened
                 click.echo(json.dumps(run_record(ended_by)))
                 sys.stdout.flush()
@@ -417,6 +417,9 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
         raise InputError(f"--axes {axes!r}: a comma-separated choice of {', '.join(AXES)}")
     if Path(str(camera)).is_file():  # refused before the head moves: a recording cannot see it move
         raise InputError(f"--camera {camera}: calibration needs a live camera watching the head move, not a video file")
+    if len(set(rate_list)) < 2:  # speed = gain x (rate - dead band): one point fits a line through the origin
+        LOG.warning(f"--rates {rates}: one rate cannot tell the head's gain from its dead band; the dead band is taken as "
+                    "0 (give two or more, e.g. --rates 0.25,1)")
     cam, head = open_hardware(device, camera, protocol, baud, address, None, camera_timeout, watchdog=max(1.0, move_seconds))
     cfg = CalibrationConfig(rates=rate_list, move_s=move_seconds, axes=axis_list)
     codec = codec_for(protocol)

@@ -18,6 +18,8 @@ def sim():
     Examples:
       ease sim list
       ease sim render City-L2 -o city.mp4 --steps 250
+      ease sim play Room --policy follow -o run.mp4    an agent's run, recorded
+      ease sim serve Room --protocol pelco-d           pose as a serial pan/tilt head and its camera
     """
 
 

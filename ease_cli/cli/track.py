@@ -173,7 +173,8 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
     from ..track.overlay import RunRecorder
 
     if not sim_env:
-        raise InputError("say where to track: --sim ENV (see `ease sim list`)")
+        raise InputError("say where to track: --sim ENV in the simulator (see `ease sim list`), or --device PORT --camera SRC "
+                         "on a pan/tilt head (docs/hardware.md)")
     for option, value, what in (("--sim", sim_env, "environment"), ("--policy", policy, "policy")):
         if "," in value and not Path(value).exists():
             raise InputError(f"{option} {value}: one {what} at a time here; `ease track eval --policy P,Q --envs A,B` "

@@ -325,6 +325,10 @@ def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> 
     a1.plot(steps, [r["length"] for r in rows], color="tab:green", **dots)
     a1.set_ylabel("episode length")
     a1.set_xlabel("environment steps")
+    if not any(math.isfinite(float(r["length"])) for r in rows):  # no episode has ended yet: say so, not blank axes
+        a0.text(0.5, 0.5, f"no episode has ended by step {steps[-1]:,}: returns and lengths are drawn once one has"
+                + ("\n(the TD loss of each row is in the log)" if "td_loss" in rows[0] else ""),
+                transform=a0.transAxes, ha="center", va="center", fontsize=9)
     a0.set_title(title)
     save_figure(fig, path)
 

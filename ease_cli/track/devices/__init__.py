@@ -53,7 +53,7 @@ def open_head(port: str, protocol: str = "pelco-d", *, baud: int | None = None, 
     gets the bytes, ``note`` (``say`` if None) the status line that says none go to the port."""
     codec = codec_for(protocol)
     address = head_address(protocol, address)
-    transport = DryRunTransport(port, say, note) if dry_run else SerialTransport(port, baud or codec.BAUD)
+    transport = DryRunTransport(port, say, note, text=codec is ascii) if dry_run else SerialTransport(port, baud or codec.BAUD)
     kw.setdefault("keepalive_s", codec.KEEPALIVE_S)  # how often a head of this protocol needs a held move repeated
     return PanTiltHead(codec, transport, address=address, name=port, **kw)
 

@@ -127,13 +127,14 @@ class MemoryTransport:
 
 
 class DryRunTransport:
-    """``--dry-run``: says the bytes it would send, one line each, instead of opening a port.
+    """``--dry-run``: says the bytes it would send, one line each, instead of opening a port (``text``: as text).
 
     ``say`` gets the bytes (the dry run's output); ``note`` (``say`` if None) the status line on opening,
     which a quiet run leaves out."""
 
-    def __init__(self, port: str, say: Callable[[str], None], note: Callable[[str], None] | None = None):
+    def __init__(self, port: str, say: Callable[[str], None], note: Callable[[str], None] | None = None, text: bool = False):
         self.port, self.say, self.note = port, say, note or say
+        self.text = text  # a line protocol (ascii): said as the text it is, not as hex
         self.writes: list[bytes] = []
 
     def open(self) -> None:
@@ -141,7 +142,8 @@ class DryRunTransport:
 
     def write(self, data: bytes) -> None:
         self.writes.append(bytes(data))
-        self.say(f"dry run -> {self.port}: {data.hex(' ').upper()}")
+        shown = data.decode("ascii", "backslashreplace").rstrip("\n") if self.text else data.hex(" ").upper()
+        self.say(f"dry run -> {self.port}: {shown}")
 
     def close(self) -> None:
         pass
