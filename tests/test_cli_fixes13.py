@@ -223,3 +223,25 @@ def test_track_eval_told_sim_names_the_option_it_takes_and_track_without_a_targe
     assert done.returncode == 2 and "`ease track eval` takes --envs Room,City,UrbanCity" in done.stderr, done.stderr
     done = subprocess.run([sys.executable, "-m", "ease_cli", "track", "--steps", "10"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "--sim ENV" in done.stderr and "--device PORT --camera SRC" in done.stderr, done.stderr
+
+
+def test_an_interrupted_track_eval_prints_the_table_so_far(monkeypatch):
+    import ease_cli.track.evaluate as evaluate
+
+    real, calls = evaluate.run_episode, []
+
+    def stopping(*a, **kw):
+        calls.append(a)
+        if len(calls) == 4:  # the second policy's second episode: Ctrl-C
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(evaluate, "run_episode", stopping)
+    res = CliRunner().invoke(cli, ["track", "eval", "--policy", "still,random", "--envs", "Room", "--episodes", "2",
+                                   "--steps", "20", "--no-events", *TINY])
+    assert res.exit_code == 130
+    table = res.stdout
+    assert "closed-loop evaluation" in table and "still" in table and "Room-L0 (so far)" in table
+    (row,) = [ln for ln in table.splitlines() if "(so far)" in ln]
+    assert "random" in row and " 1 " in row  # the open row over the one episode it finished
+    assert "the table above (1 finished row, the open row over its finished episodes)" in res.stderr

@@ -644,6 +644,7 @@ def track_eval(ctx, policies, envs, episodes, seed, steps, as_json, csv_out, out
     check_predictor(predictor, not no_events or any(pol.needs_perception for pol in built), encoder)
     perceiver = None
     rows = []
+    open_cell = None
     lines = open(episodes_out, "w") if episodes_out else None
     try:
         with progress("evaluating", len(built) * len(env_ids) * episodes, interactive()) as advance:
@@ -652,6 +653,7 @@ def track_eval(ctx, policies, envs, episodes, seed, steps, as_json, csv_out, out
                     say_run(pol, eid, seed, episodes, steps, encoder, predictor, not no_events)
                     started = time.perf_counter()
                     eps = []
+                    open_cell = (pol, eid, eps)  # what a Ctrl-C shows of the cell it stops
                     for k in range(episodes):
                         if perceiver is None and (pol.needs_perception or not no_events):
                             perceiver = build_perceiver(encoder, predictor)
@@ -667,12 +669,22 @@ def track_eval(ctx, policies, envs, episodes, seed, steps, as_json, csv_out, out
                     LOG.info(f"policy {pol.name} on {eid}: {plural(episodes, 'episode')}, {sum(ep.length for ep in eps)} steps in {took:.1f} s")
                     row = {"policy": pol.name, "env": eid, **summarize(eps)}
                     rows.append(row)
+                    open_cell = None
                     if as_json:
                         click.echo(json.dumps(_rounded(row)))
     except KeyboardInterrupt:
         kept = [f"{p} ({plural(len(rows), 'finished row')})" for p in (*csv_paths, json_out) if p and rows]
         if episodes_out:
             kept.append(f"{episodes_out} (every finished episode)")
+        shown = list(rows)  # the finished rows, and the open cell over the episodes it finished, marked
+        if open_cell is not None and open_cell[2]:
+            pol, eid, eps = open_cell
+            shown.append({"policy": pol.name, "env": eid, **summarize(eps), "partial": True})
+        if shown and not as_json and not quiet():
+            _print_table(shown)
+            kept.append("the table above (" + (f"{plural(len(rows), 'finished row')}" if rows else "")
+                        + (", " if rows and len(shown) > len(rows) else "")
+                        + ("the open row over its finished episodes" if len(shown) > len(rows) else "") + ")")
         raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else
                                 "ease: interrupted; nothing kept: a table row is written when its policy and environment are done "
                                 "(--episodes-out FILE keeps each episode as it ends)") from None
@@ -761,7 +773,8 @@ def _print_table(rows):
     for c in ("env", "n", "AR", "AL", "SR", "IoU1", "MoF1", "IoU2", "MoF2"):
         t.add_column(c, justify="right", no_wrap=True)
     for r in rows:
-        t.add_row(r["policy"], r["env"].split("/")[-1].removesuffix("-v0"), str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
+        t.add_row(r["policy"], r["env"].split("/")[-1].removesuffix("-v0") + (" (so far)" if r.get("partial") else ""),
+                  str(r["episodes"]), f"{r['reward_mean']:.0f} ± {r['reward_std']:.0f}",
                   f"{r['length_mean']:.0f} ± {r['length_std']:.0f}", f"{r['success_rate']:.0%}", _fmt(r.get("mode1_iou"), 2),
                   _fmt(r.get("mode1_mof"), 2), _fmt(r.get("mode2_iou"), 2), _fmt(r.get("mode2_mof"), 2))
     if not quiet():
