@@ -245,3 +245,14 @@ def test_an_interrupted_track_eval_prints_the_table_so_far(monkeypatch):
     (row,) = [ln for ln in table.splitlines() if "(so far)" in ln]
     assert "random" in row and " 1 " in row  # the open row over the one episode it finished
     assert "the table above (1 finished row, the open row over its finished episodes)" in res.stderr
+
+
+def test_a_rig_that_no_controller_opens_gives_up_after_its_wait(rig):
+    # a script whose `ease track` failed on bad input left `ease sim serve` waiting for ever
+    import time
+
+    srv, thread, result = rig("pelco-d", wait_s=0.5)
+    started = time.monotonic()
+    thread.join(timeout=10)
+    assert not thread.is_alive() and time.monotonic() - started < 5
+    assert result["ended_by"] == "no controller within 0.5 s" and result["steps"] == 0 and result["last_is_stop"] is False

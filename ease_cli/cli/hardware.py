@@ -468,10 +468,12 @@ def track_calibrate(device, camera, protocol, baud, address, camera_timeout, out
               help="Cut the video stream after this many steps (to test camera loss).")
 @click.option("--linger", type=Finite(0, None), default=10.0, show_default=True,
               help="After the episode, wait this long for the controller to close the port.")
+@click.option("--wait", type=Finite(0, None), default=600.0, show_default=True,
+              help="Give up when no controller has opened the port within this many seconds [0: wait for ever].")
 @click.option("--report", type=click.Path(), help="Also write the final report (JSON) to this file.")
 @handle_errors
 def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_dead_band, head_delay, head_reversed_pan, port, stream_steps,
-              linger, report):
+              linger, wait, report):
     """Pose as hardware: a serial pan/tilt head on a pseudo-terminal and its camera as MJPEG over HTTP.
 
     Prints one JSON line with the port (`pty`), the stream (`camera`) and the target's first
@@ -493,7 +495,8 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
         output_format(report, ("json",), "--report")
     address = head_address(protocol, address)  # as `ease track --device` checks it
     server = HilServer(env_id(env), protocol, seed=seed, fps=fps, size=size, steps=steps, address=address, port=port,
-                       head=SimHead(head_gain, head_dead_band, head_delay, head_reversed_pan), stream_steps=stream_steps, linger_s=linger)
+                       head=SimHead(head_gain, head_dead_band, head_delay, head_reversed_pan), stream_steps=stream_steps, linger_s=linger,
+                       wait_s=wait)
     server.start()
     click.echo(json.dumps(server.banner()))
     sys.stdout.flush()

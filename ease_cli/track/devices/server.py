@@ -10,7 +10,8 @@ The simulated head can be made unlike the simulator's own (``SimHead``: a gain o
 speed, a dead band, a delay in steps, a reversed pan), which is what calibration has to find out.  The
 world waits for its first command and its first viewer, runs ``steps`` steps in real time
 at ``fps``, then holds still; the rig ends when the controller closes the port (or after
-``linger_s``, or on SIGTERM / Ctrl-C) and reports what it saw as one JSON object.
+``linger_s``, or when no controller came within ``wait_s``, or on SIGTERM / Ctrl-C) and reports what it saw as one
+JSON object.
 """
 
 from __future__ import annotations
@@ -135,12 +136,13 @@ def _handler(frames: _Frames):
 class HilServer:
     def __init__(self, env_id: str, protocol: str = "pelco-d", *, seed: int = 10_000, fps: float = 25.0, size: int = 84,
                  steps: int = 500, head: SimHead | None = None, address: int | None = None, port: int = 0,
-                 stream_steps: int | None = None, linger_s: float = 10.0, quality: int = 92):
+                 stream_steps: int | None = None, linger_s: float = 10.0, wait_s: float = 0.0, quality: int = 92):
         self.env_id, self.protocol, self.codec = env_id, protocol, codec_for(protocol)
         self.seed, self.fps, self.size, self.steps = seed, float(fps), int(size), int(steps)
         self.head = head or SimHead()
         self.address = (0 if protocol == "ascii" else 1) if address is None else address
         self.port, self.stream_steps, self.linger_s, self.quality = port, stream_steps, linger_s, quality
+        self.wait_s = wait_s  # how long to wait for a controller's first bytes (0: for ever)
         self.report = Report(env_id, protocol, seed)
         self.frames = _Frames()
         self.stopping = threading.Event()
@@ -224,7 +226,7 @@ class HilServer:
         had_client = self._has_client = False
         started, idle_since, lost = False, None, 0
         period = 1.0 / self.fps
-        next_tick = time.monotonic()
+        next_tick = waiting_since = time.monotonic()
         try:
             while not self.stopping.is_set():
                 data, self._has_client = self._read_line()
@@ -233,6 +235,9 @@ class HilServer:
                     self._decode(data, decoder)
                 if had_client and not self._has_client:
                     r.ended_by = "the controller closed the port"
+                    break
+                if not had_client and self.wait_s and time.monotonic() - waiting_since > self.wait_s:
+                    r.ended_by = f"no controller within {self.wait_s:g} s"  # a script's controller failed to start
                     break
                 if not started and r.frames_ok and self.frames.viewers:
                     started = True
