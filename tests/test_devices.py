@@ -284,6 +284,9 @@ def test_profile_maps_to_the_simulator_motion(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps({"version": 1, "protocol": "x", "axes": {"pan": {"gain": -1}}}))
     with pytest.raises(DeviceError, match="not a device profile"):
         Profile.load(tmp_path / "bad.json")
+    (tmp_path / "nokey.json").write_text(json.dumps({"version": 1, "axes": {}}))
+    with pytest.raises(DeviceError, match=r"not a device profile from `ease track calibrate` \(no 'protocol' key\)"):
+        Profile.load(tmp_path / "nokey.json")
     assert Mapping(None, 0.5, invert_pan=True)(Move(1, 1, 1)) == Move(-0.5, 0.5, 0.5)
 
 

@@ -93,7 +93,9 @@ class Profile:
             return cls(str(data["protocol"]), axes, float(data.get("fps", 0.0)), list(data.get("notes", [])))
         except FileNotFoundError:
             raise DeviceError(f"{path}: no such profile (make one with `ease track calibrate`)") from None
-        except (OSError, ValueError, KeyError, TypeError) as e:
+        except KeyError as e:  # its str() is the bare key: 'protocol'
+            raise DeviceError(f"{path}: not a device profile from `ease track calibrate` (no {e.args[0]!r} key)") from None
+        except (OSError, ValueError, TypeError) as e:
             raise DeviceError(f"{path}: not a device profile from `ease track calibrate` ({e})") from None
 
 
