@@ -256,3 +256,22 @@ def test_a_rig_that_no_controller_opens_gives_up_after_its_wait(rig):
     thread.join(timeout=10)
     assert not thread.is_alive() and time.monotonic() - started < 5
     assert result["ended_by"] == "no controller within 0.5 s" and result["steps"] == 0 and result["last_is_stop"] is False
+
+
+def test_a_missing_serial_port_is_said_before_the_models_load(tmp_path, monkeypatch):
+    import importlib
+
+    track_cli = importlib.import_module("ease_cli.cli.track")
+
+    def never(*a, **kw):
+        raise AssertionError("the models were loaded for a port that does not exist")
+
+    monkeypatch.setattr(track_cli, "build_perceiver", never)
+    video = tmp_path / "cam.mp4"
+    make_video(video, scenes=(10,), size=(112, 112), fps=10.0)
+    res = CliRunner().invoke(cli, ["track", "--device", str(tmp_path / "ttyUSB9"), "--camera", str(video), "--policy", "still",
+                                   "--json", *TINY])
+    assert res.exit_code == 2, res.output
+    (line,) = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
+    run = json.loads(line)
+    assert run["ended_by"] == "error" and "no such serial device" in run["error"]

@@ -268,6 +268,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         from ..io.outputs import SummaryWriter, check_video_file, plural, prepare_folder, refuse_folder
         from ..track.devices import Mapping, Profile, check_address
         from ..track.devices.live import LiveEnv, box_to_view
+        from ..track.devices.transport import check_port_exists
         from ..track.intrinsic import reading_of
         from ..track.loop import Perception, run_loop
         from ..track.overlay import RunRecorder
@@ -304,6 +305,8 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
     require_hardware(device, camera, dry_run)
     ended_by = "error"
     try:  # from the models' loading on: a Ctrl-C there still gives --json its object
+        if not dry_run:
+            check_port_exists(device)  # a mistyped port is said at once, not after the models load
         perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None  # before a file camera plays
         initial = getattr(pol, "predictor", None) if predictor is None else None
         perception = Perception(perceiver, initial) if perceiver is not None else None

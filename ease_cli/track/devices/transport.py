@@ -75,6 +75,13 @@ def _reason(e: Exception) -> str:
 LIST_PORTS = "`ls /dev/ttyUSB* /dev/ttyACM*` or `python -m serial.tools.list_ports`"
 
 
+def check_port_exists(port: str) -> None:
+    """A DeviceError, worded as opening it would word it, when ``port`` names no file: said before the models load
+    (seconds), not after.  A pyserial URL (socket://, rfc2217://) is left to the opening."""
+    if "://" not in port and not os.path.exists(port):
+        raise DeviceError(explain_open_error(port, FileNotFoundError(errno.ENOENT, "No such file or directory", port)))
+
+
 def explain_open_error(port: str, e: Exception) -> str:
     code = getattr(e, "errno", None)
     if code is None and isinstance(e.__context__, OSError):
