@@ -17,7 +17,7 @@ def run_demo(out_dir: str, encoder: str = "lite0") -> None:
     from .cli import cli
     from .io.outputs import prepare_folder
 
-    out = prepare_folder(out_dir)
+    out = prepare_folder(out_dir, typed=True)
     # the clip and its truth go into the folder too, so that every command printed below runs as shown
     clip, truth = out / EXAMPLE.name, out / EXAMPLE_TRUTH.name
     for src, dst in ((EXAMPLE, clip), (EXAMPLE_TRUTH, truth)):

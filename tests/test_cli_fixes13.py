@@ -62,6 +62,17 @@ def test_a_plot_titled_in_a_script_the_font_lacks_warns_nothing(tmp_path):
     plt.close(fig)
     assert [w for w in seen if "Glyph" in str(w.message)]
 
+    def warns(path, **kw):  # matplotlib 3.7 words it "missing from current font", later ones "missing from font(s) X"
+        warnings.warn("Glyph 26085 (\\N{CJK UNIFIED IDEOGRAPH-65E5}) missing from current font.", UserWarning, stacklevel=2)
+        warnings.warn("Glyph 26085 (\\N{CJK UNIFIED IDEOGRAPH-65E5}) missing from font(s) DejaVu Sans.", UserWarning, stacklevel=2)
+
+    fig = plt.figure()
+    fig.savefig = warns
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        save_figure(fig, tmp_path / "r.png")
+    assert not seen
+
 
 def test_a_whole_runs_exports_remove_the_partial_ones_an_interrupted_run_left(tmp_path):
     video = tmp_path / "v.mp4"
@@ -102,6 +113,18 @@ def test_an_output_folder_named_like_a_file_is_refused(tmp_path, name):
     assert CliRunner().invoke(cli, ["split", str(video), "-o", str(tmp_path / "old.mp4"), *TINY]).exit_code == 0
 
 
+def test_a_summary_of_several_videos_names_their_folders_whatever_their_names(tmp_path):
+    # clip.avi.mp4's folder is DIR/clip.avi: the program named it, so the "named like a file" refusal is not for it
+    for name, seed in (("clip.avi.mp4", 1), ("b.mp4", 2)):
+        make_video(tmp_path / name, scenes=(12,), size=(96, 72), seed=seed)
+    res = CliRunner().invoke(cli, ["summarize", str(tmp_path / "clip.avi.mp4"), str(tmp_path / "b.mp4"), "--out",
+                                   str(tmp_path / "sums"), *TINY])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "sums" / "clip.avi" / "index.html").is_file() and (tmp_path / "sums" / "b" / "index.html").is_file()
+    res = CliRunner().invoke(cli, ["summarize", str(tmp_path / "b.mp4"), "--out", str(tmp_path / "s.html"), *TINY])
+    assert res.exit_code == 2 and "give a folder" in res.output and not (tmp_path / "s.html").exists()
+
+
 def test_a_still_image_is_not_taken_for_a_one_frame_video(tmp_path):
     import cv2
 
@@ -110,17 +133,21 @@ def test_a_still_image_is_not_taken_for_a_one_frame_video(tmp_path):
     assert res.exit_code == 2 and "a still image, not a video" in res.output
 
 
-def test_footage_at_a_few_frames_a_second_is_told_its_fine_level_is_noisy(tmp_path):
+def test_footage_at_a_few_frames_a_second_is_told_its_fine_level_is_noisy(tmp_path, monkeypatch):
+    import ease_cli.api as api
+
+    monkeypatch.setattr(api, "_told_of_few_frames", set())  # once a process: this test's process is pytest's
     slow, usual = tmp_path / "slow.mp4", tmp_path / "usual.mp4"
     make_video(slow, scenes=(30,), size=(96, 72), fps=5.0, seed=9)
     make_video(usual, scenes=(30,), size=(96, 72), fps=25.0, seed=9)
     said = []
-    for args in ([str(slow)], [str(slow), "--level", "medium"], [str(usual)], [str(slow), "-q"]):
+    for args in ([str(usual)], [str(slow), "--level", "medium"], [str(slow), "-q"], [str(slow)], [str(slow)]):
         res = CliRunner().invoke(cli, ["segment", *args, *TINY])
         assert res.exit_code == 0, res.output
         said += [ln for ln in res.output.splitlines() if "frames a side" in ln]
     assert said == ["warning: slow.mp4: at 5 fps the action level reads 2 frames a side of each change (0.48 s), and its fine "
-                    "boundaries come often on noise: --level medium keeps the shot changes, freezes and large changes alone"]
+                    "boundaries come often on noise: --level medium keeps the shot changes, freezes and large changes alone "
+                    "(said of the first such video only)"]  # not at 25 fps, nor at --level medium, nor with -q, nor twice
 
 
 # ---------------------------------------------------------------- ease track (a user trial of the same day)
@@ -195,10 +222,11 @@ def test_a_learning_curve_with_no_episode_ended_says_so(tmp_path, monkeypatch):
     drawn = []
     monkeypatch.setattr(outputs, "save_figure", lambda fig, path: drawn.append(fig))
     nan = float("nan")
-    rows = [{"step": s, "extrinsic_return": nan, "intrinsic_per_step": nan, "length": nan, "td_loss": 0.01} for s in (96, 192)]
+    rows = [{"step": s, "extrinsic_return": nan, "intrinsic_per_step": nan, "length": nan, "td_loss": 0.01}
+            for s in (96.0, 192.0)]  # as dqn._read_log reads the log: every cell a float
     outputs.plot_learning_curve(rows, tmp_path / "c.png")
     said = [t.get_text() for t in drawn[0].axes[0].texts]
-    assert said and said[0].startswith("no episode has ended by step 192") and "TD loss" in said[0]
+    assert said and said[0].startswith("no episode has ended by step 192:") and "TD loss" in said[0]
     rows[1]["length"], rows[1]["extrinsic_return"] = 300.0, 12.0
     outputs.plot_learning_curve(rows, tmp_path / "c.png")
     assert not drawn[1].axes[0].texts  # one episode ended: the curve speaks for itself
@@ -275,3 +303,27 @@ def test_a_missing_serial_port_is_said_before_the_models_load(tmp_path, monkeypa
     (line,) = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
     run = json.loads(line)
     assert run["ended_by"] == "error" and "no such serial device" in run["error"]
+
+
+def test_sim_serve_that_no_controller_opened_exits_1_after_its_report(monkeypatch):
+    import ease_cli.track.devices.server as server
+
+    class NoController:
+        pty_path = "/dev/pts/9"
+
+        def __init__(self, *a, **kw):
+            pass
+
+        def start(self):
+            pass
+
+        def banner(self):
+            return {"pty": self.pty_path}
+
+        def run(self):
+            return {"ended_by": "no controller within 2 s", "steps": 0}
+
+    monkeypatch.setattr(server, "HilServer", NoController)
+    res = CliRunner().invoke(cli, ["sim", "serve", "Room", "--wait", "2"])
+    assert res.exit_code == 1 and '"ended_by": "no controller within 2 s"' in res.stdout
+    assert "no controller opened /dev/pts/9 within 2 s (--wait)" in res.stderr

@@ -54,7 +54,7 @@ def run_batch_command(task: str, inputs, out_dir, config: dict, *, options=None,
         raise InputError(f"a batch writes each video's outputs into a folder: give -o FOLDER (`ease {task} ... -o results/`)")
     if Path(out_dir).suffix.lower() in (".csv", ".json", ".npy"):
         raise InputError(f"-o {out_dir}: a batch writes into a folder, not one file (one output per video, and {MANIFEST})")
-    prepare_folder(out_dir)
+    prepare_folder(out_dir, typed=True)
     cores = os.cpu_count() or 1
     executor = "ray" if ray_address else "process"
     workers = workers or cores

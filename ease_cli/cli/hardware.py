@@ -20,6 +20,7 @@ from .common import (
     by_sigterm,
     distinct_files,
     env_id,
+    fail,
     handle_errors,
     interactive,
     output_format,
@@ -301,7 +302,7 @@ def run_device(*, policy, encoder, predictor, steps, out_dir, record, no_events,
         refuse_folder(record, "run.mp4")
         check_video_file(record)
     if out_dir:
-        prepare_folder(out_dir)
+        prepare_folder(out_dir, typed=True)
     require_hardware(device, camera, dry_run)
     ended_by = "error"
     try:  # from the models' loading on: a Ctrl-C there still gives --json its object
@@ -511,6 +512,8 @@ def sim_serve(env, protocol, address, seed, steps, fps, size, head_gain, head_de
         with open(report, "w") as fh:
             fh.write(line + "\n")
     click.echo(line)
+    if str(result.get("ended_by", "")).startswith("no controller"):  # the report is out; a script must see it failed
+        fail(f"no controller opened {server.pty_path} within {wait:g} s (--wait): nothing was tracked", 1)
     if result.get("ended_by") in ("interrupted", "terminated"):  # the report is out; the exit status says how it ended (130)
         raise KeyboardInterrupt("ease: interrupted; the report above" + (f" and in {report}" if report else "") + " covers the run so far") \
             from getattr(server, "interrupt", None)  # common.stop_message reads "terminated" for a SIGTERM from it

@@ -502,7 +502,7 @@ def split(video, out_dir, ext, **kw):
     from ..io.outputs import SEGMENT_COLUMNS, StreamingCSV, plural, prepare_folder
 
     src = open_video(video, kw["fps"])  # a bad input fails before any folder is made
-    folder = prepare_folder(out_dir)
+    folder = prepare_folder(out_dir, typed=True)
     table_path = folder / "segments.csv"
     rows, paths = [], []
     stale = earlier_clips(folder, video)  # an earlier split of this video into this folder: replaced, not mixed with this one
@@ -590,6 +590,7 @@ def summarize(videos, out_dir, blur_faces, n_keyframes, recursive, from_list, wo
     stems = [Path(v).stem for v in videos]
     if len(set(stems)) < len(stems):
         raise InputError("two videos share a name (" + next(s for s in stems if stems.count(s) > 1) + "): summarize them apart")
+    prepare_folder(out_dir, typed=True)  # --out as typed; each video's own folder inside it is the program's to name
     perceiver = Perceiver(replace(make_config(kw), keyframes=n_keyframes))
     done = []
     for v in videos:

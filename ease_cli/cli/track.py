@@ -190,7 +190,7 @@ def track(ctx, sim_env, policy, episodes, seed, steps, out_dir, record, as_json,
         refuse_folder(record, "run.mp4")
         check_video_file(record)
     if out_dir:
-        prepare_folder(out_dir)
+        prepare_folder(out_dir, typed=True)
     say_run(pol, eid, seed, episodes, steps, encoder, predictor, events)
     started = time.perf_counter()
     perceiver = build_perceiver(encoder, predictor) if (events or pol.needs_perception) else None

@@ -104,13 +104,14 @@ def check_video_file(path: str | Path, example: str | None = "run.mp4") -> Path:
 FILE_EXTENSIONS = (*VIDEO_EXTENSIONS, ".csv", ".json", ".jsonl", ".jpg", ".png", ".html", ".npy", ".pt")
 
 
-def prepare_folder(path: str | Path) -> Path:
-    """The output folder ``path``, made if missing.  A new one named like a file (clips/x.mp4) is refused: the
-    user meant a file, and would find a folder of that name holding the outputs."""
+def prepare_folder(path: str | Path, typed: bool = False) -> Path:
+    """The output folder ``path``, made if missing.  ``typed``: the user named it (-o, --out), and a new one named like
+    a file (clips/x.mp4) is refused -- they meant a file, and would find a folder of that name holding the outputs; a
+    folder the program names (a video's own in a summary of several: DIR/clip.avi for clip.avi.mp4) is never refused."""
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"{path}: exists and is not a folder")
-    if not path.exists() and path.suffix.lower() in FILE_EXTENSIONS:
+    if typed and not path.exists() and path.suffix.lower() in FILE_EXTENSIONS:
         raise OutputError(f"{path}: names a {path.suffix} file, and this is the folder the outputs go in: "
                           f"give a folder (e.g. {path.with_suffix('')}/)")
     try:
@@ -216,7 +217,7 @@ def save_figure(fig, path: str | Path) -> None:
     plt = pyplot()
     try:
         with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from font")
+            warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from")  # "font(s) X"; 3.7: "current font"
             fig.savefig(path, dpi=110)
     finally:
         plt.close(fig)
@@ -326,7 +327,7 @@ def plot_learning_curve(rows: list[dict], path: str | Path, title: str = "") -> 
     a1.set_ylabel("episode length")
     a1.set_xlabel("environment steps")
     if not any(math.isfinite(float(r["length"])) for r in rows):  # no episode has ended yet: say so, not blank axes
-        a0.text(0.5, 0.5, f"no episode has ended by step {steps[-1]:,}: returns and lengths are drawn once one has"
+        a0.text(0.5, 0.5, f"no episode has ended by step {int(steps[-1]):,}: returns and lengths are drawn once one has"
                 + ("\n(the TD loss of each row is in the log)" if "td_loss" in rows[0] else ""),
                 transform=a0.transAxes, ha="center", va="center", fontsize=9)
     a0.set_title(title)

@@ -76,9 +76,10 @@ LIST_PORTS = "`ls /dev/ttyUSB* /dev/ttyACM*` or `python -m serial.tools.list_por
 
 
 def check_port_exists(port: str) -> None:
-    """A DeviceError, worded as opening it would word it, when ``port`` names no file: said before the models load
-    (seconds), not after.  A pyserial URL (socket://, rfc2217://) is left to the opening."""
-    if "://" not in port and not os.path.exists(port):
+    """A DeviceError, worded as opening it would word it, when ``port`` is a POSIX device path that names no file:
+    said before the models load (seconds), not after.  A pyserial URL (socket://, rfc2217://) and a Windows port
+    (COM3, \\\\.\\COM4: os.path.exists is False for them) are left to the opening."""
+    if os.name == "posix" and port.startswith("/") and not os.path.exists(port):
         raise DeviceError(explain_open_error(port, FileNotFoundError(errno.ENOENT, "No such file or directory", port)))
 
 
