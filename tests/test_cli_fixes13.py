@@ -327,3 +327,13 @@ def test_sim_serve_that_no_controller_opened_exits_1_after_its_report(monkeypatc
     res = CliRunner().invoke(cli, ["sim", "serve", "Room", "--wait", "2"])
     assert res.exit_code == 1 and '"ended_by": "no controller within 2 s"' in res.stdout
     assert "no controller opened /dev/pts/9 within 2 s (--wait)" in res.stderr
+
+
+def test_the_early_port_check_leaves_urls_and_windows_ports_to_the_opening(tmp_path):
+    from ease_cli.errors import DeviceError
+    from ease_cli.track.devices.transport import check_port_exists
+
+    for port in ("COM3", r"\\.\COM4", "socket://127.0.0.1:4001", "rfc2217://host:2217"):
+        check_port_exists(port)  # os.path.exists says False for all of them: not ours to judge
+    with pytest.raises(DeviceError, match="no such serial device"):
+        check_port_exists(str(tmp_path / "ttyUSB9"))
