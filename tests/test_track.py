@@ -707,7 +707,8 @@ def test_ctrl_c_in_track_eval_says_what_it_kept(tmp_path, monkeypatch, capsys, i
 
     real = evaluate.run_episode
     lines = tmp_path / "eps.jsonl"
-    for extra, expected in (([], "nothing kept"), (["--episodes-out", str(lines)], f"kept {lines}")):
+    for extra, expected in (([], "a table row is written when its policy and environment are done"),
+                            (["--episodes-out", str(lines)], f"kept {lines}")):
         monkeypatch.setattr(evaluate, "run_episode", interrupt_on_call(real, 2))  # Ctrl-C in the second episode
         monkeypatch.setattr(sys, "argv", ["ease", "track", "eval", "--policy", "still", "--envs", "Room", "--episodes", "3",
                                           "--steps", "5", "--no-events", "--csv", str(tmp_path / "t.csv"), *extra])

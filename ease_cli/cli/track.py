@@ -685,9 +685,10 @@ def track_eval(ctx, policies, envs, episodes, seed, steps, as_json, csv_out, out
             kept.append("the table above (" + (f"{plural(len(rows), 'finished row')}" if rows else "")
                         + (", " if rows and len(shown) > len(rows) else "")
                         + ("the open row over its finished episodes" if len(shown) > len(rows) else "") + ")")
-        raise KeyboardInterrupt("ease: interrupted; kept " + ", ".join(kept) if kept else
-                                "ease: interrupted; nothing kept: a table row is written when its policy and environment are done "
-                                "(--episodes-out FILE keeps each episode as it ends)") from None
+        why = "a table row is written when its policy and environment are done (--episodes-out FILE keeps each episode as it ends)"
+        said = ("ease: interrupted; kept " + ", ".join(kept) + ("" if rows or episodes_out else f"; {why}") if kept
+                else f"ease: interrupted; nothing kept: {why}")
+        raise KeyboardInterrupt(said) from None
     finally:
         if lines:
             lines.close()
