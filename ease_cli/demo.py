@@ -42,11 +42,12 @@ def run_demo(out_dir: str, encoder: str = "lite0") -> None:
 
 
 def _invoke(group, args):
-    # Call the command in-process; a failure surfaces through the demo's own error handling.
+    # Call the command in-process, as itself and not through the group: the group would read ./ease.toml or
+    # $EASE_CONFIG, and the steps must run as they are printed.  A failure surfaces through the demo's own handling.
     import click
 
     try:
-        group.main(args=args, standalone_mode=False)
+        group.commands[args[0]].main(args=args[1:], prog_name=f"ease {args[0]}", standalone_mode=False)
     except click.exceptions.Abort as e:  # click turns Ctrl-C into Abort: the step's own word on what it kept is its cause
         if isinstance(e.__cause__, KeyboardInterrupt):
             raise e.__cause__ from None

@@ -337,3 +337,20 @@ def test_the_early_port_check_leaves_urls_and_windows_ports_to_the_opening(tmp_p
         check_port_exists(port)  # os.path.exists says False for all of them: not ours to judge
     with pytest.raises(DeviceError, match="no such serial device"):
         check_port_exists(str(tmp_path / "ttyUSB9"))
+
+
+def test_the_demo_runs_its_steps_as_printed_whatever_ease_toml_says(tmp_path, monkeypatch):
+    # with [segment] level = "coarse" in ./ease.toml the demo's segment step split at cuts only, and its score
+    # differed from a clean run's, while the commands it printed said nothing of it
+    monkeypatch.chdir(tmp_path)
+    runs = {}
+    for name, config in (("clean", None), ("configured", '[segment]\nlevel = "coarse"\nkinds = "cut"\n')):
+        (tmp_path / "ease.toml").unlink(missing_ok=True)
+        if config:
+            (tmp_path / "ease.toml").write_text(config)
+        res = CliRunner().invoke(cli, ["demo", "--out", str(tmp_path / name), *TINY])
+        assert res.exit_code == 0, res.output
+        with open(tmp_path / name / "segments.csv") as fh:
+            runs[name] = [(r["start_frame"], r["level"]) for r in csv.DictReader(fh)]
+    assert any(level == "fine" for _, level in runs["clean"])
+    assert runs["configured"] == runs["clean"]
