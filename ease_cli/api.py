@@ -155,6 +155,15 @@ def segment(source, *, rate: float = 25.0, perceiver: Perceiver | None = None, k
     ``keep_segments=False``: the Result leaves them out (empty ``signals``; empty
     ``segments``, ``boundaries`` and ``events``), so memory stays flat on an endless stream
     whose segments go to ``on_segment`` only."""
+    if perceiver is not None and not isinstance(perceiver, Perceiver):
+        raise TypeError(f"segment(): perceiver= takes an ease_cli.core.pipeline.Perceiver (Perceiver(config(...))), not "
+                        f"{type(perceiver).__name__}")
+    for name, fn in (("on_signal", on_signal), ("on_segment", on_segment)):
+        if fn is not None and not callable(fn):  # else it fails at the first segment, minutes in
+            raise TypeError(f"segment(): {name}= takes a function, not {type(fn).__name__}")
+    if isinstance(source, (list, tuple)) and source and all(isinstance(x, (str, Path)) for x in source):
+        raise TypeError(f"segment() segments one video: call it once per path (got a {type(source).__name__} of "
+                        f"{len(source)} paths)")
     if perceiver is not None and options:  # silently ignoring them would give results of other settings
         raise TypeError(f"segment(): options ({', '.join(sorted(options))}) with perceiver=: the perceiver's config "
                         "decides; give them to ease_cli.api.config(...) when building it")

@@ -354,3 +354,46 @@ def test_the_demo_runs_its_steps_as_printed_whatever_ease_toml_says(tmp_path, mo
             runs[name] = [(r["start_frame"], r["level"]) for r in csv.DictReader(fh)]
     assert any(level == "fine" for _, level in runs["clean"])
     assert runs["configured"] == runs["clean"]
+
+
+@pytest.mark.parametrize("option", [["--export", "edl"], ["--plot", "p.png"]])
+def test_two_videos_of_one_stem_are_refused_where_their_files_would_be_one(tmp_path, option, monkeypatch):
+    # same.mp4 and same.avi: one same.edl (the .avi's), one p_same.png, the other's lost without a word
+    monkeypatch.chdir(tmp_path)
+    make_video(tmp_path / "same.mp4", scenes=(12, 12), size=(96, 72), seed=1)
+    make_video(tmp_path / "same.avi", scenes=(12, 12), size=(96, 72), seed=2)
+    res = CliRunner().invoke(cli, ["segment", "same.mp4", "same.avi", "-o", "s.csv", *option, *TINY])
+    assert res.exit_code == 2 and "same.mp4 and same.avi differ only in their extension" in res.output
+    assert not (tmp_path / "s.csv").exists() and not list(tmp_path.glob("*.edl")) and not list(tmp_path.glob("*.png"))
+    assert CliRunner().invoke(cli, ["segment", "same.mp4", "same.avi", "-o", "s.csv", *TINY]).exit_code == 0  # rows differ by name
+
+
+def test_the_api_refuses_arguments_of_the_wrong_kind_before_any_work(tmp_path):
+    from ease_cli import api
+
+    video = tmp_path / "v.mp4"
+    make_video(video, scenes=(12,), size=(96, 72), seed=3)
+    cases = [({"perceiver": "x"}, "perceiver= takes an ease_cli.core.pipeline.Perceiver"),
+             ({"on_segment": 5}, "on_segment= takes a function, not int"),
+             ({"on_signal": "print"}, "on_signal= takes a function, not str")]
+    for kw, said in cases:
+        with pytest.raises(TypeError, match=said):
+            api.segment(str(video), **kw)
+    with pytest.raises(TypeError, match="segment\\(\\) segments one video: call it once per path \\(got a list of 2 paths\\)"):
+        api.segment([str(video), str(video)])
+    assert api.segment(str(video), encoder="tiny", on_segment=lambda seg: None).frames == 12  # a function is taken
+
+
+def test_a_config_folder_is_refused_naming_where_it_was_given(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "dd").mkdir()
+    env = {**os.environ, "EASE_CONFIG": "dd"}
+    done = subprocess.run([sys.executable, "-m", "ease_cli", "segment", "x.mp4"], capture_output=True, text=True, timeout=60,
+                          cwd=tmp_path, env=env)
+    assert done.returncode == 2 and "ease: error: $EASE_CONFIG dd: a folder, not a TOML file" in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, "-m", "ease_cli", "--config", "dd", "segment", "x.mp4"], capture_output=True,
+                          text=True, timeout=60, cwd=tmp_path)
+    assert done.returncode == 2 and "ease: error: --config dd: a folder, not a TOML file" in done.stderr, done.stderr

@@ -30,11 +30,21 @@ from .sim import sim
 from .track import track
 from .train import train
 
+
+def _config_file(ctx: click.Context, value):
+    """--config or $EASE_CONFIG; a folder is refused naming the one of the two it came from."""
+    if value is not None and Path(value).is_dir():
+        source = ctx.get_parameter_source("config_path")
+        where = "$EASE_CONFIG" if source == click.core.ParameterSource.ENVIRONMENT else "--config"
+        raise click.UsageError(f"{where} {value}: a folder, not a TOML file of options", ctx)
+    return value
+
+
 # ---------------------------------------------------------------- commands
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ease")
-@click.option("--config", "config_path", type=click.Path(dir_okay=False), envvar="EASE_CONFIG",
+@click.option("--config", "config_path", type=click.Path(), envvar="EASE_CONFIG", callback=lambda ctx, p, v: _config_file(ctx, v),
               help="TOML file of default options per command [$EASE_CONFIG, else ./ease.toml if there is one].")
 @click.pass_context
 def cli(ctx, config_path):

@@ -313,6 +313,11 @@ def segment(videos, output, as_json, curve, plot, truth, exports, export_dir, re
     if len(set(stems)) < len(stems):
         raise InputError("two videos share a file name (" + next(s for s in stems if stems.count(s) > 1) + "): their rows and "
                          "files could not be told apart; segment them apart")
+    named_by_stem = [Path(names[v]).stem.lower() for v in videos]  # --export and --plot files are named after the stem
+    if (exports or (plot and len(videos) > 1)) and len(set(named_by_stem)) < len(named_by_stem):
+        a, b = [names[v] for v, st in zip(videos, named_by_stem) if named_by_stem.count(st) > 1][:2]
+        raise InputError(f"{a} and {b} differ only in their extension: their {'--export' if exports else '--plot'} files "
+                         "would be one file; segment them apart")
     if exports:
         export_dir = prepare_folder(export_dir or (Path(output).parent if output else "."))
     truths: dict = {}  # {video: {annotator: VideoEvents}}, as `ease score --gt` reads them
