@@ -397,3 +397,6 @@ def test_a_config_folder_is_refused_naming_where_it_was_given(tmp_path):
     done = subprocess.run([sys.executable, "-m", "ease_cli", "--config", "dd", "segment", "x.mp4"], capture_output=True,
                           text=True, timeout=60, cwd=tmp_path)
     assert done.returncode == 2 and "ease: error: --config dd: a folder, not a TOML file" in done.stderr, done.stderr
+    done = subprocess.run([sys.executable, "-m", "ease_cli", "segment", "x.mp4", "--config", "e.toml"], capture_output=True,
+                          text=True, timeout=60, cwd=tmp_path)
+    assert done.returncode == 2 and "--config goes before the command's name: `ease --config FILE segment ...`" in done.stderr

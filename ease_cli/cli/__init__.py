@@ -145,11 +145,14 @@ NAMED_OTHERWISE = {("track eval", "--sim"): "--envs Room,City,UrbanCity (several
 
 
 def _named_otherwise(e: click.NoSuchOption) -> str | None:
-    """`ease track eval --sim Room`: click's guess (--csv) misleads; say the option that does it here."""
+    """`ease track eval --sim Room`: click's guess (--csv) misleads; say the option that does it here.  And the group's
+    --config after a command's name: say where it goes."""
     names, ctx = [], e.ctx
     while ctx is not None and ctx.parent is not None:  # the subcommands' names, below the program's (ease, python -m ease_cli)
         names.insert(0, ctx.info_name)
         ctx = ctx.parent
+    if e.option_name == "--config" and names:  # the group's option, given after a command's name
+        return f"--config goes before the command's name: `ease --config FILE {' '.join(names)} ...` (see `ease --help`)"
     takes = NAMED_OTHERWISE.get((" ".join(names), e.option_name))
     return f"No such option: {e.option_name}: `ease {' '.join(names)}` takes {takes} (see `{e.ctx.command_path} --help`)" \
         if takes else None
