@@ -210,7 +210,8 @@ def print_report(report, windows, sweep_rows):
                 "'annotator mean' averages over all of them")
     if "segments" in report:
         s = report["segments"]
-        c.print(f"segments: MoF {_fmt(s['mof'])}, IoU {_fmt(s['iou'])} over {plural(s['videos'], 'video')} "
+        c.print(f"segments: MoF {_fmt(s['mof'])} (of all frames), IoU {_fmt(s['iou'])} (mean of the videos') over "
+                f"{plural(s['videos'], 'video')} "
                 f"(matched to true segments; to true labels: MoF {_fmt(s['mof_label'])}, IoU {_fmt(s['iou_label'])})")
     if len(report["videos"]) > 1:
         v = Table(title="per video")

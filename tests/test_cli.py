@@ -531,6 +531,8 @@ def test_split_writes_one_clip_per_segment_covering_every_frame(clip, tmp_path):
     counts = [int(cv2.VideoCapture(str(tmp_path / "clips" / row["clip"])).get(cv2.CAP_PROP_FRAME_COUNT)) for row in rows]
     assert counts == [int(row["frames"]) for row in rows] and sum(counts) == truth.frames
     assert "-segment_times 1.1800,1.7800,2.4200,2.9800" in r.output  # the ffmpeg command for lossless cuts
+    last = r.output.strip().splitlines()[-1]
+    assert last.startswith("ffmpeg -i ") and last.endswith("clip-keyframe-cut-%03d.mp4")  # alone: copied as it is
 
 
 def test_split_interrupted_keeps_the_segments_and_the_finished_clips(clip, tmp_path, monkeypatch, interrupt_on_call):

@@ -100,5 +100,5 @@ def lossless_hint(video: str | Path, segments: list[dict], folder: str | Path = 
     cmd = (f"ffmpeg -i {shlex.quote(str(video))} -f segment -segment_times {times} -segment_start_number 1 "
            f"-reset_timestamps 1 -c copy {parts}" if times else "(one segment: the video itself)")
     where = "" if shutil.which("ffmpeg") else "; ffmpeg is not installed here"
-    return (f"lossless cuts (ffmpeg cuts only on keyframes, so these parts may start earlier than segments.csv says{where}): "
-            f"{cmd}")
+    return (f"lossless cuts (ffmpeg cuts only on keyframes, so these parts may start earlier than segments.csv says{where}):"
+            f"\n{cmd}")  # the command alone on the last line: copied as it is
