@@ -125,7 +125,7 @@ def open_source(source, fps: float | None = None, rate: float = 25.0):
 
 
 FEW_ACTION_FRAMES = 6  # frames a side of the action level's window below which its boundaries come 2-3x too often
-_told_of_few_frames: set[str] = set()  # once a process: a batch of a thousand time-lapse clips gets one line a worker
+_told_of_few_frames = False  # once a process: a batch of a thousand time-lapse clips gets one line a worker
 
 
 def _warn_of_few_frames(perceiver: Perceiver, src, rate: float) -> None:
@@ -134,12 +134,13 @@ def _warn_of_few_frames(perceiver: Perceiver, src, rate: float) -> None:
     taken at 5-8 fps got 2.7-3.3 fine boundaries for each true one (1.2 at 25 fps; docs/benchmarks.md, "Low frame
     rates").  A sampled run (--fps) scales its threshold for that; footage that comes at that rate is told so, once a
     process (a batch worker's first such video)."""
-    frames = perceiver._action_frames(rate)
+    global _told_of_few_frames
+    frames = perceiver.action_frames(rate)
     native = getattr(src, "fps", None)
     if perceiver.cfg.level != "fine" or frames >= FEW_ACTION_FRAMES or (native and rate < native * 0.999) or _told_of_few_frames \
             or not LOG.isEnabledFor(logging.WARNING):  # -q: nothing said, so nothing to say only once
         return
-    _told_of_few_frames.add(src.name)
+    _told_of_few_frames = True
     LOG.warning(f"{src.name}: at {rate:.3g} fps the action level reads {frames} frames a side of each change "
                 f"({perceiver.cfg.action_window:g} s), and its fine boundaries come often on noise: --level medium "
                 "keeps the shot changes, freezes and large changes alone (said of the first such video only)")

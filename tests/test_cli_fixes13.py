@@ -136,7 +136,7 @@ def test_a_still_image_is_not_taken_for_a_one_frame_video(tmp_path):
 def test_footage_at_a_few_frames_a_second_is_told_its_fine_level_is_noisy(tmp_path, monkeypatch):
     import ease_cli.api as api
 
-    monkeypatch.setattr(api, "_told_of_few_frames", set())  # once a process: this test's process is pytest's
+    monkeypatch.setattr(api, "_told_of_few_frames", False)  # once a process: this test's process is pytest's
     slow, usual = tmp_path / "slow.mp4", tmp_path / "usual.mp4"
     make_video(slow, scenes=(30,), size=(96, 72), fps=5.0, seed=9)
     make_video(usual, scenes=(30,), size=(96, 72), fps=25.0, seed=9)

@@ -31,7 +31,7 @@ from .track import track
 from .train import train
 
 
-def _config_file(ctx: click.Context, value):
+def _config_file(ctx: click.Context, _param, value):
     """--config or $EASE_CONFIG; a folder is refused naming the one of the two it came from."""
     if value is not None and Path(value).is_dir():
         source = ctx.get_parameter_source("config_path")
@@ -44,7 +44,7 @@ def _config_file(ctx: click.Context, value):
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ease")
-@click.option("--config", "config_path", type=click.Path(), envvar="EASE_CONFIG", callback=lambda ctx, p, v: _config_file(ctx, v),
+@click.option("--config", "config_path", type=click.Path(), envvar="EASE_CONFIG", callback=_config_file,
               help="TOML file of default options per command [$EASE_CONFIG, else ./ease.toml if there is one].")
 @click.pass_context
 def cli(ctx, config_path):

@@ -292,9 +292,9 @@ class Perceiver:
         action window (a whole codec GOP either side at 25 fps)."""
         if self.cfg.transient <= 0:
             return None
-        return TransientFilter(lookahead=self.cfg.transient, settle=self._action_frames(rate))
+        return TransientFilter(lookahead=self.cfg.transient, settle=self.action_frames(rate))
 
-    def _action_frames(self, rate: float) -> int:
+    def action_frames(self, rate: float) -> int:
         """The action window in processed frames: the level detector's window, and the frames either side of a
         boundary over which what lasted is read (the glitch filter, the kind rule's picture test)."""
         return max(2, int(round(self.cfg.action_window * rate)))
@@ -356,7 +356,7 @@ class Perceiver:
         # 7 frames; 8, 0.32 s, are not -- rounded, 0.3 s was 8 frames, and two cuts 0.32 s apart lost one)
         medium_gap = frames_apart(self.cfg.min_gap, rate) - 1
         gap = max(action_gap, medium_gap)
-        window = self._action_frames(rate)
+        window = self.action_frames(rate)
         stream = BoundaryStream(detector, self._glitch_filter(rate))
         # The fine level: action events inside a shot (a level change of L_E), unless a coarser boundary is near.
         actions = LevelDetector(window=window, threshold=self.cfg.action_threshold * sampled_scale(window, self.cfg.action_window, native_fps),
